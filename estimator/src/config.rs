@@ -1,0 +1,293 @@
+//! Robot configuration (interface §3), loaded from TOML and validated.
+//!
+//! [`RobotConfig::load`] reads a file; [`RobotConfig::from_toml_str`] parses text. Every error
+//! names the offending key (`left.counts_per_rev`, `robot.mass_kg`, …), and an invalid config
+//! never reaches the estimator.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Everything that can be wrong with a config.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// TOML syntax error, a missing key or a value of the wrong type.
+    #[error("invalid config{}: {message}", path.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default())]
+    Parse {
+        /// The file, if the text came from one.
+        path: Option<PathBuf>,
+        /// What toml/serde said; it names the key.
+        message: String,
+    },
+    /// A value that is physically impossible.
+    #[error("invalid config{}: key `{key}` {problem}", path.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default())]
+    Value {
+        /// The file, if the text came from one.
+        path: Option<PathBuf>,
+        /// Dotted key, for example `left.counts_per_rev`.
+        key: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+}
+
+/// `[robot]`: platform parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlatformConfig {
+    /// Robot id used in Zenoh keys (`cpe/<id>/…`).
+    pub id: String,
+    /// Distance between the wheel contact points, m.
+    pub track_width_m: f64,
+    /// Wheel radius, m.
+    pub wheel_radius_m: f64,
+    /// Platform mass, kg.
+    pub mass_kg: f64,
+    /// Platform yaw inertia about the axle midpoint, kg·m².
+    pub yaw_inertia_kg_m2: f64,
+    /// Forward distance from the axle to the bumper contact line, m.
+    pub bumper_offset_m: f64,
+}
+
+/// `[left]` / `[right]`: one drive wheel, everything referred to the wheel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelConfig {
+    /// Wheel + gear + rotor inertia, kg·m².
+    pub inertia_kg_m2: f64,
+    /// Torque constant (motor K_t × gear ratio × efficiency), N·m/A.
+    pub torque_constant_nm_per_a: f64,
+    /// Encoder counts per wheel revolution.
+    pub counts_per_rev: u32,
+    /// Coulomb friction torque, N·m.
+    pub coulomb_nm: f64,
+    /// Viscous friction, N·m·s/rad.
+    pub viscous_nm_s: f64,
+    /// Speed scale of the smooth Coulomb term tanh(ω/ω_ε), rad/s.
+    #[serde(default = "default_coulomb_smoothing")]
+    pub coulomb_smoothing_rad_s: f64,
+}
+
+fn default_coulomb_smoothing() -> f64 {
+    0.5
+}
+
+/// `[estimator]`: tuning, all optional.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// Which pipeline runs: `paper`, `coupled` or `kalman`. `None` is the documented default.
+    pub pipeline: Option<String>,
+    /// Observer bandwidth g, rad/s (paper and coupled pipelines).
+    pub observer_gain_rad_s: f64,
+    /// Force below which contact is never declared, N.
+    pub min_contact_force_n: f64,
+    /// Current sensor noise (1σ), mA, used to scale the gate and the Kalman filter.
+    pub current_noise_ma: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            pipeline: None,
+            observer_gain_rad_s: 100.0,
+            min_contact_force_n: 3.0,
+            current_noise_ma: 10.0,
+        }
+    }
+}
+
+/// A complete, validated robot configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// `[robot]`.
+    pub robot: PlatformConfig,
+    /// `[left]`.
+    pub left: WheelConfig,
+    /// `[right]`.
+    pub right: WheelConfig,
+    /// `[estimator]` (optional).
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+}
+
+/// The reference robot of interface §3, as TOML.
+pub const REFERENCE_TOML: &str = r#"[robot]
+id = "r1"
+track_width_m = 0.375
+wheel_radius_m = 0.05
+mass_kg = 8.0
+yaw_inertia_kg_m2 = 0.25
+bumper_offset_m = 0.20
+
+[left]
+inertia_kg_m2 = 0.004
+torque_constant_nm_per_a = 0.6
+counts_per_rev = 4096
+coulomb_nm = 0.05
+viscous_nm_s = 0.002
+
+[right]
+inertia_kg_m2 = 0.004
+torque_constant_nm_per_a = 0.6
+counts_per_rev = 4096
+coulomb_nm = 0.05
+viscous_nm_s = 0.002
+"#;
+
+impl RobotConfig {
+    /// The reference robot of interface §3 with id `r1`.
+    pub fn reference() -> Self {
+        Self::from_toml_str(REFERENCE_TOML).expect("the reference config is valid")
+    }
+
+    /// Read and validate a TOML file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, Some(path))
+    }
+
+    /// Parse and validate TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        Self::parse(text, None)
+    }
+
+    /// Serialize back to TOML.
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    fn parse(text: &str, path: Option<&Path>) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.map(Path::to_owned),
+            message: e.to_string().trim_end().to_owned(),
+        })?;
+        cfg.validate().map_err(|(key, problem)| ConfigError::Value {
+            path: path.map(Path::to_owned),
+            key,
+            problem,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Check physical plausibility. Returns the dotted key and the problem.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        fn positive(key: &str, v: f64) -> Result<(), (String, String)> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((key.to_owned(), format!("must be a positive number, got {v}")))
+            }
+        }
+        fn non_negative(key: &str, v: f64) -> Result<(), (String, String)> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err((key.to_owned(), format!("must be zero or positive, got {v}")))
+            }
+        }
+        let r = &self.robot;
+        let id_ok = !r.id.is_empty()
+            && r.id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !id_ok {
+            return Err((
+                "robot.id".into(),
+                format!("must be non-empty and use only letters, digits, '-' and '_', got {:?}", r.id),
+            ));
+        }
+        positive("robot.track_width_m", r.track_width_m)?;
+        positive("robot.wheel_radius_m", r.wheel_radius_m)?;
+        positive("robot.mass_kg", r.mass_kg)?;
+        positive("robot.yaw_inertia_kg_m2", r.yaw_inertia_kg_m2)?;
+        non_negative("robot.bumper_offset_m", r.bumper_offset_m)?;
+        for (side, w) in [("left", &self.left), ("right", &self.right)] {
+            positive(&format!("{side}.inertia_kg_m2"), w.inertia_kg_m2)?;
+            positive(&format!("{side}.torque_constant_nm_per_a"), w.torque_constant_nm_per_a)?;
+            if w.counts_per_rev == 0 {
+                return Err((format!("{side}.counts_per_rev"), "must be at least 1, got 0".into()));
+            }
+            non_negative(&format!("{side}.coulomb_nm"), w.coulomb_nm)?;
+            non_negative(&format!("{side}.viscous_nm_s"), w.viscous_nm_s)?;
+            positive(&format!("{side}.coulomb_smoothing_rad_s"), w.coulomb_smoothing_rad_s)?;
+        }
+        let e = &self.estimator;
+        if let Some(p) = &e.pipeline {
+            if !["paper", "coupled", "kalman"].contains(&p.as_str()) {
+                return Err((
+                    "estimator.pipeline".into(),
+                    format!("must be one of paper, coupled, kalman, got {p:?}"),
+                ));
+            }
+        }
+        positive("estimator.observer_gain_rad_s", e.observer_gain_rad_s)?;
+        non_negative("estimator.min_contact_force_n", e.min_contact_force_n)?;
+        non_negative("estimator.current_noise_ma", e.current_noise_ma)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_config_loads() {
+        let c = RobotConfig::reference();
+        assert_eq!(c.robot.id, "r1");
+        assert_eq!(c.left.counts_per_rev, 4096);
+        assert_eq!(c.estimator, EstimatorConfig::default());
+    }
+
+    #[test]
+    fn missing_key_is_named() {
+        let text = REFERENCE_TOML.replace("mass_kg = 8.0\n", "");
+        let err = RobotConfig::from_toml_str(&text).expect_err("must fail").to_string();
+        assert!(err.contains("mass_kg"), "{err}");
+    }
+
+    #[test]
+    fn impossible_values_are_named() {
+        let cases = [
+            ("mass_kg = 8.0", "mass_kg = -1.0", "robot.mass_kg"),
+            ("counts_per_rev = 4096\ncoulomb_nm = 0.05\nviscous_nm_s = 0.002\n\n[right]", "counts_per_rev = 0\ncoulomb_nm = 0.05\nviscous_nm_s = 0.002\n\n[right]", "left.counts_per_rev"),
+            ("track_width_m = 0.375", "track_width_m = 0.0", "robot.track_width_m"),
+            ("id = \"r1\"", "id = \"r 1/x\"", "robot.id"),
+        ];
+        for (from, to, key) in cases {
+            let text = REFERENCE_TOML.replacen(from, to, 1);
+            assert_ne!(text, REFERENCE_TOML, "case {key} did not apply");
+            let err = RobotConfig::from_toml_str(&text).expect_err(key).to_string();
+            assert!(err.contains(key), "{err}");
+        }
+    }
+
+    #[test]
+    fn unknown_key_and_wrong_type_are_named() {
+        let text = REFERENCE_TOML.replace("mass_kg = 8.0", "mass_kg = 8.0\nmas_kg = 1.0");
+        let err = RobotConfig::from_toml_str(&text).expect_err("unknown").to_string();
+        assert!(err.contains("mas_kg"), "{err}");
+        let text = REFERENCE_TOML.replace("mass_kg = 8.0", "mass_kg = \"heavy\"");
+        let err = RobotConfig::from_toml_str(&text).expect_err("type").to_string();
+        assert!(err.contains("mass_kg"), "{err}");
+    }
+
+    #[test]
+    fn missing_file_is_a_read_error() {
+        let err = RobotConfig::load(Path::new("/nonexistent/r1.toml")).expect_err("missing");
+        assert!(err.to_string().contains("/nonexistent/r1.toml"));
+    }
+}
