@@ -11,5 +11,8 @@
 //! `cpe/<robot>/raw`.
 
 pub mod msg;
+pub mod live;
+pub mod net;
+pub mod serial;
 pub mod sim;
 pub mod wire;

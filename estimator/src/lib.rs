@@ -13,3 +13,4 @@
 pub mod config;
 pub mod core;
 pub mod offline;
+pub mod service;

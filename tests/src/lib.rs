@@ -1,3 +1,10 @@
 //! # cpe-tests: end-to-end tests and benchmarks against the simulated robot.
 //!
-//! `util` holds the helpers shared by the tests in `tests/` and the benches in `benches/`.
+//! Helpers shared by the tests in `tests/` and the benches in `benches/`:
+//! * [`offline`]: run a scenario through the core and score it against truth.
+//! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
+//! * [`viewer`]: helpers for the Rerun logger tests.
+
+pub mod net;
+pub mod offline;
+pub mod viewer;

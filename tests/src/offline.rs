@@ -1,0 +1,1 @@
+//! Test helpers (offline). Filled by its owner.

@@ -1,0 +1,1 @@
+//! Test helpers (viewer). Filled by its owner.
