@@ -55,28 +55,6 @@ pub async fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) ->
     }
 }
 
-/// The workspace's `target/release` (or whichever profile dir this test binary runs from).
-pub fn bin_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("current exe");
-    // target/<profile>/deps/<test-binary>
-    exe.parent()
-        .and_then(|deps| deps.parent())
-        .map(PathBuf::from)
-        .expect("target profile dir")
-}
-
-/// Path of a workspace binary (`cpe-bridge`, `cpe-estimator`, `cpe-viewer`), built by `cargo
-/// test --workspace` before the tests run.
-pub fn bin(name: &str) -> PathBuf {
-    let p = bin_dir().join(name);
-    assert!(
-        p.exists(),
-        "{} not built: run the tests with `cargo test --release --workspace`",
-        p.display()
-    );
-    p
-}
-
 /// The workspace root (where `Cargo.toml` with `[workspace]` is).
 pub fn workspace_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
