@@ -244,7 +244,10 @@ mod tests {
     #[test]
     fn key_helpers_parse_robot_and_topic() {
         assert_eq!(keys::robot_of(&keys::contact("r7")), Some("r7"));
-        assert_eq!(keys::topic_of(&keys::alive("r7", "bridge")), Some("alive/bridge"));
+        assert_eq!(
+            keys::topic_of(&keys::alive("r7", "bridge")),
+            Some("alive/bridge")
+        );
         assert_eq!(keys::robot_of("other/r1/raw"), None);
     }
 }

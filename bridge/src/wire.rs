@@ -375,13 +375,19 @@ mod tests {
     #[test]
     fn checksum_hex_is_case_insensitive_and_cr_optional() {
         let line = encode(&sample());
-        let lower = line.trim_end().to_ascii_lowercase().replace("$cpe1", "$CPE1");
+        let lower = line
+            .trim_end()
+            .to_ascii_lowercase()
+            .replace("$cpe1", "$CPE1");
         assert_eq!(parse_line(lower.as_bytes()), Ok(Line::Sample(sample())));
     }
 
     #[test]
     fn firmware_text_is_kept_as_text() {
-        assert_eq!(parse_line(b"boot ok, fw 1.2\r"), Ok(Line::Text("boot ok, fw 1.2")));
+        assert_eq!(
+            parse_line(b"boot ok, fw 1.2\r"),
+            Ok(Line::Text("boot ok, fw 1.2"))
+        );
         assert_eq!(parse_line(b""), Ok(Line::Text("")));
     }
 
@@ -397,18 +403,51 @@ mod tests {
         let cases: Vec<(Vec<u8>, LineError)> = vec![
             (bad_cs, LineError::BadChecksum),
             (with_cs("CPE1,1,2,3,4,5,6,7").into(), LineError::FieldCount),
-            (with_cs("CPE1,1,2,3,4,5,6,7,8,9").into(), LineError::FieldCount),
-            (with_cs("CPE1,1,2,x,4,5,6,7,8").into(), LineError::BadNumber(2)),
-            (with_cs("CPE1,1,2,3,4,5,6,7,").into(), LineError::BadNumber(7)),
-            (with_cs("CPE1,4294967296,2,3,4,5,6,7,8").into(), LineError::BadNumber(0)),
-            (with_cs("CPE1,1,2,2147483648,4,5,6,7,8").into(), LineError::BadNumber(2)),
-            (with_cs("CPE1,-1,2,3,4,5,6,7,8").into(), LineError::BadNumber(0)),
-            (with_cs("GPGGA,1,2,3,4,5,6,7,8").into(), LineError::UnknownTag),
-            (b"$CPE1,1,2,3,4,5,6,7,8\n".to_vec(), LineError::MissingChecksum),
-            (b"$CPE1,1,2,3,4,5,6,7,8*G1\n".to_vec(), LineError::MissingChecksum),
+            (
+                with_cs("CPE1,1,2,3,4,5,6,7,8,9").into(),
+                LineError::FieldCount,
+            ),
+            (
+                with_cs("CPE1,1,2,x,4,5,6,7,8").into(),
+                LineError::BadNumber(2),
+            ),
+            (
+                with_cs("CPE1,1,2,3,4,5,6,7,").into(),
+                LineError::BadNumber(7),
+            ),
+            (
+                with_cs("CPE1,4294967296,2,3,4,5,6,7,8").into(),
+                LineError::BadNumber(0),
+            ),
+            (
+                with_cs("CPE1,1,2,2147483648,4,5,6,7,8").into(),
+                LineError::BadNumber(2),
+            ),
+            (
+                with_cs("CPE1,-1,2,3,4,5,6,7,8").into(),
+                LineError::BadNumber(0),
+            ),
+            (
+                with_cs("GPGGA,1,2,3,4,5,6,7,8").into(),
+                LineError::UnknownTag,
+            ),
+            (
+                b"$CPE1,1,2,3,4,5,6,7,8\n".to_vec(),
+                LineError::MissingChecksum,
+            ),
+            (
+                b"$CPE1,1,2,3,4,5,6,7,8*G1\n".to_vec(),
+                LineError::MissingChecksum,
+            ),
             (b"\x00\xff\xfe\x01garbage\n".to_vec(), LineError::Binary),
-            (format!("${}\n", "9".repeat(400)).into_bytes(), LineError::TooLong),
-            (format!("{}\n", "t".repeat(300)).into_bytes(), LineError::TooLong),
+            (
+                format!("${}\n", "9".repeat(400)).into_bytes(),
+                LineError::TooLong,
+            ),
+            (
+                format!("{}\n", "t".repeat(300)).into_bytes(),
+                LineError::TooLong,
+            ),
         ];
         for (input, want) in cases {
             let mut stream = good.clone().into_bytes();
@@ -417,7 +456,11 @@ mod tests {
             let frames = decode_all(&stream);
             assert_eq!(
                 frames,
-                vec![Frame::Sample(sample()), Frame::Bad(want), Frame::Sample(sample())],
+                vec![
+                    Frame::Sample(sample()),
+                    Frame::Bad(want),
+                    Frame::Sample(sample())
+                ],
                 "input {:?}",
                 String::from_utf8_lossy(&input)
             );
