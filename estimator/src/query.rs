@@ -1,0 +1,133 @@
+//! `cpe-estimator query ROBOT`: ask `cpe/<robot>/latest` and print the JSON answers.
+//!
+//! [`query_latest`] does the asking: it repeats the `get` until at least one estimator answers
+//! or the timeout passes (a fresh session needs a moment to connect and learn the queryables).
+//! `ROBOT` may be a key chunk such as `*`, and then every robot answers once. [`run`] prints
+//! one JSON object per robot on stdout and fails with a clear message when nobody answers.
+
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use cpe_bridge::msg::keys;
+use cpe_bridge::net::ZenohArgs;
+
+/// `cpe-estimator query` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct QueryArgs {
+    /// Robot id, or `*` for every robot.
+    pub robot: String,
+    /// How long to wait for an answer, ms.
+    #[arg(long, value_name = "MS", default_value_t = 2000)]
+    pub timeout_ms: u64,
+    /// Pretty-print the JSON (default: one object per line).
+    #[arg(long)]
+    pub pretty: bool,
+    /// Zenoh session flags.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// One robot's answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer {
+    /// The key it answered on, `cpe/<robot>/latest`.
+    pub key: String,
+    /// The parsed `{"torque", "pose", "contact", …}` object.
+    pub json: serde_json::Value,
+}
+
+/// What came back from a `latest` query.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Answers {
+    /// Good answers, sorted by key.
+    pub ok: Vec<Answer>,
+    /// Error replies (for example an estimator that has no sample yet) and unparsable payloads.
+    pub errors: Vec<String>,
+}
+
+/// Ask `cpe/<robot>/latest` until someone answers or `timeout` passes.
+pub async fn query_latest(
+    session: &zenoh::Session,
+    robot: &str,
+    timeout: Duration,
+) -> anyhow::Result<Answers> {
+    let key = keys::latest(robot);
+    let key_expr = zenoh::key_expr::KeyExpr::try_from(key.clone())
+        .map_err(|e| anyhow::anyhow!("{robot:?} is not a robot id or pattern: {e}"))?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        let remaining = deadline.saturating_duration_since(Instant::now());
+        let replies = session
+            .get(&key_expr)
+            .timeout(remaining.max(Duration::from_millis(1)))
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot query {key}: {e}"))?;
+        let mut answers = Answers::default();
+        while let Ok(reply) = replies.recv_async().await {
+            match reply.result() {
+                Ok(sample) => {
+                    let bytes = sample.payload().to_bytes();
+                    match serde_json::from_slice(&bytes) {
+                        Ok(json) => answers.ok.push(Answer {
+                            key: sample.key_expr().to_string(),
+                            json,
+                        }),
+                        Err(e) => answers
+                            .errors
+                            .push(format!("{}: not JSON: {e}", sample.key_expr())),
+                    }
+                }
+                Err(err) => answers
+                    .errors
+                    .push(String::from_utf8_lossy(&err.payload().to_bytes()).into_owned()),
+            }
+        }
+        if !answers.ok.is_empty() || !answers.errors.is_empty() || Instant::now() >= deadline {
+            answers.ok.sort_by(|a, b| a.key.cmp(&b.key));
+            return Ok(answers);
+        }
+        // Nobody reachable yet: the session may still be connecting. Try again shortly.
+        tokio::time::sleep(
+            Duration::from_millis(50).min(deadline.saturating_duration_since(Instant::now())),
+        )
+        .await;
+    }
+}
+
+/// `cpe-estimator query`: print each answer as JSON; fail when nothing answers in time.
+pub async fn run(args: QueryArgs) -> anyhow::Result<()> {
+    let timeout = Duration::from_millis(args.timeout_ms);
+    let session = args.zenoh.open().await?;
+    let answers = query_latest(&session, &args.robot, timeout).await;
+    if let Err(e) = session.close().await {
+        tracing::debug!(cause = %e, "closing the zenoh session");
+    }
+    let answers = answers?;
+    for e in &answers.errors {
+        tracing::warn!(reply = %e, "an estimator answered with an error");
+    }
+    if answers.ok.is_empty() {
+        let why = if answers.errors.is_empty() {
+            String::from("is an estimator (`cpe-estimator run`) up for this robot, and do --connect/--listen reach it?")
+        } else {
+            format!("the answers were errors: {}", answers.errors.join("; "))
+        };
+        anyhow::bail!(
+            "no estimator answered {} within {} ms: {why}",
+            keys::latest(&args.robot),
+            args.timeout_ms
+        );
+    }
+    let mut out = std::io::stdout().lock();
+    for a in &answers.ok {
+        let text = if args.pretty {
+            serde_json::to_string_pretty(&a.json)
+        } else {
+            serde_json::to_string(&a.json)
+        }
+        .context("cannot format an answer")?;
+        use std::io::Write;
+        writeln!(out, "{text}").context("cannot write to stdout")?;
+    }
+    Ok(())
+}
