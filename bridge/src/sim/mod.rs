@@ -1,9 +1,71 @@
-//! The simulated robot. STUB: the simulator helper replaces this module; the API is the contract.
+//! The simulated robot: an independent forward simulation that emits MBED wire lines and truth.
+//!
+//! [`Simulator`] runs one [`scenario`] (selected by name, seeded, deterministic). Each call to
+//! [`Simulator::next_sample`] is one 1 kHz firmware period:
+//!
+//! 1. the [`plant`] (Newton–Euler platform + wheels + motors + pushed objects) is integrated with
+//!    `substeps` steps (20 kHz) from the previous sample instant to this one, whose timestamp
+//!    carries jitter;
+//! 2. the firmware samples the quantized encoders and the noisy, mA-quantized currents;
+//! 3. the [`control`] loop computes the next current references from the counts;
+//! 4. the sample is encoded as a wire line ([`crate::wire::encode`]), unless it is lost (a seq
+//!    gap) or corrupted (bad checksum or truncated), with firmware text lines around it;
+//! 5. ground truth ([`TruthMsg`]) is taken at the same instant.
+//!
+//! [`write_capture`] runs a scenario to its end and writes the wire bytes and the truth (one JSON
+//! line per *delivered* sample, so truth lines pair one-to-one with the valid wire samples, and
+//! also carry the same `seq`). [`SimSummary::contacts`] lists each contact's true position and
+//! interval. The simulator shares no code with the estimator.
+
+pub mod control;
+pub mod plant;
+pub mod rng;
+pub mod scenario;
 
 use std::io::Write;
 
+use anyhow::Context;
+
 use crate::msg::TruthMsg;
-use crate::wire::Sample;
+use crate::wire::{encode, Sample};
+
+use control::{Controller, ControllerGains};
+use plant::{ContactParams, Plant};
+use rng::Rng;
+use scenario::Scenario;
+
+/// What happened to a period's sample on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SampleFate {
+    /// Sent intact.
+    #[default]
+    Sent,
+    /// Lost: nothing on the wire, seq still advanced.
+    Dropped,
+    /// Sent damaged (bad checksum or truncated): the receiver must reject it.
+    Corrupted,
+}
+
+/// Extra truth of one period, beyond [`TruthMsg`] (for tests, benchmarks and viewers).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SimDetail {
+    /// What happened to the sample.
+    pub fate: SampleFate,
+    /// The sample as the firmware formed it (also when dropped or corrupted).
+    pub formed: Sample,
+    /// True forward speed, m/s.
+    pub v_m_s: f64,
+    /// True yaw rate, rad/s.
+    pub omega_rad_s: f64,
+    /// Total object force on the robot, body x, N (negative when pushing).
+    pub force_x_n: f64,
+    /// Total object force on the robot, body y, N.
+    pub force_y_n: f64,
+    /// Index (into the scenario's objects) of the object in contact.
+    pub object: Option<usize>,
+    /// True motor currents `(left, right)`, A.
+    pub current_a: (f64, f64),
+}
 
 /// One emitted sample period.
 #[derive(Debug, Clone, PartialEq)]
@@ -11,54 +73,514 @@ pub struct SimOutput {
     /// Exact bytes to put on the serial line for this period: the sample's wire line (unless it
     /// was dropped), possibly with firmware text or corrupted lines around it.
     pub wire: Vec<u8>,
-    /// The sample as sent, `None` if this period's sample was dropped.
+    /// The sample as delivered, `None` if this period's sample was dropped or corrupted.
     pub sample: Option<Sample>,
     /// Ground truth at this sample time.
     pub truth: TruthMsg,
+    /// More truth about this period.
+    pub detail: SimDetail,
+}
+
+/// One contact of a run: from the first touch to the release.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactInterval {
+    /// Index of the object in the scenario.
+    pub object: usize,
+    /// True contact point from the left wheel, m (mean over the interval).
+    pub from_left_m: f64,
+    /// True contact point from the right wheel, m.
+    pub from_right_m: f64,
+    /// First period in contact, s since the first sample.
+    pub start_t_s: f64,
+    /// Last period in contact, s.
+    pub end_t_s: f64,
+    /// seq of the first period in contact (as sent, wrapping).
+    pub start_seq: u32,
+    /// seq of the last period in contact.
+    pub end_seq: u32,
+    /// Mean force over the interval, N.
+    pub mean_force_n: f64,
+    /// Peak force (the onset transient), N.
+    pub peak_force_n: f64,
+    /// Object mass, kg.
+    pub mass_kg: f64,
+    /// Object floor friction coefficient.
+    pub floor_mu: f64,
 }
 
 /// Summary of a finished simulation.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SimSummary {
-    /// Samples emitted.
+    /// Samples emitted intact (valid wire sample lines).
     pub samples: u64,
+    /// Firmware periods simulated (samples + dropped + corrupted).
+    pub periods: u64,
+    /// Simulated time from the first to the last period, s.
+    pub duration_s: f64,
+    /// Samples lost (seq gaps).
+    pub dropped_samples: u64,
+    /// Sample lines sent corrupted.
+    pub corrupted_lines: u64,
+    /// Firmware text lines.
+    pub text_lines: u64,
+    /// Bytes written to the wire.
+    pub wire_bytes: u64,
+    /// Every contact, in order.
+    pub contacts: Vec<ContactInterval>,
+}
+
+#[derive(Debug, Clone)]
+struct OpenContact {
+    interval: ContactInterval,
+    sum_from_left_m: f64,
+    sum_force_n: f64,
+    periods: u64,
 }
 
 /// A seeded, deterministic simulated robot running one scenario.
 #[derive(Debug)]
-pub struct Simulator {}
+pub struct Simulator {
+    scenario: Scenario,
+    plant: Plant,
+    controller: Controller,
+    rng_jitter: Rng,
+    rng_current: Rng,
+    rng_loss: Rng,
+    rng_text: Rng,
+    period: u64,
+    periods_total: u64,
+    /// Unwrapped µs of the first and the current sample.
+    t0_us: u64,
+    t_us: u64,
+    enc_offset: (i64, i64),
+    iref_ma: (i32, i32),
+    drop_left: u32,
+    lifted: Vec<bool>,
+    summary: SimSummary,
+    open: Option<OpenContact>,
+}
 
 impl Simulator {
     /// Every scenario name.
     pub fn scenario_names() -> &'static [&'static str] {
-        &[]
+        scenario::NAMES
     }
+
     /// Start scenario `name` with `seed`.
-    pub fn new(name: &str, _seed: u64) -> anyhow::Result<Self> {
-        anyhow::bail!("unknown scenario {name:?}")
+    pub fn new(name: &str, seed: u64) -> anyhow::Result<Self> {
+        let Some(scenario) = Scenario::by_name(name) else {
+            anyhow::bail!(
+                "unknown scenario {name:?}; valid scenarios: {}",
+                scenario::NAMES.join(", ")
+            );
+        };
+        Ok(Self::from_scenario(scenario, seed))
     }
+
+    /// Start a custom scenario (for tests and experiments).
+    pub fn from_scenario(scenario: Scenario, seed: u64) -> Self {
+        let mut rng_start = Rng::new(seed, 0);
+        let t_start = scenario
+            .stream
+            .t_us_start
+            .unwrap_or_else(|| rng_start.range_i64(1_000_000, 900_000_000) as u32);
+        let enc = scenario.stream.enc_start.unwrap_or_else(|| {
+            (
+                rng_start.range_i64(-5000, 5000) as i32,
+                rng_start.range_i64(-5000, 5000) as i32,
+            )
+        });
+        let plant = Plant::new(
+            scenario.truth.clone(),
+            ContactParams::default(),
+            scenario.placed_objects(),
+        );
+        let controller = Controller::new(scenario.nominal.clone(), ControllerGains::default());
+        let periods_total =
+            (scenario.duration_s * 1e6 / f64::from(scenario.stream.period_us)).round() as u64;
+        let lifted = vec![false; scenario.objects.len()];
+        Self {
+            plant,
+            controller,
+            rng_jitter: Rng::new(seed, 1),
+            rng_current: Rng::new(seed, 2),
+            rng_loss: Rng::new(seed, 3),
+            rng_text: Rng::new(seed, 4),
+            period: 0,
+            periods_total,
+            t0_us: u64::from(t_start),
+            t_us: u64::from(t_start),
+            enc_offset: (i64::from(enc.0), i64::from(enc.1)),
+            iref_ma: (0, 0),
+            drop_left: 0,
+            lifted,
+            summary: SimSummary::default(),
+            open: None,
+            scenario,
+        }
+    }
+
+    /// The scenario being run.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The physical plant (true state, objects).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
     /// The scenario's nominal robot configuration, as the estimator should be given it (TOML).
-    pub fn nominal_config_toml(&self, _robot_id: &str) -> String {
-        String::new()
+    pub fn nominal_config_toml(&self, robot_id: &str) -> String {
+        let p = &self.scenario.nominal;
+        let wheel = |name: &str, w: &plant::WheelParams| {
+            format!(
+                "[{name}]\n\
+                 inertia_kg_m2 = {:?}\n\
+                 torque_constant_nm_per_a = {:?}\n\
+                 counts_per_rev = {}\n\
+                 coulomb_nm = {:?}\n\
+                 viscous_nm_s = {:?}\n\
+                 coulomb_smoothing_rad_s = {:?}\n",
+                w.inertia_kg_m2,
+                w.torque_constant_nm_per_a,
+                w.counts_per_rev,
+                w.coulomb_nm,
+                w.viscous_nm_s,
+                w.coulomb_smoothing_rad_s
+            )
+        };
+        let id = robot_id.replace('\\', "\\\\").replace('"', "\\\"");
+        format!(
+            "# Nominal config for the simulated scenario `{}` (the estimator's view of the robot).\n\
+             [robot]\n\
+             id = \"{id}\"\n\
+             track_width_m = {:?}\n\
+             wheel_radius_m = {:?}\n\
+             mass_kg = {:?}\n\
+             yaw_inertia_kg_m2 = {:?}\n\
+             bumper_offset_m = {:?}\n\n{}\n{}\n\
+             [estimator]\n\
+             current_noise_ma = {:?}\n",
+            self.scenario.name,
+            p.track_width_m,
+            p.wheel_radius_m,
+            p.mass_kg,
+            p.yaw_inertia_kg_m2,
+            p.bumper_offset_m,
+            wheel("left", &p.left),
+            wheel("right", &p.right),
+            self.scenario.stream.current_noise_ma,
+        )
     }
+
     /// Sample period, s (nominal).
     pub fn sample_period_s(&self) -> f64 {
-        0.001
+        f64::from(self.scenario.stream.period_us) * 1e-6
     }
+
+    /// Periods in the whole scenario.
+    pub fn total_periods(&self) -> u64 {
+        self.periods_total
+    }
+
+    /// The contacts so far (the last one may still be open).
+    pub fn contacts(&self) -> Vec<ContactInterval> {
+        let mut v = self.summary.contacts.clone();
+        if let Some(open) = &self.open {
+            v.push(open.interval.clone());
+        }
+        v
+    }
+
+    /// Counters so far.
+    pub fn summary(&self) -> SimSummary {
+        let mut s = self.summary.clone();
+        s.contacts = self.contacts();
+        s
+    }
+
+    fn quantize_counts(theta_rad: f64, cpr: u32, offset: i64) -> i32 {
+        let counts = (theta_rad / std::f64::consts::TAU * f64::from(cpr)).floor() as i64;
+        // Two's-complement wrap, as the firmware's i32 counter does.
+        offset.wrapping_add(counts) as i32
+    }
+
+    fn measured_ma(&mut self, current_a: f64) -> i32 {
+        let noise = self.scenario.stream.current_noise_ma * self.rng_current.normal();
+        (current_a * 1000.0 + noise).round() as i32
+    }
+
     /// Advance one sample period. `None` when the scenario is over.
     pub fn next_sample(&mut self) -> Option<SimOutput> {
-        None
+        if self.period >= self.periods_total {
+            return None;
+        }
+        let stream = self.scenario.stream.clone();
+        if self.period > 0 {
+            let jitter = self
+                .rng_jitter
+                .range_i64(-stream.jitter_us, stream.jitter_us);
+            let scheduled =
+                self.t0_us as i64 + self.period as i64 * i64::from(stream.period_us) + jitter;
+            let next_us = scheduled.max(self.t_us as i64 + 1) as u64;
+            let dt_s = (next_us - self.t_us) as f64 * 1e-6 / f64::from(self.scenario.substeps);
+            let (il, ir) = (
+                f64::from(self.iref_ma.0) * 1e-3,
+                f64::from(self.iref_ma.1) * 1e-3,
+            );
+            for _ in 0..self.scenario.substeps {
+                self.plant.step(dt_s, il, ir);
+            }
+            self.t_us = next_us;
+        }
+        let t_s = (self.t_us - self.t0_us) as f64 * 1e-6;
+        for (i, plan) in self.scenario.objects.iter().enumerate() {
+            if !self.lifted[i] && plan.lift_t_s.is_some_and(|t| t_s >= t) {
+                self.lifted[i] = true;
+                self.plant.lift(i);
+            }
+        }
+
+        // Firmware: sample the sensors, then run the control loop.
+        let st = self.plant.state;
+        let cpr = (
+            self.plant.params().left.counts_per_rev,
+            self.plant.params().right.counts_per_rev,
+        );
+        let enc_l = Self::quantize_counts(st.theta_l_rad, cpr.0, self.enc_offset.0);
+        let enc_r = Self::quantize_counts(st.theta_r_rad, cpr.1, self.enc_offset.1);
+        let i_l_ma = self.measured_ma(st.current_l_a);
+        let i_r_ma = self.measured_ma(st.current_r_a);
+        let twist = self.scenario.profile.at(t_s);
+        self.iref_ma = self.controller.step(t_s, enc_l, enc_r, twist);
+        let seq = stream.seq_start.wrapping_add(self.period as u32);
+        let sample = Sample {
+            seq,
+            t_us: self.t_us as u32,
+            enc_l,
+            enc_r,
+            i_l_ma,
+            i_r_ma,
+            iref_l_ma: self.iref_ma.0,
+            iref_r_ma: self.iref_ma.1,
+        };
+
+        // The serial stream: text lines, then the sample (or its loss or corruption).
+        let mut wire = Vec::with_capacity(80);
+        if self.period == 0 {
+            for line in [
+                "MBED CPE firmware 1.4.2 boot".to_owned(),
+                format!(
+                    "boot: wire v1, {} Hz, cpr {}/{}",
+                    1_000_000 / stream.period_us,
+                    cpr.0,
+                    cpr.1
+                ),
+            ] {
+                self.push_text(&mut wire, &line);
+            }
+        } else if stream.text_every > 0 && self.period % stream.text_every == 0 {
+            let vbat = 24.0 + 0.2 * self.rng_text.normal();
+            let line = format!(
+                "dbg: seq={seq} vbat={vbat:.2}V loop_us={}",
+                60 + self.rng_text.range_i64(0, 25)
+            );
+            self.push_text(&mut wire, &line);
+        }
+        let fate = if self.drop_left > 0 {
+            self.drop_left -= 1;
+            SampleFate::Dropped
+        } else if self.period > 0 && self.rng_loss.chance(stream.drop_prob) {
+            self.drop_left =
+                self.rng_loss
+                    .range_i64(1, i64::from(stream.drop_burst_max.max(1))) as u32
+                    - 1;
+            SampleFate::Dropped
+        } else if self.period > 0 && self.rng_loss.chance(stream.corrupt_prob) {
+            SampleFate::Corrupted
+        } else {
+            SampleFate::Sent
+        };
+        let line = encode(&sample);
+        match fate {
+            SampleFate::Sent => {
+                wire.extend_from_slice(line.as_bytes());
+                self.summary.samples += 1;
+            }
+            SampleFate::Dropped => self.summary.dropped_samples += 1,
+            SampleFate::Corrupted => {
+                wire.extend_from_slice(&self.corrupt(line.as_bytes()));
+                self.summary.corrupted_lines += 1;
+            }
+        }
+        self.summary.wire_bytes += wire.len() as u64;
+        self.summary.periods += 1;
+        self.summary.duration_s = t_s;
+
+        // Truth at this instant.
+        let p = self.plant.params();
+        let half_w = 0.5 * p.track_width_m;
+        let engaged = self
+            .plant
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.present && o.engaged)
+            .max_by(|a, b| a.1.force_n().total_cmp(&b.1.force_n()));
+        let (mut fx, mut fy) = (0.0, 0.0);
+        for o in self.plant.objects.iter().filter(|o| o.present && o.engaged) {
+            fx += o.force_on_robot_body_n[0];
+            fy += o.force_on_robot_body_n[1];
+        }
+        let contact = engaged.map(|(i, o)| (i, half_w - o.contact_lateral_m));
+        let force_n = fx.hypot(fy);
+        let truth = TruthMsg {
+            t_s,
+            seq: u64::from(seq),
+            in_contact: contact.is_some(),
+            from_left_m: contact.map(|c| c.1),
+            force_n,
+            x_m: st.x_m,
+            y_m: st.y_m,
+            heading_rad: st.heading_rad,
+        };
+        self.track_contact(contact, force_n, t_s, seq, 2.0 * half_w);
+        let detail = SimDetail {
+            fate,
+            formed: sample,
+            v_m_s: st.v_m_s,
+            omega_rad_s: st.omega_rad_s,
+            force_x_n: fx,
+            force_y_n: fy,
+            object: contact.map(|c| c.0),
+            current_a: (st.current_l_a, st.current_r_a),
+        };
+        tracing::trace!(
+            seq,
+            t_s,
+            in_contact = truth.in_contact,
+            force_n,
+            "sim period"
+        );
+        self.period += 1;
+        Some(SimOutput {
+            wire,
+            sample: (fate == SampleFate::Sent).then_some(sample),
+            truth,
+            detail,
+        })
+    }
+
+    fn push_text(&mut self, wire: &mut Vec<u8>, line: &str) {
+        wire.extend_from_slice(line.as_bytes());
+        wire.extend_from_slice(b"\r\n");
+        self.summary.text_lines += 1;
+    }
+
+    /// A damaged copy of `line` (which ends in `\r\n`): a flipped digit or a truncation.
+    fn corrupt(&mut self, line: &[u8]) -> Vec<u8> {
+        let body = &line[..line.len() - 2];
+        let mut out = if self.rng_loss.chance(0.5) {
+            // Change one digit of the payload: the checksum no longer matches.
+            let mut v = body.to_vec();
+            let star = v.iter().rposition(|&b| b == b'*').unwrap_or(v.len());
+            let digits: Vec<usize> = (6..star).filter(|&i| v[i].is_ascii_digit()).collect();
+            if let Some(&i) =
+                digits.get(self.rng_loss.range_i64(0, digits.len() as i64 - 1) as usize)
+            {
+                v[i] = b'0' + (v[i] - b'0' + 1 + self.rng_loss.range_i64(0, 8) as u8) % 10;
+            }
+            v
+        } else {
+            // Cut short: at least one checksum digit is lost.
+            let cut = self.rng_loss.range_i64(1, body.len() as i64 - 2) as usize;
+            body[..cut].to_vec()
+        };
+        out.extend_from_slice(b"\r\n");
+        out
+    }
+
+    fn track_contact(
+        &mut self,
+        contact: Option<(usize, f64)>,
+        force_n: f64,
+        t_s: f64,
+        seq: u32,
+        track_width_m: f64,
+    ) {
+        let same =
+            matches!((&self.open, contact), (Some(o), Some((i, _))) if o.interval.object == i);
+        if !same {
+            if let Some(done) = self.open.take() {
+                self.summary.contacts.push(done.interval);
+            }
+            if let Some((object, from_left_m)) = contact {
+                let plan = &self.scenario.objects[object];
+                self.open = Some(OpenContact {
+                    interval: ContactInterval {
+                        object,
+                        from_left_m,
+                        from_right_m: track_width_m - from_left_m,
+                        start_t_s: t_s,
+                        end_t_s: t_s,
+                        start_seq: seq,
+                        end_seq: seq,
+                        mean_force_n: force_n,
+                        peak_force_n: force_n,
+                        mass_kg: plan.mass_kg,
+                        floor_mu: plan.floor_mu,
+                    },
+                    sum_from_left_m: 0.0,
+                    sum_force_n: 0.0,
+                    periods: 0,
+                });
+            }
+        }
+        if let (Some(open), Some((_, from_left_m))) = (&mut self.open, contact) {
+            open.periods += 1;
+            open.sum_from_left_m += from_left_m;
+            open.sum_force_n += force_n;
+            let n = open.periods as f64;
+            let iv = &mut open.interval;
+            iv.end_t_s = t_s;
+            iv.end_seq = seq;
+            iv.from_left_m = open.sum_from_left_m / n;
+            iv.from_right_m = track_width_m - iv.from_left_m;
+            iv.mean_force_n = open.sum_force_n / n;
+            iv.peak_force_n = iv.peak_force_n.max(force_n);
+        }
     }
 }
 
-/// Run a scenario to the end, writing the wire bytes to `wire` and truth as JSON lines.
+/// Run a scenario to the end, writing the wire bytes to `wire` and truth as JSON lines (one per
+/// delivered sample, in order).
 pub fn write_capture(
     name: &str,
     seed: u64,
     wire: &mut dyn Write,
     truth: &mut dyn Write,
 ) -> anyhow::Result<SimSummary> {
-    let _ = (wire, truth);
-    Simulator::new(name, seed)?;
-    Ok(SimSummary::default())
+    let mut sim = Simulator::new(name, seed)?;
+    while let Some(out) = sim.next_sample() {
+        wire.write_all(&out.wire)
+            .context("cannot write the wire capture")?;
+        if out.sample.is_some() {
+            serde_json::to_writer(&mut *truth, &out.truth).context("cannot encode truth")?;
+            truth.write_all(b"\n").context("cannot write truth")?;
+        }
+    }
+    wire.flush().context("cannot flush the wire capture")?;
+    truth.flush().context("cannot flush truth")?;
+    Ok(sim.summary())
 }
+
+/// Run a scenario silently and return its contacts (true positions and intervals).
+pub fn scenario_contacts(name: &str, seed: u64) -> anyhow::Result<Vec<ContactInterval>> {
+    let mut sim = Simulator::new(name, seed)?;
+    while sim.next_sample().is_some() {}
+    Ok(sim.contacts())
+}
+
+#[cfg(test)]
+mod tests;
