@@ -92,6 +92,33 @@ pub struct EstimatorConfig {
     pub min_contact_force_n: f64,
     /// Current sensor noise (1σ), mA, used to scale the gate and the Kalman filter.
     pub current_noise_ma: f64,
+    /// Bandwidth of the second, output low-pass stage on the observer torques, rad/s (paper and
+    /// coupled). It removes the high-frequency encoder-quantization noise that g·M_w·ω carries.
+    #[serde(default = "default_output_filter")]
+    pub output_filter_rad_s: f64,
+    /// Memory (time constant of the forgetting factor) of the contact-position least squares, s.
+    #[serde(default = "default_wls_memory")]
+    pub wls_memory_s: f64,
+    /// Time after the contact gate closes during which samples weigh little in the position
+    /// estimate (the onset transient), s.
+    #[serde(default = "default_onset_holdoff")]
+    pub onset_holdoff_s: f64,
+    /// Kalman pipeline: random-walk intensity of each external torque, N²·m²/s.
+    #[serde(default = "default_kalman_rw")]
+    pub kalman_torque_rw_nm2_s: f64,
+}
+
+fn default_output_filter() -> f64 {
+    50.0
+}
+fn default_wls_memory() -> f64 {
+    3.0
+}
+fn default_onset_holdoff() -> f64 {
+    0.15
+}
+fn default_kalman_rw() -> f64 {
+    1e-3
 }
 
 impl Default for EstimatorConfig {
@@ -101,6 +128,10 @@ impl Default for EstimatorConfig {
             observer_gain_rad_s: 100.0,
             min_contact_force_n: 3.0,
             current_noise_ma: 10.0,
+            output_filter_rad_s: default_output_filter(),
+            wls_memory_s: default_wls_memory(),
+            onset_holdoff_s: default_onset_holdoff(),
+            kalman_torque_rw_nm2_s: default_kalman_rw(),
         }
     }
 }
@@ -174,11 +205,12 @@ impl RobotConfig {
             path: path.map(Path::to_owned),
             message: e.to_string().trim_end().to_owned(),
         })?;
-        cfg.validate().map_err(|(key, problem)| ConfigError::Value {
-            path: path.map(Path::to_owned),
-            key,
-            problem,
-        })?;
+        cfg.validate()
+            .map_err(|(key, problem)| ConfigError::Value {
+                path: path.map(Path::to_owned),
+                key,
+                problem,
+            })?;
         Ok(cfg)
     }
 
@@ -188,7 +220,10 @@ impl RobotConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err((key.to_owned(), format!("must be a positive number, got {v}")))
+                Err((
+                    key.to_owned(),
+                    format!("must be a positive number, got {v}"),
+                ))
             }
         }
         fn non_negative(key: &str, v: f64) -> Result<(), (String, String)> {
@@ -206,7 +241,10 @@ impl RobotConfig {
         if !id_ok {
             return Err((
                 "robot.id".into(),
-                format!("must be non-empty and use only letters, digits, '-' and '_', got {:?}", r.id),
+                format!(
+                    "must be non-empty and use only letters, digits, '-' and '_', got {:?}",
+                    r.id
+                ),
             ));
         }
         positive("robot.track_width_m", r.track_width_m)?;
@@ -216,13 +254,22 @@ impl RobotConfig {
         non_negative("robot.bumper_offset_m", r.bumper_offset_m)?;
         for (side, w) in [("left", &self.left), ("right", &self.right)] {
             positive(&format!("{side}.inertia_kg_m2"), w.inertia_kg_m2)?;
-            positive(&format!("{side}.torque_constant_nm_per_a"), w.torque_constant_nm_per_a)?;
+            positive(
+                &format!("{side}.torque_constant_nm_per_a"),
+                w.torque_constant_nm_per_a,
+            )?;
             if w.counts_per_rev == 0 {
-                return Err((format!("{side}.counts_per_rev"), "must be at least 1, got 0".into()));
+                return Err((
+                    format!("{side}.counts_per_rev"),
+                    "must be at least 1, got 0".into(),
+                ));
             }
             non_negative(&format!("{side}.coulomb_nm"), w.coulomb_nm)?;
             non_negative(&format!("{side}.viscous_nm_s"), w.viscous_nm_s)?;
-            positive(&format!("{side}.coulomb_smoothing_rad_s"), w.coulomb_smoothing_rad_s)?;
+            positive(
+                &format!("{side}.coulomb_smoothing_rad_s"),
+                w.coulomb_smoothing_rad_s,
+            )?;
         }
         let e = &self.estimator;
         if let Some(p) = &e.pipeline {
@@ -236,6 +283,10 @@ impl RobotConfig {
         positive("estimator.observer_gain_rad_s", e.observer_gain_rad_s)?;
         non_negative("estimator.min_contact_force_n", e.min_contact_force_n)?;
         non_negative("estimator.current_noise_ma", e.current_noise_ma)?;
+        positive("estimator.output_filter_rad_s", e.output_filter_rad_s)?;
+        positive("estimator.wls_memory_s", e.wls_memory_s)?;
+        non_negative("estimator.onset_holdoff_s", e.onset_holdoff_s)?;
+        positive("estimator.kalman_torque_rw_nm2_s", e.kalman_torque_rw_nm2_s)?;
         Ok(())
     }
 }
@@ -255,7 +306,9 @@ mod tests {
     #[test]
     fn missing_key_is_named() {
         let text = REFERENCE_TOML.replace("mass_kg = 8.0\n", "");
-        let err = RobotConfig::from_toml_str(&text).expect_err("must fail").to_string();
+        let err = RobotConfig::from_toml_str(&text)
+            .expect_err("must fail")
+            .to_string();
         assert!(err.contains("mass_kg"), "{err}");
     }
 
@@ -263,14 +316,24 @@ mod tests {
     fn impossible_values_are_named() {
         let cases = [
             ("mass_kg = 8.0", "mass_kg = -1.0", "robot.mass_kg"),
-            ("counts_per_rev = 4096\ncoulomb_nm = 0.05\nviscous_nm_s = 0.002\n\n[right]", "counts_per_rev = 0\ncoulomb_nm = 0.05\nviscous_nm_s = 0.002\n\n[right]", "left.counts_per_rev"),
-            ("track_width_m = 0.375", "track_width_m = 0.0", "robot.track_width_m"),
+            (
+                "counts_per_rev = 4096\ncoulomb_nm = 0.05\nviscous_nm_s = 0.002\n\n[right]",
+                "counts_per_rev = 0\ncoulomb_nm = 0.05\nviscous_nm_s = 0.002\n\n[right]",
+                "left.counts_per_rev",
+            ),
+            (
+                "track_width_m = 0.375",
+                "track_width_m = 0.0",
+                "robot.track_width_m",
+            ),
             ("id = \"r1\"", "id = \"r 1/x\"", "robot.id"),
         ];
         for (from, to, key) in cases {
             let text = REFERENCE_TOML.replacen(from, to, 1);
             assert_ne!(text, REFERENCE_TOML, "case {key} did not apply");
-            let err = RobotConfig::from_toml_str(&text).expect_err(key).to_string();
+            let err = RobotConfig::from_toml_str(&text)
+                .expect_err(key)
+                .to_string();
             assert!(err.contains(key), "{err}");
         }
     }
@@ -278,10 +341,14 @@ mod tests {
     #[test]
     fn unknown_key_and_wrong_type_are_named() {
         let text = REFERENCE_TOML.replace("mass_kg = 8.0", "mass_kg = 8.0\nmas_kg = 1.0");
-        let err = RobotConfig::from_toml_str(&text).expect_err("unknown").to_string();
+        let err = RobotConfig::from_toml_str(&text)
+            .expect_err("unknown")
+            .to_string();
         assert!(err.contains("mas_kg"), "{err}");
         let text = REFERENCE_TOML.replace("mass_kg = 8.0", "mass_kg = \"heavy\"");
-        let err = RobotConfig::from_toml_str(&text).expect_err("type").to_string();
+        let err = RobotConfig::from_toml_str(&text)
+            .expect_err("type")
+            .to_string();
         assert!(err.contains("mass_kg"), "{err}");
     }
 

@@ -1,8 +1,36 @@
-//! The pure estimation core. STUB: the core helper replaces this file; the API is the contract.
+//! The pure estimation core: one [`Estimator`] per robot turns raw MBED [`Sample`]s into
+//! torques, a dead-reckoned pose and a contact estimate. No I/O, no clock, no async: time comes
+//! only from the samples' own `t_us`, and the per-sample path does not allocate.
+//!
+//! Data flow of [`Estimator::step`]:
+//! 1. [`unwrap::Unwrapper`]: seq / t_us / encoder counters → monotonic values, Δt, lost samples,
+//!    restarts;
+//! 2. [`kinematics`]: wheel speeds → body velocity, dead reckoning (midpoint heading);
+//! 3. [`observer`]: one of three pipelines ([`PipelineKind`]) → per-wheel reaction torques, using
+//!    the [`dynamics::Model`] (M_w, K_t, friction) of the nominal config;
+//! 4. [`contact::ContactEstimator`]: re-zeroing, gate, least squares, curve correction →
+//!    [`ContactMsg`].
+//!
+//! Wheel order inside the core is [R, L]; the messages speak left/right.
 
-use cpe_bridge::msg::{ContactMsg, PoseMsg, TorqueMsg};
+pub mod contact;
+pub mod dynamics;
+pub mod kinematics;
+pub mod observer;
+pub mod unwrap;
+
+use cpe_bridge::msg::{ContactMsg, PoseMsg, TorqueMsg, WheelTorque};
 use cpe_bridge::wire::Sample;
+use nalgebra::Vector2;
 
+use self::contact::{ContactEstimator, ContactParams, EntryTest, PositionMethod};
+use self::dynamics::{Model, L, R};
+use self::kinematics::{body_velocity, DeadReckoning};
+use self::observer::coupled::CoupledObserver;
+use self::observer::kalman::KalmanObserver;
+use self::observer::paper::PaperObserver;
+use self::observer::{zoh_alpha, ObsInput, ObsOutput, Observer};
+use self::unwrap::{StepKind, Unwrapper};
 use crate::config::RobotConfig;
 
 /// Which observer pipeline turns currents and encoders into reaction torques.
@@ -19,7 +47,7 @@ pub enum PipelineKind {
 impl PipelineKind {
     /// Every pipeline, in benchmark order.
     pub const ALL: [PipelineKind; 3] = [Self::Paper, Self::Coupled, Self::Kalman];
-    /// The default pipeline.
+    /// The default pipeline (the best on the accuracy benchmark, see `estimator/ESTIMATOR.md`).
     pub const DEFAULT: PipelineKind = Self::Coupled;
     /// Lower-case name, as on the command line.
     pub fn name(self) -> &'static str {
@@ -28,6 +56,12 @@ impl PipelineKind {
             Self::Coupled => "coupled",
             Self::Kalman => "kalman",
         }
+    }
+}
+
+impl std::fmt::Display for PipelineKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -67,26 +101,244 @@ pub struct Stats {
     pub contacts: u64,
 }
 
+/// The observer of the chosen pipeline (static dispatch, no heap).
+#[derive(Debug, Clone)]
+enum AnyObserver {
+    Paper(PaperObserver),
+    Coupled(CoupledObserver),
+    Kalman(KalmanObserver),
+}
+
+impl AnyObserver {
+    #[inline]
+    fn as_dyn(&mut self) -> &mut dyn Observer {
+        match self {
+            Self::Paper(o) => o,
+            Self::Coupled(o) => o,
+            Self::Kalman(o) => o,
+        }
+    }
+}
+
 /// One robot's estimator.
 #[derive(Debug, Clone)]
 pub struct Estimator {
+    pipeline: PipelineKind,
+    model: Model,
+    g_rad_s: f64,
+    out_rad_s: f64,
+    unwrap: Unwrapper,
+    observer: AnyObserver,
+    contact: ContactEstimator,
+    pose: DeadReckoning,
+    /// Counts since the state started, [R, L].
+    counts: [i64; 2],
+    cached_dt_us: u32,
+    alpha_g: f64,
+    alpha_out: f64,
+    last: Output,
     stats: Stats,
 }
 
 impl Estimator {
     /// A fresh estimator for one robot.
-    pub fn new(_cfg: &RobotConfig, _pipeline: PipelineKind) -> Self {
-        Self { stats: Stats::default() }
+    pub fn new(cfg: &RobotConfig, pipeline: PipelineKind) -> Self {
+        let model = Model::new(cfg);
+        let e = &cfg.estimator;
+        let g_rad_s = e.observer_gain_rad_s;
+        let observer = match pipeline {
+            PipelineKind::Paper => AnyObserver::Paper(PaperObserver::new(model.clone(), g_rad_s)),
+            PipelineKind::Coupled => {
+                AnyObserver::Coupled(CoupledObserver::new(model.clone(), g_rad_s))
+            }
+            PipelineKind::Kalman => AnyObserver::Kalman(KalmanObserver::new(
+                model.clone(),
+                e.current_noise_ma,
+                e.kalman_torque_rw_nm2_s,
+            )),
+        };
+        let paper = pipeline == PipelineKind::Paper;
+        let params = ContactParams {
+            track_width_m: model.track_width_m,
+            wheel_radius_m: model.wheel_radius_m,
+            bumper_offset_m: model.bumper_offset_m,
+            min_force_n: e.min_contact_force_n,
+            enter_sigmas: if paper { 0.0 } else { 6.0 },
+            noise_floor_n: 0.05,
+            exit_ratio: 0.5,
+            enter_dwell_s: 0.010,
+            exit_dwell_s: 0.020,
+            entry: if pipeline == PipelineKind::Kalman {
+                EntryTest::Cusum
+            } else {
+                EntryTest::Dwell
+            },
+            method: if paper {
+                PositionMethod::Instant
+            } else {
+                PositionMethod::Wls
+            },
+            wls_memory_s: e.wls_memory_s,
+            onset_holdoff_s: e.onset_holdoff_s,
+            noise_corr_s: 1.0 / e.output_filter_rad_s,
+            noise_tc_s: 0.3,
+            rezero: !paper,
+            rezero_tc_s: 1.0,
+            curve_correction: !paper,
+        };
+        Self {
+            pipeline,
+            model,
+            g_rad_s,
+            out_rad_s: e.output_filter_rad_s,
+            unwrap: Unwrapper::new(),
+            observer,
+            contact: ContactEstimator::new(params),
+            pose: DeadReckoning::default(),
+            counts: [0, 0],
+            cached_dt_us: 0,
+            alpha_g: 0.0,
+            alpha_out: 0.0,
+            last: Output::default(),
+            stats: Stats::default(),
+        }
     }
+
+    /// The pipeline this estimator runs.
+    pub fn pipeline(&self) -> PipelineKind {
+        self.pipeline
+    }
+
+    /// The nominal model it uses.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Start over as if no sample had been seen (counters are kept).
+    pub fn reset(&mut self) {
+        self.unwrap.clear();
+        self.restart_state();
+        self.pose = DeadReckoning::default();
+    }
+
+    fn restart_state(&mut self) {
+        self.counts = [0, 0];
+        self.contact.reset();
+        self.observer.as_dyn().start(&Vector2::zeros());
+    }
+
     /// Process one sample.
     pub fn step(&mut self, s: &Sample) -> Output {
         self.stats.samples += 1;
-        let mut o = Output::default();
-        o.torque.seq = u64::from(s.seq);
-        o
+        let tick = self.unwrap.push(s);
+        self.stats.lost += tick.lost_before;
+        let motor_nm = self.model.motor_nm(s.i_r_ma, s.i_l_ma);
+        let command_nm = self.model.motor_nm(s.iref_r_ma, s.iref_l_ma);
+        let mut out = Output {
+            lost_before: tick.lost_before,
+            ..Output::default()
+        };
+        let t_s = tick.t_s;
+        let seq = tick.seq;
+
+        let (obs, contact, v_m_s, yaw_rad_s) = match tick.kind {
+            StepKind::Start => {
+                if tick.reset {
+                    self.stats.resets += 1;
+                    tracing::trace!(seq, "estimator state restarted");
+                }
+                self.restart_state();
+                (ObsOutput::default(), None, 0.0, 0.0)
+            }
+            StepKind::Step => {
+                self.counts[R] += tick.dcounts[R];
+                self.counts[L] += tick.dcounts[L];
+                let q = self.model.rad_per_count;
+                let dtheta =
+                    Vector2::new(tick.dcounts[R] as f64 * q[R], tick.dcounts[L] as f64 * q[L]);
+                let theta =
+                    Vector2::new(self.counts[R] as f64 * q[R], self.counts[L] as f64 * q[L]);
+                self.pose.advance(
+                    dtheta[R],
+                    dtheta[L],
+                    self.model.wheel_radius_m,
+                    self.model.track_width_m,
+                );
+                if tick.dt_us != self.cached_dt_us {
+                    self.cached_dt_us = tick.dt_us;
+                    self.alpha_g = zoh_alpha(self.g_rad_s, tick.dt_s);
+                    self.alpha_out = zoh_alpha(self.out_rad_s, tick.dt_s);
+                }
+                let inp = ObsInput {
+                    dt_s: tick.dt_s,
+                    alpha_g: self.alpha_g,
+                    alpha_out: self.alpha_out,
+                    omega_rad_s: dtheta / tick.dt_s,
+                    theta_rad: theta,
+                    motor_nm,
+                };
+                let obs = self.observer.as_dyn().update(&inp);
+                let (v, yaw) = body_velocity(
+                    obs.omega_rad_s[R],
+                    obs.omega_rad_s[L],
+                    self.model.wheel_radius_m,
+                    self.model.track_width_m,
+                );
+                let c = self.contact.update(&obs.reaction_nm, tick.dt_s, v, yaw);
+                if c.entered {
+                    self.stats.contacts += 1;
+                    tracing::trace!(seq, force_n = c.force_n, "contact entered");
+                }
+                (obs, Some(c), v, yaw)
+            }
+        };
+
+        let offset = self.contact.offset_nm();
+        let reaction = contact.map_or(Vector2::zeros(), |c| c.reaction_nm);
+        let wheel = |i: usize| WheelTorque {
+            command_nm: command_nm[i],
+            disturbance_nm: obs.disturbance_nm[i] - offset[i],
+            reaction_nm: reaction[i],
+        };
+        out.torque = TorqueMsg {
+            t_s,
+            seq,
+            left: wheel(L),
+            right: wheel(R),
+        };
+        out.pose = PoseMsg {
+            t_s,
+            seq,
+            x_m: self.pose.x_m,
+            y_m: self.pose.y_m,
+            heading_rad: self.pose.heading_rad,
+            v_m_s,
+            omega_rad_s: yaw_rad_s,
+        };
+        let c = contact.unwrap_or_default();
+        out.contact = ContactMsg {
+            t_s,
+            seq,
+            in_contact: c.in_contact,
+            force_n: c.force_n,
+            from_left_m: c.from_left_m,
+            from_right_m: c.from_left_m.map(|x| self.model.track_width_m - x),
+            std_m: c.std_m,
+        };
+        self.last = out;
+        out
     }
+
+    /// The most recent output.
+    pub fn last(&self) -> &Output {
+        &self.last
+    }
+
     /// Counters so far.
     pub fn stats(&self) -> Stats {
         self.stats
     }
 }
+
+#[cfg(test)]
+mod tests;

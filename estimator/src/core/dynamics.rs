@@ -1,0 +1,189 @@
+//! Wheel-space dynamics of the differential-drive platform (physics.md §2), order [R, L]:
+//!
+//! ```text
+//! M_w θ̈ = K_t·i − τ_f(ω) − τ_ext
+//! ```
+//!
+//! [`Model`] holds the corrected inertia matrix M_w (eq. 40 × r², with J_L in place of the
+//! paper's "I/r²" typo), its inverse, the wheel torque constants and the identified friction
+//! `F_c·tanh(ω/ω_ε) + B·ω`, all from the nominal [`RobotConfig`].
+
+use nalgebra::{Matrix2, Vector2};
+
+use crate::config::{RobotConfig, WheelConfig};
+
+/// Index of the right wheel in every `[R, L]` array.
+pub const R: usize = 0;
+/// Index of the left wheel in every `[R, L]` array.
+pub const L: usize = 1;
+
+/// Friction of one wheel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Friction {
+    /// Coulomb torque, N·m.
+    pub coulomb_nm: f64,
+    /// Viscous coefficient, N·m·s/rad.
+    pub viscous_nm_s: f64,
+    /// Reciprocal of the tanh smoothing speed, s/rad.
+    pub inv_smoothing_s_rad: f64,
+}
+
+impl Friction {
+    fn from_wheel(w: &WheelConfig) -> Self {
+        Self {
+            coulomb_nm: w.coulomb_nm,
+            viscous_nm_s: w.viscous_nm_s,
+            inv_smoothing_s_rad: 1.0 / w.coulomb_smoothing_rad_s,
+        }
+    }
+    /// Friction torque at wheel speed `omega_rad_s`, N·m.
+    #[inline]
+    pub fn torque_nm(&self, omega_rad_s: f64) -> f64 {
+        self.coulomb_nm * (omega_rad_s * self.inv_smoothing_s_rad).tanh()
+            + self.viscous_nm_s * omega_rad_s
+    }
+}
+
+/// The nominal dynamic model of one robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// Track width W, m.
+    pub track_width_m: f64,
+    /// Wheel radius r, m.
+    pub wheel_radius_m: f64,
+    /// Forward distance d from the axle to the bumper, m.
+    pub bumper_offset_m: f64,
+    /// Full wheel-space inertia matrix M_w, kg·m², [R, L].
+    pub m_w: Matrix2<f64>,
+    /// M_w⁻¹.
+    pub m_w_inv: Matrix2<f64>,
+    /// The wheels' own inertias diag(J_R, J_L), kg·m² (what a per-wheel DOB knows).
+    pub j_wheel: Vector2<f64>,
+    /// Torque constants referred to the wheel, N·m/A, [R, L].
+    pub kt_nm_per_a: Vector2<f64>,
+    /// Friction, [R, L].
+    pub friction: [Friction; 2],
+    /// Encoder resolution, rad per count, [R, L].
+    pub rad_per_count: Vector2<f64>,
+}
+
+/// M_w of physics.md §2, [R, L].
+pub fn inertia_matrix(
+    mass_kg: f64,
+    yaw_inertia_kg_m2: f64,
+    track_width_m: f64,
+    wheel_radius_m: f64,
+    j_r_kg_m2: f64,
+    j_l_kg_m2: f64,
+) -> Matrix2<f64> {
+    let r2 = wheel_radius_m * wheel_radius_m;
+    let a = mass_kg / 4.0;
+    let b = yaw_inertia_kg_m2 / (track_width_m * track_width_m);
+    Matrix2::new(
+        r2 * (a + b) + j_r_kg_m2,
+        r2 * (a - b),
+        r2 * (a - b),
+        r2 * (a + b) + j_l_kg_m2,
+    )
+}
+
+impl Model {
+    /// The model of a validated config.
+    pub fn new(cfg: &RobotConfig) -> Self {
+        let p = &cfg.robot;
+        let m_w = inertia_matrix(
+            p.mass_kg,
+            p.yaw_inertia_kg_m2,
+            p.track_width_m,
+            p.wheel_radius_m,
+            cfg.right.inertia_kg_m2,
+            cfg.left.inertia_kg_m2,
+        );
+        // M_w is symmetric positive definite for any validated config (positive masses and
+        // inertias), so the inverse exists; fall back to the diagonal only as a guard.
+        let m_w_inv = m_w.try_inverse().unwrap_or_else(|| {
+            Matrix2::from_diagonal(&Vector2::new(1.0 / m_w[(0, 0)], 1.0 / m_w[(1, 1)]))
+        });
+        let tau = std::f64::consts::TAU;
+        Self {
+            track_width_m: p.track_width_m,
+            wheel_radius_m: p.wheel_radius_m,
+            bumper_offset_m: p.bumper_offset_m,
+            m_w,
+            m_w_inv,
+            j_wheel: Vector2::new(cfg.right.inertia_kg_m2, cfg.left.inertia_kg_m2),
+            kt_nm_per_a: Vector2::new(
+                cfg.right.torque_constant_nm_per_a,
+                cfg.left.torque_constant_nm_per_a,
+            ),
+            friction: [
+                Friction::from_wheel(&cfg.right),
+                Friction::from_wheel(&cfg.left),
+            ],
+            rad_per_count: Vector2::new(
+                tau / f64::from(cfg.right.counts_per_rev),
+                tau / f64::from(cfg.left.counts_per_rev),
+            ),
+        }
+    }
+
+    /// Friction torques at wheel speeds ω, [R, L], N·m.
+    #[inline]
+    pub fn friction_nm(&self, omega_rad_s: &Vector2<f64>) -> Vector2<f64> {
+        Vector2::new(
+            self.friction[R].torque_nm(omega_rad_s[R]),
+            self.friction[L].torque_nm(omega_rad_s[L]),
+        )
+    }
+
+    /// Motor torques K_t·i from currents in mA, [R, L], N·m.
+    #[inline]
+    pub fn motor_nm(&self, i_r_ma: i32, i_l_ma: i32) -> Vector2<f64> {
+        Vector2::new(
+            self.kt_nm_per_a[R] * f64::from(i_r_ma) * 1e-3,
+            self.kt_nm_per_a[L] * f64::from(i_l_ma) * 1e-3,
+        )
+    }
+
+    /// The external torques [R, L] that a force `(fx_n, fy_n)` (body frame) at the bumper point
+    /// `(d, y_c)` causes (physics.md §2).
+    pub fn external_torque_nm(&self, fx_n: f64, fy_n: f64, y_c_m: f64) -> Vector2<f64> {
+        let mz = self.bumper_offset_m * fy_n - y_c_m * fx_n;
+        let r = self.wheel_radius_m;
+        let w = self.track_width_m;
+        Vector2::new(-r * (fx_n / 2.0 + mz / w), -r * (fx_n / 2.0 - mz / w))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inertia_matrix_matches_eq_40_corrected() {
+        let m = inertia_matrix(8.0, 0.25, 0.375, 0.05, 0.004, 0.005);
+        let r2 = 0.05f64 * 0.05;
+        assert!((m[(0, 0)] - (r2 * (2.0 + 0.25 / 0.140625) + 0.004)).abs() < 1e-12);
+        assert!((m[(1, 1)] - (r2 * (2.0 + 0.25 / 0.140625) + 0.005)).abs() < 1e-12);
+        assert!((m[(0, 1)] - r2 * (2.0 - 0.25 / 0.140625)).abs() < 1e-12);
+        assert_eq!(m[(0, 1)], m[(1, 0)]);
+        // A pure forward acceleration a needs total wheel force M·a: (τ_R + τ_L)/r = M·a.
+        let a = 1.0;
+        let th = Vector2::new(a / 0.05, a / 0.05);
+        let tau = m * th - Vector2::new(0.004, 0.005).component_mul(&th);
+        assert!(((tau[0] + tau[1]) / 0.05 - 8.0 * a).abs() < 1e-9);
+    }
+
+    #[test]
+    fn pure_push_gives_eqs_4_and_5() {
+        let m = Model::new(&RobotConfig::reference());
+        let w = m.track_width_m;
+        let x_c = 0.215;
+        let f = 12.0;
+        let t = m.external_torque_nm(-f, 0.0, w / 2.0 - x_c);
+        assert!((t[R] - 0.05 * f * x_c / w).abs() < 1e-12);
+        assert!((t[L] - 0.05 * f * (w - x_c) / w).abs() < 1e-12);
+        // eq. (7)
+        assert!((t[R] * w / (t[R] + t[L]) - x_c).abs() < 1e-12);
+    }
+}

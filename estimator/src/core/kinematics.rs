@@ -1,0 +1,123 @@
+//! Differential-drive kinematics (eqs. 12–17 with the physics.md §1 sign fix, i.e. eq. 20) and
+//! dead reckoning with the midpoint heading (eqs. 18–20).
+//!
+//! Wheel order is [R, L]; body frame x forward, y left; heading CCW from world X.
+
+use std::f64::consts::PI;
+
+/// Body velocities from wheel speeds: `(v_m_s, yaw_rate_rad_s)` = (r(ω_R+ω_L)/2, r(ω_R−ω_L)/W).
+#[inline]
+pub fn body_velocity(
+    omega_r_rad_s: f64,
+    omega_l_rad_s: f64,
+    wheel_radius_m: f64,
+    track_width_m: f64,
+) -> (f64, f64) {
+    (
+        wheel_radius_m * (omega_r_rad_s + omega_l_rad_s) / 2.0,
+        wheel_radius_m * (omega_r_rad_s - omega_l_rad_s) / track_width_m,
+    )
+}
+
+/// Wheel speeds [R, L] for body velocities (the inverse of [`body_velocity`], eq. 16 in the
+/// body frame).
+#[inline]
+pub fn wheel_speeds(
+    v_m_s: f64,
+    yaw_rate_rad_s: f64,
+    wheel_radius_m: f64,
+    track_width_m: f64,
+) -> [f64; 2] {
+    [
+        (v_m_s + yaw_rate_rad_s * track_width_m / 2.0) / wheel_radius_m,
+        (v_m_s - yaw_rate_rad_s * track_width_m / 2.0) / wheel_radius_m,
+    ]
+}
+
+/// Wrap an angle to (−π, π].
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        a
+    } else {
+        let w = a.rem_euclid(2.0 * PI);
+        if w > PI {
+            w - 2.0 * PI
+        } else {
+            w
+        }
+    }
+}
+
+/// Dead-reckoned world pose of the axle midpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DeadReckoning {
+    /// World X, m.
+    pub x_m: f64,
+    /// World Y, m.
+    pub y_m: f64,
+    /// Heading, rad, wrapped to (−π, π].
+    pub heading_rad: f64,
+}
+
+impl DeadReckoning {
+    /// Advance by wheel rotations `[dθ_R, dθ_L]` (rad), using the heading at the middle of the
+    /// step (eqs. 18–19).
+    #[inline]
+    pub fn advance(
+        &mut self,
+        dtheta_r_rad: f64,
+        dtheta_l_rad: f64,
+        wheel_radius_m: f64,
+        track_width_m: f64,
+    ) {
+        let ds_m = wheel_radius_m * (dtheta_r_rad + dtheta_l_rad) / 2.0;
+        let dphi_rad = wheel_radius_m * (dtheta_r_rad - dtheta_l_rad) / track_width_m;
+        let (s, c) = (self.heading_rad + dphi_rad / 2.0).sin_cos();
+        self.x_m += ds_m * c;
+        self.y_m += ds_m * s;
+        self.heading_rad = wrap_angle(self.heading_rad + dphi_rad);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn right_wheel_faster_turns_left() {
+        let (v, w) = body_velocity(11.0, 9.0, 0.05, 0.375);
+        assert!((v - 0.5).abs() < 1e-12);
+        assert!(w > 0.0, "eq. 20: ω_R > ω_L is a CCW (left) turn");
+        let back = wheel_speeds(v, w, 0.05, 0.375);
+        assert!((back[0] - 11.0).abs() < 1e-12 && (back[1] - 9.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn full_circle_returns_home() {
+        // Radius 1 m circle at 0.5 m/s, integrated in 1 ms steps.
+        let (r, w) = (0.05, 0.375);
+        let radius_m = 1.0;
+        let v = 0.5;
+        let yaw = v / radius_m;
+        let [wr, wl] = wheel_speeds(v, yaw, r, w);
+        let period_s = 2.0 * PI / yaw;
+        let n = (period_s / 1e-3).round() as usize;
+        let dt = period_s / n as f64;
+        let mut p = DeadReckoning::default();
+        for _ in 0..n {
+            p.advance(wr * dt, wl * dt, r, w);
+        }
+        assert!(p.x_m.abs() < 1e-6 && p.y_m.abs() < 1e-6, "{p:?}");
+        // Quarter circle: at (R, R) heading π/2.
+        let mut p = DeadReckoning::default();
+        for _ in 0..n / 4 {
+            p.advance(wr * dt, wl * dt, r, w);
+        }
+        assert!(
+            (p.x_m - 1.0).abs() < 1e-3 && (p.y_m - 1.0).abs() < 1e-3,
+            "{p:?}"
+        );
+        assert!((p.heading_rad - PI / 2.0).abs() < 1e-2);
+    }
+}

@@ -1,0 +1,100 @@
+//! The paper's pipeline, built faithfully as the baseline:
+//!
+//! 1. one DOB per wheel, knowing only that wheel's inertia J_n, in pseudo-derivative form:
+//!    τ̂_dis = LPF_g(K_t·i + g·J_n·ω) − g·J_n·ω;
+//! 2. the RTOB: the DOB output minus the identified friction;
+//! 3. minus the "estimated torque profile" of the path: the platform part of M_w·θ̈, with θ̈ from
+//!    differentiated encoder speeds through a separate (second-order) filter, as the paper does;
+//! 4. eq. (7) is applied by the contact estimator on the result.
+//!
+//! Tuning (the best found on the simulator): the acceleration filter is two cascaded first-order
+//! stages at 2g, which matches the DOB's group delay 1/g at low frequency; the same output stage
+//! as the coupled observer follows.
+
+use nalgebra::{Matrix2, Vector2};
+
+use super::{Lpf2, ObsInput, ObsOutput, Observer};
+use crate::core::dynamics::Model;
+
+/// State of the paper's DOB/RTOB pipeline.
+#[derive(Debug, Clone)]
+pub struct PaperObserver {
+    model: Model,
+    g_rad_s: f64,
+    /// Platform part of M_w: M_w − diag(J_R, J_L).
+    m_platform: Matrix2<f64>,
+    z: Vector2<f64>,
+    acc1: Lpf2,
+    acc2: Lpf2,
+    prev_omega: Vector2<f64>,
+    out: Lpf2,
+    omega: Lpf2,
+    started: bool,
+}
+
+impl PaperObserver {
+    /// The paper's pipeline with DOB bandwidth `g_rad_s`.
+    pub fn new(model: Model, g_rad_s: f64) -> Self {
+        let m_platform = model.m_w - Matrix2::from_diagonal(&model.j_wheel);
+        Self {
+            model,
+            g_rad_s,
+            m_platform,
+            z: Vector2::zeros(),
+            acc1: Lpf2::default(),
+            acc2: Lpf2::default(),
+            prev_omega: Vector2::zeros(),
+            out: Lpf2::default(),
+            omega: Lpf2::default(),
+            started: false,
+        }
+    }
+}
+
+impl Observer for PaperObserver {
+    fn start(&mut self, _motor_nm: &Vector2<f64>) {
+        self.started = false;
+    }
+
+    #[inline]
+    fn update(&mut self, inp: &ObsInput) -> ObsOutput {
+        let w = inp.omega_rad_s;
+        let p = self.model.j_wheel.component_mul(&w) * self.g_rad_s;
+        let friction = self.model.friction_nm(&w);
+        if !self.started {
+            self.z = inp.motor_nm + p;
+            self.prev_omega = w;
+            self.acc1.y = Vector2::zeros();
+            self.acc2.y = Vector2::zeros();
+            self.out.y = Vector2::zeros();
+            self.omega.y = w;
+            self.started = true;
+        }
+        // 1. DOB per wheel.
+        self.z += (inp.motor_nm + p - self.z) * inp.alpha_g;
+        let dob = self.z - p;
+        // 2. RTOB.
+        let rtob = dob - friction;
+        // 3. The path's model torque from differentiated, filtered encoder data.
+        let acc_raw = (w - self.prev_omega) / inp.dt_s;
+        self.prev_omega = w;
+        let a_fast = alpha_double(inp.alpha_g);
+        let acc = self
+            .acc2
+            .update(&self.acc1.update(&acc_raw, a_fast), a_fast);
+        let model_nm = self.m_platform * acc;
+        let reaction = self.out.update(&(rtob - model_nm), inp.alpha_out);
+        let omega = self.omega.update(&w, inp.alpha_g);
+        ObsOutput {
+            disturbance_nm: reaction + self.model.friction_nm(&omega),
+            reaction_nm: reaction,
+            omega_rad_s: omega,
+        }
+    }
+}
+
+/// The ZOH gain at 2g from the one at g: 1 − exp(−2gΔt) = 1 − (1 − α)².
+#[inline]
+fn alpha_double(alpha_g: f64) -> f64 {
+    1.0 - (1.0 - alpha_g) * (1.0 - alpha_g)
+}
