@@ -1,1 +1,72 @@
-//! # cpe-viewer: Rerun logger, viewer layout and the demo (placeholder, filled by issue 4).
+//! # cpe-viewer: the Rerun logger, the viewer layout and the one-command demo.
+//!
+//! Data flow of `cpe-viewer log`:
+//!
+//! ```text
+//! Zenoh cpe/<robot>/** ─▶ [logger] decode (event) ─▶ DropOldestQueue per sink (queue)
+//!     ─▶ sink thread (sinks): RerunWriter (writer) ─▶ .rrd file (rotated) | gRPC viewer | gRPC server
+//! ```
+//!
+//! * [`event`]: Zenoh sample → [`event::Event`] (check-first JSON decoding).
+//! * [`queue`]: the bounded drop-oldest queue that keeps Zenoh from ever waiting on Rerun.
+//! * [`writer`]: [`writer::RerunWriter`], events → entities, batched with `send_columns`.
+//! * [`sinks`]: one worker thread per destination, file flushing and rotation.
+//! * [`layout`]: entity paths and the blueprint (torque, contact, world, text log, status).
+//! * [`logger`]: `cpe-viewer log`, [`logger::run`].
+//! * [`demo`]: `cpe-viewer demo`, [`demo::run`]: sim → pty → bridge → estimator → logger.
+//! * [`blueprint_file`]: `cpe-viewer blueprint --out FILE.rbl`.
+//! * [`cli`]: the command line.
+
+pub mod cli;
+pub mod demo;
+pub mod event;
+pub mod layout;
+pub mod logger;
+pub mod queue;
+pub mod sinks;
+pub mod writer;
+
+/// Writing the layout alone, as a `.rbl` blueprint file.
+pub mod blueprint_file {
+    use std::path::Path;
+
+    use anyhow::Context;
+    use rerun::blueprint::BlueprintActivation;
+
+    use crate::layout::{self, APPLICATION_ID};
+
+    /// Write the blueprint for `robots` to `path` (only the blueprint store, no recording).
+    pub fn write(path: &Path, robots: &[String]) -> anyhow::Result<usize> {
+        let (rec, storage) = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
+            .send_properties(false)
+            .memory()
+            .context("cannot create an in-memory stream")?;
+        layout::blueprint(robots)
+            .send(
+                &rec,
+                BlueprintActivation {
+                    make_active: true,
+                    make_default: true,
+                },
+            )
+            .context("cannot build the blueprint")?;
+        rec.flush_blocking().context("cannot flush the blueprint")?;
+        let msgs: Vec<_> = storage
+            .take()
+            .into_iter()
+            .filter(|m| m.store_id().kind() == rerun::StoreKind::Blueprint)
+            .collect();
+        anyhow::ensure!(!msgs.is_empty(), "the blueprint produced no messages");
+        let n = msgs.len();
+        let sink = rerun::sink::FileSink::new(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        for m in msgs {
+            sink.send(m);
+        }
+        sink.flush_blocking(std::time::Duration::from_secs(10))
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        drop(sink);
+        Ok(n)
+    }
+}

@@ -1,0 +1,146 @@
+#!/usr/bin/env python3
+"""Read a cpe .rrd recording back with the official rerun-sdk and check what it holds.
+
+Usage:
+  check_rrd.py FILE.rrd --robot r1 [--truth-tol-m 0.03] [--min-contact-rows N]
+               [--require-blueprint] [--min-t-s T] [--require-truth] [--entities a,b,...]
+
+Prints one JSON line with what it found; exits 0 when every check passes, 1 when one fails,
+2 when rerun-sdk is missing (install: pip install -r tests/python/requirements.txt).
+The checks:
+  * every required entity path exists in the recording store;
+  * (--require-truth) the last estimated contact position (/R/contact/from_left_m, first
+    value) is within --truth-tol-m of the last true position (/R/truth/from_left_m);
+  * (--require-blueprint) the file holds a blueprint store with views in it;
+  * (--min-t-s) the newest mbed_time in the file is at least T seconds.
+"""
+import argparse
+import json
+import sys
+
+try:
+    import pyarrow as pa
+    import rerun as rr
+    from rerun.experimental import RrdReader
+except ImportError as e:  # pragma: no cover
+    print(f"rerun-sdk is missing ({e}): pip install -r tests/python/requirements.txt", file=sys.stderr)
+    sys.exit(2)
+
+
+def chunk_rows(chunk, timeline="mbed_time"):
+    """(times_s, values) pairs of a Scalars chunk: values = list of floats per row."""
+    rb = chunk.to_record_batch()
+    names = rb.schema.names
+    tcol = next((n for n in names if n == timeline), None)
+    scol = next((n for n in names if n.endswith(":scalars")), None)
+    if scol is None:
+        return []
+    times = rb.column(tcol).to_pylist() if tcol else [None] * rb.num_rows
+    vals = rb.column(scol).to_pylist()
+    out = []
+    for t, v in zip(times, vals):
+        if v is None:
+            continue
+        if t is not None and hasattr(t, "total_seconds"):
+            t = t.total_seconds()
+        elif t is not None:
+            t = float(t) / 1e9
+        out.append((t, list(v)))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("rrd")
+    ap.add_argument("--robot", default="r1")
+    ap.add_argument("--truth-tol-m", type=float, default=0.03)
+    ap.add_argument("--min-contact-rows", type=int, default=1)
+    ap.add_argument("--require-blueprint", action="store_true")
+    ap.add_argument("--require-truth", action="store_true")
+    ap.add_argument("--min-t-s", type=float, default=None)
+    ap.add_argument("--entities", default=None, help="comma-separated entity paths to require")
+    a = ap.parse_args()
+    r = a.robot
+
+    reader = RrdReader(a.rrd)
+    recordings = reader.recordings()
+    blueprints = reader.blueprints()
+    failures = []
+    if not recordings:
+        failures.append("no recording store in the file")
+        print(json.dumps({"ok": False, "failures": failures}))
+        return 1
+
+    entities = set()
+    series = {}
+    max_t = None
+    for chunk in reader.stream(store=recordings[0]):
+        path = chunk.entity_path
+        entities.add(path)
+        rows = chunk_rows(chunk)
+        if rows:
+            series.setdefault(path, []).extend(rows)
+            ts = [t for t, _ in rows if t is not None]
+            if ts:
+                max_t = max(ts) if max_t is None else max(max_t, max(ts))
+
+    required = [
+        f"/{r}/torque/left", f"/{r}/torque/right", f"/{r}/contact/force_n",
+        f"/{r}/contact/in_contact", f"/{r}/world/robot", f"/{r}/world/robot/body",
+        f"/{r}/world/trajectory",
+    ]
+    if a.entities:
+        required += [e for e in a.entities.split(",") if e]
+    if a.require_truth:
+        required += [f"/{r}/contact/from_left_m", f"/{r}/truth/from_left_m"]
+    missing = [e for e in required if e not in entities]
+    if missing:
+        failures.append(f"missing entities: {missing}")
+
+    est = sorted((t, v) for t, v in series.get(f"/{r}/contact/from_left_m", []) if t is not None)
+    truth = sorted((t, v) for t, v in series.get(f"/{r}/truth/from_left_m", []) if t is not None)
+    result = {
+        "entities": len(entities),
+        "recordings": len(recordings),
+        "blueprints": len(blueprints),
+        "contact_rows": len(est),
+        "truth_rows": len(truth),
+        "max_mbed_time_s": max_t,
+    }
+    if a.require_truth:
+        if len(est) < a.min_contact_rows:
+            failures.append(f"only {len(est)} contact position rows (< {a.min_contact_rows})")
+        elif not truth:
+            failures.append("no truth rows")
+        else:
+            # Compare the last estimate with the truth at (or just before) the same time.
+            t_last, v_last = est[-1]
+            before = [v for t, v in truth if t <= t_last + 1e-9]
+            true_x = (before[-1] if before else truth[0][1])[0]
+            est_x = v_last[0]
+            result.update({"last_est_m": est_x, "truth_m": true_x, "error_m": est_x - true_x})
+            if abs(est_x - true_x) > a.truth_tol_m:
+                failures.append(f"contact series ends at {est_x:.4f} m, truth {true_x:.4f} m (> {a.truth_tol_m} m)")
+            if len(v_last) != 3:
+                failures.append(f"contact rows should be [estimate, +1σ, −1σ], got {len(v_last)} values")
+    if a.require_blueprint:
+        if not blueprints:
+            failures.append("no blueprint store in the file")
+        else:
+            views = set()
+            for chunk in reader.stream(store=blueprints[0]):
+                if chunk.entity_path.startswith("/view/"):
+                    views.add(chunk.entity_path.split("/")[2])
+            result["blueprint_views"] = len(views)
+            if len(views) < 4:
+                failures.append(f"blueprint has only {len(views)} views")
+    if a.min_t_s is not None and (max_t is None or max_t < a.min_t_s):
+        failures.append(f"newest mbed_time {max_t} < {a.min_t_s}")
+    result["ok"] = not failures
+    result["failures"] = failures
+    print(json.dumps(result))
+    return 0 if not failures else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

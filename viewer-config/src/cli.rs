@@ -1,0 +1,253 @@
+//! Command-line arguments of `cpe-viewer` (clap derive) and their mapping to the library's
+//! option structs. `--connect` is shared between Zenoh and Rerun: a value with a `rerun` or
+//! `http(s)` scheme is a viewer URL, anything else (`tcp/…`, `udp/…`, …) a Zenoh endpoint.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+use cpe_bridge::net::{Mode, ZenohArgs};
+
+use crate::logger::LogOptions;
+use crate::sinks::{Rotation, ServeSpec};
+use crate::writer::{Geometry, WriterOptions};
+
+/// Rerun logger, viewer layout and one-command demo for cpe.
+#[derive(Debug, Parser)]
+#[command(name = "cpe-viewer", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Stream cpe/<robot>/** into Rerun (file, remote viewer and/or gRPC server).
+    Log(LogArgs),
+    /// Write the viewer layout as a .rbl file.
+    Blueprint(BlueprintArgs),
+    /// The whole pipeline on a simulated robot, in one process; saves cpe-demo.rrd.
+    Demo(DemoArgs),
+}
+
+/// `cpe-viewer log`.
+#[derive(Debug, Args)]
+pub struct LogArgs {
+    /// Robot id, or '*' for every robot (each under its own entity root).
+    #[arg(long)]
+    pub robot: String,
+    /// Save to this .rrd file.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub save: Option<PathBuf>,
+    /// A Rerun viewer URL (rerun+http://HOST:9876/proxy) or a Zenoh endpoint (tcp/HOST:PORT).
+    /// Repeatable.
+    #[arg(long = "connect", value_name = "URL|ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Serve a gRPC server that viewers connect to (`rerun --connect`).
+    #[arg(long)]
+    pub serve: bool,
+    /// Address of the --serve server.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub serve_bind: String,
+    /// Port of the --serve server.
+    #[arg(long, default_value_t = 9876)]
+    pub serve_port: u16,
+    /// Memory the --serve server keeps for late viewers, MB.
+    #[arg(long, default_value_t = 1024)]
+    pub serve_memory_mb: u64,
+    /// Keep 1 in N per-sample messages (torque, pose, contact, truth).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub decimate: u32,
+    /// Start a new numbered .rrd file (name-0001.rrd, …) every N minutes.
+    #[arg(long, value_name = "N")]
+    pub rotate_minutes: Option<f64>,
+    /// Start a new numbered .rrd file once the current one reaches N MB.
+    #[arg(long, value_name = "N")]
+    pub rotate_mb: Option<f64>,
+    /// Events each sink may queue before the oldest are dropped.
+    #[arg(long, default_value_t = 200_000)]
+    pub queue: usize,
+    /// Robot config (for the track width and bumper offset of the drawing; default: the
+    /// reference robot).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Zenoh session mode.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// A zenoh configuration file (JSON5).
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Enable Zenoh multicast scouting (off by default).
+    #[arg(long)]
+    pub scout: bool,
+}
+
+/// Whether a `--connect` value is a Rerun viewer URL (else a Zenoh endpoint).
+pub fn is_viewer_url(s: &str) -> bool {
+    let lower = s.to_ascii_lowercase();
+    lower.starts_with("rerun") || lower.starts_with("http://") || lower.starts_with("https://")
+}
+
+impl LogArgs {
+    /// The Zenoh flags (the Zenoh half of `--connect`).
+    pub fn zenoh(&self) -> ZenohArgs {
+        ZenohArgs {
+            connect: self
+                .connect
+                .iter()
+                .filter(|c| !is_viewer_url(c))
+                .cloned()
+                .collect(),
+            listen: self.listen.clone(),
+            mode: self.mode,
+            zenoh_config: self.zenoh_config.clone(),
+            scout: self.scout,
+        }
+    }
+
+    /// Logger options.
+    pub fn options(&self) -> anyhow::Result<LogOptions> {
+        let geometry = match &self.config {
+            Some(p) => Geometry::from_config(
+                &cpe_estimator::config::RobotConfig::load(p).map_err(|e| anyhow::anyhow!("{e}"))?,
+            ),
+            None => Geometry::default(),
+        };
+        for (flag, v) in [
+            ("--rotate-minutes", self.rotate_minutes),
+            ("--rotate-mb", self.rotate_mb),
+        ] {
+            if let Some(v) = v {
+                anyhow::ensure!(
+                    v.is_finite() && v > 0.0,
+                    "{flag} must be a positive number, got {v}"
+                );
+            }
+        }
+        let rotation = Rotation {
+            max_age: self
+                .rotate_minutes
+                .map(|m| std::time::Duration::from_secs_f64(m * 60.0)),
+            max_bytes: self.rotate_mb.map(|mb| (mb * 1e6) as u64),
+        };
+        anyhow::ensure!(
+            !rotation.is_enabled() || self.save.is_some(),
+            "--rotate-minutes/--rotate-mb need --save FILE.rrd"
+        );
+        Ok(LogOptions {
+            robot: self.robot.clone(),
+            save: self.save.clone(),
+            connect: self
+                .connect
+                .iter()
+                .filter(|c| is_viewer_url(c))
+                .cloned()
+                .collect(),
+            serve: self.serve.then(|| ServeSpec {
+                bind_ip: self.serve_bind.clone(),
+                port: self.serve_port,
+                memory_limit_bytes: self.serve_memory_mb.saturating_mul(1_000_000),
+            }),
+            rotation,
+            decimate: self.decimate,
+            queue_capacity: self.queue.max(1),
+            writer: WriterOptions {
+                geometry,
+                ..WriterOptions::default()
+            },
+            publish_status: true,
+        })
+    }
+}
+
+/// `cpe-viewer blueprint`.
+#[derive(Debug, Args)]
+pub struct BlueprintArgs {
+    /// Output .rbl file.
+    #[arg(long, value_name = "FILE.rbl")]
+    pub out: PathBuf,
+    /// Robots to lay out (repeatable).
+    #[arg(long = "robot", default_value = "r1")]
+    pub robots: Vec<String>,
+}
+
+/// `cpe-viewer demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Stop after N seconds (default: when the scenario ends).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Simulator scenario (default: `demo`, else `straight_paper`).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Output recording.
+    #[arg(long, default_value = "cpe-demo.rrd")]
+    pub save: PathBuf,
+    /// Also stream live to a Rerun viewer (rerun+http://HOST:9876/proxy).
+    #[arg(long, value_name = "URL")]
+    pub connect: Option<String>,
+    /// Simulator seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn connect_splits_between_rerun_and_zenoh() {
+        let cli = Cli::try_parse_from([
+            "cpe-viewer",
+            "log",
+            "--robot",
+            "r1",
+            "--connect",
+            "rerun+http://10.0.0.2:9876/proxy",
+            "--connect",
+            "tcp/127.0.0.1:7447",
+            "--save",
+            "x.rrd",
+            "--rotate-mb",
+            "100",
+        ])
+        .expect("parse");
+        let Command::Log(args) = cli.command else {
+            panic!("not log")
+        };
+        assert_eq!(args.zenoh().connect, vec!["tcp/127.0.0.1:7447".to_owned()]);
+        assert!(!args.zenoh().scout, "scouting stays off by default");
+        let opts = args.options().expect("options");
+        assert_eq!(
+            opts.connect,
+            vec!["rerun+http://10.0.0.2:9876/proxy".to_owned()]
+        );
+        assert_eq!(opts.rotation.max_bytes, Some(100_000_000));
+        assert!(opts.serve.is_none());
+    }
+
+    #[test]
+    fn rotation_without_save_and_zero_decimate_are_rejected() {
+        let cli = Cli::try_parse_from([
+            "cpe-viewer",
+            "log",
+            "--robot",
+            "r1",
+            "--serve",
+            "--rotate-minutes",
+            "5",
+        ])
+        .expect("parse");
+        let Command::Log(args) = cli.command else {
+            panic!("not log")
+        };
+        assert!(args.options().is_err());
+        assert!(
+            Cli::try_parse_from(["cpe-viewer", "log", "--robot", "r1", "--decimate", "0"]).is_err()
+        );
+    }
+}

@@ -1,0 +1,259 @@
+//! `cpe-viewer log`: Zenoh `cpe/<robot>/**` → Rerun sinks.
+//!
+//! [`run`] opens the sink workers ([`crate::sinks`]), subscribes with a callback that decodes
+//! each sample ([`Event::decode`]), applies `--decimate`, and pushes the event into every
+//! worker's drop-oldest queue, so the Zenoh receive path never waits on Rerun. About once a
+//! second it publishes its own counters on `cpe/<robot>/status` (`"service": "viewer"`, with
+//! `dropped` = events the sinks lost) and warns when drops grow. On cancel it drains and closes
+//! the sinks (the `.rrd` gets its footer) and returns a [`LogReport`].
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use cpe_bridge::msg::{keys, unix_ns_now, ENCODING_JSON};
+use tokio_util::sync::CancellationToken;
+
+use crate::event::Event;
+use crate::sinks::{Rotation, ServeSpec, SinkConfig, SinkReport, SinkTarget, SinkWorker};
+use crate::writer::WriterOptions;
+
+/// Options of the logger.
+#[derive(Debug, Clone)]
+pub struct LogOptions {
+    /// Robot id, or `*` for every robot.
+    pub robot: String,
+    /// `--save FILE.rrd`.
+    pub save: Option<PathBuf>,
+    /// `--connect URL` (repeatable).
+    pub connect: Vec<String>,
+    /// `--serve`.
+    pub serve: Option<ServeSpec>,
+    /// File rotation.
+    pub rotation: Rotation,
+    /// Keep 1 in N per-sample messages (1 = full rate).
+    pub decimate: u32,
+    /// Queue capacity per sink, in events.
+    pub queue_capacity: usize,
+    /// Writer options (geometry, rates).
+    pub writer: WriterOptions,
+    /// Publish the viewer's status on Zenoh once a second.
+    pub publish_status: bool,
+}
+
+impl Default for LogOptions {
+    fn default() -> Self {
+        Self {
+            robot: "*".into(),
+            save: None,
+            connect: Vec::new(),
+            serve: None,
+            rotation: Rotation::default(),
+            decimate: 1,
+            queue_capacity: 200_000,
+            writer: WriterOptions::default(),
+            publish_status: true,
+        }
+    }
+}
+
+/// What the logger did.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct LogReport {
+    /// Samples received from Zenoh.
+    pub received: u64,
+    /// Samples that did not decode.
+    pub decode_errors: u64,
+    /// Samples skipped by `--decimate`.
+    pub decimated: u64,
+    /// One report per sink.
+    pub sinks: Vec<SinkReport>,
+}
+
+impl LogReport {
+    /// Events lost to slow sinks, summed over sinks.
+    pub fn dropped(&self) -> u64 {
+        self.sinks.iter().map(|s| s.queue.dropped).sum()
+    }
+    /// Every complete file written.
+    pub fn files(&self) -> Vec<PathBuf> {
+        self.sinks
+            .iter()
+            .flat_map(|s| s.files.iter().cloned())
+            .collect()
+    }
+}
+
+#[derive(Default)]
+struct Counters {
+    received: AtomicU64,
+    decode_errors: AtomicU64,
+    decimated: AtomicU64,
+}
+
+/// Key expression for `--robot`.
+pub fn subscription_key(robot: &str) -> String {
+    if robot == "*" {
+        "cpe/*/**".to_owned()
+    } else {
+        format!("cpe/{robot}/**")
+    }
+}
+
+/// Build the sink workers for these options.
+pub fn spawn_sinks(opts: &LogOptions) -> anyhow::Result<Vec<SinkWorker>> {
+    let recording_id = format!("cpe-{}", unix_ns_now());
+    let robots = if opts.robot == "*" {
+        Vec::new()
+    } else {
+        vec![opts.robot.clone()]
+    };
+    let mut targets = Vec::new();
+    if let Some(path) = &opts.save {
+        targets.push(SinkTarget::File {
+            path: path.clone(),
+            rotation: opts.rotation,
+        });
+    }
+    if !opts.connect.is_empty() || opts.serve.is_some() {
+        targets.push(SinkTarget::Remote {
+            connect: opts.connect.clone(),
+            serve: opts.serve.clone(),
+        });
+    }
+    anyhow::ensure!(
+        !targets.is_empty(),
+        "no sink: give --save FILE.rrd, --connect URL and/or --serve"
+    );
+    targets
+        .into_iter()
+        .map(|target| {
+            SinkWorker::spawn(SinkConfig {
+                target,
+                queue_capacity: opts.queue_capacity,
+                writer: opts.writer,
+                recording_id: recording_id.clone(),
+                robots: robots.clone(),
+            })
+        })
+        .collect()
+}
+
+/// Run until `cancel` fires, then drain and close every sink.
+pub async fn run(
+    session: zenoh::Session,
+    opts: LogOptions,
+    cancel: CancellationToken,
+) -> anyhow::Result<LogReport> {
+    let workers = Arc::new(spawn_sinks(&opts)?);
+    let counters = Arc::new(Counters::default());
+    let seen: Arc<Mutex<Vec<String>>> = Arc::new(Mutex::new(Vec::new()));
+    let key = subscription_key(&opts.robot);
+    let decimate = u64::from(opts.decimate.max(1));
+    let subscriber = {
+        let workers = Arc::clone(&workers);
+        let counters = Arc::clone(&counters);
+        let seen = Arc::clone(&seen);
+        let mut per_stream: HashMap<String, u64> = HashMap::new();
+        session
+            .declare_subscriber(key.clone())
+            .callback_mut(move |sample| {
+                counters.received.fetch_add(1, Ordering::Relaxed);
+                let key = sample.key_expr().as_str();
+                let bytes = sample.payload().to_bytes();
+                let ev = match Event::decode(key, &bytes, unix_ns_now()) {
+                    Ok(Some(ev)) => ev,
+                    Ok(None) => return,
+                    Err(err) => {
+                        counters.decode_errors.fetch_add(1, Ordering::Relaxed);
+                        tracing::debug!(key, cause = %err, "undecodable sample skipped");
+                        return;
+                    }
+                };
+                if decimate > 1 && ev.payload.is_per_sample() {
+                    let n = per_stream.entry(key.to_owned()).or_insert(0);
+                    *n += 1;
+                    if (*n - 1) % decimate != 0 {
+                        counters.decimated.fetch_add(1, Ordering::Relaxed);
+                        return;
+                    }
+                }
+                if let Ok(mut s) = seen.lock() {
+                    if !s.iter().any(|r| **r == *ev.robot) {
+                        s.push(ev.robot.to_string());
+                    }
+                }
+                tracing::trace!(key, "event");
+                let ev = Arc::new(ev);
+                for w in workers.iter() {
+                    w.push(Arc::clone(&ev));
+                }
+            })
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("cannot subscribe to {key}"))?
+    };
+    tracing::info!(key = %key, sinks = workers.len(), "logging to rerun");
+
+    let started = Instant::now();
+    let mut last_dropped = 0u64;
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = cancel.cancelled() => break,
+            _ = tick.tick() => {}
+        }
+        let dropped: u64 = workers.iter().map(|w| w.queue_stats().dropped).sum();
+        if dropped > last_dropped {
+            tracing::warn!(
+                dropped,
+                new = dropped - last_dropped,
+                "rerun sinks are behind: oldest rows dropped"
+            );
+            last_dropped = dropped;
+        }
+        if opts.publish_status {
+            let mut status = serde_json::json!({
+                "service": "viewer",
+                "received": counters.received.load(Ordering::Relaxed),
+                "decode_errors": counters.decode_errors.load(Ordering::Relaxed),
+                "decimated": counters.decimated.load(Ordering::Relaxed),
+                "dropped": dropped,
+                "uptime_s": started.elapsed().as_secs_f64(),
+            });
+            for w in workers.iter() {
+                let q = w.queue_stats();
+                status[format!("{}_queued", w.name())] = q.len.into();
+                status[format!("{}_dropped", w.name())] = q.dropped.into();
+            }
+            let robots: Vec<String> = seen.lock().map(|s| s.clone()).unwrap_or_default();
+            let payload = status.to_string();
+            for r in robots {
+                if let Err(e) = session
+                    .put(keys::status(&r), payload.clone())
+                    .encoding(ENCODING_JSON)
+                    .await
+                {
+                    tracing::warn!(cause = %e, "cannot publish viewer status");
+                }
+            }
+        }
+    }
+    if let Err(e) = subscriber.undeclare().await {
+        tracing::warn!(cause = %e, "cannot undeclare the subscriber");
+    }
+    let sinks: Vec<SinkReport> =
+        tokio::task::spawn_blocking(move || workers.iter().map(SinkWorker::finish).collect())
+            .await
+            .context("sink shutdown task failed")?;
+    Ok(LogReport {
+        received: counters.received.load(Ordering::Relaxed),
+        decode_errors: counters.decode_errors.load(Ordering::Relaxed),
+        decimated: counters.decimated.load(Ordering::Relaxed),
+        sinks,
+    })
+}

@@ -1,0 +1,396 @@
+//! Sink workers: one thread per Rerun destination, each behind its own [`DropOldestQueue`].
+//!
+//! [`SinkWorker::spawn`] opens a [`SinkTarget`]: a `.rrd` file (optionally rotated into
+//! numbered files, see [`Rotation`] and [`numbered_path`]) or the remote sinks (`--connect`
+//! gRPC clients and a `--serve` gRPC server, as one rerun multi-sink). The Zenoh callback only
+//! calls [`SinkWorker::push`], which never waits. The worker drains its queue in batches into a
+//! [`RerunWriter`], sends buffered columns every [`FLUSH_PERIOD`], flushes the file to disk every
+//! [`FILE_SYNC_PERIOD`] (so a logger killed outright leaves a readable file missing at most that
+//! much), and on [`SinkWorker::finish`] writes everything and closes the file with its footer.
+//! A slow viewer therefore only ever stalls its own worker; the file worker keeps writing.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use rerun::blueprint::BlueprintActivation;
+use rerun::sink::LogSink;
+use rerun::{RecordingStream, RecordingStreamBuilder};
+
+use crate::event::Event;
+use crate::layout::{self, APPLICATION_ID};
+use crate::queue::{DropOldestQueue, QueueStats};
+use crate::writer::{RerunWriter, WriterOptions, WriterStats};
+
+/// Buffered columns are sent at least this often.
+pub const FLUSH_PERIOD: Duration = Duration::from_millis(50);
+/// A file sink is flushed to the OS at least this often.
+pub const FILE_SYNC_PERIOD: Duration = Duration::from_millis(200);
+/// At most this many events per queue drain.
+const DRAIN_BATCH: usize = 8192;
+
+/// When to start a new numbered `.rrd` file.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rotation {
+    /// Start a new file after this long.
+    pub max_age: Option<Duration>,
+    /// Start a new file once the current one holds this many bytes.
+    pub max_bytes: Option<u64>,
+}
+
+impl Rotation {
+    /// Whether any limit is set.
+    pub fn is_enabled(&self) -> bool {
+        self.max_age.is_some() || self.max_bytes.is_some()
+    }
+
+    /// Whether a file that is `age` old and `bytes` long is due for rotation.
+    pub fn is_due(&self, age: Duration, bytes: u64) -> bool {
+        self.max_age.is_some_and(|m| age >= m) || self.max_bytes.is_some_and(|m| bytes >= m)
+    }
+}
+
+/// `dir/name.rrd` → `dir/name-0001.rrd` (index 1).
+pub fn numbered_path(base: &Path, index: u32) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "cpe".into());
+    let ext = base
+        .extension()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "rrd".into());
+    base.with_file_name(format!("{stem}-{index:04}.{ext}"))
+}
+
+/// gRPC server options for `--serve`.
+#[derive(Debug, Clone)]
+pub struct ServeSpec {
+    /// Bind address.
+    pub bind_ip: String,
+    /// Port.
+    pub port: u16,
+    /// Memory the server may keep for late viewers, bytes.
+    pub memory_limit_bytes: u64,
+}
+
+/// Where one worker writes.
+#[derive(Debug, Clone)]
+pub enum SinkTarget {
+    /// An `.rrd` file, possibly rotated.
+    File {
+        /// Path (or base path when rotating).
+        path: PathBuf,
+        /// Rotation limits.
+        rotation: Rotation,
+    },
+    /// Remote viewers: gRPC clients (`--connect URL`) and/or a gRPC server (`--serve`).
+    Remote {
+        /// `rerun+http://HOST:PORT/proxy` URLs.
+        connect: Vec<String>,
+        /// The server, if any.
+        serve: Option<ServeSpec>,
+    },
+}
+
+/// Everything a worker needs.
+#[derive(Debug, Clone)]
+pub struct SinkConfig {
+    /// Destination.
+    pub target: SinkTarget,
+    /// Queue capacity in events.
+    pub queue_capacity: usize,
+    /// Writer options.
+    pub writer: WriterOptions,
+    /// Shared recording id (every sink and every rotated file is the same recording).
+    pub recording_id: String,
+    /// Robots known up front (for the first blueprint).
+    pub robots: Vec<String>,
+}
+
+/// What a worker did.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct SinkReport {
+    /// `file` or `remote`.
+    pub name: String,
+    /// Files written (complete), in order.
+    pub files: Vec<PathBuf>,
+    /// Writer counters.
+    pub writer: WriterStats,
+    /// Queue counters (`dropped` = rows lost to a slow sink).
+    pub queue: QueueStats,
+}
+
+/// A running sink worker.
+pub struct SinkWorker {
+    name: String,
+    queue: Arc<DropOldestQueue<Arc<Event>>>,
+    thread: std::sync::Mutex<Option<JoinHandle<SinkReport>>>,
+}
+
+fn send_blueprint(rec: &RecordingStream, robots: &[String]) {
+    let activation = BlueprintActivation {
+        make_active: true,
+        make_default: true,
+    };
+    if let Err(err) = layout::blueprint(robots).send(rec, activation) {
+        tracing::warn!(cause = %err, "cannot send the blueprint");
+    }
+}
+
+fn builder(recording_id: &str) -> RecordingStreamBuilder {
+    RecordingStreamBuilder::new(APPLICATION_ID)
+        .recording_id(recording_id.to_owned())
+        .send_properties(true)
+        .recording_name("cpe")
+}
+
+fn open_file(
+    path: &Path,
+    recording_id: &str,
+    robots: &[String],
+) -> anyhow::Result<RecordingStream> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let rec = builder(recording_id)
+        .save(path)
+        .with_context(|| format!("cannot create recording {}", path.display()))?;
+    send_blueprint(&rec, robots);
+    Ok(rec)
+}
+
+fn open_remote(
+    connect: &[String],
+    serve: Option<&ServeSpec>,
+    recording_id: &str,
+    robots: &[String],
+) -> anyhow::Result<RecordingStream> {
+    let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
+    for url in connect {
+        let uri: rerun::external::re_uri::ProxyUri = url
+            .parse()
+            .with_context(|| format!("--connect {url:?} is not rerun+http://HOST:PORT/proxy"))?;
+        sinks.push(Box::new(rerun::sink::GrpcSink::new(uri)));
+    }
+    if let Some(s) = serve {
+        let opts = rerun::ServerOptions {
+            memory_limit: rerun::MemoryLimit::from_bytes(s.memory_limit_bytes),
+            ..Default::default()
+        };
+        let sink = rerun::grpc_server::GrpcServerSink::new(&s.bind_ip, s.port, opts)
+            .with_context(|| format!("bad --serve address {}:{}", s.bind_ip, s.port))?;
+        tracing::info!(url = %format!("rerun+http://{}:{}/proxy", s.bind_ip, s.port), "serving gRPC for viewers");
+        sinks.push(Box::new(sink));
+    }
+    let rec = builder(recording_id)
+        .set_sinks(sinks)
+        .context("cannot start the remote rerun sinks")?;
+    send_blueprint(&rec, robots);
+    Ok(rec)
+}
+
+impl SinkWorker {
+    /// Open the target (errors here are the caller's: bad path, bad URL) and start the worker.
+    pub fn spawn(cfg: SinkConfig) -> anyhow::Result<Self> {
+        let queue = Arc::new(DropOldestQueue::new(cfg.queue_capacity));
+        let (name, rec, first_path) = match &cfg.target {
+            SinkTarget::File { path, rotation } => {
+                let first = if rotation.is_enabled() {
+                    numbered_path(path, 1)
+                } else {
+                    path.clone()
+                };
+                (
+                    "file".to_owned(),
+                    open_file(&first, &cfg.recording_id, &cfg.robots)?,
+                    Some(first),
+                )
+            }
+            SinkTarget::Remote { connect, serve } => (
+                "remote".to_owned(),
+                open_remote(connect, serve.as_ref(), &cfg.recording_id, &cfg.robots)?,
+                None,
+            ),
+        };
+        let q = Arc::clone(&queue);
+        let thread_name = format!("cpe-viewer-{name}");
+        let thread = std::thread::Builder::new()
+            .name(thread_name)
+            .spawn(move || worker_loop(cfg, q, rec, first_path))
+            .context("cannot spawn a sink thread")?;
+        Ok(Self {
+            name,
+            queue,
+            thread: std::sync::Mutex::new(Some(thread)),
+        })
+    }
+
+    /// `file` or `remote`.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Hand an event to the worker. Never blocks; when the queue is full the oldest is dropped.
+    pub fn push(&self, ev: Arc<Event>) -> bool {
+        self.queue.push(ev)
+    }
+
+    /// Queue counters.
+    pub fn queue_stats(&self) -> QueueStats {
+        self.queue.stats()
+    }
+
+    /// Drain the queue, write everything, close the file(s) and report. Later pushes are
+    /// discarded (and counted as dropped).
+    pub fn finish(&self) -> SinkReport {
+        self.queue.close();
+        let handle = self.thread.lock().ok().and_then(|mut t| t.take());
+        let report = handle.and_then(|t| t.join().ok());
+        report.unwrap_or_else(|| {
+            tracing::error!(sink = %self.name, "sink thread panicked; its tail is lost");
+            SinkReport {
+                name: self.name.clone(),
+                queue: self.queue.stats(),
+                ..SinkReport::default()
+            }
+        })
+    }
+}
+
+impl Drop for SinkWorker {
+    fn drop(&mut self) {
+        self.queue.close();
+        if let Some(t) = self.thread.get_mut().ok().and_then(|t| t.take()) {
+            let _ = t.join();
+        }
+    }
+}
+
+fn file_len(path: &Path) -> u64 {
+    std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
+}
+
+fn worker_loop(
+    cfg: SinkConfig,
+    queue: Arc<DropOldestQueue<Arc<Event>>>,
+    rec: RecordingStream,
+    first_path: Option<PathBuf>,
+) -> SinkReport {
+    let (base, rotation) = match &cfg.target {
+        SinkTarget::File { path, rotation } => (Some(path.clone()), *rotation),
+        SinkTarget::Remote { .. } => (None, Rotation::default()),
+    };
+    let is_file = base.is_some();
+    let mut writer = RerunWriter::new(rec, cfg.writer);
+    let mut files: Vec<PathBuf> = first_path.into_iter().collect();
+    let mut file_started = Instant::now();
+    let mut last_flush = Instant::now();
+    let mut last_sync = Instant::now();
+    let mut buf: Vec<Arc<Event>> = Vec::with_capacity(DRAIN_BATCH);
+    let mut known_robots = cfg.robots.clone();
+    loop {
+        let alive = queue.pop_batch(&mut buf, DRAIN_BATCH, FLUSH_PERIOD);
+        for ev in buf.drain(..) {
+            writer.handle(&ev);
+        }
+        if writer.take_new_robots() {
+            let robots = writer.robots();
+            if robots != known_robots {
+                known_robots = robots;
+                send_blueprint(writer.stream(), &known_robots);
+            }
+        }
+        if last_flush.elapsed() >= FLUSH_PERIOD {
+            writer.flush_series();
+            last_flush = Instant::now();
+        }
+        if is_file && last_sync.elapsed() >= FILE_SYNC_PERIOD {
+            writer.flush_series();
+            if let Err(err) = writer.stream().flush_with_timeout(Duration::from_secs(5)) {
+                tracing::warn!(cause = %err, "flushing the recording file failed");
+            }
+            last_sync = Instant::now();
+            if let (Some(base), Some(current)) = (&base, files.last()) {
+                if rotation.is_due(file_started.elapsed(), file_len(current)) {
+                    let next = numbered_path(base, files.len() as u32 + 1);
+                    match open_file(&next, &cfg.recording_id, &known_robots) {
+                        Ok(new_rec) => {
+                            let old = writer.replace_stream(new_rec);
+                            if let Err(err) = old.flush_with_timeout(Duration::from_secs(10)) {
+                                tracing::warn!(cause = %err, "flushing a rotated file failed");
+                            }
+                            drop(old); // writes the footer: the file is complete
+                            tracing::info!(file = %next.display(), "rotated the recording");
+                            files.push(next);
+                            file_started = Instant::now();
+                        }
+                        Err(err) => {
+                            tracing::warn!(cause = %err, "rotation failed; continuing in the current file")
+                        }
+                    }
+                }
+            }
+        }
+        if !alive {
+            break;
+        }
+    }
+    writer.flush_series();
+    let timeout = if is_file {
+        Duration::from_secs(30)
+    } else {
+        Duration::from_secs(3)
+    };
+    if let Err(err) = writer.stream().flush_with_timeout(timeout) {
+        tracing::warn!(sink = if is_file { "file" } else { "remote" }, cause = %err, "final flush incomplete");
+    }
+    let stats = writer.stats();
+    drop(writer); // closes the stream: the file gets its footer
+    SinkReport {
+        name: if is_file {
+            "file".into()
+        } else {
+            "remote".into()
+        },
+        files,
+        writer: stats,
+        queue: queue.stats(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbered_paths_keep_dir_stem_and_extension() {
+        assert_eq!(
+            numbered_path(Path::new("/tmp/x/run.rrd"), 1),
+            PathBuf::from("/tmp/x/run-0001.rrd")
+        );
+        assert_eq!(
+            numbered_path(Path::new("run.rrd"), 12),
+            PathBuf::from("run-0012.rrd")
+        );
+        assert_eq!(
+            numbered_path(Path::new("run"), 3),
+            PathBuf::from("run-0003.rrd")
+        );
+    }
+
+    #[test]
+    fn rotation_is_due_on_either_limit() {
+        let r = Rotation {
+            max_age: Some(Duration::from_secs(60)),
+            max_bytes: Some(1000),
+        };
+        assert!(!r.is_due(Duration::from_secs(59), 999));
+        assert!(r.is_due(Duration::from_secs(60), 0));
+        assert!(r.is_due(Duration::ZERO, 1000));
+        assert!(!Rotation::default().is_due(Duration::from_secs(1 << 20), u64::MAX));
+        assert!(!Rotation::default().is_enabled());
+    }
+}

@@ -1,0 +1,789 @@
+//! [`RerunWriter`]: turns logger [`Event`]s into Rerun data on one [`RecordingStream`].
+//!
+//! The per-sample streams (torques, contact, truth, speed) are buffered per entity and sent as
+//! columns ([`RecordingStream::send_columns`]) on [`RerunWriter::flush_series`], with both
+//! timelines (`mbed_time` from `t_s`, `rx_time` from the receive time). The world view
+//! (body transform, contact point, force arrow) is logged row by row, but at most every
+//! [`WriterOptions::world_period_s`] of MBED time, and the trajectory strips every
+//! [`WriterOptions::trajectory_period_s`]. Static data (series names and colours, the body box,
+//! the bumper line) is logged once per robot per stream ([`RerunWriter::replace_stream`] re-logs
+//! it into a new file after rotation).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use cpe_bridge::msg::{ContactMsg, PoseMsg, TorqueMsg, TruthMsg};
+use rerun::{
+    Arrows2D, Boxes2D, LineStrips2D, Points2D, RecordingStream, RecordingStreamError, Scalars,
+    SeriesLines, TextLog, TimeColumn, Transform3D,
+};
+
+use crate::event::{Event, Payload};
+use crate::layout::{paths, TIMELINE_MBED, TIMELINE_RX};
+
+/// Robot geometry used to draw the body, the bumper and the contact point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geometry {
+    /// Track width W, m.
+    pub track_width_m: f64,
+    /// Axle to bumper line, m.
+    pub bumper_offset_m: f64,
+}
+
+impl Default for Geometry {
+    /// The reference robot of interface §3.
+    fn default() -> Self {
+        Self {
+            track_width_m: 0.375,
+            bumper_offset_m: 0.20,
+        }
+    }
+}
+
+impl Geometry {
+    /// From a robot configuration.
+    pub fn from_config(cfg: &cpe_estimator::config::RobotConfig) -> Self {
+        Self {
+            track_width_m: cfg.robot.track_width_m,
+            bumper_offset_m: cfg.robot.bumper_offset_m,
+        }
+    }
+
+    /// Body-frame point on the bumper at `from_left_m` (x forward, y left; the left wheel is at
+    /// y = +W/2, so y = W/2 − from_left).
+    pub fn bumper_point(&self, from_left_m: f64) -> [f32; 2] {
+        [
+            self.bumper_offset_m as f32,
+            (self.track_width_m / 2.0 - from_left_m) as f32,
+        ]
+    }
+}
+
+/// How rows reach Rerun.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Batching {
+    /// Buffer per entity and send columns (the default).
+    Columns,
+    /// One `log` call per row (the benchmark's baseline).
+    PerRow,
+}
+
+/// Options of a [`RerunWriter`].
+#[derive(Debug, Clone, Copy)]
+pub struct WriterOptions {
+    /// Geometry for the world view.
+    pub geometry: Geometry,
+    /// Minimum MBED time between world-view rows of one robot, s.
+    pub world_period_s: f64,
+    /// Minimum MBED time between trajectory strip updates, s.
+    pub trajectory_period_s: f64,
+    /// Flush an entity's buffered rows once it holds this many.
+    pub max_buffered_rows: usize,
+    /// Length of the force arrow per newton, m/N.
+    pub arrow_m_per_n: f64,
+    /// Batching mode.
+    pub batching: Batching,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self {
+            geometry: Geometry::default(),
+            world_period_s: 0.02,
+            trajectory_period_s: 0.2,
+            max_buffered_rows: 4096,
+            arrow_m_per_n: 0.01,
+            batching: Batching::Columns,
+        }
+    }
+}
+
+/// Column buffer of one Scalars entity with `width` values per row.
+#[derive(Debug)]
+struct Series {
+    entity: String,
+    width: usize,
+    t_s: Vec<f64>,
+    rx_ns: Vec<i64>,
+    values: Vec<f64>,
+}
+
+impl Series {
+    fn new(entity: String, width: usize) -> Self {
+        Self {
+            entity,
+            width,
+            t_s: Vec::new(),
+            rx_ns: Vec::new(),
+            values: Vec::new(),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    fn flush(&mut self, rec: &RecordingStream) -> Result<usize, RecordingStreamError> {
+        let n = self.len();
+        if n == 0 {
+            return Ok(0);
+        }
+        let times = [
+            TimeColumn::new_duration_secs(TIMELINE_MBED, self.t_s.drain(..)),
+            TimeColumn::new_timestamp_nanos_since_epoch(TIMELINE_RX, self.rx_ns.drain(..)),
+        ];
+        let cols =
+            Scalars::new(self.values.drain(..)).columns(std::iter::repeat_n(self.width, n))?;
+        rec.send_columns(self.entity.as_str(), times, cols)?;
+        Ok(n)
+    }
+}
+
+/// Trajectory strip with a minimum point spacing and a bounded length.
+#[derive(Debug, Default)]
+struct Strip {
+    points: Vec<[f32; 2]>,
+    dirty: bool,
+}
+
+impl Strip {
+    const MIN_STEP_M: f32 = 0.005;
+    const MAX_POINTS: usize = 20_000;
+
+    fn push(&mut self, p: [f32; 2]) {
+        if let Some(last) = self.points.last() {
+            let (dx, dy) = (p[0] - last[0], p[1] - last[1]);
+            if dx * dx + dy * dy < Self::MIN_STEP_M * Self::MIN_STEP_M {
+                return;
+            }
+        }
+        if self.points.len() >= Self::MAX_POINTS {
+            // Halve the resolution of the history rather than forgetting it.
+            let kept: Vec<[f32; 2]> = self.points.iter().step_by(2).copied().collect();
+            self.points = kept;
+        }
+        self.points.push(p);
+        self.dirty = true;
+    }
+}
+
+#[derive(Debug)]
+struct RobotState {
+    torque_l: Series,
+    torque_r: Series,
+    contact_pos: Series,
+    contact_force: Series,
+    contact_state: Series,
+    truth_pos: Series,
+    truth_force: Series,
+    speed: Series,
+    traj: Strip,
+    truth_traj: Strip,
+    last_world_t_s: f64,
+    last_traj_t_s: f64,
+    last_contact: Option<ContactMsg>,
+    last_truth: Option<TruthMsg>,
+    contact_drawn: bool,
+    truth_drawn: bool,
+}
+
+impl RobotState {
+    fn new(robot: &str) -> Self {
+        Self {
+            torque_l: Series::new(paths::torque(robot, "left"), 3),
+            torque_r: Series::new(paths::torque(robot, "right"), 3),
+            contact_pos: Series::new(paths::contact_from_left(robot), 3),
+            contact_force: Series::new(paths::contact_force(robot), 1),
+            contact_state: Series::new(paths::contact_state(robot), 1),
+            truth_pos: Series::new(paths::truth_from_left(robot), 1),
+            truth_force: Series::new(paths::truth_force(robot), 1),
+            speed: Series::new(paths::speed(robot), 2),
+            traj: Strip::default(),
+            truth_traj: Strip::default(),
+            last_world_t_s: f64::NEG_INFINITY,
+            last_traj_t_s: f64::NEG_INFINITY,
+            last_contact: None,
+            last_truth: None,
+            contact_drawn: false,
+            truth_drawn: false,
+        }
+    }
+
+    fn series_mut(&mut self) -> [&mut Series; 8] {
+        [
+            &mut self.torque_l,
+            &mut self.torque_r,
+            &mut self.contact_pos,
+            &mut self.contact_force,
+            &mut self.contact_state,
+            &mut self.truth_pos,
+            &mut self.truth_force,
+            &mut self.speed,
+        ]
+    }
+}
+
+/// Counters of a writer.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct WriterStats {
+    /// Events handled.
+    pub events: u64,
+    /// Entity rows sent to Rerun (a Scalars row, a world-view row, a text line…).
+    pub rows: u64,
+    /// Rerun calls that failed (serialization errors).
+    pub errors: u64,
+}
+
+/// Writes events into one recording stream.
+pub struct RerunWriter {
+    rec: RecordingStream,
+    opts: WriterOptions,
+    robots: BTreeMap<Arc<str>, RobotState>,
+    new_robots: bool,
+    stats: WriterStats,
+}
+
+impl RerunWriter {
+    /// A writer on `rec`.
+    pub fn new(rec: RecordingStream, opts: WriterOptions) -> Self {
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        Self {
+            rec,
+            opts,
+            robots: BTreeMap::new(),
+            new_robots: false,
+            stats: WriterStats::default(),
+        }
+    }
+
+    /// The stream written to.
+    pub fn stream(&self) -> &RecordingStream {
+        &self.rec
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> WriterStats {
+        self.stats
+    }
+
+    /// Robots seen so far, sorted.
+    pub fn robots(&self) -> Vec<String> {
+        self.robots.keys().map(|r| r.to_string()).collect()
+    }
+
+    /// `true` once after one or more robots appeared (the caller re-sends the blueprint).
+    pub fn take_new_robots(&mut self) -> bool {
+        std::mem::take(&mut self.new_robots)
+    }
+
+    /// Flush buffered rows into the current stream, then switch to `rec` (file rotation) and
+    /// log every known robot's static data into it. Returns the old stream.
+    pub fn replace_stream(&mut self, rec: RecordingStream) -> RecordingStream {
+        self.flush_series();
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        let old = std::mem::replace(&mut self.rec, rec);
+        let robots: Vec<Arc<str>> = self.robots.keys().cloned().collect();
+        for r in robots {
+            let res = self.log_statics(&r);
+            self.count(res);
+            if let Some(st) = self.robots.get_mut(&r) {
+                // Force a fresh world view and trajectory in the new file.
+                st.last_world_t_s = f64::NEG_INFINITY;
+                st.last_traj_t_s = f64::NEG_INFINITY;
+                st.traj.dirty = true;
+                st.truth_traj.dirty = true;
+            }
+        }
+        old
+    }
+
+    fn count(&mut self, res: Result<usize, RecordingStreamError>) {
+        match res {
+            Ok(n) => self.stats.rows += n as u64,
+            Err(err) => {
+                self.stats.errors += 1;
+                tracing::warn!(cause = %err, "rerun logging failed");
+            }
+        }
+    }
+
+    fn log_statics(&self, robot: &str) -> Result<usize, RecordingStreamError> {
+        let rec = &self.rec;
+        let g = self.opts.geometry;
+        let wheel_series = SeriesLines::new()
+            .with_names(["command", "disturbance", "reaction"])
+            .with_colors([[120, 120, 120], [230, 160, 40], [40, 120, 230]]);
+        rec.log_static(paths::torque(robot, "left"), &wheel_series)?;
+        rec.log_static(paths::torque(robot, "right"), &wheel_series)?;
+        rec.log_static(
+            paths::contact_from_left(robot),
+            &SeriesLines::new()
+                .with_names(["estimate", "estimate +1σ", "estimate −1σ"])
+                .with_colors([[40, 120, 230], [150, 190, 240], [150, 190, 240]])
+                .with_widths([2.0, 1.0, 1.0]),
+        )?;
+        rec.log_static(
+            paths::truth_from_left(robot),
+            &SeriesLines::new()
+                .with_names(["truth"])
+                .with_colors([[40, 180, 80]])
+                .with_widths([2.0]),
+        )?;
+        rec.log_static(
+            paths::contact_force(robot),
+            &SeriesLines::new()
+                .with_names(["force estimate (N)"])
+                .with_colors([[40, 120, 230]]),
+        )?;
+        rec.log_static(
+            paths::truth_force(robot),
+            &SeriesLines::new()
+                .with_names(["force truth (N)"])
+                .with_colors([[40, 180, 80]]),
+        )?;
+        rec.log_static(
+            paths::contact_state(robot),
+            &SeriesLines::new()
+                .with_names(["in contact"])
+                .with_colors([[220, 60, 60]]),
+        )?;
+        rec.log_static(
+            paths::speed(robot),
+            &SeriesLines::new().with_names(["v (m/s)", "ω (rad/s)"]),
+        )?;
+        // Body: from 0.1 m behind the axle to the bumper, a little wider than the track.
+        let rear_m = -0.10;
+        let half_w = g.track_width_m / 2.0 + 0.03;
+        let cx = (rear_m + g.bumper_offset_m) / 2.0;
+        let hx = (g.bumper_offset_m - rear_m) / 2.0;
+        rec.log_static(
+            paths::body(robot),
+            &Boxes2D::from_centers_and_half_sizes([[cx as f32, 0.0]], [[hx as f32, half_w as f32]])
+                .with_colors([[200, 200, 200]])
+                .with_labels([robot]),
+        )?;
+        rec.log_static(
+            paths::bumper(robot),
+            &LineStrips2D::new([[
+                [g.bumper_offset_m as f32, (g.track_width_m / 2.0) as f32],
+                [g.bumper_offset_m as f32, (-g.track_width_m / 2.0) as f32],
+            ]])
+            .with_colors([[250, 200, 0]])
+            .with_radii([0.008]),
+        )?;
+        Ok(10)
+    }
+
+    fn robot_state(&mut self, robot: &Arc<str>) -> &mut RobotState {
+        if !self.robots.contains_key(robot) {
+            let res = self.log_statics(robot);
+            self.count(res);
+            self.robots
+                .insert(Arc::clone(robot), RobotState::new(robot));
+            self.new_robots = true;
+        }
+        self.robots.get_mut(robot).expect("inserted above")
+    }
+
+    /// Log one event (buffered for the per-sample series).
+    pub fn handle(&mut self, ev: &Event) {
+        self.stats.events += 1;
+        let rx_ns = ev.rx_unix_ns.min(i64::MAX as u64) as i64;
+        let res = match &ev.payload {
+            Payload::Torque(m) => self.on_torque(&ev.robot, rx_ns, m),
+            Payload::Pose(m) => self.on_pose(&ev.robot, rx_ns, m),
+            Payload::Contact(m) => self.on_contact(&ev.robot, rx_ns, m),
+            Payload::Truth(m) => self.on_truth(&ev.robot, rx_ns, m),
+            Payload::Status(m) => self.on_status(&ev.robot, rx_ns, m),
+            Payload::Log(m) => {
+                self.on_log(&ev.robot, m.rx_unix_ns.min(i64::MAX as u64) as i64, &m.text)
+            }
+        };
+        self.count(res);
+        let max = self.opts.max_buffered_rows;
+        if let Some(st) = self.robots.get(&ev.robot) {
+            let full = [&st.torque_l, &st.contact_pos, &st.speed]
+                .iter()
+                .any(|s| s.len() >= max);
+            if full {
+                self.flush_robot(&ev.robot.clone());
+            }
+        }
+    }
+
+    fn push_row(
+        &mut self,
+        robot: &Arc<str>,
+        which: fn(&mut RobotState) -> &mut Series,
+        t_s: f64,
+        rx_ns: i64,
+        vals: &[f64],
+    ) -> Result<usize, RecordingStreamError> {
+        let batching = self.opts.batching;
+        let st = self.robot_state(robot);
+        let s = which(st);
+        debug_assert_eq!(vals.len(), s.width);
+        match batching {
+            Batching::Columns => {
+                s.t_s.push(t_s);
+                s.rx_ns.push(rx_ns);
+                s.values.extend_from_slice(vals);
+                Ok(0) // counted when flushed
+            }
+            Batching::PerRow => {
+                let entity = s.entity.clone();
+                self.rec.set_duration_secs(TIMELINE_MBED, t_s);
+                self.rec.set_timestamp_nanos_since_epoch(TIMELINE_RX, rx_ns);
+                self.rec.log(entity, &Scalars::new(vals.iter().copied()))?;
+                Ok(1)
+            }
+        }
+    }
+
+    fn set_times(&self, t_s: Option<f64>, rx_ns: i64) {
+        match t_s {
+            Some(t) => self.rec.set_duration_secs(TIMELINE_MBED, t),
+            None => self.rec.disable_timeline(TIMELINE_MBED),
+        }
+        self.rec.set_timestamp_nanos_since_epoch(TIMELINE_RX, rx_ns);
+    }
+
+    fn on_torque(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        m: &TorqueMsg,
+    ) -> Result<usize, RecordingStreamError> {
+        let l = [m.left.command_nm, m.left.disturbance_nm, m.left.reaction_nm];
+        let r = [
+            m.right.command_nm,
+            m.right.disturbance_nm,
+            m.right.reaction_nm,
+        ];
+        let a = self.push_row(robot, |s| &mut s.torque_l, m.t_s, rx_ns, &l)?;
+        let b = self.push_row(robot, |s| &mut s.torque_r, m.t_s, rx_ns, &r)?;
+        Ok(a + b)
+    }
+
+    fn on_contact(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        m: &ContactMsg,
+    ) -> Result<usize, RecordingStreamError> {
+        let mut n = 0;
+        if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
+            let s = m.std_m.unwrap_or(0.0);
+            n += self.push_row(
+                robot,
+                |s| &mut s.contact_pos,
+                m.t_s,
+                rx_ns,
+                &[x, x + s, x - s],
+            )?;
+        }
+        n += self.push_row(robot, |s| &mut s.contact_force, m.t_s, rx_ns, &[m.force_n])?;
+        n += self.push_row(
+            robot,
+            |s| &mut s.contact_state,
+            m.t_s,
+            rx_ns,
+            &[f64::from(u8::from(m.in_contact))],
+        )?;
+        self.robot_state(robot).last_contact = Some(*m);
+        Ok(n)
+    }
+
+    fn on_truth(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        m: &TruthMsg,
+    ) -> Result<usize, RecordingStreamError> {
+        let mut n = 0;
+        if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
+            n += self.push_row(robot, |s| &mut s.truth_pos, m.t_s, rx_ns, &[x])?;
+        }
+        n += self.push_row(robot, |s| &mut s.truth_force, m.t_s, rx_ns, &[m.force_n])?;
+        let st = self.robot_state(robot);
+        st.last_truth = Some(*m);
+        st.truth_traj.push([m.x_m as f32, m.y_m as f32]);
+        Ok(n)
+    }
+
+    fn on_pose(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        m: &PoseMsg,
+    ) -> Result<usize, RecordingStreamError> {
+        let mut n = self.push_row(
+            robot,
+            |s| &mut s.speed,
+            m.t_s,
+            rx_ns,
+            &[m.v_m_s, m.omega_rad_s],
+        )?;
+        let (world_period, traj_period, g, k) = (
+            self.opts.world_period_s,
+            self.opts.trajectory_period_s,
+            self.opts.geometry,
+            self.opts.arrow_m_per_n,
+        );
+        let st = self.robot_state(robot);
+        st.traj.push([m.x_m as f32, m.y_m as f32]);
+        let draw_world = m.t_s - st.last_world_t_s >= world_period || m.t_s < st.last_world_t_s;
+        let draw_traj = m.t_s - st.last_traj_t_s >= traj_period || m.t_s < st.last_traj_t_s;
+        if !draw_world && !draw_traj {
+            return Ok(n);
+        }
+        let contact = st
+            .last_contact
+            .filter(|c| c.in_contact)
+            .and_then(|c| c.from_left_m.map(|x| (x, c.force_n)));
+        let truth = st
+            .last_truth
+            .filter(|t| t.in_contact)
+            .and_then(|t| t.from_left_m);
+        let (was_contact, was_truth) = (st.contact_drawn, st.truth_drawn);
+        let traj = (draw_traj && st.traj.dirty).then(|| st.traj.points.clone());
+        let truth_traj = (draw_traj && st.truth_traj.dirty).then(|| st.truth_traj.points.clone());
+        if draw_world {
+            st.last_world_t_s = m.t_s;
+            st.contact_drawn = contact.is_some();
+            st.truth_drawn = truth.is_some();
+        }
+        if draw_traj {
+            st.last_traj_t_s = m.t_s;
+            st.traj.dirty = false;
+            st.truth_traj.dirty = false;
+        }
+        self.set_times(Some(m.t_s), rx_ns);
+        let rec = &self.rec;
+        if draw_world {
+            rec.log(
+                paths::robot_frame(robot),
+                &Transform3D::from_translation_rotation(
+                    [m.x_m as f32, m.y_m as f32, 0.0],
+                    rerun::RotationAxisAngle::new(
+                        [0.0, 0.0, 1.0],
+                        rerun::Angle::from_radians(m.heading_rad as f32),
+                    ),
+                ),
+            )?;
+            n += 1;
+            match contact {
+                Some((x, force_n)) => {
+                    let p = g.bumper_point(x);
+                    let len = (force_n.max(0.0) * k) as f32;
+                    rec.log(
+                        paths::contact_point(robot),
+                        &Points2D::new([p])
+                            .with_radii([0.015])
+                            .with_colors([[40, 120, 230]]),
+                    )?;
+                    // The object pushes back on the bumper: the arrow ends at the contact point.
+                    rec.log(
+                        paths::force_arrow(robot),
+                        &Arrows2D::from_vectors([[-len, 0.0]])
+                            .with_origins([[p[0] + len, p[1]]])
+                            .with_colors([[230, 60, 60]])
+                            .with_labels([format!("{force_n:.1} N")]),
+                    )?;
+                    n += 2;
+                }
+                None if was_contact => {
+                    rec.log(paths::contact_point(robot), &Points2D::clear_fields())?;
+                    rec.log(paths::force_arrow(robot), &Arrows2D::clear_fields())?;
+                    n += 2;
+                }
+                None => {}
+            }
+            match truth {
+                Some(x) => {
+                    rec.log(
+                        paths::truth_point(robot),
+                        &Points2D::new([g.bumper_point(x)])
+                            .with_radii([0.01])
+                            .with_colors([[40, 180, 80]]),
+                    )?;
+                    n += 1;
+                }
+                None if was_truth => {
+                    rec.log(paths::truth_point(robot), &Points2D::clear_fields())?;
+                    n += 1;
+                }
+                None => {}
+            }
+        }
+        if let Some(points) = traj {
+            rec.log(
+                paths::trajectory(robot),
+                &LineStrips2D::new([points])
+                    .with_colors([[40, 120, 230]])
+                    .with_radii([0.004]),
+            )?;
+            n += 1;
+        }
+        if let Some(points) = truth_traj {
+            rec.log(
+                paths::truth_trajectory(robot),
+                &LineStrips2D::new([points])
+                    .with_colors([[40, 180, 80]])
+                    .with_radii([0.002]),
+            )?;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    fn on_status(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        m: &serde_json::Map<String, serde_json::Value>,
+    ) -> Result<usize, RecordingStreamError> {
+        self.robot_state(robot);
+        let service = m
+            .get("service")
+            .and_then(|v| v.as_str())
+            .map(sanitize)
+            .unwrap_or_else(|| "service".to_owned());
+        let mut counters = Vec::new();
+        flatten_numbers("", m, &mut counters);
+        self.set_times(None, rx_ns);
+        for (name, v) in &counters {
+            self.rec
+                .log(paths::status(robot, &service, name), &Scalars::new([*v]))?;
+        }
+        Ok(counters.len())
+    }
+
+    fn on_log(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        text: &str,
+    ) -> Result<usize, RecordingStreamError> {
+        self.robot_state(robot);
+        self.set_times(None, rx_ns);
+        self.rec.log(
+            paths::log(robot),
+            &TextLog::new(text).with_level(rerun::TextLogLevel::INFO),
+        )?;
+        Ok(1)
+    }
+
+    fn flush_robot(&mut self, robot: &Arc<str>) {
+        let Some(st) = self.robots.get_mut(robot) else {
+            return;
+        };
+        let mut rows = 0usize;
+        let mut errors = 0u64;
+        for s in st.series_mut() {
+            match s.flush(&self.rec) {
+                Ok(n) => rows += n,
+                Err(err) => {
+                    errors += 1;
+                    tracing::warn!(entity = %s.entity, cause = %err, "rerun send_columns failed");
+                }
+            }
+        }
+        self.stats.rows += rows as u64;
+        self.stats.errors += errors;
+    }
+
+    /// Send every buffered row. Returns the number of rows sent.
+    pub fn flush_series(&mut self) -> usize {
+        let before = self.stats.rows;
+        let robots: Vec<Arc<str>> = self.robots.keys().cloned().collect();
+        for r in &robots {
+            self.flush_robot(r);
+        }
+        (self.stats.rows - before) as usize
+    }
+}
+
+/// Entity-path-safe name.
+fn sanitize(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// Every number (and bool, as 0/1) in a JSON object, with nested keys joined by `/`.
+fn flatten_numbers(
+    prefix: &str,
+    m: &serde_json::Map<String, serde_json::Value>,
+    out: &mut Vec<(String, f64)>,
+) {
+    for (k, v) in m {
+        let name = if prefix.is_empty() {
+            sanitize(k)
+        } else {
+            format!("{prefix}/{}", sanitize(k))
+        };
+        match v {
+            serde_json::Value::Number(n) => {
+                if let Some(f) = n.as_f64() {
+                    out.push((name, f));
+                }
+            }
+            serde_json::Value::Bool(b) => out.push((name, f64::from(u8::from(*b)))),
+            serde_json::Value::Object(inner) => flatten_numbers(&name, inner, out),
+            _ => {}
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bumper_point_follows_the_left_wheel_convention() {
+        let g = Geometry::default();
+        assert_eq!(g.bumper_point(0.0), [0.2, 0.1875]); // at the left wheel: +y
+        let mid = g.bumper_point(0.1875);
+        assert!(mid[1].abs() < 1e-6);
+        assert!(g.bumper_point(0.375)[1] < -0.18); // at the right wheel: −y
+    }
+
+    #[test]
+    fn status_numbers_are_flattened() {
+        let v: serde_json::Value = serde_json::json!({
+            "service": "bridge", "samples": 10, "lost": 0, "rate_hz": 999.5,
+            "ok": true, "name": "x", "inner": {"bad_lines": 3}
+        });
+        let mut out = Vec::new();
+        flatten_numbers("", v.as_object().expect("object"), &mut out);
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            ["inner/bad_lines", "lost", "ok", "rate_hz", "samples"]
+        );
+        assert_eq!(out[3].1, 999.5);
+    }
+
+    #[test]
+    fn strip_thins_close_points() {
+        let mut s = Strip::default();
+        for i in 0..100 {
+            s.push([i as f32 * 0.001, 0.0]); // 1 mm steps: kept every 5 mm
+        }
+        assert!(
+            s.points.len() >= 19 && s.points.len() <= 21,
+            "{}",
+            s.points.len()
+        );
+    }
+}
