@@ -82,7 +82,7 @@ pub struct SimOutput {
 }
 
 /// One contact of a run: from the first touch to the release.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ContactInterval {
     /// Index of the object in the scenario.
     pub object: usize,
@@ -109,7 +109,7 @@ pub struct ContactInterval {
 }
 
 /// Summary of a finished simulation.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct SimSummary {
     /// Samples emitted intact (valid wire sample lines).
     pub samples: u64,
@@ -380,7 +380,7 @@ impl Simulator {
             ] {
                 self.push_text(&mut wire, &line);
             }
-        } else if stream.text_every > 0 && self.period % stream.text_every == 0 {
+        } else if stream.text_every > 0 && self.period.is_multiple_of(stream.text_every) {
             let vbat = 24.0 + 0.2 * self.rng_text.normal();
             let line = format!(
                 "dbg: seq={seq} vbat={vbat:.2}V loop_us={}",

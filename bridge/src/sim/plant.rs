@@ -512,7 +512,75 @@ mod tests {
         assert!(s.x_m.abs() < 1e-9 && s.y_m.abs() < 1e-9);
     }
 
+    /// Cross-check against physics.md §2, a different formulation written out here: the
+    /// Newton–Euler substeps must satisfy M_w·θ̈ = K_t·i − τ_f(ω) − τ_ext with
+    /// τ_ext,R = −r(f_x/2 + M_z/W), τ_ext,L = −r(f_x/2 − M_z/W), while turning and pushing.
     #[test]
+    fn dynamics_match_the_wheel_space_model_of_physics_md() {
+        let rp = RobotParams::reference();
+        let (r, w) = (rp.wheel_radius_m, rp.track_width_m);
+        let (m, j) = (rp.mass_kg, rp.yaw_inertia_kg_m2);
+        let object = ObjectSpec {
+            mass_kg: 3.0,
+            floor_mu: 0.4,
+            lateral_m: 0.05,
+            world_x_m: rp.bumper_offset_m + 0.02,
+            world_y_m: 0.05,
+        };
+        let mut p = plant(vec![object]);
+        let dt = 5e-5;
+        let mut pushed = 0;
+        let mut max_lateral: f64 = 0.0;
+        for k in 0..40_000 {
+            let before = p.state;
+            let (il, ir) = (1.0, 1.0 + 0.2 * (k as f64 * dt).min(1.0));
+            p.step(dt, il, ir);
+            let after = p.state;
+            let v_dot = (after.v_m_s - before.v_m_s) / dt;
+            let w_dot = (after.omega_rad_s - before.omega_rad_s) / dt;
+            let acc_r = (v_dot + w_dot * w / 2.0) / r;
+            let acc_l = (v_dot - w_dot * w / 2.0) / r;
+            let (wl, wr) = wheel_speeds_rad_s(&rp, before.v_m_s, before.omega_rad_s);
+            let o = &p.objects[0];
+            let [fx, fy] = o.force_on_robot_body_n;
+            let m_z = rp.bumper_offset_m * fy - o.contact_lateral_m * fx;
+            let ext_r = -r * (fx / 2.0 + m_z / w);
+            let ext_l = -r * (fx / 2.0 - m_z / w);
+            let rhs_r = rp.right.torque_constant_nm_per_a * after.current_r_a
+                - rp.right.friction_nm(wr)
+                - ext_r;
+            let rhs_l = rp.left.torque_constant_nm_per_a * after.current_l_a
+                - rp.left.friction_nm(wl)
+                - ext_l;
+            let a = r * r * (m / 4.0 + j / (w * w));
+            let b = r * r * (m / 4.0 - j / (w * w));
+            let lhs_r = (a + rp.right.inertia_kg_m2) * acc_r + b * acc_l;
+            let lhs_l = b * acc_r + (a + rp.left.inertia_kg_m2) * acc_l;
+            assert!(
+                (lhs_r - rhs_r).abs() < 1e-6 * (1.0 + rhs_r.abs()),
+                "R {lhs_r} vs {rhs_r}"
+            );
+            assert!(
+                (lhs_l - rhs_l).abs() < 1e-6 * (1.0 + rhs_l.abs()),
+                "L {lhs_l} vs {rhs_l}"
+            );
+            if fx < -1.0 {
+                pushed += 1;
+                max_lateral = max_lateral.max(fy.abs());
+            }
+        }
+        assert!(
+            pushed > 20_000,
+            "it pushed for most of the run: {pushed} substeps"
+        );
+        assert!(
+            max_lateral > 0.5,
+            "and the turn produced a lateral force: {max_lateral} N"
+        );
+    }
+
+    #[test]
+    #[allow(clippy::needless_range_loop)]
     fn inverse_solves_the_coefficient_matrix() {
         let a = [
             [8.0, 0.0, -1.0, -1.0],
@@ -521,9 +589,9 @@ mod tests {
             [0.08, 0.015, 0.0, 0.05],
         ];
         let inv = invert4(a).expect("regular");
-        for i in 0..4 {
+        for (i, row) in a.iter().enumerate() {
             for j in 0..4 {
-                let v: f64 = (0..4).map(|k| a[i][k] * inv[k][j]).sum();
+                let v: f64 = (0..4).map(|k| row[k] * inv[k][j]).sum();
                 let want = if i == j { 1.0 } else { 0.0 };
                 assert!((v - want).abs() < 1e-12, "({i},{j}) = {v}");
             }
