@@ -1,0 +1,156 @@
+#!/usr/bin/env python3
+"""A real Zenoh client (eclipse-zenoh==1.10.2) against the running cpe estimator.
+
+It opens a session (client or peer mode, multicast scouting off) to --connect, waits for the
+estimator's liveliness token, prints READY, subscribes to cpe/<robot>/contact and, once enough
+messages came (with at least one in contact and one not), queries cpe/<robot>/latest. Every
+payload is checked against interface section 2: field names, JSON types, and
+from_left_m/from_right_m/std_m being null exactly when in_contact is false. Exits non-zero on
+the first failure, with the reason on stderr; prints one JSON summary line on success.
+
+    python3 tests/python/client_check.py --connect tcp/127.0.0.1:7447 --robot r1
+"""
+
+import argparse
+import json
+import sys
+import threading
+import time
+
+import zenoh
+
+NUMBER = (int, float)
+
+
+class CheckFailed(Exception):
+    pass
+
+
+def need(cond, what):
+    if not cond:
+        raise CheckFailed(what)
+
+
+def is_number(v):
+    return isinstance(v, NUMBER) and not isinstance(v, bool)
+
+
+def check_contact(c, where):
+    need(isinstance(c, dict), f"{where}: not an object: {c!r}")
+    for f in ("t_s", "force_n"):
+        need(is_number(c.get(f)), f"{where}.{f} is not a number: {c!r}")
+    need(isinstance(c.get("seq"), int) and not isinstance(c.get("seq"), bool), f"{where}.seq is not an integer: {c!r}")
+    need(isinstance(c.get("in_contact"), bool), f"{where}.in_contact is not a bool: {c!r}")
+    for f in ("from_left_m", "from_right_m", "std_m"):
+        need(f in c, f"{where}.{f} is missing: {c!r}")
+        v = c[f]
+        if c["in_contact"]:
+            need(v is None or is_number(v), f"{where}.{f} is neither a number nor null: {c!r}")
+        else:
+            need(v is None, f"{where}.{f} must be null when not in contact: {c!r}")
+    if c["in_contact"] and is_number(c["from_left_m"]) and is_number(c["from_right_m"]):
+        need(c["from_left_m"] + c["from_right_m"] > 0.0, f"{where}: from_left_m + from_right_m <= 0: {c!r}")
+
+
+def check_wheel(w, where):
+    need(isinstance(w, dict), f"{where}: not an object: {w!r}")
+    for f in ("command_nm", "disturbance_nm", "reaction_nm"):
+        need(is_number(w.get(f)), f"{where}.{f} is not a number: {w!r}")
+
+
+def check_latest(j, robot):
+    need(isinstance(j, dict), f"latest: not an object: {j!r}")
+    for part in ("torque", "pose", "contact"):
+        need(part in j, f"latest.{part} is missing: {j!r}")
+    t = j["torque"]
+    need(is_number(t.get("t_s")) and isinstance(t.get("seq"), int), f"latest.torque t_s/seq: {t!r}")
+    check_wheel(t.get("left"), "latest.torque.left")
+    check_wheel(t.get("right"), "latest.torque.right")
+    p = j["pose"]
+    for f in ("t_s", "x_m", "y_m", "heading_rad", "v_m_s", "omega_rad_s"):
+        need(is_number(p.get(f)), f"latest.pose.{f} is not a number: {p!r}")
+    need(isinstance(p.get("seq"), int), f"latest.pose.seq is not an integer: {p!r}")
+    check_contact(j["contact"], "latest.contact")
+    if "robot" in j:
+        need(j["robot"] == robot, f"latest.robot is {j['robot']!r}, expected {robot!r}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--connect", required=True, help="endpoint of the estimator, e.g. tcp/127.0.0.1:7447")
+    ap.add_argument("--robot", default="r1")
+    ap.add_argument("--mode", choices=("client", "peer"), default="client")
+    ap.add_argument("--min-messages", type=int, default=200)
+    ap.add_argument("--timeout-s", type=float, default=30.0)
+    args = ap.parse_args()
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(args.mode))
+    conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    deadline = time.monotonic() + args.timeout_s
+    try:
+        # The estimator is up once its liveliness token is visible.
+        alive_key = f"cpe/{args.robot}/alive/estimator"
+        while True:
+            if any(r.ok is not None for r in session.liveliness().get(alive_key, timeout=1.0)):
+                break
+            need(time.monotonic() < deadline, f"no liveliness token {alive_key} within {args.timeout_s} s")
+            time.sleep(0.05)
+
+        lock = threading.Lock()
+        messages = []
+        bad = []
+
+        def on_contact(sample):
+            try:
+                need(str(sample.encoding) == "application/json", f"contact encoding is {sample.encoding}")
+                c = json.loads(sample.payload.to_bytes())
+                check_contact(c, f"cpe/{args.robot}/contact")
+                with lock:
+                    messages.append(c)
+            except (CheckFailed, ValueError) as e:
+                with lock:
+                    bad.append(str(e))
+
+        sub = session.declare_subscriber(f"cpe/{args.robot}/contact", on_contact)
+        time.sleep(0.3)  # let the subscription reach the estimator
+        print("READY", flush=True)
+
+        while True:
+            with lock:
+                need(not bad, bad[0] if bad else "")
+                n = len(messages)
+                states = {m["in_contact"] for m in messages}
+            if n >= args.min_messages and states == {True, False}:
+                break
+            need(
+                time.monotonic() < deadline,
+                f"only {n} contact messages (states seen {sorted(states)}) within {args.timeout_s} s",
+            )
+            time.sleep(0.05)
+        sub.undeclare()
+
+        replies = list(session.get(f"cpe/{args.robot}/latest", timeout=5.0))
+        oks = [r.ok for r in replies if r.ok is not None]
+        errs = [r.err.payload.to_string() for r in replies if r.err is not None]
+        need(len(oks) == 1, f"expected one latest reply, got {len(oks)} (errors: {errs})")
+        need(str(oks[0].key_expr) == f"cpe/{args.robot}/latest", f"latest answered on {oks[0].key_expr}")
+        latest = json.loads(oks[0].payload.to_bytes())
+        check_latest(latest, args.robot)
+        with lock:
+            in_contact = sum(1 for m in messages if m["in_contact"])
+            total = len(messages)
+        print(json.dumps({"ok": True, "mode": args.mode, "contact_messages": total, "in_contact": in_contact,
+                          "latest_seq": latest["contact"]["seq"]}), flush=True)
+    except CheckFailed as e:
+        print(f"client_check FAILED: {e}", file=sys.stderr, flush=True)
+        return 1
+    finally:
+        session.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
