@@ -480,22 +480,19 @@ impl Simulator {
 
     /// A damaged copy of `line` (which ends in `\r\n`): a flipped digit or a truncation.
     fn corrupt(&mut self, line: &[u8]) -> Vec<u8> {
-        let body = &line[..line.len() - 2];
-        let mut out = if self.rng_loss.chance(0.5) {
-            // Change one digit of the payload: the checksum no longer matches.
+        let body = line.strip_suffix(b"\r\n").unwrap_or(line);
+        let star = body.iter().rposition(|&b| b == b'*').unwrap_or(body.len());
+        let digits: Vec<usize> = (6..star).filter(|&i| body[i].is_ascii_digit()).collect();
+        let mut out = if !digits.is_empty() && self.rng_loss.chance(0.5) {
+            // Change one payload digit to another: the checksum no longer matches.
             let mut v = body.to_vec();
-            let star = v.iter().rposition(|&b| b == b'*').unwrap_or(v.len());
-            let digits: Vec<usize> = (6..star).filter(|&i| v[i].is_ascii_digit()).collect();
-            if let Some(&i) =
-                digits.get(self.rng_loss.range_i64(0, digits.len() as i64 - 1) as usize)
-            {
-                v[i] = b'0' + (v[i] - b'0' + 1 + self.rng_loss.range_i64(0, 8) as u8) % 10;
-            }
+            let i = digits[self.rng_loss.range_i64(0, digits.len() as i64 - 1) as usize];
+            v[i] = b'0' + (v[i] - b'0' + 1 + self.rng_loss.range_i64(0, 8) as u8) % 10;
             v
         } else {
             // Cut short: at least one checksum digit is lost.
-            let cut = self.rng_loss.range_i64(1, body.len() as i64 - 2) as usize;
-            body[..cut].to_vec()
+            let cut = self.rng_loss.range_i64(1, (body.len() as i64 - 2).max(1)) as usize;
+            body[..cut.min(body.len())].to_vec()
         };
         out.extend_from_slice(b"\r\n");
         out

@@ -262,8 +262,15 @@ fn same_seed_gives_identical_bytes_and_another_seed_differs() {
 
 #[test]
 fn every_wire_line_parses_except_the_corrupted_ones() {
-    for name in ["demo", "wrap", "coarse_encoder", "straight_left"] {
-        let (wire, truth, summary) = capture(name, SEED);
+    let runs = [
+        ("demo", SEED),
+        ("wrap", 1),
+        ("wrap", 2),
+        ("coarse_encoder", 3),
+        ("straight_left", 4),
+    ];
+    for (name, seed) in runs {
+        let (wire, truth, summary) = capture(name, seed);
         let (samples, d) = decode(&wire);
         assert!(d.pending().is_empty(), "{name}: no partial line at the end");
         assert_eq!(d.stats.samples, summary.samples, "{name}");
