@@ -1,0 +1,294 @@
+//! The `cpe-estimator run` and `query` command lines, as a user meets them.
+//!
+//! Each test starts the real binary on loopback (explicit endpoints, free ports) and checks what
+//! it prints and how it exits: a query nobody answers, a bad config, a port in use, and boot
+//! order (an estimator started before its router or its bridge keeps running, estimates once the
+//! other side appears, and stops cleanly on SIGTERM).
+
+use std::io::Read;
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use cpe_bridge::msg::{keys, RawMsg, ENCODING_JSON};
+use cpe_bridge::net::{Mode, ZenohArgs};
+use cpe_estimator::config::REFERENCE_TOML;
+
+const BIN: &str = env!("CARGO_BIN_EXE_cpe-estimator");
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("bind 127.0.0.1:0")
+}
+
+fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// A config file with `text`, in a fresh folder under the temp dir.
+fn write_config(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cpe-service-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("robot.toml");
+    std::fs::write(&path, text).expect("write config");
+    path
+}
+
+/// Run to completion, killing it after `limit`.
+fn run_bounded(args: &[&str], limit: Duration) -> (Output, Duration) {
+    let started = Instant::now();
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start cpe-estimator");
+    loop {
+        if child.try_wait().expect("wait").is_some() {
+            break;
+        }
+        if started.elapsed() > limit {
+            child.kill().ok();
+            panic!("cpe-estimator {args:?} still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let elapsed = started.elapsed();
+    (child.wait_with_output().expect("output"), elapsed)
+}
+
+fn stderr_of(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn query_with_nothing_answering_fails_clearly_within_the_timeout() {
+    let port = free_port();
+    let (out, elapsed) = run_bounded(
+        &[
+            "query",
+            "r1",
+            "--timeout-ms",
+            "700",
+            "--connect",
+            &endpoint(port),
+        ],
+        Duration::from_secs(20),
+    );
+    let err = stderr_of(&out);
+    assert!(!out.status.success(), "query must fail when nobody answers");
+    assert!(
+        err.contains("no estimator answered cpe/r1/latest within 700 ms"),
+        "stderr: {err}"
+    );
+    assert!(
+        out.stdout.is_empty(),
+        "nothing on stdout: {:?}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    // The timeout bounds the wait (plus session start-up and shutdown).
+    assert!(elapsed < Duration::from_secs(10), "query took {elapsed:?}");
+}
+
+#[test]
+fn a_bad_config_names_the_key_and_does_not_start() {
+    let port = free_port();
+    let cases = [
+        (
+            "negative-mass",
+            REFERENCE_TOML.replace("mass_kg = 8.0", "mass_kg = -8.0"),
+            "robot.mass_kg",
+        ),
+        (
+            "missing-radius",
+            REFERENCE_TOML.replace("wheel_radius_m = 0.05\n", ""),
+            "wheel_radius_m",
+        ),
+        (
+            "zero-counts",
+            REFERENCE_TOML.replacen("counts_per_rev = 4096", "counts_per_rev = 0", 1),
+            "counts_per_rev",
+        ),
+    ];
+    for (name, text, key) in cases {
+        assert_ne!(text, REFERENCE_TOML, "{name}: the case changed the config");
+        let path = write_config(name, &text);
+        let (out, _) = run_bounded(
+            &[
+                "run",
+                "--config",
+                path.to_str().expect("utf-8 path"),
+                "--listen",
+                &endpoint(port),
+            ],
+            Duration::from_secs(20),
+        );
+        let err = stderr_of(&out);
+        assert!(!out.status.success(), "{name}: must not start");
+        assert!(err.contains(key), "{name}: the error names `{key}`: {err}");
+    }
+}
+
+#[test]
+fn duplicate_robot_ids_are_an_error() {
+    let port = free_port();
+    let path = write_config("dup", REFERENCE_TOML);
+    let p = path.to_str().expect("utf-8 path");
+    let (out, _) = run_bounded(
+        &[
+            "run",
+            "--config",
+            p,
+            "--config",
+            p,
+            "--listen",
+            &endpoint(port),
+        ],
+        Duration::from_secs(20),
+    );
+    let err = stderr_of(&out);
+    assert!(!out.status.success());
+    assert!(err.contains("duplicate robot id \"r1\""), "stderr: {err}");
+}
+
+#[test]
+fn a_port_in_use_is_one_clear_error() {
+    let busy = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let port = busy.local_addr().expect("addr").port();
+    let path = write_config("busy", REFERENCE_TOML);
+    let (out, _) = run_bounded(
+        &[
+            "run",
+            "--config",
+            path.to_str().expect("utf-8 path"),
+            "--listen",
+            &endpoint(port),
+        ],
+        Duration::from_secs(20),
+    );
+    let err = stderr_of(&out);
+    assert!(!out.status.success(), "must not run on a busy port");
+    assert!(err.contains("cannot open zenoh session"), "stderr: {err}");
+    assert!(
+        err.contains(&endpoint(port)),
+        "the error names the endpoint: {err}"
+    );
+    assert_eq!(err.matches("Error:").count(), 1, "exactly one error: {err}");
+    drop(busy);
+}
+
+/// Start `cpe-estimator run` in the background.
+fn spawn_run(config: &PathBuf, zenoh: &[&str]) -> Child {
+    Command::new(BIN)
+        .args(["run", "--config", config.to_str().expect("utf-8 path")])
+        .args(zenoh)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start cpe-estimator run")
+}
+
+/// SIGTERM the child and expect a clean exit within 10 s.
+fn terminate(mut child: Child) {
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill -TERM");
+    assert!(status.success());
+    let started = Instant::now();
+    let exit = loop {
+        if let Some(exit) = child.try_wait().expect("wait") {
+            break exit;
+        }
+        if started.elapsed() > Duration::from_secs(10) {
+            child.kill().ok();
+            panic!("cpe-estimator did not stop within 10 s of SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        e.read_to_string(&mut err).ok();
+    }
+    assert!(exit.success(), "clean exit on SIGTERM ({exit}): {err}");
+}
+
+/// Open `other` (the late bridge side), publish raw samples for r1 and wait for contact.
+async fn late_side_gets_estimates(other: ZenohArgs) {
+    let session = other.open().await.expect("late session");
+    let got = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let got_in = std::sync::Arc::clone(&got);
+    let _sub = session
+        .declare_subscriber(keys::contact("r1"))
+        .callback(move |_| {
+            got_in.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .await
+        .expect("contact subscriber");
+    let raw = session
+        .declare_publisher(keys::raw("r1"))
+        .encoding(zenoh::bytes::Encoding::from(ENCODING_JSON))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .await
+        .expect("raw publisher");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut seq = 0u32;
+    while got.load(std::sync::atomic::Ordering::Relaxed) < 100 {
+        assert!(
+            Instant::now() < deadline,
+            "no estimates within 20 s of the late side coming up"
+        );
+        for _ in 0..10 {
+            let s = cpe_bridge::wire::Sample {
+                seq,
+                t_us: seq.wrapping_mul(1000),
+                enc_l: 0,
+                enc_r: 0,
+                i_l_ma: 0,
+                i_r_ma: 0,
+                iref_l_ma: 0,
+                iref_r_ma: 0,
+            };
+            raw.put(serde_json::to_vec(&RawMsg::new(&s, 0)).expect("json"))
+                .await
+                .expect("put");
+            seq += 1;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    session.close().await.expect("close");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn boot_order_does_not_matter_and_sigterm_stops_cleanly() {
+    let path = write_config("boot", REFERENCE_TOML);
+    for mode in [Mode::Client, Mode::Peer] {
+        let port = free_port();
+        let mut zenoh_flags = vec!["--connect".to_owned(), endpoint(port)];
+        if mode == Mode::Client {
+            zenoh_flags.extend(["--mode".to_owned(), "client".to_owned()]);
+        }
+        let flags: Vec<&str> = zenoh_flags.iter().map(String::as_str).collect();
+        let mut child = spawn_run(&path, &flags);
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        assert!(
+            child.try_wait().expect("wait").is_none(),
+            "{mode:?}: the estimator keeps running while nothing is up at {port}"
+        );
+        // Now the router (for a client) or the bridge peer comes up on that port.
+        let other = ZenohArgs {
+            listen: vec![endpoint(port)],
+            mode: Some(if mode == Mode::Client {
+                Mode::Router
+            } else {
+                Mode::Peer
+            }),
+            ..ZenohArgs::default()
+        };
+        late_side_gets_estimates(other).await;
+        terminate(child);
+    }
+}
