@@ -1,14 +1,257 @@
-//! Offline estimation. STUB: the core helper replaces this file.
+//! `cpe-estimator offline`: the estimation core over a recorded capture, no Zenoh.
+//!
+//! The capture is read exactly as it came off the serial port (or from stdin with `-`), in
+//! 64 KiB chunks through [`cpe_bridge::wire::LineDecoder`], so memory stays constant however long
+//! the file is. Every decoded sample goes through the same [`Estimator::step`] as the live
+//! service, and one JSON line `{"torque": …, "pose": …, "contact": …}` (interface §2 fields) is
+//! written per sample to `--output` or stdout, buffered. A progress bar (by bytes read) is shown
+//! on stderr only when stderr is a terminal and the input is a large file; a summary (samples,
+//! lost, bad lines, text lines, contacts) goes to stderr at the end.
+//!
+//! The pipeline is `--pipeline`, else `[estimator] pipeline` in the config, else
+//! [`PipelineKind::DEFAULT`]. The output depends only on the input bytes and the config.
+
+use std::fs::File;
+use std::io::{self, BufWriter, IsTerminal, Read, Write};
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use cpe_bridge::msg::LatestMsg;
+use cpe_bridge::wire::{DecodeStats, Frame, LineDecoder};
+
+use crate::config::RobotConfig;
+use crate::core::{Estimator, PipelineKind, Stats};
+
+/// Inputs larger than this get a progress bar (when stderr is a terminal).
+const PROGRESS_MIN_BYTES: u64 = 8 << 20;
+/// Read chunk size.
+const CHUNK_BYTES: usize = 64 << 10;
 
 /// `cpe-estimator offline` arguments.
-#[derive(Debug, clap::Args)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct OfflineArgs {
     /// Robot configuration (TOML).
     #[arg(long)]
-    pub config: std::path::PathBuf,
+    pub config: PathBuf,
+    /// Raw capture, exactly as it came off the serial port (`-` for stdin).
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Where to write the JSON lines (default: stdout).
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Observer pipeline (default: `[estimator] pipeline` in the config, else the built-in
+    /// default).
+    #[arg(long)]
+    pub pipeline: Option<PipelineKind>,
 }
 
-/// Run offline estimation.
-pub fn run(_args: OfflineArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+/// What an offline run saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct Summary {
+    /// Bytes read.
+    pub bytes: u64,
+    /// Decoder counters (samples, text lines, bad lines).
+    pub decode: DecodeStats,
+    /// Estimator counters (samples, lost, resets, contacts).
+    pub estimator: Stats,
+}
+
+/// The pipeline to run: the flag, then the config, then the default.
+pub fn choose_pipeline(
+    flag: Option<PipelineKind>,
+    cfg: &RobotConfig,
+) -> anyhow::Result<PipelineKind> {
+    if let Some(p) = flag {
+        return Ok(p);
+    }
+    match &cfg.estimator.pipeline {
+        Some(name) => name
+            .parse()
+            .map_err(|e: String| anyhow::anyhow!("config key `estimator.pipeline`: {e}")),
+        None => Ok(PipelineKind::DEFAULT),
+    }
+}
+
+/// Estimate over `input`, writing one JSON line per sample to `output`. `on_progress` gets the
+/// bytes read so far after each chunk.
+pub fn process(
+    cfg: &RobotConfig,
+    pipeline: PipelineKind,
+    input: &mut dyn Read,
+    output: &mut dyn Write,
+    mut on_progress: impl FnMut(u64),
+) -> anyhow::Result<Summary> {
+    let mut est = Estimator::new(cfg, pipeline);
+    let mut dec = LineDecoder::new();
+    let mut buf = vec![0u8; CHUNK_BYTES];
+    let mut bytes = 0u64;
+    loop {
+        let n = match input.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e).context("reading the input"),
+        };
+        bytes += n as u64;
+        dec.extend(&buf[..n]);
+        while let Some(frame) = dec.next_frame() {
+            match frame {
+                Frame::Sample(s) => {
+                    let o = est.step(&s);
+                    let line = LatestMsg {
+                        torque: o.torque,
+                        pose: o.pose,
+                        contact: o.contact,
+                    };
+                    serde_json::to_writer(&mut *output, &line).context("writing the output")?;
+                    output.write_all(b"\n").context("writing the output")?;
+                }
+                Frame::Text(t) => tracing::trace!(text = %t, "firmware text line"),
+                Frame::Bad(e) => tracing::debug!(cause = %e, "bad line dropped"),
+            }
+        }
+        on_progress(bytes);
+    }
+    if !dec.pending().is_empty() {
+        tracing::warn!(
+            bytes = dec.pending().len(),
+            "input ends inside a line; partial line ignored"
+        );
+    }
+    output.flush().context("writing the output")?;
+    Ok(Summary {
+        bytes,
+        decode: dec.stats,
+        estimator: est.stats(),
+    })
+}
+
+/// Run offline estimation (the `offline` subcommand).
+pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
+    let cfg = RobotConfig::load(&args.config)?;
+    let pipeline = choose_pipeline(args.pipeline, &cfg)?;
+    let stdin = args.input.as_os_str() == "-";
+    let (mut input, size): (Box<dyn Read>, Option<u64>) = if stdin {
+        (Box::new(io::stdin().lock()), None)
+    } else {
+        let f = File::open(&args.input)
+            .with_context(|| format!("cannot open input {}", args.input.display()))?;
+        let meta = f
+            .metadata()
+            .with_context(|| format!("cannot read input {}", args.input.display()))?;
+        if meta.is_dir() {
+            bail!(
+                "input {} is a directory, not a capture file",
+                args.input.display()
+            );
+        }
+        (Box::new(f), Some(meta.len()))
+    };
+    let mut output: Box<dyn Write> = match &args.output {
+        Some(p) => Box::new(BufWriter::with_capacity(
+            1 << 16,
+            File::create(p).with_context(|| format!("cannot create output {}", p.display()))?,
+        )),
+        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
+    };
+    let bar = match size {
+        Some(n) if n >= PROGRESS_MIN_BYTES && io::stderr().is_terminal() => {
+            let bar = indicatif::ProgressBar::new(n);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{bar:40} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
+            ) {
+                bar.set_style(style);
+            }
+            Some(bar)
+        }
+        _ => None,
+    };
+    let summary = process(&cfg, pipeline, &mut input, &mut output, |b| {
+        if let Some(bar) = &bar {
+            bar.set_position(b);
+        }
+    })
+    .with_context(|| format!("offline estimation of {}", args.input.display()))?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    eprintln!(
+        "offline ({pipeline}): {} samples, {} lost, {} bad lines, {} text lines, {} contacts, {} resets",
+        summary.estimator.samples,
+        summary.estimator.lost,
+        summary.decode.bad_lines,
+        summary.decode.text_lines,
+        summary.estimator.contacts,
+        summary.estimator.resets,
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cpe_bridge::wire::{encode, Sample};
+
+    #[test]
+    fn output_is_one_json_line_per_sample_with_interface_fields() {
+        let mut input = Vec::new();
+        input.extend_from_slice(b"boot v1.2\r\n");
+        for k in 0..50u32 {
+            input.extend_from_slice(
+                encode(&Sample {
+                    seq: k,
+                    t_us: k * 1000,
+                    ..Sample::default()
+                })
+                .as_bytes(),
+            );
+        }
+        input.extend_from_slice(b"$CPE1,garbage*00\r\n");
+        let mut out = Vec::new();
+        let s = process(
+            &RobotConfig::reference(),
+            PipelineKind::DEFAULT,
+            &mut input.as_slice(),
+            &mut out,
+            |_| {},
+        )
+        .expect("process");
+        assert_eq!(s.estimator.samples, 50);
+        assert_eq!(s.decode.text_lines, 1);
+        assert_eq!(s.decode.bad_lines, 1);
+        let text = String::from_utf8(out).expect("utf8");
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 50);
+        let v: serde_json::Value = serde_json::from_str(lines[49]).expect("json");
+        for key in ["t_s", "seq", "left", "right"] {
+            assert!(v["torque"].get(key).is_some(), "torque.{key}");
+        }
+        for key in ["command_nm", "disturbance_nm", "reaction_nm"] {
+            assert!(v["torque"]["left"].get(key).is_some(), "torque.left.{key}");
+        }
+        for key in ["x_m", "y_m", "heading_rad", "v_m_s", "omega_rad_s"] {
+            assert!(v["pose"].get(key).is_some(), "pose.{key}");
+        }
+        assert_eq!(v["contact"]["in_contact"], false);
+        assert!(v["contact"]["from_left_m"].is_null() && v["contact"]["from_right_m"].is_null());
+        assert!((v["pose"]["t_s"].as_f64().expect("t_s") - 0.049).abs() < 1e-9);
+    }
+
+    #[test]
+    fn pipeline_precedence_is_flag_then_config_then_default() {
+        let mut cfg = RobotConfig::reference();
+        assert_eq!(
+            choose_pipeline(None, &cfg).expect("default"),
+            PipelineKind::DEFAULT
+        );
+        cfg.estimator.pipeline = Some("paper".into());
+        assert_eq!(
+            choose_pipeline(None, &cfg).expect("config"),
+            PipelineKind::Paper
+        );
+        assert_eq!(
+            choose_pipeline(Some(PipelineKind::Kalman), &cfg).expect("flag"),
+            PipelineKind::Kalman
+        );
+    }
 }

@@ -163,7 +163,7 @@ impl Estimator {
             wheel_radius_m: model.wheel_radius_m,
             bumper_offset_m: model.bumper_offset_m,
             min_force_n: e.min_contact_force_n,
-            enter_sigmas: if paper { 0.0 } else { 6.0 },
+            enter_sigmas: 6.0,
             noise_floor_n: 0.05,
             exit_ratio: 0.5,
             enter_dwell_s: 0.010,

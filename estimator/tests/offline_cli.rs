@@ -1,0 +1,155 @@
+//! The `cpe-estimator offline` command line, run as a real process on a simulated capture.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_cpe-estimator");
+
+/// A fresh scratch directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cpe-offline-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// Write the `straight_paper` capture and its nominal config into `dir`.
+fn capture(dir: &Path) -> (PathBuf, PathBuf) {
+    let wire = dir.join("capture.raw");
+    let truth = dir.join("truth.jsonl");
+    let config = dir.join("r1.toml");
+    let mut w = std::fs::File::create(&wire).expect("wire");
+    let mut t = std::fs::File::create(&truth).expect("truth");
+    let summary =
+        cpe_bridge::sim::write_capture("straight_paper", 7, &mut w, &mut t).expect("capture");
+    assert!(summary.samples > 1000);
+    let sim = cpe_bridge::sim::Simulator::new("straight_paper", 7).expect("sim");
+    std::fs::write(&config, sim.nominal_config_toml("r1")).expect("config");
+    (wire, config)
+}
+
+fn offline(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .arg("offline")
+        .args(args)
+        .output()
+        .expect("run cpe-estimator")
+}
+
+#[test]
+fn identical_input_gives_identical_output() {
+    let dir = scratch("identical");
+    let (wire, config) = capture(&dir);
+    let (a, b) = (dir.join("a.jsonl"), dir.join("b.jsonl"));
+    for out in [&a, &b] {
+        let o = offline(&[
+            "--config",
+            config.to_str().expect("utf8"),
+            "--input",
+            wire.to_str().expect("utf8"),
+            "--output",
+            out.to_str().expect("utf8"),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            stderr.contains("samples") && stderr.contains("contacts"),
+            "{stderr}"
+        );
+    }
+    let (ta, tb) = (std::fs::read(&a).expect("a"), std::fs::read(&b).expect("b"));
+    assert!(!ta.is_empty());
+    assert_eq!(ta, tb, "two runs on the same capture differ");
+    // The push at 0.215 m from the left is found in the output.
+    let text = String::from_utf8(ta).expect("utf8");
+    let xs: Vec<f64> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v["contact"]["from_left_m"].as_f64())
+        .collect();
+    assert!(xs.len() > 1000, "{} positions", xs.len());
+    let mut sorted = xs.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    assert!((median - 0.215).abs() < 0.01, "median from_left {median}");
+    // stdout and --pipeline work too, and the pipeline changes the numbers.
+    let o = offline(&[
+        "--config",
+        config.to_str().expect("utf8"),
+        "--input",
+        wire.to_str().expect("utf8"),
+        "--pipeline",
+        "paper",
+    ]);
+    assert!(o.status.success());
+    assert_eq!(
+        o.stdout.iter().filter(|&&b| b == b'\n').count(),
+        text.lines().count()
+    );
+    assert_ne!(o.stdout, text.as_bytes());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_config_or_missing_input_fail_clearly() {
+    let dir = scratch("errors");
+    let (wire, config) = capture(&dir);
+    // A config with an impossible value names the key.
+    let bad = dir.join("bad.toml");
+    let text = std::fs::read_to_string(&config).expect("config");
+    let broken = text.replacen("mass_kg = ", "mass_kg = -", 1);
+    assert_ne!(broken, text);
+    std::fs::write(&bad, broken).expect("write");
+    let o = offline(&[
+        "--config",
+        bad.to_str().expect("utf8"),
+        "--input",
+        wire.to_str().expect("utf8"),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("robot.mass_kg"), "{err}");
+    assert!(o.stdout.is_empty());
+    // A missing input file is named.
+    let missing = dir.join("nope.raw");
+    let o = offline(&[
+        "--config",
+        config.to_str().expect("utf8"),
+        "--input",
+        missing.to_str().expect("utf8"),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("nope.raw"), "{err}");
+    // A missing config file is named.
+    let o = offline(&[
+        "--config",
+        "/nonexistent/r9.toml",
+        "--input",
+        wire.to_str().expect("utf8"),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/r9.toml"));
+    // An unwritable output is named.
+    let o = offline(&[
+        "--config",
+        config.to_str().expect("utf8"),
+        "--input",
+        wire.to_str().expect("utf8"),
+        "--output",
+        "/nonexistent/dir/out.jsonl",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/dir/out.jsonl"));
+    // An unknown pipeline is rejected by the flag parser.
+    let o = offline(&[
+        "--config",
+        config.to_str().expect("utf8"),
+        "--input",
+        wire.to_str().expect("utf8"),
+        "--pipeline",
+        "magic",
+    ]);
+    assert!(!o.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
