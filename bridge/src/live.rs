@@ -1,10 +1,36 @@
-//! `cpe-bridge sim` live mode. STUB: the bridge-services helper replaces this file.
+//! `cpe-bridge sim` live mode: the simulated robot in real time, on Zenoh or on a serial device.
+//!
+//! Data flow: a blocking thread steps [`Simulator`] once per sample period (scaled by
+//! [`LiveSimOptions::speed`]), sleeping to absolute deadlines `start + n·period`, so a late
+//! wake-up is caught up by the next samples and never accumulates as drift. It then either
+//! * hands each sample (as sent, `SimOutput::sample`) to the [`Outlet`], which publishes it as
+//!   `RawMsg` on `cpe/<robot>/raw`; the firmware text in the wire bytes goes to
+//!   `cpe/<robot>/log` and corrupted lines are counted in the status, as the serial bridge
+//!   would see them; or
+//! * with [`LiveSimOptions::serial_out`], writes the exact wire bytes (`SimOutput::wire`, with
+//!   its firmware text and corrupted lines) to that serial device, for example one end of a
+//!   pseudo-terminal pair read by `cpe-bridge serial`.
+//!
+//! Truth is always published on `cpe/<robot>/truth`. The simulator shares no code with the
+//! estimator.
 
+use std::io::Write;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
+use anyhow::Context;
+use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
-/// Options of the live simulated robot.
+use crate::msg::unix_ns_now;
+use crate::outlet::{Event, Outlet, OutletConfig};
+use crate::sim::Simulator;
+use crate::status::{BridgeStats, Counters, SeqTracker};
+use crate::wire::{Frame, LineDecoder};
+
+/// Options of the live simulated robot. Build with [`LiveSimOptions::new`] or
+/// `..Default::default()`.
 #[derive(Debug, Clone)]
 pub struct LiveSimOptions {
     /// Scenario name.
@@ -16,15 +42,240 @@ pub struct LiveSimOptions {
     /// Write wire lines to this serial device instead of publishing `raw` (truth is still
     /// published on Zenoh).
     pub serial_out: Option<PathBuf>,
-    /// Real-time factor (1.0 = real time).
+    /// Real-time factor (1.0 = real time, 2.0 = twice as fast).
     pub speed: f64,
+    /// Baud rate set on the `serial_out` device.
+    pub baud: u32,
+    /// Period of `cpe/<robot>/status`.
+    pub status_interval: Duration,
+}
+
+impl Default for LiveSimOptions {
+    fn default() -> Self {
+        Self {
+            scenario: "straight_center".to_owned(),
+            seed: 1,
+            robot: "r1".to_owned(),
+            serial_out: None,
+            speed: 1.0,
+            baud: 115_200,
+            status_interval: Duration::from_secs(1),
+        }
+    }
+}
+
+impl LiveSimOptions {
+    /// Scenario `scenario` with `seed` for `robot`, in real time, published on Zenoh.
+    pub fn new(scenario: impl Into<String>, seed: u64, robot: impl Into<String>) -> Self {
+        Self {
+            scenario: scenario.into(),
+            seed,
+            robot: robot.into(),
+            ..Self::default()
+        }
+    }
+}
+
+/// What a live run did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct LiveSummary {
+    /// Counters; `samples` are the samples published (or written to `serial_out`).
+    #[serde(flatten)]
+    pub stats: BridgeStats,
+    /// Sample periods stepped (including periods whose sample the simulator dropped).
+    pub periods: u64,
+    /// Largest lateness of a sample behind its deadline, s.
+    pub max_late_s: f64,
+    /// Whether the scenario ran to its end (false if cancelled).
+    pub complete: bool,
 }
 
 /// Run the simulated robot in real time until the scenario ends or `cancel` fires.
 pub async fn run(
-    _session: zenoh::Session,
-    _opts: LiveSimOptions,
-    _cancel: CancellationToken,
+    session: zenoh::Session,
+    opts: LiveSimOptions,
+    cancel: CancellationToken,
 ) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+    run_summary(session, opts, cancel).await.map(|_| ())
+}
+
+/// [`run`], returning what was done.
+pub async fn run_summary(
+    session: zenoh::Session,
+    opts: LiveSimOptions,
+    cancel: CancellationToken,
+) -> anyhow::Result<LiveSummary> {
+    anyhow::ensure!(
+        opts.speed.is_finite() && opts.speed > 0.0,
+        "--speed must be a positive number, got {}",
+        opts.speed
+    );
+    anyhow::ensure!(!opts.robot.is_empty(), "the robot id must not be empty");
+    // Fail early on an unknown scenario, before declaring anything.
+    Simulator::new(&opts.scenario, opts.seed)?;
+    let serial_out = opts.serial_out.is_some();
+    let outlet = Outlet::declare(
+        &session,
+        OutletConfig {
+            robot: opts.robot.clone(),
+            service: if serial_out { "sim" } else { "bridge" },
+            source: "sim",
+            publish_raw: !serial_out,
+            status_interval: opts.status_interval,
+        },
+    )
+    .await?;
+    let counters = Arc::new(Counters::new());
+    let (tx, rx) = mpsc::channel(1024);
+    let stop = cancel.child_token();
+    let stepper = {
+        let (counters, stop, opts) = (counters.clone(), stop.clone(), opts.clone());
+        tokio::task::spawn_blocking(move || step_real_time(&opts, &counters, &tx, &stop))
+    };
+    let published = outlet.run(rx, counters.clone()).await;
+    stop.cancel();
+    let stepped = stepper.await.context("simulator thread join")?;
+    published?;
+    let mut summary = stepped?;
+    summary.stats = counters.snapshot();
+    tracing::info!(
+        robot = %opts.robot,
+        scenario = %opts.scenario,
+        samples = summary.stats.samples,
+        periods = summary.periods,
+        max_late_ms = summary.max_late_s * 1e3,
+        complete = summary.complete,
+        "simulation finished"
+    );
+    Ok(summary)
+}
+
+fn step_real_time(
+    opts: &LiveSimOptions,
+    counters: &Counters,
+    tx: &mpsc::Sender<Event>,
+    cancel: &CancellationToken,
+) -> anyhow::Result<LiveSummary> {
+    let mut sim = Simulator::new(&opts.scenario, opts.seed)?;
+    let period_s = sim.sample_period_s() / opts.speed;
+    anyhow::ensure!(
+        period_s > 0.0,
+        "the simulator's sample period must be positive"
+    );
+    let mut out = match &opts.serial_out {
+        Some(path) => Some(
+            serialport::new(path.display().to_string(), opts.baud)
+                .timeout(Duration::from_millis(200))
+                .open_native()
+                .with_context(|| format!("cannot open serial output {}", path.display()))?,
+        ),
+        None => None,
+    };
+    counters.set_port_connected(true);
+    let mut decoder = LineDecoder::new();
+    let mut seq = SeqTracker::new();
+    let mut summary = LiveSummary::default();
+    let start = Instant::now();
+    while let Some(output) = sim.next_sample() {
+        let due = start + Duration::from_secs_f64(summary.periods as f64 * period_s);
+        summary.periods += 1;
+        if !sleep_until(due, cancel) {
+            return Ok(summary);
+        }
+        summary.max_late_s = summary.max_late_s.max(due.elapsed().as_secs_f64());
+        match &mut out {
+            Some(port) => {
+                let path = opts
+                    .serial_out
+                    .as_deref()
+                    .unwrap_or(std::path::Path::new(""));
+                if !write_fully(port, &output.wire, cancel)
+                    .with_context(|| format!("cannot write to {}", path.display()))?
+                {
+                    return Ok(summary);
+                }
+                if output.sample.is_some() {
+                    counters.add_sample();
+                }
+            }
+            None => {
+                let rx_unix_ns = unix_ns_now();
+                // The wire bytes carry the firmware text and corrupted lines: treat them as the
+                // serial bridge would. The sample itself is taken as sent.
+                decoder.extend(&output.wire);
+                while let Some(frame) = decoder.next_frame() {
+                    match frame {
+                        Frame::Sample(_) => {}
+                        Frame::Text(text) => {
+                            counters.add_text();
+                            if tx.blocking_send(Event::Text(text, rx_unix_ns)).is_err() {
+                                return Ok(summary);
+                            }
+                        }
+                        Frame::Bad(e) => counters.add_bad(e),
+                    }
+                }
+                if let Some(sample) = output.sample {
+                    counters.add_seq_event(seq.observe(sample.seq));
+                    if tx.blocking_send(Event::Sample(sample, rx_unix_ns)).is_err() {
+                        return Ok(summary);
+                    }
+                }
+            }
+        }
+        if tx.blocking_send(Event::Truth(output.truth)).is_err() {
+            return Ok(summary);
+        }
+    }
+    summary.complete = true;
+    Ok(summary)
+}
+
+/// Write all of `bytes`, waiting (with one WARN) while the reader of the device is not keeping
+/// up. Ok(false) if cancelled.
+fn write_fully(
+    port: &mut impl Write,
+    bytes: &[u8],
+    cancel: &CancellationToken,
+) -> std::io::Result<bool> {
+    let mut rest = bytes;
+    let mut warned = false;
+    while !rest.is_empty() {
+        if cancel.is_cancelled() {
+            return Ok(false);
+        }
+        match port.write(rest) {
+            Ok(0) => return Err(std::io::ErrorKind::WriteZero.into()),
+            Ok(n) => rest = &rest[n..],
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::TimedOut
+                        | std::io::ErrorKind::Interrupted
+                        | std::io::ErrorKind::WouldBlock
+                ) =>
+            {
+                if !warned {
+                    warned = true;
+                    tracing::warn!("serial output is full: is anything reading the other end?");
+                }
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(true)
+}
+
+/// Sleep until `due`; false if cancelled first.
+fn sleep_until(due: Instant, cancel: &CancellationToken) -> bool {
+    loop {
+        if cancel.is_cancelled() {
+            return false;
+        }
+        let now = Instant::now();
+        if now >= due {
+            return true;
+        }
+        std::thread::sleep((due - now).min(Duration::from_millis(50)));
+    }
 }

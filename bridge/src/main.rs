@@ -1,14 +1,28 @@
 //! `cpe-bridge`: serial port, replay or simulated robot → Zenoh.
+//!
+//! Thin main: set up tracing, parse the args, open the Zenoh session (racing Ctrl-C/SIGTERM),
+//! and call the library's `run(…, cancel)`: [`cpe_bridge::serial::run`],
+//! [`cpe_bridge::replay::run`] or [`cpe_bridge::live::run_summary`]. `sim --output` writes a
+//! capture file and needs no network.
 
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use cpe_bridge::net::ZenohArgs;
+use tokio_util::sync::CancellationToken;
 
 #[derive(Debug, Parser)]
-#[command(name = "cpe-bridge", version, about = "MBED serial stream → Zenoh raw samples")]
+#[command(
+    name = "cpe-bridge",
+    version,
+    about = "MBED serial stream → Zenoh raw samples (cpe/<robot>/raw)",
+    after_help = "Every networked command takes --connect/--listen (repeatable), --mode, \
+                  --zenoh-config and --scout. Multicast scouting is off unless --scout is given."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -16,8 +30,62 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// The simulated robot. With --output it writes a capture file (and --truth) and exits.
+    /// Read the MBED serial port and publish every sample on cpe/<robot>/raw. Survives unplugs.
+    Serial(SerialArgs),
+    /// Publish a recorded capture on cpe/<robot>/raw with its original timing.
+    Replay(ReplayArgs),
+    /// The simulated robot: live on Zenoh (or to a serial device with --serial-out), or, with
+    /// --output, write a capture file and exit.
     Sim(SimArgs),
+}
+
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Use the stable /dev/serial/by-id/usb-… path of the MBED rather than \
+                        /dev/ttyACM0: it survives replugging and does not change with the order \
+                        devices appear. A port that is missing (not plugged in yet, or \
+                        unplugged) is waited for with a backoff of 100 ms doubling to 2 s; the \
+                        bridge never exits because of it."
+)]
+struct SerialArgs {
+    /// Serial port path, preferably /dev/serial/by-id/usb-… (stable across replugs).
+    #[arg(long, value_name = "PATH")]
+    port: PathBuf,
+    /// Baud rate of the MBED port.
+    #[arg(long, value_name = "N", default_value_t = 115_200)]
+    baud: u32,
+    /// Robot id: samples go to cpe/<ID>/raw.
+    #[arg(long, value_name = "ID")]
+    robot: String,
+    /// Append the raw lines, exactly as received, to FILE (written through per line).
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+    /// Period of cpe/<robot>/status, s.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    status_interval_s: f64,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+#[derive(Debug, clap::Args)]
+struct ReplayArgs {
+    /// The capture: raw lines as they came off the port (e.g. a --record file).
+    #[arg(long, value_name = "FILE")]
+    input: PathBuf,
+    /// Robot id: samples go to cpe/<ID>/raw.
+    #[arg(long, value_name = "ID")]
+    robot: String,
+    /// Time scale: 2 replays twice as fast as recorded.
+    #[arg(long, value_name = "X", default_value_t = 1.0, conflicts_with = "max")]
+    speed: f64,
+    /// As fast as possible (no pacing, still no drops).
+    #[arg(long)]
+    max: bool,
+    /// Period of cpe/<robot>/status, s.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    status_interval_s: f64,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -28,43 +96,190 @@ struct SimArgs {
     /// Random seed; the same seed gives the same bytes.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Write the wire lines here, exactly as the serial port would deliver them.
+    /// Write the wire lines here, exactly as the serial port would deliver them, and exit
+    /// (no network). Without --output the simulator runs live.
     #[arg(long)]
     output: Option<PathBuf>,
     /// Write ground truth here, one JSON object per sample.
     #[arg(long, requires = "output")]
     truth: Option<PathBuf>,
-    /// Write the scenario's nominal robot config (TOML) here.
+    /// Write the scenario's nominal robot config (TOML) here (then run live unless --output).
     #[arg(long)]
     config_out: Option<PathBuf>,
-    /// Robot id used in the written config.
+    /// Robot id: live samples go to cpe/<ID>/raw and cpe/<ID>/truth.
     #[arg(long, default_value = "r1")]
     robot: String,
     /// List the scenarios and exit.
     #[arg(long)]
     list: bool,
+    /// Live: write the wire bytes (with firmware text and corrupted lines) to this serial
+    /// device instead of publishing raw, e.g. one end of a pty pair
+    /// (`socat -d -d pty,raw,echo=0,link=/tmp/mbed-sim pty,raw,echo=0,link=/tmp/mbed`).
+    #[arg(long, value_name = "PATH", conflicts_with = "output")]
+    serial_out: Option<PathBuf>,
+    /// Live: baud rate set on --serial-out.
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// Live: real-time factor (2 = twice as fast).
+    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    speed: f64,
+    /// Period of cpe/<robot>/status, s.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    status_interval_s: f64,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+/// Default log filter: our INFO, zenoh's own errors only (its per-retry warnings would repeat
+/// what cpe already reports once). `RUST_LOG` overrides it.
+const DEFAULT_LOG: &str = "info,zenoh=error";
+
+fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG)),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    match Cli::parse().command {
-        Command::Sim(args) => sim(args),
+    match real_main(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // One line, the whole cause chain, no backtrace.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
     }
 }
 
-fn sim(args: SimArgs) -> anyhow::Result<()> {
+fn real_main(cli: Cli) -> anyhow::Result<()> {
+    if let Command::Sim(args) = &cli.command {
+        if sim_files(args)? {
+            return Ok(());
+        }
+    }
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?
+        .block_on(serve(cli.command))
+}
+
+fn interval(s: f64) -> anyhow::Result<Duration> {
+    Duration::try_from_secs_f64(s)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .with_context(|| {
+            format!("--status-interval-s must be a positive number of seconds, got {s}")
+        })
+}
+
+async fn serve(command: Command) -> anyhow::Result<()> {
+    let cancel = CancellationToken::new();
+    tokio::spawn(cancel_on_signal(cancel.clone()));
+    let zenoh = match &command {
+        Command::Serial(a) => &a.zenoh,
+        Command::Replay(a) => &a.zenoh,
+        Command::Sim(a) => &a.zenoh,
+    };
+    tracing::info!(
+        mode = zenoh.mode.map_or("peer", |m| m.as_str()),
+        listen = ?zenoh.listen,
+        connect = ?zenoh.connect,
+        "opening zenoh session"
+    );
+    let session = tokio::select! {
+        s = zenoh.open() => s?,
+        _ = cancel.cancelled() => return Ok(()),
+    };
+    let result = match command {
+        Command::Serial(a) => {
+            let opts = cpe_bridge::serial::SerialOptions {
+                record: a.record,
+                status_interval: interval(a.status_interval_s)?,
+                ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
+            };
+            cpe_bridge::serial::run(session.clone(), opts, cancel)
+                .await
+                .map(|stats| print_json(&stats))
+        }
+        Command::Replay(a) => {
+            use cpe_bridge::replay::{Pace, ReplayOptions};
+            let opts = ReplayOptions {
+                pace: if a.max {
+                    Pace::Max
+                } else {
+                    Pace::Speed(a.speed)
+                },
+                status_interval: interval(a.status_interval_s)?,
+                ..ReplayOptions::new(a.input, a.robot)
+            };
+            cpe_bridge::replay::run(session.clone(), opts, cancel)
+                .await
+                .map(|summary| print_json(&summary))
+        }
+        Command::Sim(a) => {
+            let opts = cpe_bridge::live::LiveSimOptions {
+                serial_out: a.serial_out,
+                speed: a.speed,
+                baud: a.baud,
+                status_interval: interval(a.status_interval_s)?,
+                ..cpe_bridge::live::LiveSimOptions::new(a.scenario, a.seed, a.robot)
+            };
+            cpe_bridge::live::run_summary(session.clone(), opts, cancel)
+                .await
+                .map(|summary| print_json(&summary))
+        }
+    };
+    if let Err(e) = session.close().await {
+        tracing::warn!(cause = %e, "zenoh session did not close cleanly");
+    }
+    result
+}
+
+/// The final counters, one JSON line on stdout.
+fn print_json(value: &impl serde::Serialize) {
+    match serde_json::to_string(value) {
+        Ok(line) => println!("{line}"),
+        Err(e) => tracing::warn!(cause = %e, "cannot encode the summary"),
+    }
+}
+
+/// Cancel on Ctrl-C or SIGTERM.
+async fn cancel_on_signal(cancel: CancellationToken) {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = ctrl_c => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(e) => {
+                tracing::warn!(cause = %e, "cannot listen for SIGTERM; Ctrl-C only");
+                let _ = ctrl_c.await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = ctrl_c.await;
+    tracing::info!("shutting down");
+    cancel.cancel();
+}
+
+/// The file side of `sim`: `--list`, `--config-out` and `--output`. True if nothing is left to
+/// do (no live run).
+fn sim_files(args: &SimArgs) -> anyhow::Result<bool> {
     use cpe_bridge::sim::{write_capture, Simulator};
     if args.list {
         for name in Simulator::scenario_names() {
             println!("{name}");
         }
-        return Ok(());
+        return Ok(true);
     }
     if let Some(path) = &args.config_out {
         let sim = Simulator::new(&args.scenario, args.seed)?;
@@ -72,7 +287,7 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     let Some(output) = &args.output else {
-        anyhow::bail!("live mode is not built yet: pass --output FILE");
+        return Ok(false);
     };
     let create = |p: &PathBuf| {
         File::create(p)
@@ -86,5 +301,5 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
     };
     let summary = write_capture(&args.scenario, args.seed, &mut wire, &mut truth)?;
     eprintln!("wrote {} samples to {}", summary.samples, output.display());
-    Ok(())
+    Ok(true)
 }

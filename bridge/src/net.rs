@@ -1,26 +1,44 @@
 //! Zenoh session flags shared by every cpe service (after zenoh's `examples` `CommonArgs`).
 //!
 //! [`ZenohArgs`] is flattened into every networked command. [`ZenohArgs::to_config`] builds a
-//! [`zenoh::Config`] with **multicast scouting off** unless `--scout` is given, and
-//! [`ZenohArgs::open`] opens the session with one clear error on failure.
+//! [`zenoh::Config`] and [`ZenohArgs::open`] opens the session with one clear error on failure.
+//!
+//! Policy, applied on top of the defaults or of `--zenoh-config FILE`:
+//! * **Multicast scouting is off** unless `--scout` is given: cpe only talks to explicit
+//!   endpoints.
+//! * **Boot order does not matter.** Zenoh's defaults make a *client* give up at once when its
+//!   router is not up (`connect/timeout_ms = 0`, `connect/exit_on_failure = true`). Unless the
+//!   file sets them, cpe uses `connect/timeout_ms = -1` (wait forever) and
+//!   `connect/exit_on_failure = false` in every mode, with a retry period of
+//!   [`RETRY_INIT_MS`] doubling to [`RETRY_MAX_MS`]. A peer opens at once and connects in the
+//!   background; a client's [`ZenohArgs::open`] waits until a router answers (race it against
+//!   your shutdown signal). Both reconnect by themselves when the other side restarts.
+//! * **Listening is strict.** A listen endpoint that is malformed or already in use is an error
+//!   at open (zenoh's default `listen/exit_on_failure = true` is kept).
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 
+/// First retry delay for unreachable connect endpoints, ms.
+pub const RETRY_INIT_MS: i64 = 250;
+/// Largest retry delay for unreachable connect endpoints, ms.
+pub const RETRY_MAX_MS: i64 = 2000;
+
 /// Zenoh session mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {
-    /// Peer-to-peer (the default).
+    /// Peer-to-peer (the default): talks directly to the endpoints it listens on or connects to.
     Peer,
-    /// Client of a router.
+    /// Client of a router: all traffic goes through the router given with `--connect`.
     Client,
-    /// Router.
+    /// Router: forwards between its clients and peers (like `zenohd`).
     Router,
 }
 
 impl Mode {
-    fn as_str(self) -> &'static str {
+    /// The zenoh name of the mode.
+    pub fn as_str(self) -> &'static str {
         match self {
             Mode::Peer => "peer",
             Mode::Client => "client",
@@ -32,13 +50,15 @@ impl Mode {
 /// The Zenoh flags of every networked command.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
-    /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
+    /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable). An endpoint that is not
+    /// up yet is retried forever (250 ms doubling to 2 s); the service does not exit.
     #[arg(long = "connect", value_name = "ENDPOINT")]
     pub connect: Vec<String>,
-    /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable). A malformed endpoint or a
+    /// port already in use is a startup error.
     #[arg(long = "listen", value_name = "ENDPOINT")]
     pub listen: Vec<String>,
-    /// Session mode.
+    /// Session mode: peer (default), client (of a router) or router.
     #[arg(long, value_enum)]
     pub mode: Option<Mode>,
     /// A zenoh configuration file (JSON5). The flags above override it.
@@ -59,43 +79,234 @@ impl ZenohArgs {
         }
     }
 
+    /// The same args in another mode (tests and in-process demos).
+    pub fn with_mode(mut self, mode: Mode) -> Self {
+        self.mode = Some(mode);
+        self
+    }
+
     /// Build the zenoh configuration.
     pub fn to_config(&self) -> anyhow::Result<zenoh::Config> {
+        for (flag, endpoints) in [("--connect", &self.connect), ("--listen", &self.listen)] {
+            for ep in endpoints {
+                if let Err(e) = ep.parse::<zenoh::config::EndPoint>() {
+                    anyhow::bail!(
+                        "{flag} {ep}: not a zenoh endpoint ({}); expected e.g. tcp/192.168.1.10:7447",
+                        without_source_locations(&e.to_string())
+                    );
+                }
+            }
+        }
         let mut config = match &self.zenoh_config {
             Some(path) => zenoh::Config::from_file(path)
                 .map_err(|e| anyhow::anyhow!("{e}"))
                 .with_context(|| format!("cannot load zenoh config {}", path.display()))?,
             None => zenoh::Config::default(),
         };
-        let set = |config: &mut zenoh::Config, key: &str, value: String| {
-            config
-                .insert_json5(key, &value)
-                .map_err(|e| anyhow::anyhow!("zenoh config `{key}` = {value}: {e}"))
-        };
         if let Some(mode) = self.mode {
             set(&mut config, "mode", format!("\"{}\"", mode.as_str()))?;
         }
         if !self.connect.is_empty() {
-            set(&mut config, "connect/endpoints", serde_json::to_string(&self.connect)?)?;
+            set(
+                &mut config,
+                "connect/endpoints",
+                serde_json::to_string(&self.connect)?,
+            )?;
         }
         if !self.listen.is_empty() {
-            set(&mut config, "listen/endpoints", serde_json::to_string(&self.listen)?)?;
+            set(
+                &mut config,
+                "listen/endpoints",
+                serde_json::to_string(&self.listen)?,
+            )?;
         }
-        set(&mut config, "scouting/multicast/enabled", self.scout.to_string())?;
-        // Boot order must not matter: keep retrying unreachable peers/routers instead of exiting.
-        set(&mut config, "connect/exit_on_failure", "false".into())?;
+        set(
+            &mut config,
+            "scouting/multicast/enabled",
+            self.scout.to_string(),
+        )?;
+        // Boot order must not matter: keep retrying unreachable peers/routers instead of exiting,
+        // in every mode, unless the user's file decided otherwise.
+        set_unless_given(
+            &mut config,
+            "connect/timeout_ms",
+            r#"{"router": -1, "peer": -1, "client": -1}"#.into(),
+        )?;
+        set_unless_given(&mut config, "connect/exit_on_failure", "false".into())?;
+        set_unless_given(
+            &mut config,
+            "connect/retry",
+            format!(
+                r#"{{"period_init_ms": {RETRY_INIT_MS}, "period_max_ms": {RETRY_MAX_MS}, "period_increase_factor": 2}}"#
+            ),
+        )?;
         Ok(config)
     }
 
     /// Open a session, with one clear error if that is impossible (bad endpoint, port in use).
+    ///
+    /// In client mode this waits until the router answers; race it against a shutdown signal.
     pub async fn open(&self) -> anyhow::Result<zenoh::Session> {
         let config = self.to_config()?;
         zenoh::open(config).await.map_err(|e| {
             anyhow::anyhow!(
-                "cannot open zenoh session (listen {:?}, connect {:?}): {e}",
+                "cannot open zenoh session (mode {}, listen {:?}, connect {:?}): {}",
+                self.mode.unwrap_or(Mode::Peer).as_str(),
                 self.listen,
-                self.connect
+                self.connect,
+                without_source_locations(&e.to_string())
             )
         })
+    }
+}
+
+fn set(config: &mut zenoh::Config, key: &str, value: String) -> anyhow::Result<()> {
+    config.insert_json5(key, &value).map_err(|e| {
+        anyhow::anyhow!(
+            "invalid zenoh setting `{key}` = {value}: {}",
+            without_source_locations(&e.to_string())
+        )
+    })
+}
+
+/// Zenoh errors end in ` at /path/to/file.rs:LINE.`: useful to zenoh developers, noise to a
+/// user reading one error line. Remove every such suffix.
+fn without_source_locations(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(" at ") {
+        let after = &rest[i + 4..];
+        // `<path>.rs:<digits>` then an optional `.`
+        let word_end = after.find(char::is_whitespace).unwrap_or(after.len());
+        let location_end = after[..word_end].find(".rs:").and_then(|p| {
+            let digits = after[p + 4..].len()
+                - after[p + 4..]
+                    .trim_start_matches(|c: char| c.is_ascii_digit())
+                    .len();
+            (digits > 0).then_some(p + 4 + digits)
+        });
+        if let Some(mut end) = location_end {
+            if after[end..].starts_with('.') {
+                end += 1;
+            }
+            out.push_str(&rest[..i]);
+            rest = &after[end..];
+        } else {
+            out.push_str(&rest[..i + 4]);
+            rest = after;
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Set `key` unless the configuration (a user's file) already has a value there.
+fn set_unless_given(config: &mut zenoh::Config, key: &str, value: String) -> anyhow::Result<()> {
+    let given = config
+        .get_json(key)
+        .map(|v| v.trim() != "null")
+        .unwrap_or(false);
+    if given {
+        return Ok(());
+    }
+    set(config, key, value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn json(config: &zenoh::Config, key: &str) -> serde_json::Value {
+        let text = config.get_json(key).expect("key exists");
+        serde_json::from_str(&text).expect("json")
+    }
+
+    #[test]
+    fn scouting_is_off_unless_asked() {
+        let off = ZenohArgs::default().to_config().expect("config");
+        assert_eq!(json(&off, "scouting/multicast/enabled"), false);
+        let on = ZenohArgs {
+            scout: true,
+            ..ZenohArgs::default()
+        }
+        .to_config()
+        .expect("config");
+        assert_eq!(json(&on, "scouting/multicast/enabled"), true);
+    }
+
+    #[test]
+    fn clients_keep_retrying_by_default() {
+        let c = ZenohArgs::loopback(&[], &["tcp/127.0.0.1:7447"])
+            .with_mode(Mode::Client)
+            .to_config()
+            .expect("config");
+        assert_eq!(json(&c, "mode"), "client");
+        assert_eq!(json(&c, "connect/exit_on_failure"), false);
+        assert_eq!(json(&c, "connect/timeout_ms")["client"], -1);
+        assert_eq!(json(&c, "connect/retry")["period_max_ms"], RETRY_MAX_MS);
+    }
+
+    #[test]
+    fn a_config_file_is_respected_where_flags_do_not_override() {
+        let dir = std::env::temp_dir().join(format!("cpe-net-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        let file = dir.join("z.json5");
+        std::fs::write(
+            &file,
+            "{ connect: { exit_on_failure: true }, mode: 'router' }",
+        )
+        .expect("write");
+        let args = ZenohArgs {
+            zenoh_config: Some(file),
+            listen: vec!["tcp/127.0.0.1:0".into()],
+            ..ZenohArgs::default()
+        };
+        let c = args.to_config().expect("config");
+        assert_eq!(json(&c, "mode"), "router");
+        assert_eq!(json(&c, "connect/exit_on_failure"), true);
+        assert_eq!(json(&c, "listen/endpoints")[0], "tcp/127.0.0.1:0");
+        assert_eq!(json(&c, "scouting/multicast/enabled"), false);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn malformed_endpoints_are_rejected_with_the_flag() {
+        let err = ZenohArgs::loopback(&["not-an-endpoint"], &[])
+            .to_config()
+            .expect_err("must fail");
+        let text = format!("{err:#}");
+        assert!(text.contains("--listen not-an-endpoint"), "{text}");
+        assert!(!text.contains(".rs:"), "{text}");
+        let err = ZenohArgs::loopback(&[], &["tcp"])
+            .to_config()
+            .expect_err("must fail");
+        assert!(format!("{err:#}").contains("--connect tcp"), "{err:#}");
+    }
+
+    #[test]
+    fn zenoh_source_locations_are_removed() {
+        let raw = "Can not bind [127.0.0.1:1: in use at /r/zenoh-link/src/tcp.rs:61.] at /r/x/unicast.rs:338.";
+        assert_eq!(
+            without_source_locations(raw),
+            "Can not bind [127.0.0.1:1: in use]"
+        );
+        assert_eq!(without_source_locations("look at me"), "look at me");
+        assert_eq!(
+            without_source_locations(r#"msg: "bad: foo at /r/e.rs:615.", x"#),
+            r#"msg: "bad: foo", x"#
+        );
+    }
+
+    #[test]
+    fn a_missing_config_file_names_the_file() {
+        let args = ZenohArgs {
+            zenoh_config: Some("/nonexistent/cpe.json5".into()),
+            ..ZenohArgs::default()
+        };
+        let err = args.to_config().expect_err("must fail");
+        assert!(
+            format!("{err:#}").contains("/nonexistent/cpe.json5"),
+            "{err:#}"
+        );
     }
 }

@@ -1,13 +1,43 @@
-//! `cpe-bridge serial`. STUB: the bridge-services helper replaces this file; the API is the contract.
+//! `cpe-bridge serial`: the MBED serial port → `cpe/<robot>/raw`, surviving unplugs.
+//!
+//! Data flow: a dedicated blocking thread owns the port ([`serialport`]) and a
+//! [`LineDecoder`]; it reads with a short timeout, optionally appends the raw lines to the
+//! `--record` file, decodes, tracks seq gaps, and hands samples and firmware text to the
+//! [`Outlet`] task over a bounded channel. The async runtime is never blocked by the port.
+//!
+//! * **Unplug.** `Ok(0)`, `BrokenPipe`, `EIO` or any other read error except a timeout is a
+//!   disconnect: one WARN, the port is closed, the decoder's partial line is forgotten, and the
+//!   path is reopened with a backoff ([`SerialOptions::backoff_min`] doubling to
+//!   [`SerialOptions::backoff_max`]); it never spins. Samples sent while unplugged show up as a
+//!   seq gap (`lost`). A path that does not exist at start is waited for the same way (the
+//!   `/dev/serial/by-id/…` link only appears once the robot is plugged in).
+//! * **No silent loss.** The raw publisher blocks instead of dropping (see [`crate::outlet`]); if
+//!   the local queue to it is ever full, the sample is counted in `dropped` and logged at ERROR.
+//! * **Record.** Complete lines are appended exactly as received and written through to the
+//!   file as they complete, so a crash loses at most the line in progress.
 
-use std::path::PathBuf;
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
+use anyhow::Context;
+use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
-/// Options of the serial bridge.
+use crate::msg::unix_ns_now;
+use crate::outlet::{Event, Outlet, OutletConfig};
+use crate::status::{Counters, SeqEvent, SeqTracker};
+use crate::wire::{Frame, LineDecoder};
+
+/// Counters of a finished (or running) serial bridge (the same counters as the status).
+pub type SerialStats = crate::status::BridgeStats;
+
+/// Options of the serial bridge. Build with [`SerialOptions::new`] or `..Default::default()`.
 #[derive(Debug, Clone)]
 pub struct SerialOptions {
-    /// Port path, e.g. `/dev/serial/by-id/usb-mbed_…` or a pty.
+    /// Port path, e.g. `/dev/serial/by-id/usb-mbed_…` (stable across replugs) or a pty.
     pub port: PathBuf,
     /// Baud rate.
     pub baud: u32,
@@ -15,20 +45,348 @@ pub struct SerialOptions {
     pub robot: String,
     /// Append exact raw lines here.
     pub record: Option<PathBuf>,
+    /// Period of `cpe/<robot>/status`.
+    pub status_interval: Duration,
+    /// First delay before reopening a lost port.
+    pub backoff_min: Duration,
+    /// Largest delay between reopen attempts.
+    pub backoff_max: Duration,
+    /// Read timeout of the port (bounds the shutdown latency; a timeout is not a disconnect).
+    pub read_timeout: Duration,
+    /// Capacity of the queue from the reader thread to the publisher, in events.
+    pub queue_capacity: usize,
 }
 
-/// Counters of a finished (or running) bridge.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct SerialStats {
-    /// Samples published.
-    pub samples: u64,
+impl Default for SerialOptions {
+    fn default() -> Self {
+        Self {
+            port: PathBuf::new(),
+            baud: 115_200,
+            robot: "r1".to_owned(),
+            record: None,
+            status_interval: Duration::from_secs(1),
+            backoff_min: Duration::from_millis(100),
+            backoff_max: Duration::from_secs(2),
+            read_timeout: Duration::from_millis(100),
+            queue_capacity: 16_384,
+        }
+    }
+}
+
+impl SerialOptions {
+    /// Options for `port` at `baud` for `robot`, the rest default.
+    pub fn new(port: impl Into<PathBuf>, baud: u32, robot: impl Into<String>) -> Self {
+        Self {
+            port: port.into(),
+            baud,
+            robot: robot.into(),
+            ..Self::default()
+        }
+    }
 }
 
 /// Run the serial bridge until `cancel` fires. Survives the port disappearing.
 pub async fn run(
-    _session: zenoh::Session,
-    _opts: SerialOptions,
-    _cancel: CancellationToken,
+    session: zenoh::Session,
+    opts: SerialOptions,
+    cancel: CancellationToken,
 ) -> anyhow::Result<SerialStats> {
-    anyhow::bail!("not implemented yet")
+    anyhow::ensure!(!opts.robot.is_empty(), "the robot id must not be empty");
+    anyhow::ensure!(opts.baud > 0, "the baud rate must be positive");
+    anyhow::ensure!(
+        opts.queue_capacity > 0,
+        "the queue capacity must be positive"
+    );
+    let recorder = match &opts.record {
+        Some(path) => Some(Recorder::open(path)?),
+        None => None,
+    };
+    let outlet = Outlet::declare(
+        &session,
+        OutletConfig {
+            robot: opts.robot.clone(),
+            service: "bridge",
+            source: "serial",
+            publish_raw: true,
+            status_interval: opts.status_interval,
+        },
+    )
+    .await?;
+    let counters = Arc::new(Counters::new());
+    let (tx, rx) = mpsc::channel(opts.queue_capacity);
+    let stop = cancel.child_token();
+    let reader = {
+        let (counters, stop) = (counters.clone(), stop.clone());
+        std::thread::Builder::new()
+            .name(format!("serial-{}", opts.robot))
+            .spawn(move || Reader::new(opts, counters, tx, recorder).run(&stop))
+            .context("cannot start the serial reader thread")?
+    };
+    let published = outlet.run(rx, counters.clone()).await;
+    // The outlet only ends early on a publish error: stop the reader then.
+    stop.cancel();
+    tokio::task::spawn_blocking(move || reader.join())
+        .await
+        .context("serial reader join")?
+        .map_err(|_| anyhow::anyhow!("the serial reader thread panicked"))?;
+    published?;
+    Ok(counters.snapshot())
+}
+
+/// The `--record` file: complete lines, exactly as received, written through per line.
+struct Recorder {
+    path: PathBuf,
+    file: File,
+    partial: Vec<u8>,
+    failed: bool,
+}
+
+/// A partial line longer than this is written out as is (garbage without newlines).
+const RECORD_PARTIAL_MAX: usize = 4096;
+
+impl Recorder {
+    fn open(path: &Path) -> anyhow::Result<Self> {
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("cannot open record file {}", path.display()))?;
+        Ok(Self {
+            path: path.to_owned(),
+            file,
+            partial: Vec::new(),
+            failed: false,
+        })
+    }
+
+    /// Append the complete lines in `bytes`, keep the tail for later.
+    fn write(&mut self, bytes: &[u8]) {
+        let Some(last_nl) = bytes.iter().rposition(|&b| b == b'\n') else {
+            self.partial.extend_from_slice(bytes);
+            if self.partial.len() > RECORD_PARTIAL_MAX {
+                let chunk = std::mem::take(&mut self.partial);
+                self.append(&chunk);
+            }
+            return;
+        };
+        let mut chunk = std::mem::take(&mut self.partial);
+        chunk.extend_from_slice(&bytes[..=last_nl]);
+        self.append(&chunk);
+        self.partial.extend_from_slice(&bytes[last_nl + 1..]);
+    }
+
+    fn append(&mut self, chunk: &[u8]) {
+        // `File` is unbuffered: write_all hands the bytes to the kernel, so a crash of this
+        // process cannot lose them.
+        match self.file.write_all(chunk) {
+            Ok(()) => self.failed = false,
+            Err(e) if !self.failed => {
+                self.failed = true;
+                tracing::error!(file = %self.path.display(), cause = %e, "cannot append to the record file");
+            }
+            Err(_) => {}
+        }
+    }
+
+    /// The port was lost: the partial line's tail will never come.
+    fn forget_partial(&mut self) {
+        self.partial.clear();
+    }
+}
+
+/// Why the port was closed.
+enum Closed {
+    Cancelled,
+    Lost(String),
+}
+
+/// The blocking reader: owns the port, the decoder and the recorder.
+struct Reader {
+    opts: SerialOptions,
+    counters: Arc<Counters>,
+    tx: mpsc::Sender<Event>,
+    recorder: Option<Recorder>,
+    decoder: LineDecoder,
+    seq: SeqTracker,
+    drop_logged: Option<Instant>,
+}
+
+impl Reader {
+    fn new(
+        opts: SerialOptions,
+        counters: Arc<Counters>,
+        tx: mpsc::Sender<Event>,
+        recorder: Option<Recorder>,
+    ) -> Self {
+        Self {
+            opts,
+            counters,
+            tx,
+            recorder,
+            decoder: LineDecoder::new(),
+            seq: SeqTracker::new(),
+            drop_logged: None,
+        }
+    }
+
+    fn run(mut self, cancel: &CancellationToken) {
+        let port_name = self.opts.port.display().to_string();
+        let robot = self.opts.robot.clone();
+        let mut backoff = self.opts.backoff_min;
+        let mut ever_open = false;
+        // True while we are in a known outage (already warned once).
+        let mut warned = false;
+        while !cancel.is_cancelled() {
+            let port = serialport::new(port_name.clone(), self.opts.baud)
+                .timeout(self.opts.read_timeout)
+                .open_native();
+            let mut port = match port {
+                Ok(port) => port,
+                Err(e) => {
+                    if !warned {
+                        tracing::warn!(robot, port = %port_name, cause = %e,
+                            "cannot open serial port; retrying with backoff");
+                        warned = true;
+                    } else {
+                        tracing::debug!(robot, port = %port_name, cause = %e, "serial port still unavailable");
+                    }
+                    sleep_cancellable(backoff, cancel);
+                    backoff = (backoff * 2).min(self.opts.backoff_max);
+                    continue;
+                }
+            };
+            if ever_open {
+                self.counters.add_reconnect();
+                tracing::info!(robot, port = %port_name, "serial port back; resuming");
+            } else {
+                tracing::info!(robot, port = %port_name, baud = self.opts.baud, "serial port open");
+            }
+            ever_open = true;
+            backoff = self.opts.backoff_min;
+            self.decoder.reset();
+            if let Some(r) = &mut self.recorder {
+                r.forget_partial();
+            }
+            self.counters.set_port_connected(true);
+            let closed = self.read_until_closed(&mut port, cancel);
+            self.counters.set_port_connected(false);
+            drop(port);
+            match closed {
+                Closed::Cancelled => break,
+                Closed::Lost(cause) => {
+                    tracing::warn!(robot, port = %port_name, cause = %cause,
+                        "serial port lost; reopening with backoff");
+                    warned = true;
+                    // Never spin: wait before the first reopen too.
+                    sleep_cancellable(backoff, cancel);
+                    backoff = (backoff * 2).min(self.opts.backoff_max);
+                }
+            }
+        }
+        tracing::debug!(robot, "serial reader stopped");
+    }
+
+    fn read_until_closed(&mut self, port: &mut impl Read, cancel: &CancellationToken) -> Closed {
+        let mut buf = [0u8; 4096];
+        loop {
+            if cancel.is_cancelled() {
+                return Closed::Cancelled;
+            }
+            match port.read(&mut buf) {
+                Ok(0) => return Closed::Lost("end of file".into()),
+                Ok(n) => self.ingest(&buf[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+                // BrokenPipe (hang-up), EIO, ENXIO, ENODEV, …: the device is gone.
+                Err(e) => return Closed::Lost(e.to_string()),
+            }
+        }
+    }
+
+    fn ingest(&mut self, bytes: &[u8]) {
+        let rx_unix_ns = unix_ns_now();
+        if let Some(r) = &mut self.recorder {
+            r.write(bytes);
+        }
+        self.decoder.extend(bytes);
+        while let Some(frame) = self.decoder.next_frame() {
+            match frame {
+                Frame::Sample(sample) => {
+                    let ev = self.seq.observe(sample.seq);
+                    if let SeqEvent::Gap(n) = ev {
+                        tracing::debug!(robot = %self.opts.robot, seq = sample.seq, missing = n, "seq gap");
+                    }
+                    self.counters.add_seq_event(ev);
+                    self.send(Event::Sample(sample, rx_unix_ns));
+                }
+                Frame::Text(text) => {
+                    self.counters.add_text();
+                    self.send(Event::Text(text, rx_unix_ns));
+                }
+                Frame::Bad(e) => {
+                    self.counters.add_bad(e);
+                    tracing::debug!(robot = %self.opts.robot, cause = %e, "bad line dropped");
+                }
+            }
+        }
+    }
+
+    fn send(&mut self, ev: Event) {
+        match self.tx.try_send(ev) {
+            Ok(()) => {}
+            Err(mpsc::error::TrySendError::Full(_)) => {
+                self.counters.add_dropped();
+                // Data loss: ERROR, at most once a second so a long stall does not flood the log.
+                let now = Instant::now();
+                if self
+                    .drop_logged
+                    .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
+                {
+                    self.drop_logged = Some(now);
+                    tracing::error!(robot = %self.opts.robot,
+                        dropped = self.counters.snapshot().dropped,
+                        "publisher queue full: samples dropped");
+                }
+            }
+            // The outlet has stopped (publish error); the reader is being cancelled.
+            Err(mpsc::error::TrySendError::Closed(_)) => {}
+        }
+    }
+}
+
+/// Sleep `d`, waking early if `cancel` fires.
+fn sleep_cancellable(d: Duration, cancel: &CancellationToken) {
+    let end = Instant::now() + d;
+    while !cancel.is_cancelled() {
+        let now = Instant::now();
+        if now >= end {
+            return;
+        }
+        std::thread::sleep((end - now).min(Duration::from_millis(20)));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recorder_writes_only_complete_lines_and_forgets_cut_ones() {
+        let dir = std::env::temp_dir().join(format!("cpe-rec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        let path = dir.join("rec.txt");
+        let _ = std::fs::remove_file(&path);
+        let mut r = Recorder::open(&path).expect("open");
+        r.write(b"$A*00\r\n$B");
+        assert_eq!(std::fs::read(&path).expect("read"), b"$A*00\r\n");
+        r.write(b"C*11\r\nboot");
+        r.forget_partial();
+        r.write(b"ok\n");
+        assert_eq!(
+            std::fs::read(&path).expect("read"),
+            b"$A*00\r\n$BC*11\r\nok\n"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

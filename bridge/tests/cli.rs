@@ -1,0 +1,270 @@
+//! The `cpe-bridge` command line, run as a real process: subcommands, a missing port is waited
+//! for, session errors are one clear error and a non-zero exit, `sim --output` is deterministic.
+
+use std::io::Read;
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_cpe-bridge");
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("bind 127.0.0.1:0")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cpe-bridge-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("mkdir");
+    dir
+}
+
+fn bridge(args: &[&str]) -> Command {
+    let mut c = Command::new(BIN);
+    c.args(args).env("RUST_LOG", "info").stdin(Stdio::null());
+    c
+}
+
+/// Wait for the child to exit within `timeout`; kill it and panic otherwise.
+fn wait_exit(mut child: Child, timeout: Duration) -> Output {
+    let deadline = Instant::now() + timeout;
+    loop {
+        match child.try_wait().expect("try_wait") {
+            Some(_) => return child.wait_with_output().expect("output"),
+            None if Instant::now() > deadline => {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("output");
+                panic!(
+                    "still running after {timeout:?}; stderr:\n{}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            None => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
+/// The child's stderr after killing it.
+fn kill_and_stderr(mut child: Child) -> String {
+    let _ = child.kill();
+    let _ = child.wait();
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    err
+}
+
+/// Lines of stderr that report an error (ours start with `error:`; zenoh's own at ERROR level).
+fn error_lines(stderr: &str) -> usize {
+    stderr
+        .lines()
+        .filter(|l| l.starts_with("error:") || l.contains(" ERROR "))
+        .count()
+}
+
+#[test]
+fn help_lists_the_subcommands_and_flags() {
+    let out = bridge(&["--help"]).output().expect("run");
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for sub in ["serial", "replay", "sim"] {
+        assert!(text.contains(sub), "--help lacks {sub}:\n{text}");
+    }
+    let out = bridge(&["serial", "--help"]).output().expect("run");
+    let text = String::from_utf8_lossy(&out.stdout);
+    for flag in [
+        "--port",
+        "--baud",
+        "--robot",
+        "--record",
+        "--connect",
+        "--listen",
+        "--mode",
+        "--zenoh-config",
+        "--scout",
+        "/dev/serial/by-id",
+    ] {
+        assert!(text.contains(flag), "serial --help lacks {flag}:\n{text}");
+    }
+    let out = bridge(&["replay", "--help"]).output().expect("run");
+    let text = String::from_utf8_lossy(&out.stdout);
+    for flag in ["--input", "--speed", "--max"] {
+        assert!(text.contains(flag), "replay --help lacks {flag}:\n{text}");
+    }
+}
+
+/// A port that does not exist (robot not plugged in yet) is waited for, not an exit.
+#[test]
+fn serial_with_a_missing_port_keeps_retrying_until_killed() {
+    let port = free_port();
+    let child = bridge(&[
+        "serial",
+        "--port",
+        "/dev/cpe-no-such-port",
+        "--robot",
+        "r1",
+        "--listen",
+        &format!("tcp/127.0.0.1:{port}"),
+    ])
+    .stderr(Stdio::piped())
+    .stdout(Stdio::null())
+    .spawn()
+    .expect("spawn");
+    let mut child = child;
+    std::thread::sleep(Duration::from_millis(2500));
+    assert!(
+        child.try_wait().expect("try_wait").is_none(),
+        "serial exited on a missing port"
+    );
+    let err = kill_and_stderr(child);
+    // One WARN for the outage, not one per retry (2.5 s is ~5 attempts).
+    assert_eq!(
+        err.matches("cannot open serial port").count(),
+        1,
+        "stderr:\n{err}"
+    );
+}
+
+#[test]
+fn a_malformed_endpoint_is_one_clear_error() {
+    let child = bridge(&[
+        "serial",
+        "--port",
+        "/dev/cpe-no-such-port",
+        "--robot",
+        "r1",
+        "--listen",
+        "tcp/nonsense",
+    ])
+    .stderr(Stdio::piped())
+    .stdout(Stdio::null())
+    .spawn()
+    .expect("spawn");
+    let out = wait_exit(child, Duration::from_secs(20));
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(error_lines(&err), 1, "stderr:\n{err}");
+    assert!(
+        err.contains("tcp/nonsense"),
+        "the error does not name the endpoint:\n{err}"
+    );
+}
+
+#[test]
+fn a_port_already_in_use_is_one_clear_error() {
+    let port = free_port();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let first = bridge(&[
+        "serial",
+        "--port",
+        "/dev/cpe-no-such-port",
+        "--robot",
+        "r1",
+        "--listen",
+        &listen,
+    ])
+    .stderr(Stdio::null())
+    .stdout(Stdio::null())
+    .spawn()
+    .expect("spawn first");
+    // Wait until the first one listens.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "the first bridge never listened");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let second = bridge(&[
+        "serial",
+        "--port",
+        "/dev/cpe-no-such-port",
+        "--robot",
+        "r2",
+        "--listen",
+        &listen,
+    ])
+    .stderr(Stdio::piped())
+    .stdout(Stdio::null())
+    .spawn()
+    .expect("spawn second");
+    let out = wait_exit(second, Duration::from_secs(20));
+    let _ = kill_and_stderr(first);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(error_lines(&err), 1, "stderr:\n{err}");
+    assert!(err.contains("cannot open zenoh session"), "stderr:\n{err}");
+    assert!(
+        err.contains(&listen),
+        "the error does not name the endpoint:\n{err}"
+    );
+}
+
+#[test]
+fn replay_of_a_missing_file_is_one_clear_error() {
+    let port = free_port();
+    let out = bridge(&[
+        "replay",
+        "--input",
+        "/nonexistent/capture.txt",
+        "--robot",
+        "r1",
+        "--listen",
+        &format!("tcp/127.0.0.1:{port}"),
+    ])
+    .output()
+    .expect("run");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent/capture.txt"), "stderr:\n{err}");
+}
+
+#[test]
+fn sim_output_is_deterministic() {
+    let dir = scratch("det");
+    let scenarios = bridge(&["sim", "--list"]).output().expect("run");
+    assert!(scenarios.status.success());
+    let list = String::from_utf8_lossy(&scenarios.stdout).to_string();
+    let scenario = list
+        .lines()
+        .next()
+        .expect("sim --list names at least one scenario")
+        .trim()
+        .to_owned();
+    let run = |seed: &str, name: &str| {
+        let wire = dir.join(format!("{name}.txt"));
+        let truth = dir.join(format!("{name}.jsonl"));
+        let out = bridge(&[
+            "sim",
+            "--scenario",
+            &scenario,
+            "--seed",
+            seed,
+            "--output",
+            wire.to_str().expect("utf8"),
+            "--truth",
+            truth.to_str().expect("utf8"),
+        ])
+        .output()
+        .expect("run");
+        assert!(
+            out.status.success(),
+            "sim failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (
+            std::fs::read(wire).expect("wire"),
+            std::fs::read(truth).expect("truth"),
+        )
+    };
+    let a = run("7", "a");
+    let b = run("7", "b");
+    let c = run("8", "c");
+    assert!(!a.0.is_empty(), "empty capture");
+    assert_eq!(a, b, "same seed, different bytes");
+    assert_ne!(a.0, c.0, "a different seed gave the same bytes");
+    let _ = std::fs::remove_dir_all(&dir);
+}
