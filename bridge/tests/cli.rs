@@ -268,3 +268,43 @@ fn sim_output_is_deterministic() {
     assert_ne!(a.0, c.0, "a different seed gave the same bytes");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn sigterm_shuts_down_gracefully_with_a_summary() {
+    let port = free_port();
+    let mut child = bridge(&[
+        "serial",
+        "--port",
+        "/dev/cpe-no-such-port",
+        "--robot",
+        "r1",
+        "--listen",
+        &format!("tcp/127.0.0.1:{port}"),
+    ])
+    .stderr(Stdio::piped())
+    .stdout(Stdio::piped())
+    .spawn()
+    .expect("spawn");
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        child.try_wait().expect("try_wait").is_none(),
+        "exited early"
+    );
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(killed.success());
+    let out = wait_exit(child, Duration::from_secs(15));
+    assert!(
+        out.status.success(),
+        "exit after SIGTERM: {:?}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let summary: serde_json::Value =
+        serde_json::from_str(stdout.trim()).expect("a JSON summary on stdout");
+    assert_eq!(summary["samples"], 0);
+    assert_eq!(summary["reconnects"], 0);
+}

@@ -142,7 +142,7 @@ struct Rig {
     sessions: Vec<zenoh::Session>,
 }
 
-async fn rig(robot: &str) -> Rig {
+async fn rig(robot: &str, record: Option<std::path::PathBuf>) -> Rig {
     let (mut master, slave) = TTYPort::pair().expect("pty pair");
     master
         .set_timeout(Duration::from_millis(200))
@@ -155,6 +155,7 @@ async fn rig(robot: &str) -> Rig {
     let cancel = CancellationToken::new();
     let opts = SerialOptions {
         status_interval: Duration::from_millis(100),
+        record,
         ..SerialOptions::new(path, 115_200, robot)
     };
     let bridge = tokio::spawn(cpe_bridge::serial::run(
@@ -228,7 +229,11 @@ impl Rig {
 /// bad line and every text line is counted.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
-    let mut rig = rig("rpty").await;
+    let dir = std::env::temp_dir().join(format!("cpe-serial-path-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("mkdir");
+    let record = dir.join("record.txt");
+    let mut rig = rig("rpty", Some(record.clone())).await;
     let mut chunks = Vec::new();
     for i in 0..5000u32 {
         let s = Sample {
@@ -258,7 +263,8 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
         }
         chunks.push(chunk);
     }
-    let expected = decode_reference(&chunks.concat());
+    let written = chunks.concat();
+    let expected = decode_reference(&written);
     assert_eq!(
         expected.samples.len(),
         5000,
@@ -299,6 +305,15 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
     assert_eq!(texts, expected.texts, "firmware text on cpe/<robot>/log");
     assert_eq!(stats.samples, 5000);
     assert_eq!(stats.bad_lines, expected.bad_lines);
+    // --record holds exactly the bytes that came off the port.
+    let recorded = std::fs::read(&record).expect("record file");
+    assert!(
+        recorded == written,
+        "record: {} bytes, written {}",
+        recorded.len(),
+        written.len()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The simulated robot through the pty (its own drops, corrupted lines and firmware text, plus
@@ -329,7 +344,7 @@ async fn simulated_robot_over_the_serial_path_gives_the_right_contact_position()
     let expected = decode_reference(&chunks.concat());
     assert!(expected.samples.len() > 1000, "scenario too short");
 
-    let mut rig = rig("rsim").await;
+    let mut rig = rig("rsim", None).await;
     // Ten times faster than the robot: the pty applies back-pressure, nothing may be lost.
     rig.stream(&chunks, 10);
     let (raw, status, log, _) = rig.finish(expected.samples.len()).await;
@@ -393,6 +408,13 @@ async fn simulated_robot_over_the_serial_path_gives_the_right_contact_position()
     );
     errors_m.sort_by(f64::total_cmp);
     let median_m = errors_m[errors_m.len() / 2];
+    eprintln!(
+        "serial path, {scenario}: {} samples, {} bad lines, {} lost; median |from_left_m error| {:.2} mm over {flagged} settled samples",
+        got.len(),
+        status.stats.bad_lines,
+        status.stats.lost,
+        median_m * 1e3
+    );
     assert!(
         median_m < 0.010,
         "median contact position error {:.1} mm",
