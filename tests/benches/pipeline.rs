@@ -1,1 +1,600 @@
-fn main() {}
+//! Pipeline benchmark: `cargo bench -p cpe-tests --bench pipeline`.
+//!
+//! In one run, on loopback:
+//! * **(a) bare hop**: one Zenoh hop between two sessions for a raw-sample-sized JSON payload
+//!   (a real `RawMsg`), at 1 kHz; p50 and p99 of publish → subscriber callback.
+//! * **(b) pipeline**: a publisher acting as the bridge puts `cpe/bench/raw` (simulated
+//!   `straight_paper` samples, 1 kHz) into `service::run`; a third session receives
+//!   `cpe/bench/contact`; latency matched by seq. Same process and runtime as (a), interleaved
+//!   with it in 500-sample chunks, so the ratio pipeline/bare compares like with like under the
+//!   same machine load (two hops plus estimation vs one hop).
+//! * **(c) capacity**: `target/release/cpe-estimator run` as a child process with N robot configs;
+//!   4 publisher sessions (bridges) put N × 1 kHz simulated samples, paced in 5 ms batches, for
+//!   10 s. N sustains if publishing kept pace (≤ 10.5 s) and every robot's status reports all
+//!   10 000 samples with zero lost and zero dropped within 3 s after. Steps up 25, 50, 100, 150,
+//!   200, 300, 400, 500, 600, 800 and stops at the first failure ("publishing fell behind" means
+//!   the bench's own publishers, on the same two cores, became the limit). The child's VmRSS is read at 100 robots.
+//!
+//! Prints a table, then one JSON line with `bare_hop_p50_us`, `bare_hop_p99_us`,
+//! `pipeline_p50_us`, `pipeline_p99_us`, `max_robots_1khz`, `rss_mb_100_robots` and the ratios.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use cpe_bridge::msg::{keys, ContactMsg, RawMsg, ENCODING_JSON};
+use cpe_bridge::sim::Simulator;
+use cpe_estimator::config::RobotConfig;
+use cpe_estimator::service::{self, EstimatorStatus, ServiceOptions};
+use cpe_tests::net::{endpoint, free_port, open_peer, workspace_root};
+use tokio_util::sync::CancellationToken;
+use zenoh::qos::CongestionControl;
+
+const LATENCY_SAMPLES: usize = 4000;
+const WARMUP: usize = 300;
+const CAPACITY_S: u64 = 10;
+const STEPS: [usize; 10] = [25, 50, 100, 150, 200, 300, 400, 500, 600, 800];
+const PUBLISHER_SESSIONS: usize = 4;
+const BATCH_MS: u64 = 5;
+
+fn json_encoding() -> zenoh::bytes::Encoding {
+    zenoh::bytes::Encoding::from(ENCODING_JSON)
+}
+
+/// Simulated samples of `straight_paper` (seed 1), `n` at most, as delivered on the wire.
+fn sim_samples(n: usize) -> anyhow::Result<Vec<RawMsg>> {
+    let mut sim = Simulator::new("straight_paper", 1)?;
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let Some(o) = sim.next_sample() else { break };
+        if let Some(s) = o.sample {
+            out.push(RawMsg::new(&s, cpe_bridge::msg::unix_ns_now()));
+        }
+    }
+    Ok(out)
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Percentiles {
+    n: usize,
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+}
+
+fn percentiles(mut v: Vec<f64>) -> Percentiles {
+    if v.is_empty() {
+        return Percentiles::default();
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() as f64 * q) as usize).min(v.len() - 1)];
+    Percentiles {
+        n: v.len(),
+        p50_us: at(0.50),
+        p99_us: at(0.99),
+        max_us: v[v.len() - 1],
+    }
+}
+
+/// Send/receive clocks per seq, ns since `base`.
+struct Clocks {
+    base: Instant,
+    sent: Vec<AtomicU64>,
+    received: Vec<AtomicU64>,
+}
+
+impl Clocks {
+    fn new(n: usize) -> Arc<Self> {
+        Arc::new(Self {
+            base: Instant::now(),
+            sent: (0..n).map(|_| AtomicU64::new(0)).collect(),
+            received: (0..n).map(|_| AtomicU64::new(0)).collect(),
+        })
+    }
+    fn now_ns(&self) -> u64 {
+        self.base.elapsed().as_nanos() as u64
+    }
+    fn mark_received(&self, seq: usize) {
+        if let Some(slot) = self.received.get(seq) {
+            // Only the first arrival counts.
+            let _ = slot.compare_exchange(0, self.now_ns(), Ordering::Relaxed, Ordering::Relaxed);
+        }
+    }
+    /// Latencies (µs) of the seqs sent after the warm-up, and how many never arrived.
+    fn latencies(&self, seqs: &[usize]) -> (Vec<f64>, usize) {
+        let mut v = Vec::new();
+        let mut missing = 0;
+        for &seq in seqs.iter().skip(WARMUP) {
+            let s = self.sent[seq].load(Ordering::Relaxed);
+            let r = self.received[seq].load(Ordering::Relaxed);
+            if r == 0 {
+                missing += 1;
+            } else {
+                v.push(r.saturating_sub(s) as f64 / 1e3);
+            }
+        }
+        (v, missing)
+    }
+}
+
+/// Put each payload at 1 kHz (one per 1 ms tick), stamping the send time just before the put.
+async fn paced_puts(
+    publisher: &zenoh::pubsub::Publisher<'static>,
+    samples: &[RawMsg],
+    clocks: &Clocks,
+) -> anyhow::Result<()> {
+    let mut tick = tokio::time::interval(Duration::from_millis(1));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    for raw in samples {
+        tick.tick().await;
+        let payload = serde_json::to_vec(raw)?;
+        clocks.sent[raw.seq as usize].store(clocks.now_ns(), Ordering::Relaxed);
+        publisher
+            .put(payload)
+            .await
+            .map_err(|e| anyhow::anyhow!("put: {e}"))?;
+    }
+    Ok(())
+}
+
+async fn raw_publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .encoding(json_encoding())
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(|e| anyhow::anyhow!("declare publisher: {e}"))
+}
+
+async fn wait_matched(publisher: &zenoh::pubsub::Publisher<'static>) -> anyhow::Result<()> {
+    for _ in 0..1000 {
+        if publisher
+            .matching_status()
+            .await
+            .map(|m| m.matching())
+            .unwrap_or(false)
+        {
+            return Ok(());
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    anyhow::bail!("nobody subscribed to {} within 10 s", publisher.key_expr())
+}
+
+/// (a) and (b), interleaved in chunks so that machine load (other builds on the same two cores)
+/// hits both alike: one hop publisher → subscriber, and bridge → estimator service → contact.
+async fn latencies(
+    samples: &[RawMsg],
+) -> anyhow::Result<((Percentiles, usize), (Percentiles, usize))> {
+    let max_seq = samples.iter().map(|s| s.seq as usize).max().unwrap_or(0);
+    let seqs: Vec<usize> = samples.iter().map(|s| s.seq as usize).collect();
+
+    // (a) bare: two sessions, one hop.
+    let bare_port = free_port();
+    let bare_rx = open_peer(Some(bare_port), &[]).await;
+    let bare_tx = open_peer(None, &[bare_port]).await;
+    let bare_clocks = Clocks::new(max_seq + 1);
+    let c = Arc::clone(&bare_clocks);
+    let _bare_sub = bare_rx
+        .declare_subscriber("bench/bare/raw")
+        .callback(move |sample| {
+            if let Ok(raw) = serde_json::from_slice::<RawMsg>(&sample.payload().to_bytes()) {
+                c.mark_received(raw.seq as usize);
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscriber: {e}"))?;
+    let bare_pub = raw_publisher(&bare_tx, "bench/bare/raw".into()).await?;
+
+    // (b) pipeline: bridge session → estimator session (service::run) → client session.
+    let port = free_port();
+    let est = open_peer(Some(port), &[]).await;
+    let mut cfg = RobotConfig::reference();
+    cfg.robot.id = "bench".into();
+    let cancel = CancellationToken::new();
+    let task = tokio::spawn(service::run(
+        est.clone(),
+        vec![cfg],
+        ServiceOptions::default(),
+        cancel.clone(),
+    ));
+    let client = open_peer(None, &[port]).await;
+    let bridge = open_peer(None, &[port]).await;
+    let pipe_clocks = Clocks::new(max_seq + 1);
+    let c = Arc::clone(&pipe_clocks);
+    let _pipe_sub = client
+        .declare_subscriber(keys::contact("bench"))
+        .callback(move |sample| {
+            if let Ok(contact) = serde_json::from_slice::<ContactMsg>(&sample.payload().to_bytes())
+            {
+                c.mark_received(contact.seq as u32 as usize);
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscriber: {e}"))?;
+    let pipe_pub = raw_publisher(&bridge, keys::raw("bench")).await?;
+    wait_matched(&bare_pub).await?;
+    wait_matched(&pipe_pub).await?;
+    // Let the contact subscription reach the estimator.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    for chunk in samples.chunks(500) {
+        paced_puts(&bare_pub, chunk, &bare_clocks).await?;
+        paced_puts(&pipe_pub, chunk, &pipe_clocks).await?;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (bare_lat, bare_missing) = bare_clocks.latencies(&seqs);
+    let (pipe_lat, pipe_missing) = pipe_clocks.latencies(&seqs);
+
+    cancel.cancel();
+    task.await.context("service task")??;
+    drop(bare_pub);
+    drop(pipe_pub);
+    for s in [bare_tx, bare_rx, bridge, client, est] {
+        s.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    Ok((
+        (percentiles(bare_lat), bare_missing),
+        (percentiles(pipe_lat), pipe_missing),
+    ))
+}
+
+/// Fields of /proc/<pid>/status, kB.
+fn proc_status_kb(pid: u32, field: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    text.lines()
+        .find(|l| l.starts_with(field))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse().ok())
+}
+
+/// utime + stime of a process, s.
+fn proc_cpu_s(pid: u32) -> Option<f64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after = text.rsplit_once(')')?.1;
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+#[derive(Debug, Clone, Default)]
+struct Step {
+    robots: usize,
+    sustained: bool,
+    publish_s: f64,
+    samples_ok: usize,
+    lost: u64,
+    dropped: u64,
+    missing: u64,
+    rss_mb: f64,
+    hwm_mb: f64,
+    cpu_cores: f64,
+    note: String,
+}
+
+fn terminate(mut child: Child) {
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// (c) One step: N robots at 1 kHz for 10 s into a child `cpe-estimator run`.
+async fn capacity_step(
+    bin: &PathBuf,
+    n: usize,
+    samples: &Arc<Vec<Vec<u8>>>,
+) -> anyhow::Result<Step> {
+    let mut step = Step {
+        robots: n,
+        ..Step::default()
+    };
+    let dir = std::env::temp_dir().join(format!("cpe-bench-pipeline-{}-{n}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let ids: Vec<String> = (0..n).map(|i| format!("b{i:03}")).collect();
+    for id in &ids {
+        let mut cfg = RobotConfig::reference();
+        cfg.robot.id = id.clone();
+        std::fs::write(dir.join(format!("{id}.toml")), cfg.to_toml_string())?;
+    }
+    let port = free_port();
+    let child = Command::new(bin)
+        .args(["run", "--config"])
+        .arg(&dir)
+        .args(["--listen", &endpoint(port), "--status-period-ms", "250"])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .with_context(|| format!("cannot start {}", bin.display()))?;
+    let pid = child.id();
+    let result = async {
+        let monitor = open_peer(None, &[port]).await;
+        let statuses: Arc<Mutex<HashMap<String, EstimatorStatus>>> = Arc::default();
+        let st = Arc::clone(&statuses);
+        let _status_sub = monitor
+            .declare_subscriber("cpe/*/status")
+            .callback(move |sample| {
+                if let Ok(s) =
+                    serde_json::from_slice::<EstimatorStatus>(&sample.payload().to_bytes())
+                {
+                    if let Ok(mut map) = st.lock() {
+                        map.insert(s.robot.clone(), s);
+                    }
+                }
+            })
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        // A viewer watching one robot's contact.
+        let _viewer = monitor
+            .declare_subscriber(keys::contact(&ids[0]))
+            .callback(|_| {})
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut bridges = Vec::new();
+        for _ in 0..PUBLISHER_SESSIONS.min(n) {
+            bridges.push(open_peer(None, &[port]).await);
+        }
+        let mut groups: Vec<Vec<zenoh::pubsub::Publisher<'static>>> =
+            (0..bridges.len()).map(|_| Vec::new()).collect();
+        for (i, id) in ids.iter().enumerate() {
+            let p = raw_publisher(&bridges[i % bridges.len()], keys::raw(id)).await?;
+            groups[i % bridges.len()].push(p);
+        }
+        for g in &groups {
+            for p in g {
+                wait_matched(p).await?;
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let cpu0 = proc_cpu_s(pid);
+        let t0 = Instant::now();
+        let total = (CAPACITY_S * 1000) as usize;
+        let per_batch = BATCH_MS as usize;
+        let mut tasks = Vec::new();
+        for g in groups {
+            let samples = Arc::clone(samples);
+            tasks.push(tokio::spawn(async move {
+                let mut tick = tokio::time::interval(Duration::from_millis(BATCH_MS));
+                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+                let mut next = 0usize;
+                while next < total {
+                    tick.tick().await;
+                    let end = (next + per_batch).min(total);
+                    for p in &g {
+                        for payload in &samples[next..end] {
+                            p.put(payload.clone())
+                                .await
+                                .map_err(|e| anyhow::anyhow!("put: {e}"))?;
+                        }
+                    }
+                    next = end;
+                }
+                anyhow::Ok(g)
+            }));
+        }
+        let mut keep = Vec::new();
+        for t in tasks {
+            keep.push(t.await.context("publisher task")??);
+        }
+        step.publish_s = t0.elapsed().as_secs_f64();
+        // Drain: every robot must report all samples, with nothing lost or dropped.
+        let deadline = Instant::now() + Duration::from_secs(3);
+        loop {
+            let done = {
+                let map = statuses.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
+                ids.iter()
+                    .filter(|id| map.get(*id).is_some_and(|s| s.samples >= total as u64))
+                    .count()
+            };
+            if done == n || Instant::now() > deadline {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let elapsed_s = t0.elapsed().as_secs_f64();
+        if let (Some(c0), Some(c1)) = (cpu0, proc_cpu_s(pid)) {
+            step.cpu_cores = (c1 - c0) / elapsed_s;
+        }
+        step.rss_mb = proc_status_kb(pid, "VmRSS:").unwrap_or(0) as f64 / 1024.0;
+        step.hwm_mb = proc_status_kb(pid, "VmHWM:").unwrap_or(0) as f64 / 1024.0;
+        {
+            let map = statuses.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
+            for id in &ids {
+                match map.get(id) {
+                    Some(s) => {
+                        if s.samples >= total as u64 {
+                            step.samples_ok += 1;
+                        } else {
+                            step.missing += total as u64 - s.samples;
+                        }
+                        step.lost += s.lost;
+                        step.dropped += s.dropped.bad_payload + s.dropped.publish_error;
+                    }
+                    None => step.missing += total as u64,
+                }
+            }
+        }
+        let pace_ok = step.publish_s <= CAPACITY_S as f64 * 1.05;
+        step.sustained = pace_ok && step.samples_ok == n && step.lost == 0 && step.dropped == 0;
+        if !pace_ok {
+            step.note = format!(
+                "publishing fell behind ({:.2} s for {} s)",
+                step.publish_s, CAPACITY_S
+            );
+        } else if step.samples_ok < n {
+            step.note = format!(
+                "{} of {n} robots incomplete, {} samples short",
+                n - step.samples_ok,
+                step.missing
+            );
+        }
+        drop(keep);
+        for b in bridges {
+            let _ = b.close().await;
+        }
+        let _ = monitor.close().await;
+        anyhow::Ok(())
+    }
+    .await;
+    terminate(child);
+    let _ = std::fs::remove_dir_all(&dir);
+    result.map(|()| step)
+}
+
+fn main() -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async_main())
+}
+
+async fn async_main() -> anyhow::Result<()> {
+    let samples = sim_samples(LATENCY_SAMPLES + WARMUP)?;
+    let ((bare, bare_missing), (pipe, pipe_missing)) = latencies(&samples).await?;
+
+    let bin = workspace_root().join("target/release/cpe-estimator");
+    let mut steps = Vec::new();
+    let mut bin_note = String::new();
+    if bin.is_file() {
+        let age_s = std::fs::metadata(&bin)
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .map(|d| d.as_secs());
+        bin_note = format!("{} (built {} s ago)", bin.display(), age_s.unwrap_or(0));
+        let cap_raw = sim_samples((CAPACITY_S * 1000) as usize)?;
+        anyhow::ensure!(
+            cap_raw.len() == (CAPACITY_S * 1000) as usize,
+            "the scenario is shorter than {CAPACITY_S} s"
+        );
+        // Every robot runs the same stream; the payloads are encoded once, with seq 0..N.
+        let payloads: Vec<Vec<u8>> = cap_raw
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                serde_json::to_vec(&RawMsg {
+                    seq: i as u32,
+                    ..*r
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        let payloads = Arc::new(payloads);
+        for n in STEPS {
+            let step = capacity_step(&bin, n, &payloads).await?;
+            eprintln!(
+                "  {n:>4} robots: {} (publish {:.2} s, lost {}, dropped {}, missing {}, estimator {:.2} cores, RSS {:.1} MB) {}",
+                if step.sustained { "sustained" } else { "NOT sustained" },
+                step.publish_s,
+                step.lost,
+                step.dropped,
+                step.missing,
+                step.cpu_cores,
+                step.rss_mb,
+                step.note
+            );
+            let ok = step.sustained;
+            steps.push(step);
+            if !ok {
+                break;
+            }
+        }
+    } else {
+        bin_note = format!(
+            "{} missing: run `cargo build --release -p cpe-estimator` first",
+            bin.display()
+        );
+        eprintln!("capacity step skipped: {bin_note}");
+    }
+
+    let max_robots = steps
+        .iter()
+        .take_while(|s| s.sustained)
+        .map(|s| s.robots)
+        .last()
+        .unwrap_or(0);
+    let at_100 = steps.iter().find(|s| s.robots == 100);
+    let ratio_p50 = pipe.p50_us / bare.p50_us;
+    let ratio_p99 = pipe.p99_us / bare.p99_us;
+
+    println!(
+        "pipeline benchmark (loopback, 1 kHz, {} latency samples after {} warm-up)",
+        bare.n, WARMUP
+    );
+    println!(
+        "{:<34} {:>10} {:>10} {:>10} {:>8}",
+        "path", "p50 µs", "p99 µs", "max µs", "missing"
+    );
+    println!(
+        "{:<34} {:>10.1} {:>10.1} {:>10.1} {:>8}",
+        "(a) bare hop raw → subscriber", bare.p50_us, bare.p99_us, bare.max_us, bare_missing
+    );
+    println!(
+        "{:<34} {:>10.1} {:>10.1} {:>10.1} {:>8}",
+        "(b) raw → estimator → contact", pipe.p50_us, pipe.p99_us, pipe.max_us, pipe_missing
+    );
+    println!("ratio pipeline/bare: p50 {ratio_p50:.2}x (target <= 2.5x), p99 {ratio_p99:.2}x (target <= 3x)");
+    println!("(c) capacity, child {bin_note}");
+    println!(
+        "{:>7} {:>10} {:>10} {:>8} {:>8} {:>10} {:>8} {:>8} {:>7}  note",
+        "robots",
+        "sustained",
+        "publish s",
+        "lost",
+        "dropped",
+        "missing",
+        "RSS MB",
+        "HWM MB",
+        "cores"
+    );
+    for s in &steps {
+        println!(
+            "{:>7} {:>10} {:>10.2} {:>8} {:>8} {:>10} {:>8.1} {:>8.1} {:>7.2}  {}",
+            s.robots,
+            s.sustained,
+            s.publish_s,
+            s.lost,
+            s.dropped,
+            s.missing,
+            s.rss_mb,
+            s.hwm_mb,
+            s.cpu_cores,
+            s.note
+        );
+    }
+    let json = serde_json::json!({
+        "bare_hop_p50_us": bare.p50_us,
+        "bare_hop_p99_us": bare.p99_us,
+        "pipeline_p50_us": pipe.p50_us,
+        "pipeline_p99_us": pipe.p99_us,
+        "ratio_p50": ratio_p50,
+        "ratio_p99": ratio_p99,
+        "bare_missing": bare_missing,
+        "pipeline_missing": pipe_missing,
+        "max_robots_1khz": max_robots,
+        "rss_mb_100_robots": at_100.map(|s| s.rss_mb),
+        "hwm_mb_100_robots": at_100.map(|s| s.hwm_mb),
+        "estimator_cores_100_robots": at_100.map(|s| s.cpu_cores),
+        "steps_tried": steps.iter().map(|s| s.robots).collect::<Vec<_>>(),
+    });
+    println!("{json}");
+    Ok(())
+}
