@@ -442,3 +442,37 @@ fn mismatch_config_is_nominal_while_the_true_robot_differs() {
         "mixed signs"
     );
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(12))]
+
+    /// For any seed, a lossy, corrupting stream stays decodable: every valid line is exactly a
+    /// delivered sample, every corrupted line is rejected, and the seq gaps add up.
+    #[test]
+    fn any_seed_gives_a_consistent_stream(seed in proptest::prelude::any::<u64>()) {
+        let mut scenario = scenario::Scenario::by_name("wrap").expect("wrap");
+        scenario.duration_s = 3.0;
+        scenario.stream.drop_prob = 0.01;
+        scenario.stream.corrupt_prob = 0.01;
+        scenario.stream.text_every = 250;
+        let mut sim = Simulator::from_scenario(scenario, seed);
+        let mut wire = Vec::new();
+        let mut delivered = Vec::new();
+        while let Some(o) = sim.next_sample() {
+            wire.extend_from_slice(&o.wire);
+            delivered.extend(o.sample);
+        }
+        let summary = sim.summary();
+        let (decoded, d) = decode(&wire);
+        proptest::prop_assert_eq!(&decoded, &delivered);
+        proptest::prop_assert_eq!(d.stats.bad_lines, summary.corrupted_lines);
+        proptest::prop_assert_eq!(d.stats.text_lines, summary.text_lines);
+        let gaps: u64 = decoded
+            .windows(2)
+            .map(|p| u64::from(p[1].seq.wrapping_sub(p[0].seq)) - 1)
+            .sum();
+        // Losses after the last delivered sample are not visible as gaps.
+        let hidden = summary.periods - 1 - u64::from(decoded[decoded.len() - 1].seq.wrapping_sub(decoded[0].seq));
+        proptest::prop_assert_eq!(gaps + hidden, summary.dropped_samples + summary.corrupted_lines);
+    }
+}
