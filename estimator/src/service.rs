@@ -161,6 +161,16 @@ impl RobotIo {
         };
         trace!(robot = %st.id, samples = st.stats().samples, "estimated a sample");
         let st = &mut *st;
+        // Contact first: it is the product, and the one a robot controller waits for.
+        if emit.contact {
+            put(
+                &self.contact,
+                &st.contact_json,
+                &mut st.dropped,
+                &mut st.published.contact,
+                &st.id,
+            );
+        }
         if emit.torque {
             put(
                 &self.torque,
@@ -176,15 +186,6 @@ impl RobotIo {
                 &st.pose_json,
                 &mut st.dropped,
                 &mut st.published.pose,
-                &st.id,
-            );
-        }
-        if emit.contact {
-            put(
-                &self.contact,
-                &st.contact_json,
-                &mut st.dropped,
-                &mut st.published.contact,
                 &st.id,
             );
         }
@@ -521,23 +522,17 @@ fn load_one(path: &Path) -> anyhow::Result<RobotConfig> {
     Ok(RobotConfig::load(path)?)
 }
 
-/// Open a session from `zenoh`, waiting (cancellably) for the router or peer to come up.
-///
-/// [`ZenohArgs::to_config`] sets `connect/exit_on_failure = false`; a client additionally needs
-/// `connect/timeout_ms = -1`, or its first failed attempt fails `open`. Listening problems (port
-/// in use, bad endpoint) still fail at once.
+/// Open a session from `zenoh`, racing it against `cancel`: a client's `open` waits until its
+/// router answers ([`ZenohArgs::to_config`] sets `connect/timeout_ms = -1` and
+/// `connect/exit_on_failure = false`), so Ctrl-C must still be able to stop it. Listening
+/// problems (port in use, bad endpoint) fail at once. `None` when cancelled first.
 pub async fn open_session(
     zenoh: &ZenohArgs,
     cancel: &CancellationToken,
 ) -> anyhow::Result<Option<zenoh::Session>> {
-    let mut config = zenoh.to_config()?;
-    config
-        .insert_json5("connect/timeout_ms", "-1")
-        .map_err(|e| anyhow::anyhow!("zenoh config `connect/timeout_ms`: {e}"))?;
     tokio::select! {
         _ = cancel.cancelled() => Ok(None),
-        opened = zenoh::open(config) => opened.map(Some).map_err(|e| anyhow::anyhow!(
-            "cannot open zenoh session (listen {:?}, connect {:?}): {e}", zenoh.listen, zenoh.connect)),
+        opened = zenoh.open() => opened.map(Some),
     }
 }
 
