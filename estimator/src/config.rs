@@ -106,6 +106,13 @@ pub struct EstimatorConfig {
     /// Kalman pipeline: random-walk intensity of each external torque, N²·m²/s.
     #[serde(default = "default_kalman_rw")]
     pub kalman_torque_rw_nm2_s: f64,
+    /// Correct the lateral-friction bias of eq. (7) on curves (coupled and kalman pipelines).
+    #[serde(default = "default_true")]
+    pub curve_correction: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 fn default_output_filter() -> f64 {
@@ -132,6 +139,7 @@ impl Default for EstimatorConfig {
             wls_memory_s: default_wls_memory(),
             onset_holdoff_s: default_onset_holdoff(),
             kalman_torque_rw_nm2_s: default_kalman_rw(),
+            curve_correction: true,
         }
     }
 }

@@ -21,6 +21,7 @@
 use nalgebra::Vector2;
 
 use super::dynamics::{L, R};
+use super::observer::DecayCache;
 
 /// How the position is computed in contact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -116,6 +117,8 @@ pub struct ContactEstimator {
     sum_yy: f64,
     sum_w: f64,
     estimate_m: Option<f64>,
+    /// Forgetting factor λ = exp(−Δt / memory).
+    forget: DecayCache,
 }
 
 impl ContactEstimator {
@@ -135,6 +138,7 @@ impl ContactEstimator {
             sum_yy: 0.0,
             sum_w: 0.0,
             estimate_m: None,
+            forget: DecayCache::new(1.0 / p.wls_memory_s),
         }
     }
 
@@ -257,7 +261,7 @@ impl ContactEstimator {
                 } else {
                     1.0
                 };
-                let lambda = (-dt_s / p.wls_memory_s).exp();
+                let lambda = self.forget.decay(dt_s);
                 self.sum_ss = lambda * self.sum_ss + weight * sum_nm * sum_nm;
                 self.sum_ys = lambda * self.sum_ys + weight * y * sum_nm;
                 self.sum_yy = lambda * self.sum_yy + weight * y * y;

@@ -39,8 +39,10 @@ impl Friction {
     /// Friction torque at wheel speed `omega_rad_s`, N·m.
     #[inline]
     pub fn torque_nm(&self, omega_rad_s: f64) -> f64 {
-        self.coulomb_nm * (omega_rad_s * self.inv_smoothing_s_rad).tanh()
-            + self.viscous_nm_s * omega_rad_s
+        let x = omega_rad_s * self.inv_smoothing_s_rad;
+        // tanh(x) rounds to ±1 in f64 beyond |x| ≈ 19.1: skip the call there.
+        let sign = if x.abs() > 19.5 { x.signum() } else { x.tanh() };
+        self.coulomb_nm * sign + self.viscous_nm_s * omega_rad_s
     }
 }
 

@@ -29,7 +29,7 @@ use self::kinematics::{body_velocity, DeadReckoning};
 use self::observer::coupled::CoupledObserver;
 use self::observer::kalman::KalmanObserver;
 use self::observer::paper::PaperObserver;
-use self::observer::{zoh_alpha, ObsInput, ObsOutput, Observer};
+use self::observer::{DecayCache, ObsInput, ObsOutput, Observer};
 use self::unwrap::{StepKind, Unwrapper};
 use crate::config::RobotConfig;
 
@@ -48,7 +48,7 @@ impl PipelineKind {
     /// Every pipeline, in benchmark order.
     pub const ALL: [PipelineKind; 3] = [Self::Paper, Self::Coupled, Self::Kalman];
     /// The default pipeline (the best on the accuracy benchmark, see `estimator/ESTIMATOR.md`).
-    pub const DEFAULT: PipelineKind = Self::Coupled;
+    pub const DEFAULT: PipelineKind = Self::Kalman;
     /// Lower-case name, as on the command line.
     pub fn name(self) -> &'static str {
         match self {
@@ -125,18 +125,14 @@ impl AnyObserver {
 pub struct Estimator {
     pipeline: PipelineKind,
     model: Model,
-    g_rad_s: f64,
-    out_rad_s: f64,
     unwrap: Unwrapper,
     observer: AnyObserver,
     contact: ContactEstimator,
     pose: DeadReckoning,
     /// Counts since the state started, [R, L].
     counts: [i64; 2],
-    cached_dt_us: u32,
-    alpha_g: f64,
-    alpha_out: f64,
-    last: Output,
+    decay_g: DecayCache,
+    decay_out: DecayCache,
     stats: Stats,
 }
 
@@ -184,22 +180,18 @@ impl Estimator {
             noise_tc_s: 0.3,
             rezero: !paper,
             rezero_tc_s: 1.0,
-            curve_correction: !paper,
+            curve_correction: !paper && e.curve_correction,
         };
         Self {
             pipeline,
             model,
-            g_rad_s,
-            out_rad_s: e.output_filter_rad_s,
             unwrap: Unwrapper::new(),
             observer,
             contact: ContactEstimator::new(params),
             pose: DeadReckoning::default(),
             counts: [0, 0],
-            cached_dt_us: 0,
-            alpha_g: 0.0,
-            alpha_out: 0.0,
-            last: Output::default(),
+            decay_g: DecayCache::new(g_rad_s),
+            decay_out: DecayCache::new(e.output_filter_rad_s),
             stats: Stats::default(),
         }
     }
@@ -264,15 +256,10 @@ impl Estimator {
                     self.model.wheel_radius_m,
                     self.model.track_width_m,
                 );
-                if tick.dt_us != self.cached_dt_us {
-                    self.cached_dt_us = tick.dt_us;
-                    self.alpha_g = zoh_alpha(self.g_rad_s, tick.dt_s);
-                    self.alpha_out = zoh_alpha(self.out_rad_s, tick.dt_s);
-                }
                 let inp = ObsInput {
                     dt_s: tick.dt_s,
-                    alpha_g: self.alpha_g,
-                    alpha_out: self.alpha_out,
+                    alpha_g: self.decay_g.alpha(tick.dt_s),
+                    alpha_out: self.decay_out.alpha(tick.dt_s),
                     omega_rad_s: dtheta / tick.dt_s,
                     theta_rad: theta,
                     motor_nm,
@@ -325,13 +312,7 @@ impl Estimator {
             from_right_m: c.from_left_m.map(|x| self.model.track_width_m - x),
             std_m: c.std_m,
         };
-        self.last = out;
         out
-    }
-
-    /// The most recent output.
-    pub fn last(&self) -> &Output {
-        &self.last
     }
 
     /// Counters so far.

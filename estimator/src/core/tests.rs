@@ -306,21 +306,22 @@ fn wrapped_counters_do_not_disturb_the_estimate() {
 fn an_mbed_restart_resets_the_state() {
     let samples = simulate(&Script::default());
     let mut e = Estimator::new(&RobotConfig::reference(), PipelineKind::DEFAULT);
+    let mut last = Output::default();
     for s in &samples[..3500] {
-        e.step(s);
+        last = e.step(s);
     }
-    assert!(e.last().contact.in_contact);
+    assert!(last.contact.in_contact);
     // The MBED restarts: counters from zero, robot at rest.
     for k in 0..100u32 {
-        let o = e.step(&Sample {
+        last = e.step(&Sample {
             seq: k,
             t_us: k * 1000,
             ..Sample::default()
         });
-        assert!(!o.contact.in_contact);
+        assert!(!last.contact.in_contact);
     }
     assert_eq!(e.stats().resets, 1);
-    assert!(e.last().contact.seq > 3500, "unwrapped seq stays monotonic");
+    assert!(last.contact.seq > 3500, "unwrapped seq stays monotonic");
 }
 
 #[test]

@@ -61,7 +61,7 @@ impl Observer for CoupledObserver {
         let reaction = self.out.update(&raw, inp.alpha_out);
         let omega = self.omega.update(&inp.omega_rad_s, inp.alpha_g);
         ObsOutput {
-            disturbance_nm: reaction + self.model.friction_nm(&omega),
+            disturbance_nm: reaction + friction,
             reaction_nm: reaction,
             omega_rad_s: omega,
         }

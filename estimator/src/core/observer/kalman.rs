@@ -9,8 +9,15 @@
 //!
 //! Because the current predicts the acceleration, the filter needs no differentiation; its
 //! bandwidth follows from the noise levels (coarser encoders automatically average longer).
+//!
+//! **Modal split.** When the nominal robot is left/right symmetric (J_R = J_L, equal encoders),
+//! M_w, the measurement noise, the input noise and the random walks are all diagonal in the
+//! orthonormal sum/difference basis T = [[1, 1], [1, −1]]/√2, so the 6-state filter is exactly
+//! two independent 3-state filters (translation and rotation). That is what runs then, about
+//! ten times cheaper; an asymmetric config runs the full 6-state filter. A test checks that both
+//! give the same estimates.
 
-use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 
 use super::{ObsInput, ObsOutput, Observer};
 use crate::core::dynamics::Model;
@@ -19,9 +26,192 @@ type M6 = SMatrix<f64, 6, 6>;
 type V6 = SVector<f64, 6>;
 type M62 = SMatrix<f64, 6, 2>;
 
-/// Kalman filter state.
+/// Kalman filter state: the modal split when the config allows it, else the full filter.
 #[derive(Debug, Clone)]
 pub struct KalmanObserver {
+    model: Model,
+    inner: Inner,
+}
+
+#[derive(Debug, Clone)]
+enum Inner {
+    Full(Box<FullKalman>),
+    Modal(ModalKalman),
+}
+
+impl KalmanObserver {
+    /// A filter for `model` with current-sensor noise `current_noise_ma` (1σ) and torque random
+    /// walk `q_tau_nm2_s`. Uses the exact modal split when the model is symmetric.
+    pub fn new(model: Model, current_noise_ma: f64, q_tau_nm2_s: f64) -> Self {
+        let symmetric = model.m_w[(0, 0)] == model.m_w[(1, 1)]
+            && model.rad_per_count[0] == model.rad_per_count[1]
+            && model.kt_nm_per_a[0] == model.kt_nm_per_a[1];
+        Self::with_split(model, current_noise_ma, q_tau_nm2_s, symmetric)
+    }
+
+    /// Like [`KalmanObserver::new`], choosing the implementation explicitly (`modal` must only be
+    /// true for a symmetric model).
+    pub fn with_split(model: Model, current_noise_ma: f64, q_tau_nm2_s: f64, modal: bool) -> Self {
+        let inner = if modal {
+            Inner::Modal(ModalKalman::new(&model, current_noise_ma, q_tau_nm2_s))
+        } else {
+            Inner::Full(Box::new(FullKalman::new(
+                model.clone(),
+                current_noise_ma,
+                q_tau_nm2_s,
+            )))
+        };
+        Self { model, inner }
+    }
+
+    /// Whether the modal split runs.
+    pub fn is_modal(&self) -> bool {
+        matches!(self.inner, Inner::Modal(_))
+    }
+}
+
+impl Observer for KalmanObserver {
+    fn start(&mut self, motor_nm: &Vector2<f64>) {
+        match &mut self.inner {
+            Inner::Full(k) => k.start(motor_nm),
+            Inner::Modal(k) => k.started = false,
+        }
+    }
+
+    #[inline]
+    fn update(&mut self, inp: &ObsInput) -> ObsOutput {
+        match &mut self.inner {
+            Inner::Full(k) => k.update(inp),
+            Inner::Modal(k) => k.update(&self.model, inp),
+        }
+    }
+}
+
+/// 1/√2.
+const S2: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+/// One mode (translation or rotation): states [θ, ω, τ] in the modal basis.
+#[derive(Debug, Clone)]
+struct Mode {
+    x: Vector3<f64>,
+    p: Matrix3<f64>,
+    /// 1 / modal inertia.
+    m_inv: f64,
+    f: Matrix3<f64>,
+    g: Vector3<f64>,
+    q: Matrix3<f64>,
+}
+
+impl Mode {
+    fn rebuild(&mut self, dt_s: f64, var_u_nm2: f64, q_tau_nm2_s: f64) {
+        let h2 = dt_s * dt_s / 2.0;
+        self.f = Matrix3::new(
+            1.0,
+            dt_s,
+            -h2 * self.m_inv,
+            0.0,
+            1.0,
+            -dt_s * self.m_inv,
+            0.0,
+            0.0,
+            1.0,
+        );
+        self.g = Vector3::new(h2 * self.m_inv, dt_s * self.m_inv, 0.0);
+        self.q = self.g * self.g.transpose() * var_u_nm2;
+        self.q[(2, 2)] += q_tau_nm2_s * dt_s;
+    }
+
+    #[inline]
+    fn step(&mut self, u_nm: f64, z_rad: f64, r_rad2: f64) {
+        self.x = self.f * self.x + self.g * u_nm;
+        self.p = self.f * self.p * self.f.transpose() + self.q;
+        let s = self.p[(0, 0)] + r_rad2;
+        let k = self.p.column(0) / s;
+        let y = z_rad - self.x[0];
+        self.x += k * y;
+        let row0 = self.p.row(0).into_owned();
+        self.p -= k * row0;
+        self.p = (self.p + self.p.transpose()) * 0.5;
+    }
+}
+
+/// The two modes of a symmetric robot.
+#[derive(Debug, Clone)]
+struct ModalKalman {
+    modes: [Mode; 2],
+    var_u_nm2: f64,
+    q_tau_nm2_s: f64,
+    r_rad2: f64,
+    cached_dt_s: f64,
+    started: bool,
+}
+
+impl ModalKalman {
+    fn new(model: &Model, current_noise_ma: f64, q_tau_nm2_s: f64) -> Self {
+        let kt = model.kt_nm_per_a.max();
+        let sigma_u = kt * current_noise_ma.max(1.0) * 1e-3;
+        let q = model.rad_per_count[0];
+        let a = model.m_w[(0, 0)];
+        let b = model.m_w[(0, 1)];
+        let mode = |m: f64| Mode {
+            x: Vector3::zeros(),
+            p: Matrix3::identity(),
+            m_inv: 1.0 / m,
+            f: Matrix3::identity(),
+            g: Vector3::zeros(),
+            q: Matrix3::zeros(),
+        };
+        Self {
+            modes: [mode(a + b), mode(a - b)],
+            var_u_nm2: sigma_u * sigma_u,
+            q_tau_nm2_s,
+            r_rad2: q * q / 12.0,
+            cached_dt_s: f64::NAN,
+            started: false,
+        }
+    }
+
+    #[inline]
+    fn update(&mut self, model: &Model, inp: &ObsInput) -> ObsOutput {
+        let th = inp.theta_rad;
+        if !self.started {
+            let w = inp.omega_rad_s;
+            let th_m = [(th[0] + th[1]) * S2, (th[0] - th[1]) * S2];
+            let w_m = [(w[0] + w[1]) * S2, (w[0] - w[1]) * S2];
+            for (i, m) in self.modes.iter_mut().enumerate() {
+                m.x = Vector3::new(th_m[i], w_m[i], 0.0);
+                m.p = Matrix3::from_diagonal(&Vector3::new(self.r_rad2, 1.0, 0.05));
+            }
+            self.started = true;
+        }
+        if inp.dt_s != self.cached_dt_s {
+            for m in &mut self.modes {
+                m.rebuild(inp.dt_s, self.var_u_nm2, self.q_tau_nm2_s);
+            }
+            self.cached_dt_s = inp.dt_s;
+        }
+        let [a, b] = &self.modes;
+        let omega_hat = Vector2::new((a.x[1] + b.x[1]) * S2, (a.x[1] - b.x[1]) * S2);
+        let u = inp.motor_nm - model.friction_nm(&omega_hat);
+        let u_m = [(u[0] + u[1]) * S2, (u[0] - u[1]) * S2];
+        let z_m = [(th[0] + th[1]) * S2, (th[0] - th[1]) * S2];
+        for (i, m) in self.modes.iter_mut().enumerate() {
+            m.step(u_m[i], z_m[i], self.r_rad2);
+        }
+        let [a, b] = &self.modes;
+        let reaction = Vector2::new((a.x[2] + b.x[2]) * S2, (a.x[2] - b.x[2]) * S2);
+        let omega = Vector2::new((a.x[1] + b.x[1]) * S2, (a.x[1] - b.x[1]) * S2);
+        ObsOutput {
+            disturbance_nm: reaction + (inp.motor_nm - u),
+            reaction_nm: reaction,
+            omega_rad_s: omega,
+        }
+    }
+}
+
+/// The full 6-state filter (any config).
+#[derive(Debug, Clone)]
+pub struct FullKalman {
     model: Model,
     x: V6,
     p: M6,
@@ -39,9 +229,8 @@ pub struct KalmanObserver {
     started: bool,
 }
 
-impl KalmanObserver {
-    /// A filter for `model` with current-sensor noise `current_noise_ma` (1σ) and torque random
-    /// walk `q_tau_nm2_s`.
+impl FullKalman {
+    /// A full filter for `model`.
     pub fn new(model: Model, current_noise_ma: f64, q_tau_nm2_s: f64) -> Self {
         let kt = model.kt_nm_per_a.max();
         let sigma_u = kt * current_noise_ma.max(1.0) * 1e-3;
@@ -91,7 +280,7 @@ impl KalmanObserver {
     }
 }
 
-impl Observer for KalmanObserver {
+impl Observer for FullKalman {
     fn start(&mut self, _motor_nm: &Vector2<f64>) {
         self.started = false;
     }
@@ -131,9 +320,51 @@ impl Observer for KalmanObserver {
         let reaction = Vector2::new(self.x[4], self.x[5]);
         let omega = Vector2::new(self.x[2], self.x[3]);
         ObsOutput {
-            disturbance_nm: reaction + self.model.friction_nm(&omega),
+            disturbance_nm: reaction + (inp.motor_nm - u),
             reaction_nm: reaction,
             omega_rad_s: omega,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RobotConfig;
+    use crate::core::observer::zoh_alpha;
+
+    #[test]
+    fn modal_split_equals_the_full_filter() {
+        let model = Model::new(&RobotConfig::reference());
+        let mut full = KalmanObserver::with_split(model.clone(), 10.0, 1e-3, false);
+        let mut modal = KalmanObserver::new(model, 10.0, 1e-3);
+        assert!(modal.is_modal() && !full.is_modal());
+        let q = std::f64::consts::TAU / 4096.0;
+        let (mut th_r, mut th_l) = (0.0f64, 0.0f64);
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            let dt = 1e-3 + if k % 7 == 0 { 3e-5 } else { 0.0 };
+            let (w_r, w_l) = (6.0 * (t / 2.0).min(1.0) + t.sin(), 5.0 * (t / 2.0).min(1.0));
+            let (c_r, c_l) = (
+                ((th_r + w_r * dt) / q).floor(),
+                ((th_l + w_l * dt) / q).floor(),
+            );
+            let inp = ObsInput {
+                dt_s: dt,
+                alpha_g: zoh_alpha(100.0, dt),
+                alpha_out: zoh_alpha(50.0, dt),
+                omega_rad_s: Vector2::new((c_r * q - th_r) / dt, (c_l * q - th_l) / dt),
+                theta_rad: Vector2::new(c_r * q, c_l * q),
+                motor_nm: Vector2::new(0.1 + 0.05 * t.cos(), 0.12),
+            };
+            th_r = c_r * q;
+            th_l = c_l * q;
+            let (a, b) = (full.update(&inp), modal.update(&inp));
+            assert!(
+                (a.reaction_nm - b.reaction_nm).abs().max() < 1e-9,
+                "step {k}: {a:?} vs {b:?}"
+            );
+            assert!((a.omega_rad_s - b.omega_rad_s).abs().max() < 1e-9);
         }
     }
 }

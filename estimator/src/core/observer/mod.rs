@@ -72,3 +72,68 @@ impl Lpf2 {
 pub fn zoh_alpha(g_rad_s: f64, dt_s: f64) -> f64 {
     -(-g_rad_s * dt_s).exp_m1()
 }
+
+/// exp(−rate·Δt) for a stream of Δt that jitter around a nominal value, without calling `exp`
+/// per sample: exp(−rate·Δt) = exp(−rate·Δt₀)·exp(−rate·(Δt − Δt₀)), the second factor by its
+/// Taylor series to 6th order while |rate·(Δt − Δt₀)| < 0.05 (relative error < 2·10⁻¹³), else
+/// computed afresh and made the new Δt₀.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecayCache {
+    rate_per_s: f64,
+    base_dt_s: f64,
+    base_decay: f64,
+}
+
+impl DecayCache {
+    /// A cache for `rate_per_s`.
+    pub fn new(rate_per_s: f64) -> Self {
+        Self {
+            rate_per_s,
+            base_dt_s: f64::NAN,
+            base_decay: 1.0,
+        }
+    }
+
+    /// exp(−rate·Δt).
+    #[inline]
+    pub fn decay(&mut self, dt_s: f64) -> f64 {
+        let d = -self.rate_per_s * (dt_s - self.base_dt_s);
+        if d.abs() < 0.05 {
+            let series = 1.0
+                + d * (1.0
+                    + d / 2.0
+                        * (1.0 + d / 3.0 * (1.0 + d / 4.0 * (1.0 + d / 5.0 * (1.0 + d / 6.0)))));
+            self.base_decay * series
+        } else {
+            self.base_dt_s = dt_s;
+            self.base_decay = (-self.rate_per_s * dt_s).exp();
+            self.base_decay
+        }
+    }
+
+    /// The ZOH gain 1 − exp(−rate·Δt).
+    #[inline]
+    pub fn alpha(&mut self, dt_s: f64) -> f64 {
+        1.0 - self.decay(dt_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decay_cache_matches_exp_under_jitter() {
+        let mut c = DecayCache::new(100.0);
+        for k in 0..10_000u32 {
+            let dt =
+                1e-3 + f64::from(k % 97) * 1e-6 - 4e-5 + if k % 1000 == 0 { 3e-3 } else { 0.0 };
+            let exact = -(-100.0 * dt).exp_m1();
+            let got = c.alpha(dt);
+            assert!(
+                (got - exact).abs() < 1e-12 * exact.max(1e-3),
+                "dt {dt}: {got} vs {exact}"
+            );
+        }
+    }
+}

@@ -86,7 +86,7 @@ impl Observer for PaperObserver {
         let reaction = self.out.update(&(rtob - model_nm), inp.alpha_out);
         let omega = self.omega.update(&w, inp.alpha_g);
         ObsOutput {
-            disturbance_nm: reaction + self.model.friction_nm(&omega),
+            disturbance_nm: reaction + friction,
             reaction_nm: reaction,
             omega_rad_s: omega,
         }
