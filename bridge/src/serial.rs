@@ -371,6 +371,103 @@ fn sleep_cancellable(d: Duration, cancel: &CancellationToken) {
 mod tests {
     use super::*;
 
+    /// A port that returns a scripted sequence of read results.
+    struct Script(std::collections::VecDeque<std::io::Result<Vec<u8>>>);
+
+    impl Read for Script {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            match self.0.pop_front() {
+                Some(Ok(bytes)) => {
+                    buf[..bytes.len()].copy_from_slice(&bytes);
+                    Ok(bytes.len())
+                }
+                Some(Err(e)) => Err(e),
+                None => panic!("read past the end of the script: the reader did not stop"),
+            }
+        }
+    }
+
+    fn line(seq: u32) -> Vec<u8> {
+        crate::wire::encode(&crate::wire::Sample {
+            seq,
+            ..Default::default()
+        })
+        .into_bytes()
+    }
+
+    /// Reads `script` until the reader gives up on the port; returns why, and what was sent.
+    fn read_script(
+        script: Vec<std::io::Result<Vec<u8>>>,
+    ) -> (Option<String>, Vec<Event>, BridgeStatsView) {
+        let counters = Arc::new(Counters::new());
+        let (tx, mut rx) = mpsc::channel(64);
+        let mut reader = Reader::new(SerialOptions::default(), counters.clone(), tx, None);
+        let closed =
+            reader.read_until_closed(&mut Script(script.into()), &CancellationToken::new());
+        let mut events = Vec::new();
+        while let Ok(ev) = rx.try_recv() {
+            events.push(ev);
+        }
+        let why = match closed {
+            Closed::Lost(cause) => Some(cause),
+            Closed::Cancelled => None,
+        };
+        (why, events, counters.snapshot())
+    }
+
+    type BridgeStatsView = crate::status::BridgeStats;
+
+    fn os_error(code: i32) -> std::io::Error {
+        std::io::Error::from_raw_os_error(code)
+    }
+
+    #[test]
+    fn timeouts_are_not_disconnects_but_eof_epipe_and_eio_are() {
+        use std::io::ErrorKind;
+        for (end, name) in [
+            (Ok(Vec::new()), "Ok(0)"),
+            (Err(ErrorKind::BrokenPipe.into()), "BrokenPipe"),
+            (Err(os_error(libc::EIO)), "EIO"),
+            (Err(os_error(libc::ENXIO)), "ENXIO"),
+        ] {
+            let (why, events, stats) = read_script(vec![
+                Ok(line(1)),
+                Err(ErrorKind::TimedOut.into()),
+                Err(ErrorKind::Interrupted.into()),
+                Ok(line(2)[..10].to_vec()),
+                Err(ErrorKind::TimedOut.into()),
+                Ok(line(2)[10..].to_vec()),
+                Ok(line(4)),
+                end,
+            ]);
+            assert!(why.is_some(), "{name} must be a disconnect");
+            let seqs: Vec<u32> = events
+                .iter()
+                .filter_map(|e| match e {
+                    Event::Sample(s, _) => Some(s.seq),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(seqs, [1, 2, 4], "{name}: a timeout must not cut a line");
+            assert_eq!(stats.lost, 1, "{name}: the seq gap 2 → 4");
+        }
+    }
+
+    #[test]
+    fn a_full_queue_counts_every_dropped_sample() {
+        let counters = Arc::new(Counters::new());
+        let (tx, _rx) = mpsc::channel(2);
+        let mut reader = Reader::new(SerialOptions::default(), counters.clone(), tx, None);
+        let bytes: Vec<u8> = (0..5).flat_map(line).collect();
+        reader.ingest(&bytes);
+        assert_eq!(counters.snapshot().dropped, 3);
+        assert_eq!(
+            counters.snapshot().lost,
+            0,
+            "queue drops are not seq gaps at the port"
+        );
+    }
+
     #[test]
     fn recorder_writes_only_complete_lines_and_forgets_cut_ones() {
         let dir = std::env::temp_dir().join(format!("cpe-rec-{}", std::process::id()));

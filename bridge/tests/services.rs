@@ -392,3 +392,51 @@ async fn live_sim_serial_out_writes_the_exact_wire_bytes_to_the_device() {
     let _ = service.close().await;
     let _ = test.close().await;
 }
+
+/// Keys of the liveliness tokens alive now under `pattern`.
+async fn alive(session: &zenoh::Session, pattern: &str) -> Vec<String> {
+    let replies = session
+        .liveliness()
+        .get(pattern)
+        .timeout(Duration::from_secs(2))
+        .await
+        .expect("liveliness get");
+    let mut keys = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            keys.push(sample.key_expr().to_string());
+        }
+    }
+    keys
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_liveliness_token_lives_exactly_as_long_as_the_service() {
+    let dir = scratch("alive");
+    let (bytes, _) = capture(2_000); // 2 s at speed 1
+    let file = dir.join("capture.txt");
+    std::fs::write(&file, &bytes).expect("write capture");
+    let (service, test) = pair().await;
+    settle().await;
+    assert!(alive(&test, "cpe/ralive/alive/*").await.is_empty());
+    let task = tokio::spawn(cpe_bridge::replay::run(
+        service.clone(),
+        ReplayOptions::new(&file, "ralive"),
+        CancellationToken::new(),
+    ));
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(
+        alive(&test, "cpe/ralive/alive/*").await,
+        ["cpe/ralive/alive/bridge"]
+    );
+    let summary = task.await.expect("join").expect("replay");
+    assert!(summary.complete);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(
+        alive(&test, "cpe/ralive/alive/*").await.is_empty(),
+        "token still alive after the service ended"
+    );
+    let _ = service.close().await;
+    let _ = test.close().await;
+    let _ = std::fs::remove_dir_all(&dir);
+}
