@@ -1,1 +1,171 @@
-fn main() {}
+//! Viewer benchmark: how many rows per second the Rerun logger writes, and how many robots at
+//! 1 kHz that is at full rate.
+//!
+//! Input: 20 synthetic robots × N samples (torque, pose, contact, truth per sample, plus status
+//! and text lines), pre-encoded as the JSON payloads Zenoh delivers. Each case decodes every
+//! payload ([`Event::decode`]) and writes it with a [`RerunWriter`], then flushes and closes the
+//! stream (the file is complete on disk when the clock stops):
+//! * `per-row → file` (baseline): one `log` call per row;
+//! * `columns → file`: the logger's mode, `send_columns` per entity;
+//! * `columns → null sink`: the same without encoding/writing the file.
+//! `robots_1khz_full_rate` = events/s of `columns → file` ÷ 4000 (4 messages per sample).
+//! Env: `CPE_BENCH_SAMPLES` (per robot, default 3000), `CPE_BENCH_ROBOTS` (default 20).
+
+use std::time::Instant;
+
+use cpe_tests::viewer::synthetic_fleet;
+use cpe_viewer::event::Event;
+use cpe_viewer::rerun::{self, RecordingStream, RecordingStreamBuilder};
+use cpe_viewer::writer::{Batching, RerunWriter, WriterOptions};
+
+struct CaseResult {
+    name: &'static str,
+    events: u64,
+    rows: u64,
+    seconds: f64,
+    bytes: u64,
+}
+
+fn run_case(
+    name: &'static str,
+    msgs: &[(String, Vec<u8>)],
+    batching: Batching,
+    rec: RecordingStream,
+    file: Option<&std::path::Path>,
+) -> CaseResult {
+    let opts = WriterOptions {
+        batching,
+        ..WriterOptions::default()
+    };
+    let t0 = Instant::now();
+    let mut writer = RerunWriter::new(rec, opts);
+    let mut last_flush = Instant::now();
+    for (key, bytes) in msgs {
+        match Event::decode(key, bytes, 1_700_000_000_000_000_000) {
+            Ok(Some(ev)) => writer.handle(&ev),
+            Ok(None) => {}
+            Err(e) => panic!("synthetic payload does not decode: {e}"),
+        }
+        // As the sink worker does: send buffered columns every 50 ms.
+        if last_flush.elapsed().as_millis() >= 50 {
+            writer.flush_series();
+            last_flush = Instant::now();
+        }
+    }
+    writer.flush_series();
+    let stats = writer.stats();
+    if let Err(e) = writer.stream().flush_blocking() {
+        panic!("flush failed: {e}");
+    }
+    drop(writer); // closes the file (footer)
+    let seconds = t0.elapsed().as_secs_f64();
+    assert_eq!(stats.errors, 0, "{name}: rerun errors");
+    let bytes = file
+        .and_then(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .unwrap_or(0);
+    CaseResult {
+        name,
+        events: stats.events,
+        rows: stats.rows,
+        seconds,
+        bytes,
+    }
+}
+
+fn main() {
+    let samples: u64 = std::env::var("CPE_BENCH_SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3000);
+    let robots: usize = std::env::var("CPE_BENCH_ROBOTS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let msgs = synthetic_fleet(robots, samples);
+    let dir = std::env::temp_dir().join(format!("cpe-viewer-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+
+    let file_stream = |name: &str| {
+        let path = dir.join(name);
+        let rec = RecordingStreamBuilder::new("cpe-bench")
+            .save(&path)
+            .expect("file sink");
+        (rec, path)
+    };
+    let null_stream = || {
+        let rec = RecordingStreamBuilder::new("cpe-bench")
+            .buffered()
+            .expect("stream");
+        rec.set_sink(Box::new(rerun::sink::CallbackSink::new(|_msgs| {})));
+        rec
+    };
+
+    let mut results = Vec::new();
+    let (rec, path) = file_stream("per_row.rrd");
+    results.push(run_case(
+        "per-row → file (baseline)",
+        &msgs,
+        Batching::PerRow,
+        rec,
+        Some(&path),
+    ));
+    let (rec, path) = file_stream("columns.rrd");
+    results.push(run_case(
+        "columns → file",
+        &msgs,
+        Batching::Columns,
+        rec,
+        Some(&path),
+    ));
+    results.push(run_case(
+        "columns → null sink",
+        &msgs,
+        Batching::Columns,
+        null_stream(),
+        None,
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+
+    println!(
+        "viewer bench: {robots} robots × {samples} samples ({} messages)",
+        msgs.len()
+    );
+    println!(
+        "{:<28} {:>10} {:>10} {:>8} {:>12} {:>12} {:>9}",
+        "case", "events", "rows", "s", "rows/s", "events/s", "MB"
+    );
+    for r in &results {
+        println!(
+            "{:<28} {:>10} {:>10} {:>8.2} {:>12.0} {:>12.0} {:>9.1}",
+            r.name,
+            r.events,
+            r.rows,
+            r.seconds,
+            r.rows as f64 / r.seconds,
+            r.events as f64 / r.seconds,
+            r.bytes as f64 / 1e6
+        );
+    }
+    let base = &results[0];
+    let main = &results[1];
+    let rows_per_s = main.rows as f64 / main.seconds;
+    let events_per_s = main.events as f64 / main.seconds;
+    let speedup = (main.rows as f64 / main.seconds) / (base.rows as f64 / base.seconds);
+    let robots_1khz_full_rate = (events_per_s / 4000.0).floor() as u64;
+    println!("columns vs per-row: {speedup:.1}× rows/s; full rate for {robots_1khz_full_rate} robots at 1 kHz (target ≥ 20)");
+    println!(
+        "{}",
+        serde_json::json!({
+            "bench": "viewer",
+            "rows_per_s": rows_per_s.round(),
+            "events_per_s": events_per_s.round(),
+            "baseline_rows_per_s": (base.rows as f64 / base.seconds).round(),
+            "null_sink_rows_per_s": (results[2].rows as f64 / results[2].seconds).round(),
+            "speedup_vs_per_row": (speedup * 100.0).round() / 100.0,
+            "robots_1khz_full_rate": robots_1khz_full_rate,
+            "robots": robots,
+            "samples_per_robot": samples,
+        })
+    );
+}

@@ -39,7 +39,8 @@ def chunk_rows(chunk, timeline="mbed_time"):
     vals = rb.column(scol).to_pylist()
     out = []
     for t, v in zip(times, vals):
-        if v is None:
+        # NaN rows are the logger's line breaks between contacts, not data.
+        if v is None or not v or any(x != x for x in v):
             continue
         if t is not None and hasattr(t, "total_seconds"):
             t = t.total_seconds()
@@ -59,8 +60,12 @@ def main():
     ap.add_argument("--require-truth", action="store_true")
     ap.add_argument("--min-t-s", type=float, default=None)
     ap.add_argument("--entities", default=None, help="comma-separated entity paths to require")
+    ap.add_argument("--statics-only", action="store_true",
+                    help="require only the static drawing (body, bumper), e.g. an idle rotated file")
+    ap.add_argument("--require-footer", action="store_true",
+                    help="the file must be complete (footer/manifest written on close)")
     a = ap.parse_args()
-    r = a.robot
+    robots = [x for x in a.robot.split(",") if x]
 
     reader = RrdReader(a.rrd)
     recordings = reader.recordings()
@@ -84,62 +89,88 @@ def main():
             if ts:
                 max_t = max(ts) if max_t is None else max(max_t, max(ts))
 
-    required = [
-        f"/{r}/torque/left", f"/{r}/torque/right", f"/{r}/contact/force_n",
-        f"/{r}/contact/in_contact", f"/{r}/world/robot", f"/{r}/world/robot/body",
-        f"/{r}/world/trajectory",
-    ]
+    required = []
+    for r in robots:
+        if a.statics_only:
+            required += [f"/{r}/world/robot/body", f"/{r}/world/robot/bumper"]
+            continue
+        required += [
+            f"/{r}/torque/left", f"/{r}/torque/right", f"/{r}/contact/force_n",
+            f"/{r}/contact/in_contact", f"/{r}/world/robot", f"/{r}/world/robot/body",
+            f"/{r}/world/trajectory",
+        ]
+        if a.require_truth:
+            required += [f"/{r}/contact/from_left_m", f"/{r}/truth/from_left_m"]
     if a.entities:
         required += [e for e in a.entities.split(",") if e]
-    if a.require_truth:
-        required += [f"/{r}/contact/from_left_m", f"/{r}/truth/from_left_m"]
     missing = [e for e in required if e not in entities]
     if missing:
         failures.append(f"missing entities: {missing}")
 
-    est = sorted((t, v) for t, v in series.get(f"/{r}/contact/from_left_m", []) if t is not None)
-    truth = sorted((t, v) for t, v in series.get(f"/{r}/truth/from_left_m", []) if t is not None)
     result = {
         "entities": len(entities),
         "recordings": len(recordings),
         "blueprints": len(blueprints),
-        "contact_rows": len(est),
-        "truth_rows": len(truth),
         "max_mbed_time_s": max_t,
+        "robots": {},
     }
-    if a.require_truth:
-        if len(est) < a.min_contact_rows:
-            failures.append(f"only {len(est)} contact position rows (< {a.min_contact_rows})")
-        elif not truth:
-            failures.append("no truth rows")
-        else:
-            # Compare the last estimate with the truth at (or just before) the same time.
-            t_last, v_last = est[-1]
-            before = [v for t, v in truth if t <= t_last + 1e-9]
-            true_x = (before[-1] if before else truth[0][1])[0]
-            est_x = v_last[0]
-            result.update({"last_est_m": est_x, "truth_m": true_x, "error_m": est_x - true_x})
-            if abs(est_x - true_x) > a.truth_tol_m:
-                failures.append(f"contact series ends at {est_x:.4f} m, truth {true_x:.4f} m (> {a.truth_tol_m} m)")
-            if len(v_last) != 3:
-                failures.append(f"contact rows should be [estimate, +1σ, −1σ], got {len(v_last)} values")
+    for r in robots:
+        check_contact(a, r, series, result, failures)
+    if a.require_footer:
+        try:
+            reader.store(store=recordings[0])
+            result["footer"] = True
+        except Exception as e:  # noqa: BLE001 - report any reader failure
+            result["footer"] = False
+            failures.append(f"file is not complete (no footer/manifest): {e}")
     if a.require_blueprint:
         if not blueprints:
             failures.append("no blueprint store in the file")
         else:
-            views = set()
-            for chunk in reader.stream(store=blueprints[0]):
-                if chunk.entity_path.startswith("/view/"):
-                    views.add(chunk.entity_path.split("/")[2])
-            result["blueprint_views"] = len(views)
-            if len(views) < 4:
-                failures.append(f"blueprint has only {len(views)} views")
+            # The logger re-sends the layout when robots appear: judge the fullest one.
+            best = 0
+            for bp in blueprints:
+                views = set()
+                for chunk in reader.stream(store=bp):
+                    if chunk.entity_path.startswith("/view/"):
+                        views.add(chunk.entity_path.split("/")[2])
+                best = max(best, len(views))
+            views = range(best)
+            result["blueprint_views"] = best
+            if len(views) < 4 * len(robots):
+                failures.append(f"blueprint has only {len(views)} views for {len(robots)} robot(s)")
     if a.min_t_s is not None and (max_t is None or max_t < a.min_t_s):
         failures.append(f"newest mbed_time {max_t} < {a.min_t_s}")
     result["ok"] = not failures
     result["failures"] = failures
     print(json.dumps(result))
     return 0 if not failures else 1
+
+
+def check_contact(a, r, series, result, failures):
+    """The estimated contact series of robot r ends near its truth."""
+    mine = {}
+    result["robots"][r] = mine
+    est = sorted((t, v) for t, v in series.get(f"/{r}/contact/from_left_m", []) if t is not None)
+    truth = sorted((t, v) for t, v in series.get(f"/{r}/truth/from_left_m", []) if t is not None)
+    mine["contact_rows"] = len(est)
+    mine["truth_rows"] = len(truth)
+    if a.require_truth:
+        if len(est) < a.min_contact_rows:
+            failures.append(f"{r}: only {len(est)} contact position rows (< {a.min_contact_rows})")
+        elif not truth:
+            failures.append(f"{r}: no truth rows")
+        else:
+            # Compare the last estimate with the truth at (or just before) the same time.
+            t_last, v_last = est[-1]
+            before = [v for t, v in truth if t <= t_last + 1e-9]
+            true_x = (before[-1] if before else truth[0][1])[0]
+            est_x = v_last[0]
+            mine.update({"last_est_m": est_x, "truth_m": true_x, "error_m": est_x - true_x})
+            if abs(est_x - true_x) > a.truth_tol_m:
+                failures.append(f"{r}: contact series ends at {est_x:.4f} m, truth {true_x:.4f} m (> {a.truth_tol_m} m)")
+            if len(v_last) != 3:
+                failures.append(f"{r}: contact rows should be [estimate, +1σ, −1σ], got {len(v_last)} values")
 
 
 if __name__ == "__main__":

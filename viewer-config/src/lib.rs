@@ -26,6 +26,9 @@ pub mod queue;
 pub mod sinks;
 pub mod writer;
 
+/// The rerun crate this logger is built on (for benches and tests that build streams).
+pub use rerun;
+
 /// Writing the layout alone, as a `.rbl` blueprint file.
 pub mod blueprint_file {
     use std::path::Path;

@@ -15,6 +15,8 @@ pub struct QueueStats {
     pub pushed: u64,
     /// Items discarded because the queue was full (the oldest ones).
     pub dropped: u64,
+    /// Items refused because the queue was already closed.
+    pub rejected: u64,
     /// Items handed to the consumer.
     pub popped: u64,
     /// Items waiting now.
@@ -26,6 +28,7 @@ struct State<T> {
     closed: bool,
     pushed: u64,
     dropped: u64,
+    rejected: u64,
     popped: u64,
 }
 
@@ -47,6 +50,7 @@ impl<T> DropOldestQueue<T> {
                 closed: false,
                 pushed: 0,
                 dropped: 0,
+                rejected: 0,
                 popped: 0,
             }),
             ready: Condvar::new(),
@@ -66,11 +70,12 @@ impl<T> DropOldestQueue<T> {
     }
 
     /// Add an item without ever waiting for the consumer. Returns `true` if an old item had to
-    /// be dropped to make room. After [`close`](Self::close) the item is discarded (and counted).
+    /// be dropped to make room. After [`close`](Self::close) the item is refused (counted in
+    /// `rejected`). Invariant: `pushed == popped + dropped + len`.
     pub fn push(&self, item: T) -> bool {
         let mut st = self.lock();
         if st.closed {
-            st.dropped += 1;
+            st.rejected += 1;
             return true;
         }
         st.pushed += 1;
@@ -119,6 +124,7 @@ impl<T> DropOldestQueue<T> {
         QueueStats {
             pushed: st.pushed,
             dropped: st.dropped,
+            rejected: st.rejected,
             popped: st.popped,
             len: st.items.len(),
         }
@@ -205,7 +211,9 @@ mod tests {
         q.close();
         let got = h.join().expect("consumer thread");
         assert_eq!(got, vec![7]);
-        assert!(q.push(8), "push after close is discarded");
-        assert_eq!(q.stats().dropped, 1);
+        assert!(q.push(8), "push after close is refused");
+        let s = q.stats();
+        assert_eq!((s.rejected, s.dropped), (1, 0));
+        assert_eq!(s.pushed, s.popped + s.dropped + s.len as u64);
     }
 }

@@ -28,6 +28,10 @@ use crate::writer::{RerunWriter, WriterOptions, WriterStats};
 pub const FLUSH_PERIOD: Duration = Duration::from_millis(50);
 /// A file sink is flushed to the OS at least this often.
 pub const FILE_SYNC_PERIOD: Duration = Duration::from_millis(200);
+/// How long `finish` waits for a file worker (it writes everything queued, then the footer).
+pub const FILE_FINISH_TIMEOUT: Duration = Duration::from_secs(120);
+/// How long `finish` waits for a remote worker before abandoning it.
+pub const REMOTE_FINISH_TIMEOUT: Duration = Duration::from_secs(5);
 /// At most this many events per queue drain.
 const DRAIN_BATCH: usize = 8192;
 
@@ -121,16 +125,24 @@ pub struct SinkReport {
     pub writer: WriterStats,
     /// Queue counters (`dropped` = rows lost to a slow sink).
     pub queue: QueueStats,
+    /// The worker did not end in time and was left behind (an unreachable viewer).
+    pub abandoned: bool,
 }
 
 /// A running sink worker.
 pub struct SinkWorker {
     name: String,
     queue: Arc<DropOldestQueue<Arc<Event>>>,
-    thread: std::sync::Mutex<Option<JoinHandle<SinkReport>>>,
+    /// The worker's report arrives here when it ends.
+    done: std::sync::Mutex<Option<std::sync::mpsc::Receiver<SinkReport>>>,
+    /// How long [`SinkWorker::finish`] waits for the worker.
+    finish_timeout: Duration,
 }
 
 fn send_blueprint(rec: &RecordingStream, robots: &[String]) {
+    if robots.is_empty() {
+        return; // `--robot '*'`: the layout is sent once the first robot appears
+    }
     let activation = BlueprintActivation {
         make_active: true,
         make_default: true,
@@ -217,14 +229,24 @@ impl SinkWorker {
         };
         let q = Arc::clone(&queue);
         let thread_name = format!("cpe-viewer-{name}");
-        let thread = std::thread::Builder::new()
+        let finish_timeout = match cfg.target {
+            SinkTarget::File { .. } => FILE_FINISH_TIMEOUT,
+            SinkTarget::Remote { .. } => REMOTE_FINISH_TIMEOUT,
+        };
+        let (tx, rx) = std::sync::mpsc::channel();
+        // Detached on purpose: a remote worker stuck on an unreachable viewer must not hold
+        // up shutdown (see `finish`).
+        let _detached: JoinHandle<()> = std::thread::Builder::new()
             .name(thread_name)
-            .spawn(move || worker_loop(cfg, q, rec, first_path))
+            .spawn(move || {
+                let _ = tx.send(worker_loop(cfg, q, rec, first_path));
+            })
             .context("cannot spawn a sink thread")?;
         Ok(Self {
             name,
             queue,
-            thread: std::sync::Mutex::new(Some(thread)),
+            done: std::sync::Mutex::new(Some(rx)),
+            finish_timeout,
         })
     }
 
@@ -244,28 +266,52 @@ impl SinkWorker {
     }
 
     /// Drain the queue, write everything, close the file(s) and report. Later pushes are
-    /// discarded (and counted as dropped).
+    /// refused (counted). A worker that does not end in time (a remote viewer that never
+    /// answers: rerun's gRPC client blocks) is abandoned with a warning; its queue counters
+    /// are reported and `abandoned` is set.
     pub fn finish(&self) -> SinkReport {
         self.queue.close();
-        let handle = self.thread.lock().ok().and_then(|mut t| t.take());
-        let report = handle.and_then(|t| t.join().ok());
-        report.unwrap_or_else(|| {
-            tracing::error!(sink = %self.name, "sink thread panicked; its tail is lost");
-            SinkReport {
+        let rx = self.done.lock().ok().and_then(|mut d| d.take());
+        let Some(rx) = rx else {
+            return SinkReport {
                 name: self.name.clone(),
                 queue: self.queue.stats(),
                 ..SinkReport::default()
+            };
+        };
+        match rx.recv_timeout(self.finish_timeout) {
+            Ok(report) => report,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                let queue = self.queue.stats();
+                if self.name == "file" {
+                    tracing::error!(sink = %self.name, "file sink did not finish in time; its tail may be lost");
+                } else {
+                    tracing::warn!(sink = %self.name, timeout_s = self.finish_timeout.as_secs_f64(),
+                        "remote viewer unreachable; abandoning its sink");
+                }
+                SinkReport {
+                    name: self.name.clone(),
+                    queue,
+                    abandoned: true,
+                    ..SinkReport::default()
+                }
             }
-        })
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                tracing::error!(sink = %self.name, "sink thread panicked; its tail is lost");
+                SinkReport {
+                    name: self.name.clone(),
+                    queue: self.queue.stats(),
+                    ..SinkReport::default()
+                }
+            }
+        }
     }
 }
 
 impl Drop for SinkWorker {
     fn drop(&mut self) {
+        // Let the worker drain and close its file on its own; never block here.
         self.queue.close();
-        if let Some(t) = self.thread.get_mut().ok().and_then(|t| t.take()) {
-            let _ = t.join();
-        }
     }
 }
 
@@ -287,6 +333,7 @@ fn worker_loop(
     let mut writer = RerunWriter::new(rec, cfg.writer);
     let mut files: Vec<PathBuf> = first_path.into_iter().collect();
     let mut file_started = Instant::now();
+    let mut events_at_file_start = 0u64;
     let mut last_flush = Instant::now();
     let mut last_sync = Instant::now();
     let mut buf: Vec<Arc<Event>> = Vec::with_capacity(DRAIN_BATCH);
@@ -314,7 +361,8 @@ fn worker_loop(
             }
             last_sync = Instant::now();
             if let (Some(base), Some(current)) = (&base, files.last()) {
-                if rotation.is_due(file_started.elapsed(), file_len(current)) {
+                let has_new_data = writer.stats().events > events_at_file_start;
+                if has_new_data && rotation.is_due(file_started.elapsed(), file_len(current)) {
                     let next = numbered_path(base, files.len() as u32 + 1);
                     match open_file(&next, &cfg.recording_id, &known_robots) {
                         Ok(new_rec) => {
@@ -326,6 +374,7 @@ fn worker_loop(
                             tracing::info!(file = %next.display(), "rotated the recording");
                             files.push(next);
                             file_started = Instant::now();
+                            events_at_file_start = writer.stats().events;
                         }
                         Err(err) => {
                             tracing::warn!(cause = %err, "rotation failed; continuing in the current file")
@@ -350,6 +399,7 @@ fn worker_loop(
     let stats = writer.stats();
     drop(writer); // closes the stream: the file gets its footer
     SinkReport {
+        abandoned: false,
         name: if is_file {
             "file".into()
         } else {

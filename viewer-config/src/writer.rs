@@ -185,6 +185,12 @@ struct RobotState {
     last_truth: Option<TruthMsg>,
     contact_drawn: bool,
     truth_drawn: bool,
+    /// Newest MBED time seen for this robot: status and text lines are placed there on the
+    /// MBED timeline (they carry only a receive time).
+    latest_t_s: Option<f64>,
+    /// The last contact/truth position row was a value (not a gap).
+    contact_open: bool,
+    truth_open: bool,
 }
 
 impl RobotState {
@@ -206,6 +212,9 @@ impl RobotState {
             last_truth: None,
             contact_drawn: false,
             truth_drawn: false,
+            latest_t_s: None,
+            contact_open: false,
+            truth_open: false,
         }
     }
 
@@ -391,6 +400,12 @@ impl RerunWriter {
     pub fn handle(&mut self, ev: &Event) {
         self.stats.events += 1;
         let rx_ns = ev.rx_unix_ns.min(i64::MAX as u64) as i64;
+        if let Some(t) = ev.payload.t_s() {
+            let st = self.robot_state(&ev.robot);
+            if st.latest_t_s.is_none_or(|l| t > l) {
+                st.latest_t_s = Some(t);
+            }
+        }
         let res = match &ev.payload {
             Payload::Torque(m) => self.on_torque(&ev.robot, rx_ns, m),
             Payload::Pose(m) => self.on_pose(&ev.robot, rx_ns, m),
@@ -474,6 +489,7 @@ impl RerunWriter {
         m: &ContactMsg,
     ) -> Result<usize, RecordingStreamError> {
         let mut n = 0;
+        let open = self.robot_state(robot).contact_open;
         if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
             let s = m.std_m.unwrap_or(0.0);
             n += self.push_row(
@@ -483,6 +499,11 @@ impl RerunWriter {
                 rx_ns,
                 &[x, x + s, x - s],
             )?;
+            self.robot_state(robot).contact_open = true;
+        } else if open {
+            // A NaN row ends the line: separate contacts are not joined across the gap.
+            n += self.push_row(robot, |s| &mut s.contact_pos, m.t_s, rx_ns, &[f64::NAN; 3])?;
+            self.robot_state(robot).contact_open = false;
         }
         n += self.push_row(robot, |s| &mut s.contact_force, m.t_s, rx_ns, &[m.force_n])?;
         n += self.push_row(
@@ -503,8 +524,13 @@ impl RerunWriter {
         m: &TruthMsg,
     ) -> Result<usize, RecordingStreamError> {
         let mut n = 0;
+        let open = self.robot_state(robot).truth_open;
         if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
             n += self.push_row(robot, |s| &mut s.truth_pos, m.t_s, rx_ns, &[x])?;
+            self.robot_state(robot).truth_open = true;
+        } else if open {
+            n += self.push_row(robot, |s| &mut s.truth_pos, m.t_s, rx_ns, &[f64::NAN])?;
+            self.robot_state(robot).truth_open = false;
         }
         n += self.push_row(robot, |s| &mut s.truth_force, m.t_s, rx_ns, &[m.force_n])?;
         let st = self.robot_state(robot);
@@ -653,7 +679,8 @@ impl RerunWriter {
             .unwrap_or_else(|| "service".to_owned());
         let mut counters = Vec::new();
         flatten_numbers("", m, &mut counters);
-        self.set_times(None, rx_ns);
+        let t = self.robot_state(robot).latest_t_s;
+        self.set_times(t, rx_ns);
         for (name, v) in &counters {
             self.rec
                 .log(paths::status(robot, &service, name), &Scalars::new([*v]))?;
@@ -667,8 +694,8 @@ impl RerunWriter {
         rx_ns: i64,
         text: &str,
     ) -> Result<usize, RecordingStreamError> {
-        self.robot_state(robot);
-        self.set_times(None, rx_ns);
+        let t = self.robot_state(robot).latest_t_s;
+        self.set_times(t, rx_ns);
         self.rec.log(
             paths::log(robot),
             &TextLog::new(text).with_level(rerun::TextLogLevel::INFO),

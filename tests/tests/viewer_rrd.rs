@@ -1,0 +1,255 @@
+//! Rerun logger end to end: recordings read back with the official Python `rerun-sdk==0.36.3`
+//! (`tests/python/check_rrd.py`; `$CPE_PYTHON` or `python3`). A missing rerun-sdk FAILS the
+//! test with the install hint.
+//!
+//! * `demo_recording_reads_back_in_python`: the real pipeline (`cpe_viewer::demo::run`: sim →
+//!   pty → bridge → estimator → logger) for a few seconds; entities, blueprint, and the
+//!   contact series ends near the truth.
+//! * `logger_takes_every_robot_under_its_own_root`: `--robot '*'` with two synthetic robots.
+//! * `rotation_writes_complete_numbered_files`: `--rotate-minutes` → several complete files,
+//!   each with the blueprint.
+//! * `absent_viewer_does_not_stall_the_file`: `--connect` to a closed port beside `--save`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use cpe_tests::net::{free_port, open_peer};
+use cpe_tests::viewer::{check_rrd, publish, synthetic_fleet, synthetic_robot, SyntheticContact};
+use cpe_viewer::logger::{self, LogOptions};
+use cpe_viewer::sinks::Rotation;
+use tokio_util::sync::CancellationToken;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cpe-viewer-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn demo_recording_reads_back_in_python() {
+    let dir = temp_dir("demo");
+    let rrd = dir.join("demo.rrd");
+    let opts = cpe_viewer::demo::DemoOptions {
+        seconds: Some(9.0),
+        scenario: Some("straight_paper".into()),
+        save: rrd.clone(),
+        print: false,
+        ..cpe_viewer::demo::DemoOptions::default()
+    };
+    let report = tokio::time::timeout(
+        Duration::from_secs(120),
+        cpe_viewer::demo::run(opts, CancellationToken::new()),
+    )
+    .await
+    .expect("demo finishes")
+    .expect("demo runs");
+    assert!(
+        report.samples > 5_000,
+        "the estimator published {} contact samples",
+        report.samples
+    );
+    assert_eq!(report.log.dropped(), 0, "the file sink kept up");
+    assert!(
+        !report.contacts.is_empty(),
+        "the scenario's contact was seen in the truth"
+    );
+    let c = report.contacts[0];
+    assert!(
+        c.est_from_left_m.is_some() && c.latency_s.is_some(),
+        "the contact was detected: {c:?}"
+    );
+
+    let v = check_rrd(
+        &rrd,
+        &[
+            "--robot",
+            "r1",
+            "--require-blueprint",
+            "--require-truth",
+            "--require-footer",
+            "--min-t-s",
+            "5",
+        ],
+    )
+    .expect("python check");
+    assert_eq!(v["ok"], true, "{v}");
+    assert!(
+        v["robots"]["r1"]["contact_rows"].as_u64().unwrap_or(0) > 1000,
+        "{v}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+async fn run_logger_with(
+    opts: LogOptions,
+    msgs: Vec<(String, Vec<u8>)>,
+    per_ms: usize,
+) -> logger::LogReport {
+    let port = free_port();
+    let logger_session = open_peer(Some(port), &[]).await;
+    let pub_session = open_peer(None, &[port]).await;
+    let cancel = CancellationToken::new();
+    let task = tokio::spawn(logger::run(logger_session, opts, cancel.clone()));
+    tokio::time::sleep(Duration::from_millis(700)).await; // subscriber declared, peers linked
+    publish(&pub_session, &msgs, per_ms).await.expect("publish");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    cancel.cancel();
+    tokio::time::timeout(Duration::from_secs(60), task)
+        .await
+        .expect("logger stops after cancel")
+        .expect("logger task")
+        .expect("logger ran")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn logger_takes_every_robot_under_its_own_root() {
+    let dir = temp_dir("fleet");
+    let rrd = dir.join("fleet.rrd");
+    let msgs = synthetic_fleet(2, 2500);
+    let n = msgs.len() as u64;
+    let opts = LogOptions {
+        robot: "*".into(),
+        save: Some(rrd.clone()),
+        ..LogOptions::default()
+    };
+    let report = run_logger_with(opts, msgs, 8).await;
+    assert!(report.received >= n, "received {} of {n}", report.received);
+    assert_eq!(report.decode_errors, 0);
+    assert_eq!(report.dropped(), 0);
+    // Two robots, each with its own root, blueprint with both (≥ 8 views), estimates near truth.
+    let v = check_rrd(
+        &rrd,
+        &[
+            "--robot",
+            "r1,r2",
+            "--require-truth",
+            "--require-blueprint",
+            "--truth-tol-m",
+            "0.005",
+        ],
+    )
+    .expect("python check");
+    assert_eq!(v["ok"], true, "{v}");
+    assert!(
+        (v["robots"]["r2"]["truth_m"].as_f64().unwrap_or(0.0) - 0.06).abs() < 1e-9,
+        "{v}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn rotation_writes_complete_numbered_files() {
+    let dir = temp_dir("rotate");
+    let base = dir.join("long.rrd");
+    let msgs = synthetic_robot(
+        "r1",
+        3500,
+        SyntheticContact {
+            start_s: 0.2,
+            ..SyntheticContact::default()
+        },
+    );
+    let opts = LogOptions {
+        robot: "r1".into(),
+        save: Some(base.clone()),
+        rotation: Rotation {
+            max_age: Some(Duration::from_millis(1000)),
+            max_bytes: None,
+        },
+        ..LogOptions::default()
+    };
+    let report = run_logger_with(opts, msgs, 4).await;
+    let files = report.files();
+    assert!(files.len() >= 3, "3.5 s of data, 1 s per file: {files:?}");
+    assert!(
+        !base.exists(),
+        "with rotation only numbered files are written"
+    );
+    let mut newest_t_s = 0.0f64;
+    for (i, f) in files.iter().enumerate() {
+        assert_eq!(*f, cpe_viewer::sinks::numbered_path(&base, i as u32 + 1));
+        // Each file stands alone: complete (footer), with the blueprint and the static drawing.
+        // The last one may hold only the tail (status lines after the data stopped).
+        let mut args = vec!["--robot", "r1", "--require-footer", "--require-blueprint"];
+        if i + 1 == files.len() {
+            args.push("--statics-only");
+        }
+        let v = check_rrd(f, &args).expect("python check");
+        assert_eq!(v["ok"], true, "{}: {v}", f.display());
+        newest_t_s = newest_t_s.max(v["max_mbed_time_s"].as_f64().unwrap_or(0.0));
+    }
+    assert!(
+        newest_t_s > 3.4,
+        "the files together hold the data up to its end: {newest_t_s}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn absent_viewer_does_not_stall_the_file() {
+    let dir = temp_dir("absent");
+    let rrd = dir.join("absent.rrd");
+    let closed = free_port(); // nothing listens there
+    let msgs = synthetic_robot("r1", 2000, SyntheticContact::default());
+    let n = msgs.len() as u64;
+    let opts = LogOptions {
+        robot: "r1".into(),
+        save: Some(rrd.clone()),
+        connect: vec![format!("rerun+http://127.0.0.1:{closed}/proxy")],
+        queue_capacity: 1000,
+        ..LogOptions::default()
+    };
+    let report = run_logger_with(opts, msgs, 4).await;
+    assert!(
+        report.received >= n,
+        "Zenoh delivered everything: {} of {n}",
+        report.received
+    );
+    let file = report
+        .sinks
+        .iter()
+        .find(|s| s.name == "file")
+        .expect("file sink");
+    let remote = report
+        .sinks
+        .iter()
+        .find(|s| s.name == "remote")
+        .expect("remote sink");
+    assert_eq!(
+        file.queue.dropped, 0,
+        "the file sink is not held back by the absent viewer"
+    );
+    assert!(
+        file.writer.events >= n,
+        "file wrote {} of {n} events",
+        file.writer.events
+    );
+    // Whatever the remote sink could not take is counted, never silently lost.
+    let q = remote.queue;
+    assert!(
+        q.pushed >= n,
+        "remote was offered every event: {} of {n}",
+        q.pushed
+    );
+    assert_eq!(
+        q.pushed,
+        q.popped + q.dropped + q.len as u64,
+        "every event written, queued or counted as dropped: {q:?}"
+    );
+    assert!(
+        remote.abandoned || q.len == 0,
+        "a remote sink that finished drained its queue: {remote:?}"
+    );
+    eprintln!(
+        "absent viewer: remote queue {q:?}, abandoned {}",
+        remote.abandoned
+    );
+    let v = check_rrd(
+        &rrd,
+        &["--robot", "r1", "--require-truth", "--require-footer"],
+    )
+    .expect("python check");
+    assert_eq!(v["ok"], true, "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

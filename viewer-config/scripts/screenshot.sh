@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Headless screenshot of a cpe recording in the Rerun web viewer.
+#
+#   viewer-config/scripts/screenshot.sh [FILE.rrd] [OUT.png]
+#
+# Needs: the `rerun` CLI from `pip install rerun-sdk==0.36.3`, Debian's chromium
+# (apt-get install -y chromium) and Node.js. Installs playwright-core next to this script on
+# first use (node_modules is git-ignored). Only loopback traffic: the page aborts every request
+# that is not to 127.0.0.1.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+rrd="$(realpath "${1:-cpe-demo.rrd}")"
+out="$(realpath -m "${2:-$here/../docs/demo.png}")"
+wait_s="${CPE_SHOT_WAIT_S:-30}"
+
+command -v rerun >/dev/null || { echo "rerun CLI missing: pip install rerun-sdk==0.36.3" >&2; exit 1; }
+[ -x /usr/bin/chromium ] || { echo "chromium missing: apt-get install -y chromium" >&2; exit 1; }
+rerun analytics disable >/dev/null 2>&1 || true
+
+if [ ! -d "$here/node_modules/playwright-core" ]; then
+  (cd "$here" && npm init -y >/dev/null && npm install --no-audit --no-fund playwright-core >/dev/null)
+fi
+
+free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
+p_web="$(free_port)"
+p_grpc="$(free_port)"
+rerun --serve-web --bind 127.0.0.1 --web-viewer-port "$p_web" --port "$p_grpc" "$rrd" >/tmp/cpe-shot-rerun.log 2>&1 &
+rerun_pid=$!
+trap 'kill "$rerun_pid" 2>/dev/null || true' EXIT
+for _ in $(seq 1 100); do
+  curl -sf "http://127.0.0.1:$p_web/" >/dev/null 2>&1 && break
+  sleep 0.2
+done
+url="http://127.0.0.1:$p_web/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A$p_grpc%2Fproxy&renderer=webgl"
+node "$here/screenshot.mjs" "$url" "$out" "$wait_s"
+echo "wrote $out"

@@ -1,0 +1,110 @@
+//! A `cpe-viewer log` killed outright (SIGKILL) still leaves a `.rrd` that the official Python
+//! rerun-sdk reads, up to the last few hundred ms of what it received.
+//!
+//! The test listens on a free loopback port, starts the real binary connected to it, publishes
+//! synthetic torque/pose/contact messages at 1 kHz for ~3 s, waits 0.8 s, sends SIGKILL, and
+//! reads the file with `tests/python/check_rrd.py` (`$CPE_PYTHON` or `python3`; a missing
+//! rerun-sdk fails the test with the install hint).
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use cpe_bridge::msg::{keys, ContactMsg, PoseMsg, TorqueMsg, ENCODING_JSON};
+use cpe_bridge::net::ZenohArgs;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("free port")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigkilled_logger_leaves_a_readable_file() {
+    let dir = std::env::temp_dir().join(format!("cpe-viewer-sigkill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let rrd = dir.join("killed.rrd");
+    let port = free_port();
+    let session = ZenohArgs::loopback(&[&format!("tcp/127.0.0.1:{port}")], &[])
+        .open()
+        .await
+        .expect("zenoh");
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cpe-viewer"))
+        .args(["log", "--robot", "r1", "--save"])
+        .arg(&rrd)
+        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn cpe-viewer");
+    tokio::time::sleep(Duration::from_millis(1500)).await; // connect + subscribe
+
+    let start = Instant::now();
+    let mut last_t_s = 0.0;
+    for seq in 0..3000u64 {
+        let t_s = seq as f64 * 0.001;
+        last_t_s = t_s;
+        let torque = TorqueMsg {
+            t_s,
+            seq,
+            ..TorqueMsg::default()
+        };
+        let pose = PoseMsg {
+            t_s,
+            seq,
+            x_m: 0.2 * t_s,
+            v_m_s: 0.2,
+            ..PoseMsg::default()
+        };
+        let contact = ContactMsg {
+            t_s,
+            seq,
+            force_n: 1.0,
+            ..ContactMsg::default()
+        };
+        for (key, bytes) in [
+            (keys::torque("r1"), serde_json::to_vec(&torque)),
+            (keys::pose("r1"), serde_json::to_vec(&pose)),
+            (keys::contact("r1"), serde_json::to_vec(&contact)),
+        ] {
+            session
+                .put(key, bytes.expect("json"))
+                .encoding(ENCODING_JSON)
+                .await
+                .expect("put");
+        }
+        let due = start + Duration::from_millis(seq + 1);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            tokio::time::sleep(wait).await;
+        }
+    }
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    child.kill().expect("SIGKILL"); // std's kill() is SIGKILL on Unix
+    let _ = child.wait();
+
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/python/check_rrd.py");
+    let python = std::env::var("CPE_PYTHON").unwrap_or_else(|_| "python3".into());
+    // Everything up to 0.5 s before the last published sample must be in the file.
+    let min_t = format!("{}", last_t_s - 0.5);
+    let out = Command::new(&python)
+        .arg(&script)
+        .arg(&rrd)
+        .args(["--robot", "r1", "--require-blueprint", "--min-t-s", &min_t])
+        .output()
+        .expect("run python");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(
+        out.status.code(),
+        Some(2),
+        "pip install -r tests/python/requirements.txt\n{stderr}"
+    );
+    assert!(
+        out.status.success(),
+        "killed logger's file not readable enough:\n{stdout}\n{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
