@@ -7,9 +7,10 @@
 //!    differentiated encoder speeds through a separate (second-order) filter, as the paper does;
 //! 4. eq. (7) is applied by the contact estimator on the result.
 //!
-//! Tuning (the best found on the simulator): the acceleration filter is two cascaded first-order
-//! stages at 2g, which matches the DOB's group delay 1/g at low frequency; the same output stage
-//! as the coupled observer follows.
+//! Tuning (the best of the variants measured on the accuracy bench): the acceleration filter is
+//! two cascaded first-order stages at g. One stage at g (which makes the inertial part match the
+//! DOB filter exactly) measured 14–15 mm on off-centre straight pushes, two stages at 2g 9–10 mm,
+//! two stages at g 5–6 mm. The same output stage as the coupled observer follows.
 
 use nalgebra::{Matrix2, Vector2};
 
@@ -78,10 +79,8 @@ impl Observer for PaperObserver {
         // 3. The path's model torque from differentiated, filtered encoder data.
         let acc_raw = (w - self.prev_omega) / inp.dt_s;
         self.prev_omega = w;
-        let a_fast = alpha_double(inp.alpha_g);
-        let acc = self
-            .acc2
-            .update(&self.acc1.update(&acc_raw, a_fast), a_fast);
+        let a_acc = inp.alpha_g;
+        let acc = self.acc2.update(&self.acc1.update(&acc_raw, a_acc), a_acc);
         let model_nm = self.m_platform * acc;
         let reaction = self.out.update(&(rtob - model_nm), inp.alpha_out);
         let omega = self.omega.update(&w, inp.alpha_g);
@@ -91,10 +90,4 @@ impl Observer for PaperObserver {
             omega_rad_s: omega,
         }
     }
-}
-
-/// The ZOH gain at 2g from the one at g: 1 − exp(−2gΔt) = 1 − (1 − α)².
-#[inline]
-fn alpha_double(alpha_g: f64) -> f64 {
-    1.0 - (1.0 - alpha_g) * (1.0 - alpha_g)
 }
