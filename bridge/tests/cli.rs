@@ -308,3 +308,55 @@ fn sigterm_shuts_down_gracefully_with_a_summary() {
     assert_eq!(summary["samples"], 0);
     assert_eq!(summary["reconnects"], 0);
 }
+
+/// Zenoh clients exit at once when their router is down, by default; ours keep retrying.
+#[test]
+fn a_client_whose_router_is_down_keeps_waiting() {
+    let port = free_port();
+    let mut child = bridge(&[
+        "serial",
+        "--port",
+        "/dev/cpe-no-such-port",
+        "--robot",
+        "r1",
+        "--mode",
+        "client",
+        "--connect",
+        &format!("tcp/127.0.0.1:{port}"),
+    ])
+    .stderr(Stdio::piped())
+    .stdout(Stdio::null())
+    .spawn()
+    .expect("spawn");
+    std::thread::sleep(Duration::from_millis(3000));
+    let still_running = child.try_wait().expect("try_wait").is_none();
+    let err = kill_and_stderr(child);
+    assert!(
+        still_running,
+        "the client exited without its router:\n{err}"
+    );
+    assert_eq!(error_lines(&err), 0, "stderr:\n{err}");
+}
+
+#[test]
+fn a_broken_zenoh_config_file_is_one_clear_error_naming_it() {
+    let dir = scratch("zcfg");
+    let file = dir.join("broken.json5");
+    std::fs::write(&file, "{ mode: 'peer', listen: ").expect("write");
+    let out = bridge(&[
+        "serial",
+        "--port",
+        "/dev/cpe-no-such-port",
+        "--robot",
+        "r1",
+        "--zenoh-config",
+        file.to_str().expect("utf8"),
+    ])
+    .output()
+    .expect("run");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(error_lines(&err), 1, "stderr:\n{err}");
+    assert!(err.contains("broken.json5"), "stderr:\n{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
