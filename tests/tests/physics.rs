@@ -186,3 +186,90 @@ fn ablation() {
         }
     }
 }
+
+#[test]
+fn a_robot_standing_still_has_zero_reaction_torque() {
+    // Every scenario starts with the robot at rest for 0.5 s; nothing touches it.
+    for name in ["straight_paper", "free_motion", "coarse_encoder"] {
+        let run = run_scenario(name, 3, PipelineKind::DEFAULT).expect("run");
+        let still: Vec<_> = run
+            .rows
+            .iter()
+            .filter(|r| r.t_s > 0.05 && r.t_s < 0.45)
+            .collect();
+        assert!(still.len() > 300);
+        for r in still {
+            assert!(
+                !r.in_contact && r.from_left_m.is_none(),
+                "{name} at {}",
+                r.t_s
+            );
+            assert!(
+                r.force_n.abs() < 0.5,
+                "{name} at {}: force {} N",
+                r.t_s,
+                r.force_n
+            );
+        }
+    }
+}
+
+/// Run the default pipeline over `samples`, returning (seq offset-free index, output).
+fn estimate(
+    cfg: &cpe_estimator::config::RobotConfig,
+    samples: &[cpe_bridge::wire::Sample],
+) -> Vec<cpe_estimator::core::Output> {
+    let mut e = cpe_estimator::core::Estimator::new(cfg, PipelineKind::DEFAULT);
+    samples.iter().map(|s| e.step(s)).collect()
+}
+
+#[test]
+fn wrapping_the_counters_changes_nothing_but_seq() {
+    let (cfg, samples) =
+        cpe_tests::offline::scenario_samples("straight_paper", 1).expect("samples");
+    let base = estimate(&cfg, &samples);
+    // Shift every counter so that seq, t_us and both encoders wrap during the push.
+    let k0 = samples.len() as u32 / 2;
+    let s0 = samples[k0 as usize];
+    let shifted: Vec<_> = samples
+        .iter()
+        .map(|s| cpe_bridge::wire::Sample {
+            seq: s.seq.wrapping_add(u32::MAX - s0.seq),
+            t_us: s.t_us.wrapping_add(u32::MAX - s0.t_us),
+            enc_l: s.enc_l.wrapping_add(i32::MAX - s0.enc_l),
+            enc_r: s.enc_r.wrapping_sub(s0.enc_r.wrapping_sub(i32::MIN)),
+            ..*s
+        })
+        .collect();
+    let wrapped = estimate(&cfg, &shifted);
+    for (a, b) in base.iter().zip(&wrapped) {
+        assert_eq!(a.contact.from_left_m, b.contact.from_left_m);
+        assert_eq!(a.contact.in_contact, b.contact.in_contact);
+        assert_eq!(a.torque.right.reaction_nm, b.torque.right.reaction_nm);
+        assert_eq!(a.pose.x_m, b.pose.x_m);
+        assert!((a.pose.t_s - b.pose.t_s).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn losing_samples_barely_moves_the_estimate() {
+    let (cfg, samples) = cpe_tests::offline::scenario_samples("straight_left", 2).expect("samples");
+    let base = estimate(&cfg, &samples);
+    // Drop one sample in 150 and a burst of 5 in the middle of the push.
+    let mid = samples.len() / 2;
+    let keep: Vec<usize> = (0..samples.len())
+        .filter(|k| k % 150 != 7 && !(mid..mid + 5).contains(k))
+        .collect();
+    let lossy_in: Vec<_> = keep.iter().map(|&k| samples[k]).collect();
+    let lossy = estimate(&cfg, &lossy_in);
+    let mut compared = 0;
+    for (out, &k) in lossy.iter().zip(&keep) {
+        if let (Some(a), Some(b)) = (out.contact.from_left_m, base[k].contact.from_left_m) {
+            if base[k].contact.t_s > 5.0 {
+                assert!((a - b).abs() < 0.002, "sample {k}: {a} vs {b}");
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 3000, "{compared}");
+}
