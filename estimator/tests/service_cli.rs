@@ -7,7 +7,7 @@
 
 use std::io::Read;
 use std::net::TcpListener;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -181,7 +181,7 @@ fn a_port_in_use_is_one_clear_error() {
 }
 
 /// Start `cpe-estimator run` in the background.
-fn spawn_run(config: &PathBuf, zenoh: &[&str]) -> Child {
+fn spawn_run(config: &Path, zenoh: &[&str]) -> Child {
     Command::new(BIN)
         .args(["run", "--config", config.to_str().expect("utf-8 path")])
         .args(zenoh)

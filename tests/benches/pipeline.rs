@@ -62,6 +62,8 @@ fn sim_samples(n: usize) -> anyhow::Result<Vec<RawMsg>> {
 struct Percentiles {
     n: usize,
     p50_us: f64,
+    p90_us: f64,
+    p95_us: f64,
     p99_us: f64,
     max_us: f64,
 }
@@ -75,6 +77,8 @@ fn percentiles(mut v: Vec<f64>) -> Percentiles {
     Percentiles {
         n: v.len(),
         p50_us: at(0.50),
+        p90_us: at(0.90),
+        p95_us: at(0.95),
         p99_us: at(0.99),
         max_us: v[v.len() - 1],
     }
@@ -467,13 +471,22 @@ fn main() -> anyhow::Result<()> {
     rt.block_on(async_main())
 }
 
+/// The 1-minute load average: other work on the same cores shows up in the latency tails.
+fn loadavg_1m() -> f64 {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|t| t.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(f64::NAN)
+}
+
 async fn async_main() -> anyhow::Result<()> {
+    let load_start = loadavg_1m();
     let samples = sim_samples(LATENCY_SAMPLES + WARMUP)?;
     let ((bare, bare_missing), (pipe, pipe_missing)) = latencies(&samples).await?;
 
     let bin = workspace_root().join("target/release/cpe-estimator");
     let mut steps = Vec::new();
-    let mut bin_note = String::new();
+    let bin_note;
     if bin.is_file() {
         let age_s = std::fs::metadata(&bin)
             .and_then(|m| m.modified())
@@ -540,16 +553,24 @@ async fn async_main() -> anyhow::Result<()> {
         bare.n, WARMUP
     );
     println!(
-        "{:<34} {:>10} {:>10} {:>10} {:>8}",
-        "path", "p50 µs", "p99 µs", "max µs", "missing"
+        "{:<34} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "path", "p50 µs", "p90 µs", "p95 µs", "p99 µs", "max µs", "missing"
     );
+    for (name, p, missing) in [
+        ("(a) bare hop raw → subscriber", bare, bare_missing),
+        ("(b) raw → estimator → contact", pipe, pipe_missing),
+    ] {
+        println!(
+            "{:<34} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+            name, p.p50_us, p.p90_us, p.p95_us, p.p99_us, p.max_us, missing
+        );
+    }
     println!(
-        "{:<34} {:>10.1} {:>10.1} {:>10.1} {:>8}",
-        "(a) bare hop raw → subscriber", bare.p50_us, bare.p99_us, bare.max_us, bare_missing
-    );
-    println!(
-        "{:<34} {:>10.1} {:>10.1} {:>10.1} {:>8}",
-        "(b) raw → estimator → contact", pipe.p50_us, pipe.p99_us, pipe.max_us, pipe_missing
+        "machine load average (1 min): {load_start:.2} at start, {:.2} at end, on {} cores",
+        loadavg_1m(),
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0)
     );
     println!("ratio pipeline/bare: p50 {ratio_p50:.2}x (target <= 2.5x), p99 {ratio_p99:.2}x (target <= 3x)");
     println!("(c) capacity, child {bin_note}");
@@ -585,6 +606,10 @@ async fn async_main() -> anyhow::Result<()> {
         "bare_hop_p99_us": bare.p99_us,
         "pipeline_p50_us": pipe.p50_us,
         "pipeline_p99_us": pipe.p99_us,
+        "bare_hop_p95_us": bare.p95_us,
+        "pipeline_p95_us": pipe.p95_us,
+        "loadavg_1m_start": load_start,
+        "loadavg_1m_end": loadavg_1m(),
         "ratio_p50": ratio_p50,
         "ratio_p99": ratio_p99,
         "bare_missing": bare_missing,

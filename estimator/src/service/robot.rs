@@ -166,9 +166,9 @@ impl RobotState {
             contact: out.contact,
         });
         let emit = Emit {
-            torque: phase % u64::from(self.decimation.torque.max(1)) == 0,
-            pose: phase % u64::from(self.decimation.pose.max(1)) == 0,
-            contact: changed || phase % u64::from(self.decimation.contact.max(1)) == 0,
+            torque: phase.is_multiple_of(u64::from(self.decimation.torque.max(1))),
+            pose: phase.is_multiple_of(u64::from(self.decimation.pose.max(1))),
+            contact: changed || phase.is_multiple_of(u64::from(self.decimation.contact.max(1))),
         };
         if emit.torque {
             encode(&mut self.torque_json, &out.torque);
