@@ -88,7 +88,8 @@ pub struct BridgeStats {
     pub bad_by_kind: BadLineCounts,
     /// Firmware text lines (logged and published on `cpe/<robot>/log`).
     pub text_lines: u64,
-    /// Samples dropped because the local queue to the publisher was full (data loss).
+    /// Samples (and firmware text lines) dropped because the local queue to the publisher was
+    /// full (data loss; logged at ERROR).
     pub dropped: u64,
     /// Times the serial port was reopened after it was lost.
     pub reconnects: u64,
@@ -148,7 +149,7 @@ impl Counters {
     pub fn add_text(&self) {
         self.text_lines.fetch_add(1, Ordering::Relaxed);
     }
-    /// One sample dropped locally (queue full).
+    /// One sample or text line dropped locally (queue full).
     pub fn add_dropped(&self) {
         self.dropped.fetch_add(1, Ordering::Relaxed);
     }
