@@ -50,6 +50,11 @@ pub fn wrap_angle(a: f64) -> f64 {
 }
 
 /// Dead-reckoned world pose of the axle midpoint.
+///
+/// The heading's unit vector (cos φ, sin φ) is carried along and rotated by each step's small
+/// angle with a 7th-order series (exact to round-off for |Δφ| < 0.05 rad, i.e. anything a wheel
+/// can do in one sample), so no `sin_cos` runs per sample; it is recomputed exactly from φ every
+/// 1024 steps and whenever a step turns further than that.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DeadReckoning {
     /// World X, m.
@@ -58,6 +63,23 @@ pub struct DeadReckoning {
     pub y_m: f64,
     /// Heading, rad, wrapped to (−π, π].
     pub heading_rad: f64,
+    /// (cos φ, sin φ), valid when `steps_since_exact` > 0.
+    dir: (f64, f64),
+    steps_since_exact: u32,
+}
+
+/// (sin x, cos x) by series for small |x|.
+#[inline]
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    let x2 = x * x;
+    let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
+    let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    (s, c)
+}
+
+#[inline]
+fn rotate((c, s): (f64, f64), (sa, ca): (f64, f64)) -> (f64, f64) {
+    (c * ca - s * sa, s * ca + c * sa)
 }
 
 impl DeadReckoning {
@@ -73,10 +95,26 @@ impl DeadReckoning {
     ) {
         let ds_m = wheel_radius_m * (dtheta_r_rad + dtheta_l_rad) / 2.0;
         let dphi_rad = wheel_radius_m * (dtheta_r_rad - dtheta_l_rad) / track_width_m;
-        let (s, c) = (self.heading_rad + dphi_rad / 2.0).sin_cos();
-        self.x_m += ds_m * c;
-        self.y_m += ds_m * s;
+        if self.steps_since_exact == 0 || self.steps_since_exact >= 1024 || dphi_rad.abs() >= 0.05 {
+            let (s, c) = self.heading_rad.sin_cos();
+            self.dir = (c, s);
+            self.steps_since_exact = 0;
+        }
+        if dphi_rad.abs() >= 0.05 {
+            let (s, c) = (self.heading_rad + dphi_rad / 2.0).sin_cos();
+            self.x_m += ds_m * c;
+            self.y_m += ds_m * s;
+            self.heading_rad = wrap_angle(self.heading_rad + dphi_rad);
+            self.steps_since_exact = 0;
+            return;
+        }
+        let half = small_sin_cos(dphi_rad / 2.0);
+        let mid = rotate(self.dir, half);
+        self.x_m += ds_m * mid.0;
+        self.y_m += ds_m * mid.1;
+        self.dir = rotate(mid, half);
         self.heading_rad = wrap_angle(self.heading_rad + dphi_rad);
+        self.steps_since_exact += 1;
     }
 }
 
@@ -119,5 +157,30 @@ mod tests {
             "{p:?}"
         );
         assert!((p.heading_rad - PI / 2.0).abs() < 1e-2);
+    }
+
+    #[test]
+    fn series_rotation_matches_exact_midpoint_integration() {
+        let (r, w) = (0.05, 0.375);
+        let mut fast = DeadReckoning::default();
+        let (mut x, mut y, mut phi) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..20_000 {
+            let t = k as f64 * 1e-3;
+            let (dr, dl) = (
+                0.006 + 0.004 * (t * 0.7).sin(),
+                0.006 - 0.003 * (t * 1.3).cos(),
+            );
+            fast.advance(dr, dl, r, w);
+            let ds = r * (dr + dl) / 2.0;
+            let dphi = r * (dr - dl) / w;
+            x += ds * (phi + dphi / 2.0).cos();
+            y += ds * (phi + dphi / 2.0).sin();
+            phi += dphi;
+        }
+        assert!(
+            (fast.x_m - x).abs() < 1e-9 && (fast.y_m - y).abs() < 1e-9,
+            "{fast:?} vs {x} {y}"
+        );
+        assert!((fast.heading_rad - wrap_angle(phi)).abs() < 1e-9);
     }
 }
