@@ -9,6 +9,10 @@
 //! * `columns → file`: the logger's mode, `send_columns` per entity;
 //! * `columns → null sink`: the same without encoding/writing the file.
 //! `robots_1khz_full_rate` = events/s of `columns → file` ÷ 4000 (4 messages per sample).
+//!
+//! Then the real path, end to end: `logger::run` (file sink) subscribed over loopback Zenoh
+//! while a peer publishes the 20 robots paced at 1 kHz for 3 s; it reports messages
+//! published/received, rows dropped by the queues, and whether the publisher kept pace.
 //! Env: `CPE_BENCH_SAMPLES` (per robot, default 3000), `CPE_BENCH_ROBOTS` (default 20).
 
 use std::time::Instant;
@@ -71,6 +75,62 @@ fn run_case(
         seconds,
         bytes,
     }
+}
+
+struct E2e {
+    published: u64,
+    received: u64,
+    dropped: u64,
+    file_events: u64,
+    publish_wall_s: f64,
+    data_s: f64,
+}
+
+/// `logger::run` over loopback Zenoh with a paced publisher.
+fn zenoh_end_to_end(
+    msgs: &[(String, Vec<u8>)],
+    data_s: f64,
+    per_ms: usize,
+    dir: &std::path::Path,
+) -> E2e {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .expect("tokio");
+    rt.block_on(async {
+        let port = cpe_tests::net::free_port();
+        let logger_session = cpe_tests::net::open_peer(Some(port), &[]).await;
+        let pub_session = cpe_tests::net::open_peer(None, &[port]).await;
+        let cancel = tokio_util::sync::CancellationToken::new();
+        let opts = cpe_viewer::logger::LogOptions {
+            robot: "*".into(),
+            save: Some(dir.join("e2e.rrd")),
+            publish_status: false,
+            ..cpe_viewer::logger::LogOptions::default()
+        };
+        let task = tokio::spawn(cpe_viewer::logger::run(
+            logger_session,
+            opts,
+            cancel.clone(),
+        ));
+        tokio::time::sleep(std::time::Duration::from_millis(800)).await;
+        let t0 = Instant::now();
+        cpe_tests::viewer::publish(&pub_session, msgs, per_ms)
+            .await
+            .expect("publish");
+        let publish_wall_s = t0.elapsed().as_secs_f64();
+        tokio::time::sleep(std::time::Duration::from_millis(1000)).await;
+        cancel.cancel();
+        let report = task.await.expect("logger task").expect("logger");
+        E2e {
+            published: msgs.len() as u64,
+            received: report.received,
+            dropped: report.dropped(),
+            file_events: report.sinks.iter().map(|s| s.writer.events).sum(),
+            publish_wall_s,
+            data_s,
+        }
+    })
 }
 
 fn main() {
@@ -147,6 +207,21 @@ fn main() {
             r.bytes as f64 / 1e6
         );
     }
+    let kept_pace = e2e.publish_wall_s <= e2e.data_s * 1.10;
+    let e2e_full_rate = e2e.received >= e2e.published
+        && e2e.dropped == 0
+        && e2e.file_events >= e2e.published
+        && kept_pace;
+    println!(
+        "zenoh → logger → file, {robots} robots at 1 kHz for {:.1} s: published {}, received {}, written {}, dropped {}, publisher took {:.2} s ({})",
+        e2e.data_s,
+        e2e.published,
+        e2e.received,
+        e2e.file_events,
+        e2e.dropped,
+        e2e.publish_wall_s,
+        if kept_pace { "kept pace" } else { "FELL BEHIND: the publisher, not the logger, limits this run" },
+    );
     let base = &results[0];
     let main = &results[1];
     let rows_per_s = main.rows as f64 / main.seconds;
@@ -166,6 +241,12 @@ fn main() {
             "robots_1khz_full_rate": robots_1khz_full_rate,
             "robots": robots,
             "samples_per_robot": samples,
+            "e2e_published": e2e.published,
+            "e2e_received": e2e.received,
+            "e2e_written": e2e.file_events,
+            "e2e_dropped": e2e.dropped,
+            "e2e_publish_wall_s": (e2e.publish_wall_s * 1000.0).round() / 1000.0,
+            "e2e_full_rate": e2e_full_rate,
         })
     );
 }
