@@ -103,41 +103,6 @@ fn hex_val(b: u8) -> Option<u8> {
     }
 }
 
-/// Parse an unsigned decimal field with overflow checks.
-fn parse_u32(field: &[u8]) -> Option<u32> {
-    if field.is_empty() || field.len() > 10 {
-        return None;
-    }
-    let mut v: u64 = 0;
-    for &b in field {
-        if !b.is_ascii_digit() {
-            return None;
-        }
-        v = v * 10 + u64::from(b - b'0');
-    }
-    u32::try_from(v).ok()
-}
-
-/// Parse a signed decimal field (optional leading `-` or `+`) with overflow checks.
-fn parse_i32(field: &[u8]) -> Option<i32> {
-    let (neg, digits) = match field.first() {
-        Some(b'-') => (true, &field[1..]),
-        Some(b'+') => (false, &field[1..]),
-        _ => (false, field),
-    };
-    if digits.is_empty() || digits.len() > 10 {
-        return None;
-    }
-    let mut v: i64 = 0;
-    for &b in digits {
-        if !b.is_ascii_digit() {
-            return None;
-        }
-        v = v * 10 + i64::from(b - b'0');
-    }
-    i32::try_from(if neg { -v } else { v }).ok()
-}
-
 /// Classify one complete line. `line` excludes the `\n`; a trailing `\r` is accepted.
 pub fn parse_line(line: &[u8]) -> Result<Line<'_>, LineError> {
     let line = line.strip_suffix(b"\r").unwrap_or(line);
@@ -162,40 +127,100 @@ pub fn parse_line(line: &[u8]) -> Result<Line<'_>, LineError> {
         return Err(LineError::MissingChecksum);
     };
     let payload = &body[..n - 3];
-    if !payload.is_ascii() {
+    // Check first: the whole payload must be ASCII and match the checksum before any field is
+    // looked at. One pass over 8-byte words does both.
+    let (xor, high_bits) = xor_and_high_bits(payload);
+    if high_bits != 0 {
         return Err(LineError::Binary);
     }
-    if checksum(payload) != (hi << 4 | lo) {
+    if xor != (hi << 4 | lo) {
         return Err(LineError::BadChecksum);
     }
-    let mut fields = payload.split(|&b| b == b',');
-    if fields.next() != Some(TAG) {
+    let Some(fields) = payload.strip_prefix(TAG).and_then(|r| r.strip_prefix(b",")) else {
         return Err(LineError::UnknownTag);
+    };
+    parse_fields(fields).map(Line::Sample)
+}
+
+/// XOR of all bytes, and the OR of their high bits (non-zero if any byte is not ASCII).
+#[inline]
+fn xor_and_high_bits(bytes: &[u8]) -> (u8, u8) {
+    let mut x = 0u64;
+    let mut hi = 0u64;
+    let mut words = bytes.chunks_exact(8);
+    for w in &mut words {
+        let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+        x ^= v;
+        hi |= v;
     }
-    let mut f = [&[][..]; 8];
-    let mut count = 0usize;
-    for field in fields {
-        if count == 8 {
+    let x = x.to_le_bytes().iter().fold(0u8, |a, b| a ^ b);
+    let hi = hi.to_le_bytes().iter().fold(0u8, |a, b| a | b);
+    let (x, hi) = words
+        .remainder()
+        .iter()
+        .fold((x, hi), |(a, h), &b| (a ^ b, h | b));
+    (x, hi & 0x80)
+}
+
+/// Parse the eight comma-separated decimal fields in one pass.
+#[inline]
+fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
+    let mut vals = [0i64; 8];
+    let mut idx = 0usize;
+    let mut i = 0usize;
+    let n = fields.len();
+    loop {
+        // One field: optional sign (signed fields only), 1..=10 digits.
+        let neg = idx >= 2 && i < n && fields[i] == b'-';
+        if idx >= 2 && i < n && (fields[i] == b'-' || fields[i] == b'+') {
+            i += 1;
+        }
+        let digits_start = i;
+        let mut v: i64 = 0;
+        while i < n && fields[i].is_ascii_digit() {
+            v = v * 10 + i64::from(fields[i] - b'0');
+            i += 1;
+            if i - digits_start > 10 {
+                return Err(LineError::BadNumber(idx as u8));
+            }
+        }
+        let at_end = i == n;
+        if i == digits_start || !(at_end || fields[i] == b',') {
+            // Empty, sign only, or a stray character.
+            return Err(LineError::BadNumber(idx as u8));
+        }
+        let v = if neg { -v } else { v };
+        let ok = if idx < 2 {
+            (0..=i64::from(u32::MAX)).contains(&v)
+        } else {
+            (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
+        };
+        if !ok {
+            return Err(LineError::BadNumber(idx as u8));
+        }
+        vals[idx] = v;
+        idx += 1;
+        if at_end {
+            break;
+        }
+        i += 1; // the comma
+        if idx == 8 {
             return Err(LineError::FieldCount);
         }
-        f[count] = field;
-        count += 1;
     }
-    if count != 8 {
+    if idx != 8 {
         return Err(LineError::FieldCount);
     }
-    let u = |i: usize| parse_u32(f[i]).ok_or(LineError::BadNumber(i as u8));
-    let s = |i: usize| parse_i32(f[i]).ok_or(LineError::BadNumber(i as u8));
-    Ok(Line::Sample(Sample {
-        seq: u(0)?,
-        t_us: u(1)?,
-        enc_l: s(2)?,
-        enc_r: s(3)?,
-        i_l_ma: s(4)?,
-        i_r_ma: s(5)?,
-        iref_l_ma: s(6)?,
-        iref_r_ma: s(7)?,
-    }))
+    Ok(Sample {
+        seq: vals[0] as u32,
+        t_us: vals[1] as u32,
+        enc_l: vals[2] as i32,
+        enc_r: vals[3] as i32,
+        i_l_ma: vals[4] as i32,
+        i_r_ma: vals[5] as i32,
+        iref_l_ma: vals[6] as i32,
+        iref_r_ma: vals[7] as i32,
+    })
 }
 
 /// The payload of a sample line, between `$` and `*`.
@@ -304,7 +329,7 @@ impl LineDecoder {
     pub fn next_frame(&mut self) -> Option<Frame> {
         loop {
             let rest = &self.buf[self.start..];
-            match rest.iter().position(|&b| b == b'\n') {
+            match memchr::memchr(b'\n', rest) {
                 Some(nl) => {
                     let line_start = self.start;
                     self.start += nl + 1;
