@@ -5,6 +5,36 @@
 
 use std::f64::consts::PI;
 
+use nalgebra::{Matrix2x3, Matrix3x2};
+
+/// The direct Jacobian of eqs. (12)–(13) in wheel order [R, L], with the physics.md §1 sign
+/// fix on its third row: `[ẋ, ẏ, φ̇]ᵀ = J(φ)·[θ̇_R, θ̇_L]ᵀ`.
+pub fn jacobian(heading_rad: f64, wheel_radius_m: f64, track_width_m: f64) -> Matrix3x2<f64> {
+    let (s, c) = heading_rad.sin_cos();
+    let r = wheel_radius_m;
+    Matrix3x2::new(
+        r * c / 2.0,
+        r * c / 2.0,
+        r * s / 2.0,
+        r * s / 2.0,
+        r / track_width_m,
+        -r / track_width_m,
+    )
+}
+
+/// The inverse Jacobian of eq. (16) (first row θ̇_R, second θ̇_L): `θ̇ = J⁺(φ)·Ẋ`, and with the
+/// Jacobian derivative neglected, eq. (17), `θ̈ = J⁺(φ)·Ẍ`.
+pub fn inverse_jacobian(
+    heading_rad: f64,
+    wheel_radius_m: f64,
+    track_width_m: f64,
+) -> Matrix2x3<f64> {
+    let (s, c) = heading_rad.sin_cos();
+    let k = 1.0 / wheel_radius_m;
+    let h = track_width_m / 2.0;
+    Matrix2x3::new(k * c, k * s, k * h, k * c, k * s, -k * h)
+}
+
 /// Body velocities from wheel speeds: `(v_m_s, yaw_rate_rad_s)` = (r(ω_R+ω_L)/2, r(ω_R−ω_L)/W).
 #[inline]
 pub fn body_velocity(
@@ -121,6 +151,23 @@ impl DeadReckoning {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn inverse_jacobian_inverts_the_jacobian() {
+        for phi in [0.0, 0.7, -2.5, 3.1] {
+            let j = jacobian(phi, 0.05, 0.375);
+            let jp = inverse_jacobian(phi, 0.05, 0.375);
+            let id = jp * j;
+            assert!(
+                (id - nalgebra::Matrix2::identity()).abs().max() < 1e-12,
+                "{id}"
+            );
+            // Consistent with eq. (20): ω_R > ω_L turns left.
+            let xdot = j * nalgebra::Vector2::new(11.0, 9.0);
+            let (v, w) = body_velocity(11.0, 9.0, 0.05, 0.375);
+            assert!((xdot[2] - w).abs() < 1e-12 && (xdot[0].hypot(xdot[1]) - v).abs() < 1e-12);
+        }
+    }
 
     #[test]
     fn right_wheel_faster_turns_left() {
