@@ -477,3 +477,131 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
     publisher.close().await.expect("close");
     client.close().await.expect("close");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest() {
+    let port = free_port();
+    let cfg = config("straight_paper", "r1");
+    let opts = ServiceOptions {
+        decimation: service::Decimation {
+            torque: 100,
+            pose: 1,
+            contact: 10,
+        },
+        ..ServiceOptions::default()
+    };
+    let session = peer_args(Some(port), &[])
+        .open()
+        .await
+        .expect("estimator session");
+    let cancel = CancellationToken::new();
+    let task = tokio::spawn(service::run(
+        session.clone(),
+        vec![cfg.clone()],
+        opts,
+        cancel.clone(),
+    ));
+    let publisher = open_peer(None, &[port]).await;
+    let client = open_peer(None, &[port]).await;
+    let observer = Observer::new(&client, "r1").await;
+    let torques = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let t = Arc::clone(&torques);
+    let _torque_sub = client
+        .declare_subscriber(keys::torque("r1"))
+        .callback(move |_| {
+            t.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .await
+        .expect("torque subscriber");
+    Observer::wait_alive(&client, "r1").await;
+    let feeder = Feeder::new(&publisher, "r1").await;
+    feeder.wait_matched().await;
+
+    let run = simulate("straight_paper", SEED);
+    let n = run.delivered.len() as u64;
+    // The same core, undecimated, in-process: where does in_contact change?
+    let mut core = cpe_estimator::core::Estimator::new(
+        &cfg,
+        service::pipeline_for(&cfg, &ServiceOptions::default()).expect("pipeline"),
+    );
+    let mut changes = Vec::new();
+    let mut state = false;
+    for (raw, _) in &run.delivered {
+        let out = core.step(&raw.sample());
+        if out.contact.in_contact != state {
+            state = out.contact.in_contact;
+            changes.push((raw.seq, state));
+        }
+    }
+    assert!(
+        changes.len() >= 2,
+        "the scenario makes and breaks contact: {changes:?}"
+    );
+
+    feeder.publish(&run.delivered, 20.0).await;
+    let seen = Arc::clone(&observer.seen);
+    let status = wait_for(Duration::from_secs(15), || {
+        seen.lock()
+            .expect("lock")
+            .status
+            .clone()
+            .filter(|s| s.samples >= n && s.published.contact > 0)
+    })
+    .await
+    .expect("status reaches every sample");
+    assert_eq!(
+        status.published.torque,
+        n.div_ceil(100),
+        "every 100th torque"
+    );
+    assert_eq!(status.published.pose, n, "pose not decimated");
+    let contacts = wait_for(Duration::from_secs(5), || {
+        let c = observer.contacts();
+        (c.len() as u64 >= status.published.contact).then_some(c)
+    })
+    .await
+    .expect("all published contacts arrive");
+    assert_eq!(contacts.len() as u64, status.published.contact);
+    assert!(
+        contacts.len() as u64 >= n / 10
+            && (contacts.len() as u64) <= n / 10 + 1 + changes.len() as u64,
+        "every 10th contact plus the changes: {} of {n} samples, {} changes",
+        contacts.len(),
+        changes.len()
+    );
+    for (seq, state) in &changes {
+        assert!(
+            contacts
+                .iter()
+                .any(|c| c.seq as u32 == *seq && c.in_contact == *state),
+            "the change to in_contact={state} at seq {seq} was published"
+        );
+    }
+    wait_for(Duration::from_secs(2), || {
+        let t = torques.load(std::sync::atomic::Ordering::Relaxed);
+        (t == n.div_ceil(100)).then_some(())
+    })
+    .await
+    .expect("every published torque arrives");
+    let answers = cpe_estimator::query::query_latest(&client, "r1", Duration::from_secs(3))
+        .await
+        .expect("query");
+    let last = run.delivered.last().expect("samples").0.seq;
+    assert_eq!(
+        answers.ok[0].json["torque"]["seq"]
+            .as_u64()
+            .map(|s| s as u32),
+        Some(last),
+        "latest torque is the newest even when decimated"
+    );
+
+    cancel.cancel();
+    tokio::time::timeout(Duration::from_secs(10), task)
+        .await
+        .expect("drains")
+        .expect("task")
+        .expect("service ran");
+    for s in [session, publisher, client] {
+        s.close().await.expect("close");
+    }
+}
