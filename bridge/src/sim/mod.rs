@@ -65,6 +65,13 @@ pub struct SimDetail {
     pub object: Option<usize>,
     /// True motor currents `(left, right)`, A.
     pub current_a: (f64, f64),
+    /// True wheel angles `(left, right)`, rad.
+    pub wheel_angle_rad: (f64, f64),
+    /// True motor torques at the wheels `(left, right)`, N·m (`K_t·i` plus ripple and cogging;
+    /// last substep before the sample).
+    pub motor_torque_nm: (f64, f64),
+    /// True wheel friction torques `(left, right)`, N·m (floor variation included).
+    pub friction_torque_nm: (f64, f64),
 }
 
 /// One emitted sample period.
@@ -190,11 +197,16 @@ impl Simulator {
                 rng_start.range_i64(-5000, 5000) as i32,
             )
         });
-        let plant = Plant::new(
+        let mut plant = Plant::new(
             scenario.truth.clone(),
             ContactParams::default(),
             scenario.placed_objects(),
         );
+        if let Some(realism) = &scenario.realism {
+            let mut imperfections = realism.plant.clone();
+            imperfections.floor.seed = Rng::new(seed, 5).next_u64();
+            plant = plant.with_imperfections(imperfections);
+        }
         let controller = Controller::new(scenario.nominal.clone(), ControllerGains::default());
         let periods_total =
             (scenario.duration_s * 1e6 / f64::from(scenario.stream.period_us)).round() as u64;
@@ -306,9 +318,18 @@ impl Simulator {
         offset.wrapping_add(counts) as i32
     }
 
-    fn measured_ma(&mut self, current_a: f64) -> i32 {
+    /// The firmware's current reading of wheel `left`/right: noise, whole mA and, in scenarios
+    /// with [`scenario::Realism`], the sensor's gain and offset. (The drive's own current loop
+    /// regulates the true current; only the reading is off.)
+    fn measured_ma(&mut self, current_a: f64, left: bool) -> i32 {
         let noise = self.scenario.stream.current_noise_ma * self.rng_current.normal();
-        (current_a * 1000.0 + noise).round() as i32
+        match &self.scenario.realism {
+            Some(r) => {
+                let sensor = if left { r.sensor_left } else { r.sensor_right };
+                (sensor.gain * current_a * 1000.0 + sensor.offset_ma + noise).round() as i32
+            }
+            None => (current_a * 1000.0 + noise).round() as i32,
+        }
     }
 
     /// Advance one sample period. `None` when the scenario is over.
@@ -350,8 +371,8 @@ impl Simulator {
         );
         let enc_l = Self::quantize_counts(st.theta_l_rad, cpr.0, self.enc_offset.0);
         let enc_r = Self::quantize_counts(st.theta_r_rad, cpr.1, self.enc_offset.1);
-        let i_l_ma = self.measured_ma(st.current_l_a);
-        let i_r_ma = self.measured_ma(st.current_r_a);
+        let i_l_ma = self.measured_ma(st.current_l_a, true);
+        let i_r_ma = self.measured_ma(st.current_r_a, false);
         let twist = self.scenario.profile.at(t_s);
         self.iref_ma = self.controller.step(t_s, enc_l, enc_r, twist);
         let seq = stream.seq_start.wrapping_add(self.period as u32);
@@ -455,6 +476,9 @@ impl Simulator {
             force_y_n: fy,
             object: contact.map(|c| c.0),
             current_a: (st.current_l_a, st.current_r_a),
+            wheel_angle_rad: (st.theta_l_rad, st.theta_r_rad),
+            motor_torque_nm: self.plant.motor_torque_nm,
+            friction_torque_nm: self.plant.friction_torque_nm,
         };
         tracing::trace!(
             seq,

@@ -18,6 +18,11 @@
 //! `θ̈_{L,R} = (v̇ ∓ ω̇·W/2)/r`. The coefficient matrix is constant, so it is inverted once.
 //! Nothing here shares code with the estimator's wheel-space `M_w` model.
 //!
+//! [`Plant::with_imperfections`] adds what a real drive has on top of its rigid-body parameters
+//! ([`Imperfections`]): torque ripple and cogging at a fixed number of cycles per wheel
+//! revolution, a rolling resistance that varies with the distance each wheel has rolled, and
+//! object floor friction that varies over the floor. Without it the plant is the ideal one.
+//!
 //! Frames (physics.md §1): body x forward, y left; heading CCW from world X; the left wheel is
 //! at y = +W/2.
 
@@ -222,6 +227,109 @@ pub fn wheel_speeds_rad_s(p: &RobotParams, v_m_s: f64, omega_rad_s: f64) -> (f64
     )
 }
 
+/// Drive imperfections of one wheel (all torques referred to the wheel).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WheelImperfections {
+    /// Torque ripple and cogging cycles per wheel revolution.
+    pub cycles_per_rev: f64,
+    /// Torque ripple amplitude as a fraction of the motor torque `K_t·i`.
+    pub ripple_fraction: f64,
+    /// Phase of the ripple relative to the cogging, rad.
+    pub ripple_phase_rad: f64,
+    /// Cogging (detent) torque amplitude, N·m.
+    pub cogging_nm: f64,
+    /// A stable cogging detent, rad of wheel angle; the wheel starts at rest there.
+    pub detent_rad: f64,
+    /// Amplitude of the rolling-resistance variation along the floor, N·m (added to Coulomb).
+    pub rolling_nm: f64,
+}
+
+impl WheelImperfections {
+    /// Ripple and cogging torque at wheel angle `theta_rad` for the motor torque `motor_nm`.
+    pub fn ripple_nm(&self, theta_rad: f64, motor_nm: f64) -> f64 {
+        let x = self.cycles_per_rev * (theta_rad - self.detent_rad);
+        // −sin: the cogging torque pulls the wheel back towards the detent (stable at x = 0).
+        motor_nm * self.ripple_fraction * (x + self.ripple_phase_rad).sin()
+            - self.cogging_nm * x.sin()
+    }
+}
+
+/// Floor irregularity: smooth value noise along each wheel's rolled distance and over the floor
+/// under the objects. Deterministic in `seed`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FloorNoise {
+    /// Seed of the noise fields.
+    pub seed: u64,
+    /// Knot spacing of each wheel's rolling-resistance noise, m of rolled distance.
+    pub wheel_knot_m: f64,
+    /// Grid spacing of the object floor-friction field, m.
+    pub object_cell_m: f64,
+    /// Relative amplitude of the objects' floor friction variation (0.1 = ±10 %).
+    pub object_mu_fraction: f64,
+}
+
+/// A uniform value in [−1, 1) for integer knot `k` of noise field `stream`.
+fn knot_value(seed: u64, stream: u64, k: [i64; 2]) -> f64 {
+    let mut h = seed ^ stream.wrapping_mul(0xA24B_AED4_963E_E407);
+    h ^= (k[0] as u64).wrapping_mul(0x9FB2_1C65_1E98_DF25);
+    h = super::rng::splitmix64(&mut h);
+    h ^= (k[1] as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    let z = super::rng::splitmix64(&mut h);
+    (z >> 11) as f64 * (2.0 / (1u64 << 53) as f64) - 1.0
+}
+
+/// C¹ smoothstep weight.
+fn smooth(t: f64) -> f64 {
+    t * t * (3.0 - 2.0 * t)
+}
+
+impl FloorNoise {
+    /// 1-D value noise in [−1, 1] at `x` (in knot units) of field `stream`: uniform knots joined
+    /// by smoothstep, so it is C¹ and band-limited to wavelengths of about two knots and more.
+    pub fn noise_1d(&self, stream: u64, x: f64) -> f64 {
+        let k = x.floor();
+        let t = smooth(x - k);
+        let k = k as i64;
+        let a = knot_value(self.seed, stream, [k, 0]);
+        let b = knot_value(self.seed, stream, [k + 1, 0]);
+        a + (b - a) * t
+    }
+
+    /// 2-D value noise in [−1, 1] at `(x, y)` (in cell units) of field `stream`.
+    pub fn noise_2d(&self, stream: u64, x: f64, y: f64) -> f64 {
+        let (kx, ky) = (x.floor(), y.floor());
+        let (tx, ty) = (smooth(x - kx), smooth(y - ky));
+        let (kx, ky) = (kx as i64, ky as i64);
+        let v = |i: i64, j: i64| knot_value(self.seed, stream, [kx + i, ky + j]);
+        let lo = v(0, 0) + (v(1, 0) - v(0, 0)) * tx;
+        let hi = v(0, 1) + (v(1, 1) - v(0, 1)) * tx;
+        lo + (hi - lo) * ty
+    }
+
+    /// Rolling-resistance variation (unit amplitude) of wheel `wheel` (0 left, 1 right) after
+    /// rolling `distance_m` (signed: backing up goes back over the same floor).
+    pub fn wheel(&self, wheel: u64, distance_m: f64) -> f64 {
+        self.noise_1d(1 + wheel, distance_m / self.wheel_knot_m)
+    }
+
+    /// Floor friction factor of an object centred at world `(x, y)`: 1 ± `object_mu_fraction`.
+    pub fn object_mu_factor(&self, x_m: f64, y_m: f64) -> f64 {
+        1.0 + self.object_mu_fraction
+            * self.noise_2d(3, x_m / self.object_cell_m, y_m / self.object_cell_m)
+    }
+}
+
+/// What a real robot has beyond the rigid-body parameters of [`RobotParams`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Imperfections {
+    /// Left drive.
+    pub left: WheelImperfections,
+    /// Right drive.
+    pub right: WheelImperfections,
+    /// Floor irregularity.
+    pub floor: FloorNoise,
+}
+
 /// Invert a 4×4 matrix by Gauss–Jordan elimination with partial pivoting.
 fn invert4(mut a: [[f64; 4]; 4]) -> Option<[[f64; 4]; 4]> {
     let mut inv = [[0.0; 4]; 4];
@@ -266,6 +374,12 @@ pub struct Plant {
     pub objects: Vec<Object>,
     /// Traction forces `(left, right)` of the last substep, N (floor on wheel, forward).
     pub traction_n: (f64, f64),
+    /// Motor torques `(left, right)` at the wheel of the last substep, N·m: `K_t·i` plus ripple
+    /// and cogging.
+    pub motor_torque_nm: (f64, f64),
+    /// Wheel friction torques `(left, right)` of the last substep, N·m (floor variation included).
+    pub friction_torque_nm: (f64, f64),
+    imperfections: Option<Imperfections>,
 }
 
 impl Plant {
@@ -292,7 +406,24 @@ impl Plant {
             state: RobotState::default(),
             objects: objects.into_iter().map(Object::new).collect(),
             traction_n: (0.0, 0.0),
+            motor_torque_nm: (0.0, 0.0),
+            friction_torque_nm: (0.0, 0.0),
+            imperfections: None,
         }
+    }
+
+    /// The same plant with a real drive's imperfections; each wheel starts at rest in a cogging
+    /// detent, so zero current keeps it at rest.
+    pub fn with_imperfections(mut self, imperfections: Imperfections) -> Self {
+        self.state.theta_l_rad = imperfections.left.detent_rad;
+        self.state.theta_r_rad = imperfections.right.detent_rad;
+        self.imperfections = Some(imperfections);
+        self
+    }
+
+    /// The imperfections, if any.
+    pub fn imperfections(&self) -> Option<&Imperfections> {
+        self.imperfections.as_ref()
     }
 
     /// The physical parameters.
@@ -402,7 +533,13 @@ impl Plant {
             let speed = o.vel_m_s[0].hypot(o.vel_m_s[1]);
             let mut a = [f_obj_w[0] / o.spec.mass_kg, f_obj_w[1] / o.spec.mass_kg];
             if speed > 1e-12 {
-                let fric = o.spec.floor_mu * GRAVITY_M_S2 * (speed / cp.floor_smoothing_m_s).tanh();
+                let mu = match &self.imperfections {
+                    Some(imp) => {
+                        o.spec.floor_mu * imp.floor.object_mu_factor(o.pos_m[0], o.pos_m[1])
+                    }
+                    None => o.spec.floor_mu,
+                };
+                let fric = mu * GRAVITY_M_S2 * (speed / cp.floor_smoothing_m_s).tanh();
                 a[0] -= fric * o.vel_m_s[0] / speed;
                 a[1] -= fric * o.vel_m_s[1] / speed;
             }
@@ -420,9 +557,27 @@ impl Plant {
         st.current_l_a += (iref_l_a - st.current_l_a) * lag;
         st.current_r_a += (iref_r_a - st.current_r_a) * lag;
         let (wl, wr) = wheel_speeds_rad_s(p, st.v_m_s, st.omega_rad_s);
-        let drive_l_nm = p.left.torque_constant_nm_per_a * st.current_l_a - p.left.friction_nm(wl);
-        let drive_r_nm =
-            p.right.torque_constant_nm_per_a * st.current_r_a - p.right.friction_nm(wr);
+        let mut motor_l_nm = p.left.torque_constant_nm_per_a * st.current_l_a;
+        let mut motor_r_nm = p.right.torque_constant_nm_per_a * st.current_r_a;
+        let mut fric_l_nm = p.left.friction_nm(wl);
+        let mut fric_r_nm = p.right.friction_nm(wr);
+        if let Some(imp) = &self.imperfections {
+            let r = p.wheel_radius_m;
+            motor_l_nm += imp.left.ripple_nm(st.theta_l_rad, motor_l_nm);
+            motor_r_nm += imp.right.ripple_nm(st.theta_r_rad, motor_r_nm);
+            // Rolling resistance opposes the motion like the Coulomb term and varies along the
+            // floor; at rest it is zero.
+            fric_l_nm += imp.left.rolling_nm
+                * imp.floor.wheel(0, st.theta_l_rad * r)
+                * (wl / p.left.coulomb_smoothing_rad_s).tanh();
+            fric_r_nm += imp.right.rolling_nm
+                * imp.floor.wheel(1, st.theta_r_rad * r)
+                * (wr / p.right.coulomb_smoothing_rad_s).tanh();
+        }
+        self.motor_torque_nm = (motor_l_nm, motor_r_nm);
+        self.friction_torque_nm = (fric_l_nm, fric_r_nm);
+        let drive_l_nm = motor_l_nm - fric_l_nm;
+        let drive_r_nm = motor_r_nm - fric_r_nm;
 
         let (f_body, m_z) = self.contact_forces();
         let rhs = [f_body[0], m_z, drive_l_nm, drive_r_nm];

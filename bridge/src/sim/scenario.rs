@@ -5,8 +5,13 @@
 //! speed and yaw rate are C¹ and every move starts from rest. Arcs keep `ω = v/R` at both ends of
 //! every ramp, so their radius stays constant while the speed changes. Objects are placed at rest
 //! where the bumper point `(d, y_c)` of the *nominal* path will be at a chosen time.
+//!
+//! Most scenarios use the ideal robot (the true parameters are the nominal ones). `mismatch`
+//! changes the true inertias and friction; `realistic` adds on top what a real drive has
+//! ([`Realism`]): current-sensor offset and gain errors, torque-constant errors, torque ripple and
+//! cogging, and an irregular floor.
 
-use super::plant::{ObjectSpec, RobotParams};
+use super::plant::{FloorNoise, Imperfections, ObjectSpec, RobotParams, WheelImperfections};
 
 /// Every scenario name, in a stable order.
 pub const NAMES: &[&str] = &[
@@ -24,6 +29,7 @@ pub const NAMES: &[&str] = &[
     "mismatch",
     "wrap",
     "demo",
+    "realistic",
 ];
 
 /// One keyframe of the body twist.
@@ -156,6 +162,27 @@ impl Default for StreamNoise {
     }
 }
 
+/// Per-wheel current-sensor errors: the firmware reads `gain·i + offset` (plus noise).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentSensor {
+    /// Constant bias, mA.
+    pub offset_ma: f64,
+    /// Gain (1.0 is exact).
+    pub gain: f64,
+}
+
+/// A real robot's imperfections beyond its rigid-body parameters (the `realistic` scenario).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Realism {
+    /// Left current sensor.
+    pub sensor_left: CurrentSensor,
+    /// Right current sensor.
+    pub sensor_right: CurrentSensor,
+    /// Ripple, cogging and floor of the plant. `floor.seed` is replaced by one drawn from the
+    /// simulator's seed, so each seed has its own floor.
+    pub plant: Imperfections,
+}
+
 /// A complete scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -175,6 +202,8 @@ pub struct Scenario {
     pub stream: StreamNoise,
     /// Physics substeps per sample.
     pub substeps: u32,
+    /// Sensor, drive and floor imperfections (`None`: ideal sensors, drive and floor).
+    pub realism: Option<Realism>,
 }
 
 /// The usual object: 3 kg on μ = 0.4.
@@ -218,6 +247,7 @@ impl Scenario {
             nominal: RobotParams::reference(),
             stream: StreamNoise::default(),
             substeps: 20,
+            realism: None,
         }
     }
 
@@ -447,9 +477,81 @@ impl Scenario {
                 s.stream.corrupt_prob = 0.0003;
                 s
             }
+            "realistic" => Self::realistic(),
             _ => return None,
         };
         Some(s)
+    }
+
+    /// The `realistic` scenario: a real MBED robot's imperfections on a mismatched robot.
+    ///
+    /// Left turn in free motion, a straight push at 0.13 m from 4.5 s that goes into a right
+    /// R = 1.5 m arc while pushing, a stop on the arc, back-off (release), 18 s.
+    fn realistic() -> Self {
+        let v = 0.3;
+        let w = -v / 1.5;
+        let mut s = Self::base(
+            "realistic",
+            18.0,
+            Profile::new(&[
+                (0.0, 0.0, 0.0),
+                (0.5, 0.0, 0.0),
+                (1.5, v, 0.0),
+                (2.0, v, 0.0),
+                (2.4, v, 0.8),
+                (2.8, v, 0.8),
+                (3.2, v, 0.0),
+                (8.5, v, 0.0),
+                (9.5, v, w),
+                (13.0, v, w),
+                (14.0, 0.0, 0.0),
+                (14.3, 0.0, 0.0),
+                (15.0, -0.1, 0.0),
+                (15.8, 0.0, 0.0),
+            ]),
+            vec![object(0.13, 4.5)],
+        );
+        let t = &mut s.truth;
+        t.mass_kg *= 1.10;
+        t.yaw_inertia_kg_m2 *= 0.85;
+        t.left.inertia_kg_m2 *= 1.15;
+        t.right.inertia_kg_m2 *= 0.92;
+        t.left.coulomb_nm *= 1.20;
+        t.right.coulomb_nm *= 0.88;
+        t.left.viscous_nm_s *= 0.90;
+        t.right.viscous_nm_s *= 1.18;
+        t.left.torque_constant_nm_per_a *= 1.03;
+        t.right.torque_constant_nm_per_a *= 0.98;
+        let drive = |ripple_phase_rad: f64, detent_rad: f64| WheelImperfections {
+            cycles_per_rev: 24.0,
+            ripple_fraction: 0.02,
+            ripple_phase_rad,
+            cogging_nm: 0.01,
+            detent_rad,
+            rolling_nm: 0.02,
+        };
+        s.realism = Some(Realism {
+            sensor_left: CurrentSensor {
+                offset_ma: 6.0,
+                gain: 1.015,
+            },
+            sensor_right: CurrentSensor {
+                offset_ma: -4.0,
+                gain: 0.988,
+            },
+            plant: Imperfections {
+                left: drive(0.9, 0.011),
+                right: drive(2.4, 0.037),
+                floor: FloorNoise {
+                    seed: 0,
+                    wheel_knot_m: 0.05,
+                    object_cell_m: 0.10,
+                    object_mu_fraction: 0.10,
+                },
+            },
+        });
+        s.stream.corrupt_prob = 0.0005;
+        s
     }
 
     /// Lateral body coordinate `y_c = W/2 − from_left`, m.

@@ -476,3 +476,560 @@ proptest::proptest! {
         proptest::prop_assert_eq!(gaps + hidden, summary.dropped_samples + summary.corrupted_lines);
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// The `realistic` scenario, and the promise that adding it left every other scenario unchanged.
+
+/// FNV-1a, 64 bit.
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// Every pre-existing scenario's `write_capture` at seed 7, hashed (FNV-1a 64 of the wire bytes
+/// and of the truth) with the `cpe-bridge sim` binary built from the simulator *before* the
+/// `realistic` scenario was added (commit ba1750a).
+const BEFORE_REALISTIC: &[(&str, u64, u64, usize, usize)] = &[
+    (
+        "straight_center",
+        0x96601499480b9d52,
+        0x13846d11ef45593e,
+        837894,
+        2317909,
+    ),
+    (
+        "straight_left",
+        0x06b60deb3feebb16,
+        0xa431a3d4b9a5f0fb,
+        836953,
+        2850881,
+    ),
+    (
+        "straight_right",
+        0x23e0adbd0edc2949,
+        0x61c4ec0428d98e8c,
+        836896,
+        2866761,
+    ),
+    (
+        "straight_paper",
+        0x93a1ae48671ddf7b,
+        0xdd9df1ad309c4e34,
+        837939,
+        2884369,
+    ),
+    (
+        "heavy",
+        0x904d8504d23c12fb,
+        0xbd37500953360654,
+        872504,
+        2847372,
+    ),
+    (
+        "arc_1m",
+        0x19ab7b64ebdd09e0,
+        0xa46e615552dc57ad,
+        833019,
+        2819786,
+    ),
+    (
+        "arc_2m",
+        0x2aa0aab31aec9239,
+        0xfc2c7e1b4ce828c7,
+        833367,
+        2850920,
+    ),
+    (
+        "s_curve",
+        0x73f17a4cd6f541a5,
+        0x41e28135b293e81e,
+        943449,
+        3248568,
+    ),
+    (
+        "free_motion",
+        0xcb814cc979d28059,
+        0x2ece029baddafb26,
+        791565,
+        2420824,
+    ),
+    (
+        "two_objects",
+        0xbcfaa0941977db35,
+        0x4b7601e48a256bb7,
+        1050041,
+        3572890,
+    ),
+    (
+        "coarse_encoder",
+        0x069c0e79d628a73f,
+        0x32ca63929e80b990,
+        824243,
+        2871387,
+    ),
+    (
+        "mismatch",
+        0xbc4adcc8ae87a824,
+        0xe4353ffeba50523e,
+        890665,
+        3099495,
+    ),
+    (
+        "wrap",
+        0xc51115a82690bb71,
+        0xef15c5ed728f20b8,
+        1011352,
+        2889173,
+    ),
+    (
+        "demo",
+        0xefbc02fb82af0708,
+        0x80705efd61f6042f,
+        1752386,
+        5874538,
+    ),
+];
+
+#[test]
+fn existing_scenarios_are_byte_identical_to_before_realistic() {
+    for &(name, wire_hash, truth_hash, wire_len, truth_len) in BEFORE_REALISTIC {
+        let (wire, truth, _) = capture(name, SEED);
+        assert_eq!((wire.len(), truth.len()), (wire_len, truth_len), "{name}");
+        assert_eq!(fnv1a64(&wire), wire_hash, "{name}: wire bytes changed");
+        assert_eq!(fnv1a64(&truth), truth_hash, "{name}: truth changed");
+        assert!(Simulator::new(name, SEED)
+            .expect(name)
+            .scenario()
+            .realism
+            .is_none());
+    }
+    // The nominal configs too (same binary, `--config-out`, robot id r1).
+    for (name, hash) in [
+        ("straight_center", 0x0732667a3961581f),
+        ("mismatch", 0x38bb45b7b67f7a31),
+        ("demo", 0x94da86ee5a92f178),
+        ("coarse_encoder", 0x32c3fc7ac3dacc0b),
+    ] {
+        let cfg = Simulator::new(name, SEED)
+            .expect(name)
+            .nominal_config_toml("r1");
+        assert_eq!(
+            fnv1a64(cfg.as_bytes()),
+            hash,
+            "{name}: nominal config changed"
+        );
+    }
+    let names = Simulator::scenario_names();
+    assert_eq!(names.len(), BEFORE_REALISTIC.len() + 1);
+    for (i, &(name, ..)) in BEFORE_REALISTIC.iter().enumerate() {
+        assert_eq!(names[i], name, "the existing names keep their order");
+    }
+}
+
+/// Amplitude of the `order`-per-revolution component of `y` over wheel angle `theta_rad`
+/// (Hann-weighted, mean removed): the spatial spectrum line of a signal sampled at about
+/// constant wheel speed.
+fn order_amplitude(theta_rad: &[f64], y: &[f64], order: f64) -> f64 {
+    let n = y.len();
+    let hann: Vec<f64> = (0..n)
+        .map(|i| 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / (n - 1) as f64).cos())
+        .collect();
+    let wsum: f64 = hann.iter().sum();
+    let ym = y.iter().zip(&hann).map(|(y, w)| y * w).sum::<f64>() / wsum;
+    let (mut re, mut im) = (0.0, 0.0);
+    for ((&th, &v), &w) in theta_rad.iter().zip(y).zip(&hann) {
+        re += w * (v - ym) * (order * th).cos();
+        im += w * (v - ym) * (order * th).sin();
+    }
+    2.0 * re.hypot(im) / wsum
+}
+
+/// Median amplitude over the orders `lo..=hi` except near `skip` (the noise floor around a line).
+fn floor_amplitude(theta_rad: &[f64], y: &[f64], lo: u32, hi: u32, skip: u32) -> f64 {
+    let mut a: Vec<f64> = (lo..=hi)
+        .filter(|k| k.abs_diff(skip) > 2)
+        .map(|k| order_amplitude(theta_rad, y, f64::from(k)))
+        .collect();
+    a.sort_by(f64::total_cmp);
+    a[a.len() / 2]
+}
+
+#[test]
+fn realistic_at_rest_the_current_readings_show_the_sensor_offsets() {
+    let (out, sim) = run("realistic", SEED);
+    let r = sim
+        .scenario()
+        .realism
+        .clone()
+        .expect("realistic has realism");
+    let rest = window(&out, 0.0, 0.45);
+    assert!(rest.len() > 400);
+    let first = rest[0].detail.formed;
+    for o in &rest {
+        let s = o.detail.formed;
+        assert_eq!((s.iref_l_ma, s.iref_r_ma), (0, 0), "zero current reference");
+        assert_eq!((s.enc_l, s.enc_r), (first.enc_l, first.enc_r), "still");
+        assert_eq!(o.detail.current_a, (0.0, 0.0), "no true current");
+        assert_eq!(o.detail.motor_torque_nm, (0.0, 0.0), "cogging detent");
+    }
+    let ml = mean(rest.iter().map(|o| f64::from(o.detail.formed.i_l_ma)));
+    let mr = mean(rest.iter().map(|o| f64::from(o.detail.formed.i_r_ma)));
+    // 5 mA noise over > 400 samples: the standard error is ≈ 0.25 mA.
+    assert!(
+        (ml - r.sensor_left.offset_ma).abs() < 1.2,
+        "left reads {ml} mA at rest"
+    );
+    assert!(
+        (mr - r.sensor_right.offset_ma).abs() < 1.2,
+        "right reads {mr} mA at rest"
+    );
+    assert!(ml > 4.0 && mr < -2.0, "offsets +6 / −4 mA: {ml} {mr}");
+    // The ideal robot's readings average to zero at rest.
+    let (ideal, _) = run("free_motion", SEED);
+    let ideal_rest = window(&ideal, 0.0, 0.45);
+    let m0 = mean(ideal_rest.iter().map(|o| f64::from(o.detail.formed.i_l_ma)));
+    assert!(m0.abs() < 1.2, "ideal sensor at rest: {m0} mA");
+}
+
+/// Least-squares slope and intercept of y on x.
+fn fit_line(x: &[f64], y: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let sxx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
+    let slope = sxy / sxx;
+    (slope, my - slope * mx)
+}
+
+#[test]
+fn realistic_current_readings_have_the_sensor_gain_and_offset() {
+    let (out, sim) = run("realistic", SEED);
+    let r = sim.scenario().realism.clone().expect("realism");
+    for (left, sensor) in [(true, r.sensor_left), (false, r.sensor_right)] {
+        let true_ma: Vec<f64> = out
+            .iter()
+            .map(|o| {
+                1000.0
+                    * if left {
+                        o.detail.current_a.0
+                    } else {
+                        o.detail.current_a.1
+                    }
+            })
+            .collect();
+        let read_ma: Vec<f64> = out
+            .iter()
+            .map(|o| {
+                let s = o.detail.formed;
+                f64::from(if left { s.i_l_ma } else { s.i_r_ma })
+            })
+            .collect();
+        let span = true_ma.iter().copied().fold(f64::MIN, f64::max)
+            - true_ma.iter().copied().fold(f64::MAX, f64::min);
+        assert!(span > 500.0, "the run exercises the sensor: {span} mA");
+        let (gain, offset) = fit_line(&true_ma, &read_ma);
+        assert!(
+            (gain - sensor.gain).abs() < 0.002,
+            "left={left}: gain {gain}"
+        );
+        assert!(
+            (offset - sensor.offset_ma).abs() < 0.5,
+            "left={left}: offset {offset}"
+        );
+        assert!((gain - 1.0).abs() > 0.01, "a real gain error");
+    }
+    // The ideal sensor of `mismatch`, same fit: gain 1, no offset.
+    let (ideal, _) = run("mismatch", SEED);
+    let x: Vec<f64> = ideal
+        .iter()
+        .map(|o| 1000.0 * o.detail.current_a.0)
+        .collect();
+    let y: Vec<f64> = ideal
+        .iter()
+        .map(|o| f64::from(o.detail.formed.i_l_ma))
+        .collect();
+    let (gain, offset) = fit_line(&x, &y);
+    assert!(
+        (gain - 1.0).abs() < 0.002 && offset.abs() < 0.5,
+        "{gain} {offset}"
+    );
+}
+
+/// (wheel angle, motor torque, true current) of wheel `left` over `t0..t1`.
+fn wheel_series(out: &[SimOutput], t0: f64, t1: f64, left: bool) -> [Vec<f64>; 3] {
+    let w = window(out, t0, t1);
+    let pick = |p: (f64, f64)| if left { p.0 } else { p.1 };
+    [
+        w.iter().map(|o| pick(o.detail.wheel_angle_rad)).collect(),
+        w.iter().map(|o| pick(o.detail.motor_torque_nm)).collect(),
+        w.iter().map(|o| pick(o.detail.current_a)).collect(),
+    ]
+}
+
+#[test]
+fn realistic_wheel_torque_ripples_at_24_cycles_per_revolution() {
+    let (out, sim) = run("realistic", SEED);
+    let sc = sim.scenario().clone();
+    let imp = sc.realism.clone().expect("realism").plant;
+    // Constant speed 0.3 m/s, straight, no contact: 3.4–4.4 s.
+    let w = window(&out, 3.4, 4.4);
+    assert!(w.iter().all(|o| !o.truth.in_contact));
+    assert!(w.iter().all(|o| (o.detail.v_m_s - 0.3).abs() < 0.01));
+    for left in [true, false] {
+        let (wheel, kt) = if left {
+            (&imp.left, sc.truth.left.torque_constant_nm_per_a)
+        } else {
+            (&imp.right, sc.truth.right.torque_constant_nm_per_a)
+        };
+        let [theta, torque, current] = wheel_series(&out, 3.4, 4.4, left);
+        let revs = (theta[theta.len() - 1] - theta[0]) / std::f64::consts::TAU;
+        assert!(revs > 0.9, "about a revolution: {revs}");
+        // The ripple + cogging part alone: its 24/rev line has the stated size, and phase.
+        let ripple: Vec<f64> = torque
+            .iter()
+            .zip(&current)
+            .map(|(t, i)| t - kt * i)
+            .collect();
+        let mean_motor_nm = kt * current.iter().sum::<f64>() / current.len() as f64;
+        let (ph, a, c) = (
+            wheel.ripple_phase_rad,
+            wheel.ripple_fraction,
+            wheel.cogging_nm,
+        );
+        let want = (a * mean_motor_nm * ph.cos() - c).hypot(a * mean_motor_nm * ph.sin());
+        let got = order_amplitude(&theta, &ripple, 24.0);
+        assert!(
+            (got / want - 1.0).abs() < 0.1,
+            "left={left}: ripple {got} N·m vs {want}"
+        );
+        assert!(want > 0.008, "cogging dominates at this load: {want}");
+        // The total motor torque (what the wheel gets) carries the line far above its neighbours.
+        let line = order_amplitude(&theta, &torque, 24.0);
+        let floor = floor_amplitude(&theta, &torque, 8, 40, 24);
+        assert!(
+            line > 0.004 && line > 8.0 * floor,
+            "left={left}: {line} vs {floor}"
+        );
+        // At 0.3 m/s the line is at ≈ 23 Hz, above the speed loop's bandwidth, and moves the
+        // wheel by < 0.1 count: the firmware barely reacts, so the current (and `K_t·i`) misses
+        // it. It reaches the estimator as an unmodelled torque, not as a current.
+        let line_a = order_amplitude(&theta, &current, 24.0);
+        assert!(
+            kt * line_a < 0.5 * line,
+            "left={left}: {} N·m in K_t·i",
+            kt * line_a
+        );
+    }
+    // The ideal drive of `mismatch` at the same speed has no such line.
+    let (ideal, _) = run("mismatch", SEED);
+    let [theta, torque, ..] = wheel_series(&ideal, 4.9, 5.9, true);
+    let line = order_amplitude(&theta, &torque, 24.0);
+    let floor = floor_amplitude(&theta, &torque, 8, 40, 24);
+    // Its torque is not clean either (the speed loop acts on count-quantized speed), but order 24
+    // is no different from its neighbours.
+    assert!(
+        line < 3.0 * floor && line < 0.003,
+        "ideal drive: {line} vs {floor} N·m"
+    );
+}
+
+#[test]
+fn realistic_floor_noise_is_smooth_bounded_and_seeded() {
+    let sim = Simulator::new("realistic", SEED).expect("realistic");
+    let floor = sim
+        .plant()
+        .imperfections()
+        .expect("imperfections")
+        .floor
+        .clone();
+    let xs: Vec<f64> = (0..20_000)
+        .map(|i| floor.wheel(0, i as f64 * 1e-3))
+        .collect();
+    let max = xs.iter().copied().fold(f64::MIN, f64::max);
+    let min = xs.iter().copied().fold(f64::MAX, f64::min);
+    assert!(max <= 1.0 && min >= -1.0);
+    assert!(max > 0.6 && min < -0.6, "it uses its range: {min}..{max}");
+    // C¹ value noise with 5 cm knots changes by at most 3·(1 mm / 5 cm) per mm.
+    let step = xs
+        .windows(2)
+        .map(|p| (p[1] - p[0]).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        step <= 3.0 * 1e-3 / floor.wheel_knot_m + 1e-12,
+        "smooth: {step} per mm"
+    );
+    let other: Vec<f64> = (0..20_000)
+        .map(|i| floor.wheel(1, i as f64 * 1e-3))
+        .collect();
+    assert_ne!(xs, other, "each wheel has its own floor");
+    let reseeded = Simulator::new("realistic", SEED + 1).expect("realistic");
+    let floor2 = &reseeded
+        .plant()
+        .imperfections()
+        .expect("imperfections")
+        .floor;
+    assert_ne!(
+        floor.wheel(0, 0.123),
+        floor2.wheel(0, 0.123),
+        "each seed its own floor"
+    );
+    assert_eq!(floor.wheel(0, 0.123), floor.wheel(0, 0.123));
+    for i in 0..400 {
+        let f = floor.object_mu_factor(0.013 * f64::from(i), -0.007 * f64::from(i));
+        assert!((0.9..=1.1).contains(&f), "object friction factor {f}");
+    }
+}
+
+#[test]
+fn realistic_wheel_friction_varies_along_the_floor_within_its_band() {
+    let (out, sim) = run("realistic", SEED);
+    let sc = sim.scenario().clone();
+    let band = sc.realism.clone().expect("realism").plant.left.rolling_nm;
+    let (r, half) = (sc.truth.wheel_radius_m, 0.5 * sc.truth.track_width_m);
+    let mut dev = Vec::new();
+    for o in window(&out, 3.4, 4.4) {
+        let wl = (o.detail.v_m_s - o.detail.omega_rad_s * half) / r;
+        dev.push(o.detail.friction_torque_nm.0 - sc.truth.left.friction_nm(wl));
+    }
+    let max = dev.iter().copied().fold(f64::MIN, f64::max);
+    let min = dev.iter().copied().fold(f64::MAX, f64::min);
+    assert!(
+        max < band + 1e-3 && min > -band - 1e-3,
+        "within ±{band}: {min}..{max}"
+    );
+    assert!(
+        max - min > 0.25 * band,
+        "it varies over 0.3 m of floor: {min}..{max}"
+    );
+}
+
+#[test]
+fn realistic_object_friction_follows_the_floor_along_its_path() {
+    let mut sim = Simulator::new("realistic", SEED).expect("realistic");
+    let floor = sim
+        .plant()
+        .imperfections()
+        .expect("imperfections")
+        .floor
+        .clone();
+    let plan = sim.scenario().objects[0];
+    let nominal_n = plan.floor_mu * plan.mass_kg * plant::GRAVITY_M_S2;
+    // Straight push at constant speed, 6.0–8.4 s: force = μ(x, y)·m·g, 20 ms means.
+    let (mut got, mut want) = (Vec::new(), Vec::new());
+    let (mut fsum, mut ksum, mut n) = (0.0, 0.0, 0);
+    while let Some(o) = sim.next_sample() {
+        if o.truth.t_s < 6.0 || o.truth.t_s > 8.4 {
+            continue;
+        }
+        assert!(o.truth.in_contact);
+        let p = sim.plant().objects[0].pos_m;
+        fsum += o.truth.force_n;
+        ksum += floor.object_mu_factor(p[0], p[1]);
+        n += 1;
+        if n == 20 {
+            got.push(fsum / 20.0 / nominal_n);
+            want.push(ksum / 20.0);
+            (fsum, ksum, n) = (0.0, 0.0, 0);
+        }
+    }
+    assert!(got.len() > 100);
+    for (g, w) in got.iter().zip(&want) {
+        assert!(
+            (g - w).abs() < 0.02,
+            "push force {g} of μmg where the floor says {w}"
+        );
+    }
+    let max = got.iter().copied().fold(f64::MIN, f64::max);
+    let min = got.iter().copied().fold(f64::MAX, f64::min);
+    assert!(max < 1.11 && min > 0.89, "±10 %: {min}..{max}");
+    assert!(
+        max - min > 0.04,
+        "it varies along 0.7 m of path: {min}..{max}"
+    );
+}
+
+#[test]
+fn realistic_true_robot_differs_from_its_nominal_config() {
+    let sim = Simulator::new("realistic", SEED).expect("realistic");
+    let cfg = sim.nominal_config_toml("r1");
+    let reference = Simulator::new("mismatch", SEED)
+        .expect("mismatch")
+        .nominal_config_toml("r1");
+    assert_eq!(
+        cfg.lines().skip(1).collect::<Vec<_>>(),
+        reference.lines().skip(1).collect::<Vec<_>>(),
+        "the estimator gets the reference robot"
+    );
+    let (t, n) = (&sim.scenario().truth, &sim.scenario().nominal);
+    let ratios = [
+        t.mass_kg / n.mass_kg,
+        t.yaw_inertia_kg_m2 / n.yaw_inertia_kg_m2,
+        t.left.inertia_kg_m2 / n.left.inertia_kg_m2,
+        t.right.inertia_kg_m2 / n.right.inertia_kg_m2,
+        t.left.coulomb_nm / n.left.coulomb_nm,
+        t.right.coulomb_nm / n.right.coulomb_nm,
+        t.left.viscous_nm_s / n.left.viscous_nm_s,
+        t.right.viscous_nm_s / n.right.viscous_nm_s,
+    ];
+    for r in ratios {
+        let off = (r - 1.0).abs();
+        assert!(off > 0.05 - 1e-9 && off < 0.20 + 1e-9, "ratio {r}");
+    }
+    assert!(ratios.iter().any(|&r| r < 1.0) && ratios.iter().any(|&r| r > 1.0));
+    let kl = t.left.torque_constant_nm_per_a / n.left.torque_constant_nm_per_a;
+    let kr = t.right.torque_constant_nm_per_a / n.right.torque_constant_nm_per_a;
+    assert!(
+        (kl - 1.03).abs() < 1e-9 && (kr - 0.98).abs() < 1e-9,
+        "{kl} {kr}"
+    );
+}
+
+#[test]
+fn realistic_is_deterministic_and_its_stream_is_lossy_but_valid() {
+    let (w1, t1, s1) = capture("realistic", SEED);
+    let (w2, t2, s2) = capture("realistic", SEED);
+    assert!(w1 == w2 && t1 == t2 && s1 == s2, "deterministic");
+    let (w3, _, _) = capture("realistic", SEED + 1);
+    assert_ne!(w1, w3);
+    let (samples, d) = decode(&w1);
+    assert_eq!(d.stats.samples, s1.samples);
+    assert_eq!(d.stats.bad_lines, s1.corrupted_lines);
+    assert!(s1.corrupted_lines > 0 && s1.dropped_samples > 0 && s1.text_lines > 5);
+    assert_eq!(samples.len() as u64, s1.samples);
+    assert!((s1.duration_s - 18.0).abs() < 0.01);
+}
+
+#[test]
+fn realistic_pushes_straight_then_along_a_1_5_m_arc_then_releases() {
+    let (out, sim) = run("realistic", SEED);
+    let c = sim.contacts();
+    assert_eq!(c.len(), 1, "{c:?}");
+    assert!((c[0].from_left_m - 0.13).abs() < 0.01, "{:?}", c[0]);
+    assert!(c[0].start_t_s > 4.0 && c[0].start_t_s < 5.0, "{:?}", c[0]);
+    assert!(
+        c[0].end_t_s > 14.0 && c[0].end_t_s < 16.0,
+        "released: {:?}",
+        c[0]
+    );
+    // Free motion first, with a left turn.
+    let free = window(&out, 0.0, 4.0);
+    assert!(free.iter().all(|o| !o.truth.in_contact));
+    assert!(
+        free.iter().any(|o| o.detail.omega_rad_s > 0.7),
+        "turns left before the push"
+    );
+    // Pushing along a right arc of radius 1.5 m.
+    let arc = window(&out, 10.0, 12.5);
+    assert!(
+        arc.iter().all(|o| o.truth.in_contact),
+        "pushes along the arc"
+    );
+    let path_m: f64 = arc
+        .windows(2)
+        .map(|p| (p[1].truth.x_m - p[0].truth.x_m).hypot(p[1].truth.y_m - p[0].truth.y_m))
+        .sum();
+    let turn_rad = arc[arc.len() - 1].truth.heading_rad - arc[0].truth.heading_rad;
+    let radius = path_m / turn_rad;
+    assert!((radius / -1.5 - 1.0).abs() < 0.05, "radius {radius} m");
+}
