@@ -11,7 +11,9 @@
 //! `robots_1khz_full_rate` = events/s of `columns → file` ÷ 4000 (4 messages per sample).
 //!
 //! Then the real path, end to end: `logger::run` (file sink) subscribed over loopback Zenoh
-//! while a peer publishes the 20 robots paced at 1 kHz for 3 s; it reports messages
+//! while a peer publishes the 20 robots paced at 1 kHz for 3 s (congestion control Block, so
+//! Zenoh does not drop and a logger that cannot keep up shows as a publisher that falls
+//! behind); it reports messages
 //! published/received, rows dropped by the queues, and whether the publisher kept pace.
 //! Env: `CPE_BENCH_SAMPLES` (per robot, default 3000), `CPE_BENCH_ROBOTS` (default 20).
 
@@ -185,6 +187,10 @@ fn main() {
         null_stream(),
         None,
     ));
+    let e2e_samples = 3000u64.min(samples);
+    let e2e_msgs = synthetic_fleet(robots, e2e_samples);
+    let per_ms = e2e_msgs.len().div_ceil(e2e_samples as usize);
+    let e2e = zenoh_end_to_end(&e2e_msgs, e2e_samples as f64 / 1000.0, per_ms, &dir);
     let _ = std::fs::remove_dir_all(&dir);
 
     println!(
@@ -220,7 +226,7 @@ fn main() {
         e2e.file_events,
         e2e.dropped,
         e2e.publish_wall_s,
-        if kept_pace { "kept pace" } else { "FELL BEHIND: the publisher, not the logger, limits this run" },
+        if kept_pace { "kept pace" } else { "FELL BEHIND: back-pressure (publishes block) or a CPU-starved publisher" },
     );
     let base = &results[0];
     let main = &results[1];

@@ -165,7 +165,8 @@ pub fn synthetic_fleet(robots: usize, samples: u64) -> Vec<Msg> {
     out
 }
 
-/// Publish `msgs` on `session`, `per_ms` messages per millisecond of wall time (paced).
+/// Publish `msgs` on `session`, `per_ms` messages per millisecond of wall time (paced), with
+/// congestion control `Block`.
 pub async fn publish(session: &zenoh::Session, msgs: &[Msg], per_ms: usize) -> anyhow::Result<()> {
     let start = Instant::now();
     for (i, chunk) in msgs.chunks(per_ms.max(1)).enumerate() {
@@ -173,6 +174,9 @@ pub async fn publish(session: &zenoh::Session, msgs: &[Msg], per_ms: usize) -> a
             session
                 .put(key.as_str(), bytes.clone())
                 .encoding(ENCODING_JSON)
+                // Block instead of Zenoh's default drop under congestion: the tests and the
+                // bench count every message, so a receiver that cannot keep up must show.
+                .congestion_control(zenoh::qos::CongestionControl::Block)
                 .await
                 .map_err(|e| anyhow::anyhow!("put {key}: {e}"))?;
         }
