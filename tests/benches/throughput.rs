@@ -64,7 +64,7 @@ fn build_capture() -> anyhow::Result<(cpe_estimator::config::RobotConfig, Vec<u8
                 .as_bytes(),
             );
             n += 1;
-            if n % 5000 == 0 {
+            if n.is_multiple_of(5000) {
                 bytes.extend_from_slice(b"dbg: ctrl loop ok\r\n");
             }
             if n >= TARGET_SAMPLES {

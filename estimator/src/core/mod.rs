@@ -101,7 +101,9 @@ pub struct Stats {
     pub contacts: u64,
 }
 
-/// The observer of the chosen pipeline (static dispatch, no heap).
+/// The observer of the chosen pipeline (static dispatch, no heap; one per robot, so the size
+/// difference between variants does not matter).
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 enum AnyObserver {
     Paper(PaperObserver),

@@ -33,6 +33,8 @@ pub struct KalmanObserver {
     inner: Inner,
 }
 
+// The modal filter stays inline (the hot path, no indirection); the rare full one is boxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 enum Inner {
     Full(Box<FullKalman>),
