@@ -489,7 +489,9 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 
 /// Every pre-existing scenario's `write_capture` at seed 7, hashed (FNV-1a 64 of the wire bytes
 /// and of the truth) with the `cpe-bridge sim` binary built from the simulator *before* the
-/// `realistic` scenario was added (commit ba1750a).
+/// `realistic` scenario was added (commit ba1750a). Bit-exact floating point on this toolchain and
+/// platform: a deliberate change to an existing scenario must update this table (the failure
+/// prints the new values).
 const BEFORE_REALISTIC: &[(&str, u64, u64, usize, usize)] = &[
     (
         "straight_center",
@@ -595,9 +597,16 @@ const BEFORE_REALISTIC: &[(&str, u64, u64, usize, usize)] = &[
 fn existing_scenarios_are_byte_identical_to_before_realistic() {
     for &(name, wire_hash, truth_hash, wire_len, truth_len) in BEFORE_REALISTIC {
         let (wire, truth, _) = capture(name, SEED);
-        assert_eq!((wire.len(), truth.len()), (wire_len, truth_len), "{name}");
-        assert_eq!(fnv1a64(&wire), wire_hash, "{name}: wire bytes changed");
-        assert_eq!(fnv1a64(&truth), truth_hash, "{name}: truth changed");
+        let now = (fnv1a64(&wire), fnv1a64(&truth), wire.len(), truth.len());
+        assert_eq!(
+            now,
+            (wire_hash, truth_hash, wire_len, truth_len),
+            "{name} changed: now (0x{:016x}, 0x{:016x}, {}, {})",
+            now.0,
+            now.1,
+            now.2,
+            now.3
+        );
         assert!(Simulator::new(name, SEED)
             .expect(name)
             .scenario()
