@@ -13,6 +13,9 @@
 //!   [`RETRY_INIT_MS`] doubling to [`RETRY_MAX_MS`]. A peer opens at once and connects in the
 //!   background; a client's [`ZenohArgs::open`] waits until a router answers (race it against
 //!   your shutdown signal). Both reconnect by themselves when the other side restarts.
+//! * **Nothing is listened on unless asked.** Without `--listen` (and without a
+//!   `--zenoh-config` file) a session opens no listener at all, instead of zenoh's default of
+//!   every interface; traffic goes only to the endpoints given on the command line.
 //! * **Listening is strict.** A listen endpoint that is malformed or already in use is an error
 //!   at open (zenoh's default `listen/exit_on_failure = true` is kept).
 
@@ -119,6 +122,12 @@ impl ZenohArgs {
                 "listen/endpoints",
                 serde_json::to_string(&self.listen)?,
             )?;
+        } else if self.zenoh_config.is_none() {
+            // Zenoh's default is to listen on every interface (`tcp/[::]:0` for a peer,
+            // `tcp/[::]:7447` for a router) and to gossip those addresses, so that other peers
+            // may connect to them. cpe listens only where it is told to: nothing is opened,
+            // advertised or connected to beyond the endpoints on the command line.
+            set(&mut config, "listen/endpoints", "[]".into())?;
         }
         set(
             &mut config,
@@ -219,6 +228,28 @@ mod tests {
     fn json(config: &zenoh::Config, key: &str) -> serde_json::Value {
         let text = config.get_json(key).expect("key exists");
         serde_json::from_str(&text).expect("json")
+    }
+
+    #[test]
+    fn nothing_is_listened_on_unless_asked() {
+        for mode in [
+            None,
+            Some(Mode::Peer),
+            Some(Mode::Client),
+            Some(Mode::Router),
+        ] {
+            let c = ZenohArgs {
+                mode,
+                ..ZenohArgs::default()
+            }
+            .to_config()
+            .expect("config");
+            assert_eq!(
+                json(&c, "listen/endpoints"),
+                serde_json::json!([]),
+                "{mode:?}"
+            );
+        }
     }
 
     #[test]
