@@ -17,6 +17,17 @@ pub const R: usize = 0;
 /// Index of the left wheel in every `[R, L]` array.
 pub const L: usize = 1;
 
+/// tanh through one `exp` (libm's `tanh` costs about three times as much): (e^{2x} − 1)/(e^{2x} + 1),
+/// exactly ±1 beyond |x| = 19.5 where tanh rounds to ±1 anyway. Absolute error < 4·10⁻¹⁶.
+#[inline]
+pub fn fast_tanh(x: f64) -> f64 {
+    if x.abs() > 19.5 {
+        return x.signum();
+    }
+    let t = (2.0 * x).exp();
+    (t - 1.0) / (t + 1.0)
+}
+
 /// Friction of one wheel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Friction {
@@ -40,9 +51,7 @@ impl Friction {
     #[inline]
     pub fn torque_nm(&self, omega_rad_s: f64) -> f64 {
         let x = omega_rad_s * self.inv_smoothing_s_rad;
-        // tanh(x) rounds to ±1 in f64 beyond |x| ≈ 19.1: skip the call there.
-        let sign = if x.abs() > 19.5 { x.signum() } else { x.tanh() };
-        self.coulomb_nm * sign + self.viscous_nm_s * omega_rad_s
+        self.coulomb_nm * fast_tanh(x) + self.viscous_nm_s * omega_rad_s
     }
 }
 
@@ -174,6 +183,16 @@ mod tests {
         let th = Vector2::new(a / 0.05, a / 0.05);
         let tau = m * th - Vector2::new(0.004, 0.005).component_mul(&th);
         assert!(((tau[0] + tau[1]) / 0.05 - 8.0 * a).abs() < 1e-9);
+    }
+
+    #[test]
+    fn fast_tanh_matches_tanh() {
+        for k in -40_000..=40_000 {
+            let x = f64::from(k) * 1e-3;
+            assert!((fast_tanh(x) - x.tanh()).abs() < 1e-15, "x = {x}");
+        }
+        assert_eq!(fast_tanh(1e300), 1.0);
+        assert_eq!(fast_tanh(-1e300), -1.0);
     }
 
     #[test]
