@@ -13,9 +13,9 @@
 //!   [`RETRY_INIT_MS`] doubling to [`RETRY_MAX_MS`]. A peer opens at once and connects in the
 //!   background; a client's [`ZenohArgs::open`] waits until a router answers (race it against
 //!   your shutdown signal). Both reconnect by themselves when the other side restarts.
-//! * **Nothing is listened on unless asked.** Without `--listen` (and without a
-//!   `--zenoh-config` file) a session opens no listener at all, instead of zenoh's default of
-//!   every interface; traffic goes only to the endpoints given on the command line.
+//! * **Loopback unless asked.** Without `--listen` (and without a `--zenoh-config` file) a peer
+//!   listens on `tcp/127.0.0.1:0` and a router on `tcp/127.0.0.1:7447`, instead of zenoh's
+//!   default of every interface. To be reachable from another host, pass `--listen`.
 //! * **Listening is strict.** A listen endpoint that is malformed or already in use is an error
 //!   at open (zenoh's default `listen/exit_on_failure = true` is kept).
 
@@ -125,9 +125,15 @@ impl ZenohArgs {
         } else if self.zenoh_config.is_none() {
             // Zenoh's default is to listen on every interface (`tcp/[::]:0` for a peer,
             // `tcp/[::]:7447` for a router) and to gossip those addresses, so that other peers
-            // may connect to them. cpe listens only where it is told to: nothing is opened,
-            // advertised or connected to beyond the endpoints on the command line.
-            set(&mut config, "listen/endpoints", "[]".into())?;
+            // may dial them. cpe listens on loopback only unless told otherwise: local peers
+            // still find each other through gossip (the demo and the tests rely on it), and
+            // nothing is opened or advertised on a network interface by default.
+            let default = match self.mode.unwrap_or(Mode::Peer) {
+                Mode::Peer => r#"["tcp/127.0.0.1:0"]"#,
+                Mode::Router => r#"["tcp/127.0.0.1:7447"]"#,
+                Mode::Client => "[]",
+            };
+            set(&mut config, "listen/endpoints", default.into())?;
         }
         set(
             &mut config,
@@ -231,12 +237,15 @@ mod tests {
     }
 
     #[test]
-    fn nothing_is_listened_on_unless_asked() {
-        for mode in [
-            None,
-            Some(Mode::Peer),
-            Some(Mode::Client),
-            Some(Mode::Router),
+    fn only_loopback_is_listened_on_unless_asked() {
+        for (mode, want) in [
+            (None, serde_json::json!(["tcp/127.0.0.1:0"])),
+            (Some(Mode::Peer), serde_json::json!(["tcp/127.0.0.1:0"])),
+            (Some(Mode::Client), serde_json::json!([])),
+            (
+                Some(Mode::Router),
+                serde_json::json!(["tcp/127.0.0.1:7447"]),
+            ),
         ] {
             let c = ZenohArgs {
                 mode,
@@ -244,11 +253,7 @@ mod tests {
             }
             .to_config()
             .expect("config");
-            assert_eq!(
-                json(&c, "listen/endpoints"),
-                serde_json::json!([]),
-                "{mode:?}"
-            );
+            assert_eq!(json(&c, "listen/endpoints"), want, "{mode:?}");
         }
     }
 
