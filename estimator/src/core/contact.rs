@@ -172,7 +172,8 @@ impl ContactEstimator {
         let tau = raw_nm - self.offset_nm;
         let sum_nm = tau[R] + tau[L];
         let force_n = sum_nm / p.wheel_radius_m;
-        let enter_n = self.enter_threshold_n();
+        let sigma_n = self.noise_var_n2.sqrt().max(p.noise_floor_n);
+        let enter_n = p.min_force_n.max(p.enter_sigmas * sigma_n);
         let exit_n = enter_n * p.exit_ratio;
         let mut entered = false;
 
@@ -190,7 +191,6 @@ impl ContactEstimator {
                 self.below_s = 0.0;
             }
         } else {
-            let sigma_n = self.noise_var_n2.sqrt().max(p.noise_floor_n);
             if force_n > enter_n {
                 self.above_s += dt_s;
             } else {

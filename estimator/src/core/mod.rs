@@ -112,12 +112,22 @@ enum AnyObserver {
 }
 
 impl AnyObserver {
+    // A match, not `&mut dyn Observer`: each arm inlines into `step`.
     #[inline]
-    fn as_dyn(&mut self) -> &mut dyn Observer {
+    fn start(&mut self, motor_nm: &Vector2<f64>) {
         match self {
-            Self::Paper(o) => o,
-            Self::Coupled(o) => o,
-            Self::Kalman(o) => o,
+            Self::Paper(o) => o.start(motor_nm),
+            Self::Coupled(o) => o.start(motor_nm),
+            Self::Kalman(o) => o.start(motor_nm),
+        }
+    }
+
+    #[inline]
+    fn update(&mut self, inp: &ObsInput) -> ObsOutput {
+        match self {
+            Self::Paper(o) => o.update(inp),
+            Self::Coupled(o) => o.update(inp),
+            Self::Kalman(o) => o.update(inp),
         }
     }
 }
@@ -218,7 +228,7 @@ impl Estimator {
     fn restart_state(&mut self) {
         self.counts = [0, 0];
         self.contact.reset();
-        self.observer.as_dyn().start(&Vector2::zeros());
+        self.observer.start(&Vector2::zeros());
     }
 
     /// Process one sample.
@@ -266,7 +276,7 @@ impl Estimator {
                     theta_rad: theta,
                     motor_nm,
                 };
-                let obs = self.observer.as_dyn().update(&inp);
+                let obs = self.observer.update(&inp);
                 let (v, yaw) = body_velocity(
                     obs.omega_rad_s[R],
                     obs.omega_rad_s[L],

@@ -92,48 +92,91 @@ impl Observer for KalmanObserver {
 /// 1/√2.
 const S2: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
-/// One mode (translation or rotation): states [θ, ω, τ] in the modal basis.
+/// One mode (translation or rotation): states [θ, ω, τ] in the modal basis. The covariance is
+/// kept as its six distinct entries and propagated with the closed forms of F·P·Fᵀ for
+/// F = [[1, Δt, −Δt²/(2m)], [0, 1, −Δt/m], [0, 0, 1]] (checked against the matrix product by
+/// the full-filter equality test).
 #[derive(Debug, Clone)]
 struct Mode {
     x: Vector3<f64>,
-    p: Matrix3<f64>,
+    /// [p00, p01, p02, p11, p12, p22].
+    p: [f64; 6],
     /// 1 / modal inertia.
     m_inv: f64,
-    f: Matrix3<f64>,
+    /// F entries: Δt, −Δt²/(2m), −Δt/m.
+    fa: f64,
+    fb: f64,
+    fc: f64,
     g: Vector3<f64>,
-    q: Matrix3<f64>,
+    /// Q as [q00, q01, q02, q11, q12, q22].
+    q: [f64; 6],
 }
 
 impl Mode {
     fn rebuild(&mut self, dt_s: f64, var_u_nm2: f64, q_tau_nm2_s: f64) {
         let h2 = dt_s * dt_s / 2.0;
-        self.f = Matrix3::new(
-            1.0,
-            dt_s,
-            -h2 * self.m_inv,
-            0.0,
-            1.0,
-            -dt_s * self.m_inv,
-            0.0,
-            0.0,
-            1.0,
-        );
+        self.fa = dt_s;
+        self.fb = -h2 * self.m_inv;
+        self.fc = -dt_s * self.m_inv;
         self.g = Vector3::new(h2 * self.m_inv, dt_s * self.m_inv, 0.0);
-        self.q = self.g * self.g.transpose() * var_u_nm2;
-        self.q[(2, 2)] += q_tau_nm2_s * dt_s;
+        let g = self.g;
+        self.q = [
+            g[0] * g[0] * var_u_nm2,
+            g[0] * g[1] * var_u_nm2,
+            0.0,
+            g[1] * g[1] * var_u_nm2,
+            0.0,
+            q_tau_nm2_s * dt_s,
+        ];
+    }
+
+    fn set_covariance(&mut self, m: &Matrix3<f64>) {
+        self.p = [
+            m[(0, 0)],
+            m[(0, 1)],
+            m[(0, 2)],
+            m[(1, 1)],
+            m[(1, 2)],
+            m[(2, 2)],
+        ];
     }
 
     #[inline]
     fn step(&mut self, u_nm: f64, z_rad: f64, r_rad2: f64) {
-        self.x = self.f * self.x + self.g * u_nm;
-        self.p = self.f * self.p * self.f.transpose() + self.q;
-        let s = self.p[(0, 0)] + r_rad2;
-        let k = self.p.column(0) / s;
+        let (a, b, c) = (self.fa, self.fb, self.fc);
+        let x = self.x;
+        self.x = Vector3::new(
+            x[0] + a * x[1] + b * x[2] + self.g[0] * u_nm,
+            x[1] + c * x[2] + self.g[1] * u_nm,
+            x[2],
+        );
+        let [p00, p01, p02, p11, p12, p22] = self.p;
+        // Rows of F·P.
+        let r00 = p00 + a * p01 + b * p02;
+        let r01 = p01 + a * p11 + b * p12;
+        let r02 = p02 + a * p12 + b * p22;
+        let r11 = p11 + c * p12;
+        let r12 = p12 + c * p22;
+        let q = self.q;
+        let n00 = r00 + a * r01 + b * r02 + q[0];
+        let n01 = r01 + c * r02 + q[1];
+        let n02 = r02 + q[2];
+        let n11 = r11 + c * r12 + q[3];
+        let n12 = r12 + q[4];
+        let n22 = p22 + q[5];
+        // Update with z = θ + noise.
+        let inv_s = 1.0 / (n00 + r_rad2);
+        let (k0, k1, k2) = (n00 * inv_s, n01 * inv_s, n02 * inv_s);
         let y = z_rad - self.x[0];
-        self.x += k * y;
-        let row0 = self.p.row(0).into_owned();
-        self.p -= k * row0;
-        self.p = (self.p + self.p.transpose()) * 0.5;
+        self.x += Vector3::new(k0, k1, k2) * y;
+        self.p = [
+            n00 - k0 * n00,
+            n01 - k0 * n01,
+            n02 - k0 * n02,
+            n11 - k1 * n01,
+            n12 - k1 * n02,
+            n22 - k2 * n02,
+        ];
     }
 }
 
@@ -157,11 +200,13 @@ impl ModalKalman {
         let b = model.m_w[(0, 1)];
         let mode = |m: f64| Mode {
             x: Vector3::zeros(),
-            p: Matrix3::identity(),
+            p: [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
             m_inv: 1.0 / m,
-            f: Matrix3::identity(),
+            fa: 0.0,
+            fb: 0.0,
+            fc: 0.0,
             g: Vector3::zeros(),
-            q: Matrix3::zeros(),
+            q: [0.0; 6],
         };
         Self {
             modes: [mode(a + b), mode(a - b)],
@@ -182,7 +227,11 @@ impl ModalKalman {
             let w_m = [(w[0] + w[1]) * S2, (w[0] - w[1]) * S2];
             for (i, m) in self.modes.iter_mut().enumerate() {
                 m.x = Vector3::new(th_m[i], w_m[i], 0.0);
-                m.p = Matrix3::from_diagonal(&Vector3::new(self.r_rad2, 1.0, 0.05));
+                m.set_covariance(&Matrix3::from_diagonal(&Vector3::new(
+                    self.r_rad2,
+                    1.0,
+                    0.05,
+                )));
             }
             self.started = true;
         }
