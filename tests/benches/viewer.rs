@@ -8,6 +8,7 @@
 //! * `per-row → file` (baseline): one `log` call per row;
 //! * `columns → file`: the logger's mode, `send_columns` per entity;
 //! * `columns → null sink`: the same without encoding/writing the file.
+//!
 //! `robots_1khz_full_rate` = events/s of `columns → file` ÷ 4000 (4 messages per sample).
 //!
 //! Then the real path, end to end: `logger::run` (file sink) subscribed over loopback Zenoh

@@ -19,6 +19,10 @@ use cpe_viewer::logger::{self, LogOptions};
 use cpe_viewer::sinks::Rotation;
 use tokio_util::sync::CancellationToken;
 
+/// The tests run one at a time: they are real-time pipelines on a 2-core machine, and a
+/// starved simulator would fall behind the wall clock.
+static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("cpe-viewer-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -28,10 +32,11 @@ fn temp_dir(name: &str) -> PathBuf {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn demo_recording_reads_back_in_python() {
+    let _serial = SERIAL.lock().await;
     let dir = temp_dir("demo");
     let rrd = dir.join("demo.rrd");
     let opts = cpe_viewer::demo::DemoOptions {
-        seconds: Some(9.0),
+        seconds: None, // the whole scenario: approach, push, stop
         scenario: Some("straight_paper".into()),
         save: rrd.clone(),
         print: false,
@@ -48,6 +53,10 @@ async fn demo_recording_reads_back_in_python() {
         report.samples > 5_000,
         "the estimator published {} contact samples",
         report.samples
+    );
+    eprintln!(
+        "demo report: samples {} lost {} truth {} contacts {:?}",
+        report.samples, report.lost, report.truth_samples, report.contacts
     );
     assert_eq!(report.log.dropped(), 0, "the file sink kept up");
     assert!(
@@ -104,6 +113,7 @@ async fn run_logger_with(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn logger_takes_every_robot_under_its_own_root() {
+    let _serial = SERIAL.lock().await;
     let dir = temp_dir("fleet");
     let rrd = dir.join("fleet.rrd");
     let msgs = synthetic_fleet(2, 2500);
@@ -140,6 +150,7 @@ async fn logger_takes_every_robot_under_its_own_root() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn rotation_writes_complete_numbered_files() {
+    let _serial = SERIAL.lock().await;
     let dir = temp_dir("rotate");
     let base = dir.join("long.rrd");
     let msgs = synthetic_robot(
@@ -188,6 +199,7 @@ async fn rotation_writes_complete_numbered_files() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn absent_viewer_does_not_stall_the_file() {
+    let _serial = SERIAL.lock().await;
     let dir = temp_dir("absent");
     let rrd = dir.join("absent.rrd");
     let closed = free_port(); // nothing listens there
@@ -251,5 +263,43 @@ async fn absent_viewer_does_not_stall_the_file() {
     )
     .expect("python check");
     assert_eq!(v["ok"], true, "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn decimate_keeps_one_in_n_per_sample_messages() {
+    let _serial = SERIAL.lock().await;
+    let dir = temp_dir("decimate");
+    let rrd = dir.join("dec.rrd");
+    let samples = 2000u64;
+    let msgs = synthetic_robot("r1", samples, SyntheticContact::default());
+    let per_sample = samples * 4; // torque, pose, contact, truth
+    let opts = LogOptions {
+        robot: "r1".into(),
+        save: Some(rrd.clone()),
+        decimate: 10,
+        publish_status: false,
+        ..LogOptions::default()
+    };
+    let report = run_logger_with(opts, msgs, 4).await;
+    assert_eq!(
+        report.decimated,
+        per_sample - per_sample / 10,
+        "9 in 10 per-sample messages skipped"
+    );
+    let file = report
+        .sinks
+        .iter()
+        .find(|s| s.name == "file")
+        .expect("file sink");
+    let others = report.received - per_sample; // status and text lines are never decimated
+    assert_eq!(file.writer.events, per_sample / 10 + others);
+    let v = check_rrd(&rrd, &["--robot", "r1", "--require-truth"]).expect("python check");
+    assert_eq!(v["ok"], true, "{v}");
+    let rows = v["robots"]["r1"]["truth_rows"].as_u64().unwrap_or(0);
+    assert!(
+        (90..=110).contains(&rows),
+        "1 s of contact at 1 kHz / 10 ≈ 100 truth rows, got {rows}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

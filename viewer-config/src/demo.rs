@@ -183,6 +183,8 @@ pub struct DemoReport {
     pub samples: u64,
     /// Gaps in the estimate sequence numbers.
     pub lost: u64,
+    /// Truth samples received by the monitor.
+    pub truth_samples: u64,
     /// Per-contact results.
     pub contacts: Vec<ContactSummary>,
     /// The logger's report.
@@ -500,17 +502,23 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
         return Err(f);
     }
 
-    let (samples, lost, contacts) = {
+    let (samples, lost, truth_samples, contacts) = {
         let st = monitor
             .lock()
             .map_err(|_| anyhow::anyhow!("monitor poisoned"))?;
-        (st.samples, st.lost, summarize(&st.truth, &st.est))
+        (
+            st.samples,
+            st.lost,
+            st.truth.len() as u64,
+            summarize(&st.truth, &st.est),
+        )
     };
     let report = DemoReport {
         scenario,
         wall_s: started.elapsed().as_secs_f64(),
         samples,
         lost,
+        truth_samples,
         contacts,
         file: opts.save.clone(),
         log,

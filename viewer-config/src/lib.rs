@@ -73,3 +73,17 @@ pub mod blueprint_file {
         Ok(n)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn blueprint_file_holds_only_the_blueprint_store() {
+        let path = std::env::temp_dir().join(format!("cpe-bp-{}.rbl", std::process::id()));
+        let n = crate::blueprint_file::write(&path, &["r1".into(), "r2".into()]).expect("write");
+        // Two robots × 7 views plus containers, viewport, time panel, store info, activation.
+        assert!(n > 14, "only {n} blueprint messages");
+        let len = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 1000, "file too small: {len} bytes");
+        let _ = std::fs::remove_file(&path);
+    }
+}

@@ -176,7 +176,7 @@ pub async fn run(
                 if decimate > 1 && ev.payload.is_per_sample() {
                     let n = per_stream.entry(key.to_owned()).or_insert(0);
                     *n += 1;
-                    if (*n - 1) % decimate != 0 {
+                    if !(*n - 1).is_multiple_of(decimate) {
                         counters.decimated.fetch_add(1, Ordering::Relaxed);
                         return;
                     }

@@ -1,5 +1,6 @@
 //! A `cpe-viewer log` killed outright (SIGKILL) still leaves a `.rrd` that the official Python
-//! rerun-sdk reads, up to the last few hundred ms of what it received.
+//! rerun-sdk reads, up to the last few hundred ms of what it received; one stopped with
+//! SIGTERM leaves a complete file (footer) with everything.
 //!
 //! The test listens on a free loopback port, starts the real binary connected to it, publishes
 //! synthetic torque/pose/contact messages at 1 kHz for ~3 s, waits 0.8 s, sends SIGKILL, and
@@ -18,6 +19,120 @@ fn free_port() -> u16 {
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .expect("free port")
+}
+
+async fn publish_for(session: &zenoh::Session, samples: u64) -> f64 {
+    let start = Instant::now();
+    let mut last_t_s = 0.0;
+    for seq in 0..samples {
+        let t_s = seq as f64 * 0.001;
+        last_t_s = t_s;
+        let torque = TorqueMsg {
+            t_s,
+            seq,
+            ..TorqueMsg::default()
+        };
+        let pose = PoseMsg {
+            t_s,
+            seq,
+            x_m: 0.2 * t_s,
+            v_m_s: 0.2,
+            ..PoseMsg::default()
+        };
+        let contact = ContactMsg {
+            t_s,
+            seq,
+            force_n: 1.0,
+            ..ContactMsg::default()
+        };
+        for (key, bytes) in [
+            (keys::torque("r1"), serde_json::to_vec(&torque)),
+            (keys::pose("r1"), serde_json::to_vec(&pose)),
+            (keys::contact("r1"), serde_json::to_vec(&contact)),
+        ] {
+            session
+                .put(key, bytes.expect("json"))
+                .encoding(ENCODING_JSON)
+                .await
+                .expect("put");
+        }
+        let due = start + Duration::from_millis(seq + 1);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            tokio::time::sleep(wait).await;
+        }
+    }
+    last_t_s
+}
+
+fn spawn_logger(rrd: &std::path::Path, port: u16) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_cpe-viewer"))
+        .args(["log", "--robot", "r1", "--save"])
+        .arg(rrd)
+        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn cpe-viewer")
+}
+
+fn check(rrd: &std::path::Path, args: &[&str]) {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/python/check_rrd.py");
+    let python = std::env::var("CPE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let out = Command::new(&python)
+        .arg(&script)
+        .arg(rrd)
+        .args(args)
+        .output()
+        .expect("run python");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(
+        out.status.code(),
+        Some(2),
+        "pip install -r tests/python/requirements.txt\n{stderr}"
+    );
+    assert!(
+        out.status.success(),
+        "recording check failed:\n{stdout}\n{stderr}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_closes_a_complete_file() {
+    let dir = std::env::temp_dir().join(format!("cpe-viewer-sigterm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let rrd = dir.join("term.rrd");
+    let port = free_port();
+    let session = ZenohArgs::loopback(&[&format!("tcp/127.0.0.1:{port}")], &[])
+        .open()
+        .await
+        .expect("zenoh");
+    let mut child = spawn_logger(&rrd, port);
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let last_t_s = publish_for(&session, 1500).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill -TERM");
+    assert!(status.success());
+    let exit = child.wait().expect("wait");
+    assert!(exit.success(), "SIGTERM is a clean stop: {exit:?}");
+    // Complete (footer) and holding the data up to the last sample.
+    let min_t = format!("{}", last_t_s - 0.01);
+    check(
+        &rrd,
+        &[
+            "--robot",
+            "r1",
+            "--require-blueprint",
+            "--require-footer",
+            "--min-t-s",
+            &min_t,
+        ],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
