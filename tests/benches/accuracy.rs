@@ -13,7 +13,7 @@ use serde_json::json;
 
 fn group(name: &str) -> &'static str {
     match name {
-        "arc_1m" | "arc_2m" | "s_curve" | "demo" => "curve",
+        "arc_1m" | "arc_2m" | "s_curve" | "demo" | "realistic" => "curve",
         "coarse_encoder" => "coarse",
         "free_motion" => "free",
         _ => "straight",
