@@ -303,3 +303,61 @@ async fn decimate_keeps_one_in_n_per_sample_messages() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--connect URL` really reaches a Rerun viewer: the official `rerun` CLI (from the
+/// rerun-sdk wheel, `python -m rerun`) runs as a gRPC server saving what it receives.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn connect_streams_to_a_real_rerun_server() {
+    let _serial = SERIAL.lock().await;
+    let dir = temp_dir("connect");
+    let received = dir.join("received.rrd");
+    let port = free_port();
+    let py = cpe_tests::net::python();
+    let _ = std::process::Command::new(&py)
+        .args(["-m", "rerun", "analytics", "disable"])
+        .output();
+    let mut server = std::process::Command::new(&py)
+        .args([
+            "-m",
+            "rerun",
+            "--serve-grpc",
+            "--bind",
+            "127.0.0.1",
+            "--port",
+        ])
+        .arg(port.to_string())
+        .arg("--save")
+        .arg(&received)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start `python -m rerun` (pip install -r tests/python/requirements.txt)");
+    tokio::time::sleep(Duration::from_millis(2500)).await;
+    let msgs = synthetic_robot("r1", 2000, SyntheticContact::default());
+    let opts = LogOptions {
+        robot: "r1".into(),
+        connect: vec![format!("rerun+http://127.0.0.1:{port}/proxy")],
+        ..LogOptions::default()
+    };
+    let report = run_logger_with(opts, msgs, 4).await;
+    let remote = report
+        .sinks
+        .iter()
+        .find(|s| s.name == "remote")
+        .expect("remote sink");
+    assert!(
+        !remote.abandoned,
+        "a live viewer accepts the stream: {remote:?}"
+    );
+    assert_eq!(remote.queue.dropped, 0);
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let _ = server.kill();
+    let _ = server.wait();
+    let v = check_rrd(
+        &received,
+        &["--robot", "r1", "--require-truth", "--require-blueprint"],
+    )
+    .expect("python check of what the viewer received");
+    assert_eq!(v["ok"], true, "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
