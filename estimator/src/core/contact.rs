@@ -242,7 +242,19 @@ impl ContactEstimator {
         match p.method {
             PositionMethod::Instant => {
                 if sum_nm.abs() > 1e-9 {
-                    out.from_left_m = Some(w_m * tau[R] / sum_nm);
+                    let x = w_m * tau[R] / sum_nm;
+                    out.from_left_m = Some(x);
+                    // Spread of the per-sample eq. (7) values over the last ~0.2 s.
+                    let beta = (dt_s / 0.2).min(1.0);
+                    if self.sum_w == 0.0 {
+                        self.sum_ys = x;
+                        self.sum_yy = 0.0;
+                        self.sum_w = 1.0;
+                    }
+                    let d = x - self.sum_ys;
+                    self.sum_ys += beta * d;
+                    self.sum_yy = (1.0 - beta) * (self.sum_yy + beta * d * d);
+                    out.std_m = Some(self.sum_yy.sqrt());
                 }
             }
             PositionMethod::Wls => {
