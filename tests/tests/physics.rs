@@ -273,3 +273,69 @@ fn losing_samples_barely_moves_the_estimate() {
     }
     assert!(compared > 3000, "{compared}");
 }
+
+/// Counts heap allocations per thread, to check that `Estimator::step` never allocates.
+#[allow(unsafe_code)]
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    thread_local! {
+        pub static ALLOCS: Cell<u64> = const { Cell::new(0) };
+    }
+
+    pub struct Counting;
+
+    // SAFETY: forwards every call to the system allocator unchanged; only counts.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            let _ = ALLOCS.try_with(|a| a.set(a.get() + 1));
+            // SAFETY: same contract as the caller's.
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            // SAFETY: same contract as the caller's.
+            unsafe { System.dealloc(ptr, layout) }
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+            let _ = ALLOCS.try_with(|a| a.set(a.get() + 1));
+            // SAFETY: same contract as the caller's.
+            unsafe { System.realloc(ptr, layout, new_size) }
+        }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: counting::Counting = counting::Counting;
+
+#[test]
+fn the_per_sample_path_does_not_allocate() {
+    // The counter itself works.
+    let c0 = counting::ALLOCS.with(|a| a.get());
+    std::hint::black_box(vec![0u8; 64]);
+    assert!(
+        counting::ALLOCS.with(|a| a.get()) > c0,
+        "allocation counter is not counting"
+    );
+    // Contact, release, lost samples, wraps: `two_objects` and `wrap` cover every branch.
+    for name in ["two_objects", "wrap"] {
+        let (cfg, samples) = cpe_tests::offline::scenario_samples(name, 1).expect("samples");
+        for p in PipelineKind::ALL {
+            let mut e = cpe_estimator::core::Estimator::new(&cfg, p);
+            let before = counting::ALLOCS.with(|a| a.get());
+            let mut contacts = 0;
+            for s in &samples {
+                contacts += usize::from(e.step(s).contact.in_contact);
+            }
+            let after = counting::ALLOCS.with(|a| a.get());
+            assert!(contacts > 1000, "{name}/{p}: the run must include contact");
+            assert_eq!(
+                after - before,
+                0,
+                "{name}/{p}: {} allocations in {} steps",
+                after - before,
+                samples.len()
+            );
+        }
+    }
+}
