@@ -11,7 +11,8 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 rrd="$(realpath "${1:-cpe-demo.rrd}")"
 out="$(realpath -m "${2:-$here/../docs/demo.png}")"
-wait_s="${CPE_SHOT_WAIT_S:-30}"
+# The software-rendered wasm viewer needs ~3 min to load a 15 MB, 33 s demo recording.
+wait_s="${CPE_SHOT_WAIT_S:-200}"
 
 command -v rerun >/dev/null || { echo "rerun CLI missing: pip install rerun-sdk==0.36.3" >&2; exit 1; }
 [ -x /usr/bin/chromium ] || { echo "chromium missing: apt-get install -y chromium" >&2; exit 1; }
