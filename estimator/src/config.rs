@@ -86,7 +86,7 @@ fn default_coulomb_smoothing() -> f64 {
 pub struct EstimatorConfig {
     /// Which pipeline runs: `paper`, `coupled` or `kalman`. `None` is the documented default.
     pub pipeline: Option<String>,
-    /// Observer bandwidth g, rad/s (paper and coupled pipelines).
+    /// Observer bandwidth g, rad/s (coupled pipeline; 50 measured best on the accuracy bench).
     pub observer_gain_rad_s: f64,
     /// Force below which contact is never declared, N.
     pub min_contact_force_n: f64,
@@ -106,11 +106,23 @@ pub struct EstimatorConfig {
     /// Kalman pipeline: random-walk intensity of each external torque, N²·m²/s.
     #[serde(default = "default_kalman_rw")]
     pub kalman_torque_rw_nm2_s: f64,
+    /// Paper pipeline: DOB bandwidth g, rad/s (its own best tuning on the accuracy bench).
+    #[serde(default = "default_paper_gain")]
+    pub paper_observer_gain_rad_s: f64,
+    /// Paper pipeline: output low-pass bandwidth, rad/s.
+    #[serde(default = "default_paper_output")]
+    pub paper_output_filter_rad_s: f64,
     /// Correct the lateral-friction bias of eq. (7) on curves (coupled and kalman pipelines).
     #[serde(default = "default_true")]
     pub curve_correction: bool,
 }
 
+fn default_paper_gain() -> f64 {
+    50.0
+}
+fn default_paper_output() -> f64 {
+    20.0
+}
 fn default_true() -> bool {
     true
 }
@@ -132,13 +144,15 @@ impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             pipeline: None,
-            observer_gain_rad_s: 100.0,
+            observer_gain_rad_s: 50.0,
             min_contact_force_n: 3.0,
             current_noise_ma: 10.0,
             output_filter_rad_s: default_output_filter(),
             wls_memory_s: default_wls_memory(),
             onset_holdoff_s: default_onset_holdoff(),
             kalman_torque_rw_nm2_s: default_kalman_rw(),
+            paper_observer_gain_rad_s: default_paper_gain(),
+            paper_output_filter_rad_s: default_paper_output(),
             curve_correction: true,
         }
     }
@@ -295,6 +309,14 @@ impl RobotConfig {
         positive("estimator.wls_memory_s", e.wls_memory_s)?;
         non_negative("estimator.onset_holdoff_s", e.onset_holdoff_s)?;
         positive("estimator.kalman_torque_rw_nm2_s", e.kalman_torque_rw_nm2_s)?;
+        positive(
+            "estimator.paper_observer_gain_rad_s",
+            e.paper_observer_gain_rad_s,
+        )?;
+        positive(
+            "estimator.paper_output_filter_rad_s",
+            e.paper_output_filter_rad_s,
+        )?;
         Ok(())
     }
 }

@@ -339,3 +339,43 @@ fn the_per_sample_path_does_not_allocate() {
         }
     }
 }
+
+#[test]
+#[ignore = "tuning scan: CPE_TUNE=paper|coupled cargo test --release -p cpe-tests --test physics tuning_scan -- --ignored --nocapture"]
+fn tuning_scan() {
+    let p: PipelineKind = std::env::var("CPE_TUNE")
+        .unwrap_or_else(|_| "paper".into())
+        .parse()
+        .expect("pipeline");
+    for g in [50.0, 100.0, 200.0] {
+        for out in [20.0, 50.0, 150.0] {
+            let mut line = format!("{p} g {g:>5} out {out:>5}:");
+            for name in [
+                "straight_left",
+                "straight_paper",
+                "arc_2m",
+                "coarse_encoder",
+                "realistic",
+            ] {
+                let run = run_pipelines(name, 1, &[p], |c| {
+                    if p == PipelineKind::Paper {
+                        c.estimator.paper_observer_gain_rad_s = g;
+                        c.estimator.paper_output_filter_rad_s = out;
+                    } else {
+                        c.estimator.observer_gain_rad_s = g;
+                        c.estimator.output_filter_rad_s = out;
+                    }
+                })
+                .expect("run");
+                let s = score(&run[0]);
+                line += &format!(
+                    " {name} {:.1}mm/{:.0}ms/{:.1}%",
+                    s.median_mm.unwrap_or(f64::NAN),
+                    s.latency_s.unwrap_or(f64::NAN) * 1e3,
+                    s.false_frac * 100.0
+                );
+            }
+            println!("{line}");
+        }
+    }
+}

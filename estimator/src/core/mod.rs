@@ -153,7 +153,13 @@ impl Estimator {
     pub fn new(cfg: &RobotConfig, pipeline: PipelineKind) -> Self {
         let model = Model::new(cfg);
         let e = &cfg.estimator;
-        let g_rad_s = e.observer_gain_rad_s;
+        let paper = pipeline == PipelineKind::Paper;
+        // The paper baseline has its own best-tuned bandwidths (see ESTIMATOR.md).
+        let (g_rad_s, out_rad_s) = if paper {
+            (e.paper_observer_gain_rad_s, e.paper_output_filter_rad_s)
+        } else {
+            (e.observer_gain_rad_s, e.output_filter_rad_s)
+        };
         let observer = match pipeline {
             PipelineKind::Paper => AnyObserver::Paper(PaperObserver::new(model.clone(), g_rad_s)),
             PipelineKind::Coupled => {
@@ -165,7 +171,6 @@ impl Estimator {
                 e.kalman_torque_rw_nm2_s,
             )),
         };
-        let paper = pipeline == PipelineKind::Paper;
         let params = ContactParams {
             track_width_m: model.track_width_m,
             wheel_radius_m: model.wheel_radius_m,
@@ -188,7 +193,7 @@ impl Estimator {
             },
             wls_memory_s: e.wls_memory_s,
             onset_holdoff_s: e.onset_holdoff_s,
-            noise_corr_s: 1.0 / e.output_filter_rad_s,
+            noise_corr_s: 1.0 / out_rad_s,
             noise_tc_s: 0.3,
             rezero: !paper,
             rezero_tc_s: 1.0,
@@ -203,7 +208,7 @@ impl Estimator {
             pose: DeadReckoning::default(),
             counts: [0, 0],
             decay_g: DecayCache::new(g_rad_s),
-            decay_out: DecayCache::new(e.output_filter_rad_s),
+            decay_out: DecayCache::new(out_rad_s),
             stats: Stats::default(),
         }
     }
