@@ -199,11 +199,12 @@ impl ContactEstimator {
             let enter = match p.entry {
                 EntryTest::Dwell => self.above_s >= p.enter_dwell_s - 1e-9,
                 EntryTest::Cusum => {
-                    // Detect a jump of size `enter_n`: drift at half of it, alarm at h.
-                    let z = (force_n - 0.5 * enter_n) / sigma_n;
-                    self.cusum = (self.cusum + z).max(0.0);
-                    let h = 0.5 * p.enter_sigmas * p.enter_dwell_s / dt_s.max(1e-6);
-                    self.cusum >= h && force_n > enter_n
+                    // Detect a jump of size `enter_n`: drift at half of it; alarm when the
+                    // normalised sum Σ(F̂ − enter/2)/σ_F reaches h = (enter_sigmas/2)·dwell/Δt
+                    // (kept in newtons and cross-multiplied: no division per sample).
+                    self.cusum = (self.cusum + force_n - 0.5 * enter_n).max(0.0);
+                    self.cusum * dt_s >= 0.5 * p.enter_sigmas * p.enter_dwell_s * sigma_n
+                        && force_n > enter_n
                 }
             };
             if enter {
