@@ -15,6 +15,7 @@
 //! Data flows: port bytes → [`wire::LineDecoder`] → [`wire::Sample`] → [`msg::RawMsg`] →
 //! `cpe/<robot>/raw`.
 
+pub mod app;
 pub mod live;
 pub mod msg;
 pub mod net;

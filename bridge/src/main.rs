@@ -130,27 +130,9 @@ struct SimArgs {
     zenoh: ZenohArgs,
 }
 
-/// Default log filter: our INFO, zenoh's own errors only (its per-retry warnings would repeat
-/// what cpe already reports once). `RUST_LOG` overrides it.
-const DEFAULT_LOG: &str = "info,zenoh=error";
-
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG)),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
-    match real_main(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            // One line, the whole cause chain, no backtrace.
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    cpe_bridge::app::init_logging();
+    cpe_bridge::app::exit_code(real_main(Cli::parse()))
 }
 
 fn real_main(cli: Cli) -> anyhow::Result<()> {
@@ -177,7 +159,7 @@ fn interval(s: f64) -> anyhow::Result<Duration> {
 
 async fn serve(command: Command) -> anyhow::Result<()> {
     let cancel = CancellationToken::new();
-    tokio::spawn(cancel_on_signal(cancel.clone()));
+    cpe_bridge::app::cancel_on_signals(cancel.clone());
     let zenoh = match &command {
         Command::Serial(a) => &a.zenoh,
         Command::Replay(a) => &a.zenoh,
@@ -244,31 +226,6 @@ fn print_json(value: &impl serde::Serialize) {
         Ok(line) => println!("{line}"),
         Err(e) => tracing::warn!(cause = %e, "cannot encode the summary"),
     }
-}
-
-/// Cancel on Ctrl-C or SIGTERM.
-async fn cancel_on_signal(cancel: CancellationToken) {
-    let ctrl_c = tokio::signal::ctrl_c();
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = ctrl_c => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(e) => {
-                tracing::warn!(cause = %e, "cannot listen for SIGTERM; Ctrl-C only");
-                let _ = ctrl_c.await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = ctrl_c.await;
-    tracing::info!("shutting down");
-    cancel.cancel();
 }
 
 /// The file side of `sim`: `--list`, `--config-out` and `--output`. True if nothing is left to

@@ -27,19 +27,17 @@ enum Command {
     Query(cpe_estimator::query::QueryArgs),
 }
 
-fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    match Cli::parse().command {
+fn main() -> std::process::ExitCode {
+    cpe_bridge::app::init_logging();
+    cpe_bridge::app::exit_code(real_main(Cli::parse()))
+}
+
+fn real_main(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
         Command::Offline(args) => cpe_estimator::offline::run(args),
         Command::Run(args) => runtime()?.block_on(async {
             let cancel = CancellationToken::new();
-            tokio::spawn(cancel_on_signal(cancel.clone()));
+            cpe_bridge::app::cancel_on_signals(cancel.clone());
             cpe_estimator::service::run_cli(args, cancel).await
         }),
         Command::Query(args) => runtime()?.block_on(cpe_estimator::query::run(args)),
@@ -52,30 +50,4 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")
-}
-
-/// Cancel on the first Ctrl-C or SIGTERM.
-async fn cancel_on_signal(cancel: CancellationToken) {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(e) => {
-                tracing::warn!(cause = %e, "cannot watch SIGTERM; only Ctrl-C stops the service");
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
-    tracing::info!("shutdown requested");
-    cancel.cancel();
 }

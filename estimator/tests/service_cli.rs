@@ -176,7 +176,11 @@ fn a_port_in_use_is_one_clear_error() {
         err.contains(&endpoint(port)),
         "the error names the endpoint: {err}"
     );
-    assert_eq!(err.matches("Error:").count(), 1, "exactly one error: {err}");
+    assert_eq!(
+        err.matches("error: ").count(),
+        1,
+        "exactly one error: {err}"
+    );
     drop(busy);
 }
 

@@ -6,48 +6,23 @@ use clap::Parser;
 use cpe_viewer::cli::{Cli, Command};
 use tokio_util::sync::CancellationToken;
 
-fn shutdown_on_signals(cancel: CancellationToken) {
-    tokio::spawn(async move {
-        #[cfg(unix)]
-        {
-            use tokio::signal::unix::{signal, SignalKind};
-            let mut term = match signal(SignalKind::terminate()) {
-                Ok(s) => s,
-                Err(e) => {
-                    tracing::warn!(cause = %e, "no SIGTERM handler");
-                    let _ = tokio::signal::ctrl_c().await;
-                    cancel.cancel();
-                    return;
-                }
-            };
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
-            }
-        }
-        #[cfg(not(unix))]
-        let _ = tokio::signal::ctrl_c().await;
-        tracing::info!("shutting down");
-        cancel.cancel();
-    });
+fn main() -> std::process::ExitCode {
+    cpe_bridge::app::init_logging();
+    let cli = Cli::parse();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime");
+    cpe_bridge::app::exit_code(runtime.and_then(|rt| rt.block_on(real_main(cli))))
 }
 
-#[tokio::main]
-async fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,re_=warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    let cli = Cli::parse();
+async fn real_main(cli: Cli) -> anyhow::Result<()> {
     let cancel = CancellationToken::new();
     match cli.command {
         Command::Log(args) => {
             let opts = args.options()?;
             let session = args.zenoh().open().await?;
-            shutdown_on_signals(cancel.clone());
+            cpe_bridge::app::cancel_on_signals(cancel.clone());
             let report = cpe_viewer::logger::run(session, opts, cancel).await?;
             tracing::info!(
                 received = report.received,
@@ -62,7 +37,7 @@ async fn main() -> anyhow::Result<()> {
             println!("wrote {} ({n} blueprint messages)", args.out.display());
         }
         Command::Demo(args) => {
-            shutdown_on_signals(cancel.clone());
+            cpe_bridge::app::cancel_on_signals(cancel.clone());
             let opts = cpe_viewer::demo::DemoOptions {
                 seconds: args.seconds,
                 scenario: args.scenario,
