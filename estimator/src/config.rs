@@ -12,12 +12,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read config {path}: {source}")]
+    #[error("cannot read config {}: {cause}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// TOML syntax error, a missing key or a value of the wrong type.
     #[error("invalid config{}: {message}", path.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default())]
@@ -205,9 +205,9 @@ impl RobotConfig {
 
     /// Read and validate a TOML file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read {
             path: path.to_owned(),
-            source,
+            cause,
         })?;
         Self::parse(&text, Some(path))
     }
@@ -331,6 +331,13 @@ mod tests {
         assert_eq!(c.robot.id, "r1");
         assert_eq!(c.left.counts_per_rev, 4096);
         assert_eq!(c.estimator, EstimatorConfig::default());
+    }
+
+    #[test]
+    fn shipped_example_config_is_the_reference_robot() {
+        let shipped = RobotConfig::from_toml_str(include_str!("../configs/r1.toml"))
+            .expect("estimator/configs/r1.toml is valid");
+        assert_eq!(shipped, RobotConfig::reference());
     }
 
     #[test]
