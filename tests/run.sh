@@ -7,6 +7,6 @@ cd "$(dirname "$0")/.."
 
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r tests/python/requirements.txt
 # rerun-sdk's CLI collects usage analytics unless it is told not to.
-rerun analytics disable >/dev/null
+python3 -m rerun analytics disable >/dev/null
 
 cargo test --release --workspace "$@"

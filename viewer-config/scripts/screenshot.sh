@@ -16,7 +16,8 @@ wait_s="${CPE_SHOT_WAIT_S:-200}"
 
 command -v rerun >/dev/null || { echo "rerun CLI missing: pip install rerun-sdk==0.36.3" >&2; exit 1; }
 [ -x /usr/bin/chromium ] || { echo "chromium missing: apt-get install -y chromium" >&2; exit 1; }
-rerun analytics disable >/dev/null 2>&1 || true
+# rerun-sdk's CLI collects usage analytics unless told not to: turn it off before any use.
+rerun analytics disable >/dev/null
 
 if [ ! -d "$here/node_modules/playwright-core" ]; then
   (cd "$here" && npm init -y >/dev/null && npm install --no-audit --no-fund playwright-core >/dev/null)
