@@ -10,116 +10,10 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cpe_bridge::msg::{keys, RawMsg, TruthMsg, ENCODING_JSON};
-use cpe_bridge::sim::Simulator;
-use cpe_estimator::config::RobotConfig;
-use cpe_estimator::service::{self, ServiceOptions};
 use cpe_tests::net::{endpoint, free_port, open_peer, python, workspace_root};
-use tokio_util::sync::CancellationToken;
-use zenoh::qos::CongestionControl;
+use cpe_tests::service::{config, simulate, start_service, Feeder, Run};
 
 const SEED: u64 = 7;
-
-/// One simulated run: the delivered samples with their truth, and the true contacts.
-/// (Same shape as in `estimator_service.rs`; this test only publishes `delivered`.)
-#[allow(dead_code)]
-struct Run {
-    delivered: Vec<(RawMsg, TruthMsg)>,
-    /// Periods whose sample never arrived (lost or corrupted), between the first and last delivered.
-    gaps: u64,
-    /// `(start_seq, end_seq, from_left_m)` of each true contact.
-    contacts: Vec<(u32, u32, f64)>,
-}
-
-fn simulate(name: &str, seed: u64) -> Run {
-    let mut sim = Simulator::new(name, seed).expect("scenario exists");
-    let mut delivered = Vec::new();
-    let mut gaps = 0;
-    let mut pending_gap = 0;
-    while let Some(out) = sim.next_sample() {
-        match out.sample {
-            Some(s) => {
-                if !delivered.is_empty() {
-                    gaps += pending_gap;
-                }
-                pending_gap = 0;
-                delivered.push((RawMsg::new(&s, cpe_bridge::msg::unix_ns_now()), out.truth));
-            }
-            None => pending_gap += 1,
-        }
-    }
-    let contacts = sim
-        .summary()
-        .contacts
-        .iter()
-        .map(|c| (c.start_seq, c.end_seq, c.from_left_m))
-        .collect();
-    Run {
-        delivered,
-        gaps,
-        contacts,
-    }
-}
-
-fn config(name: &str, robot: &str) -> RobotConfig {
-    let sim = Simulator::new(name, SEED).expect("scenario exists");
-    RobotConfig::from_toml_str(&sim.nominal_config_toml(robot)).expect("nominal config is valid")
-}
-
-/// Publishes raw samples and truth for one robot, paced at `speed`× real time in 5 ms batches.
-struct Feeder {
-    raw: zenoh::pubsub::Publisher<'static>,
-    truth: zenoh::pubsub::Publisher<'static>,
-}
-
-impl Feeder {
-    async fn new(session: &zenoh::Session, robot: &str) -> Self {
-        let decl = |key: String| {
-            session
-                .declare_publisher(key)
-                .encoding(zenoh::bytes::Encoding::from(ENCODING_JSON))
-                .congestion_control(CongestionControl::Block)
-        };
-        Self {
-            raw: decl(keys::raw(robot)).await.expect("raw publisher"),
-            truth: decl(keys::truth(robot)).await.expect("truth publisher"),
-        }
-    }
-
-    /// Wait until the estimator's raw subscriber is reachable.
-    async fn wait_matched(&self) {
-        for _ in 0..500 {
-            if self
-                .raw
-                .matching_status()
-                .await
-                .map(|m| m.matching())
-                .unwrap_or(false)
-            {
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
-        panic!(
-            "no estimator subscribed to {} within 5 s",
-            self.raw.key_expr()
-        );
-    }
-
-    async fn publish(&self, samples: &[(RawMsg, TruthMsg)], speed: f64) {
-        let per_batch = ((5.0 * speed).round() as usize).max(1);
-        let mut tick = tokio::time::interval(Duration::from_millis(5));
-        for batch in samples.chunks(per_batch) {
-            tick.tick().await;
-            for (raw, truth) in batch {
-                let raw_json = serde_json::to_vec(raw).expect("encode raw");
-                self.raw.put(raw_json).await.expect("put raw");
-                let truth_json = serde_json::to_vec(truth).expect("encode truth");
-                self.truth.put(truth_json).await.expect("put truth");
-            }
-        }
-    }
-}
 
 fn require_python_zenoh(py: &str) {
     let out = Command::new(py)
@@ -230,14 +124,7 @@ async fn python_client_subscribes_and_queries_in_client_and_peer_mode() {
     require_python_zenoh(&py);
 
     let port = free_port();
-    let est = open_peer(Some(port), &[]).await;
-    let cancel = CancellationToken::new();
-    let task = tokio::spawn(service::run(
-        est.clone(),
-        vec![config("straight_paper", "r1")],
-        ServiceOptions::default(),
-        cancel.clone(),
-    ));
+    let svc = start_service(Some(port), &[], vec![config("straight_paper", "r1", SEED)]).await;
     let publisher = open_peer(None, &[port]).await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
@@ -247,12 +134,6 @@ async fn python_client_subscribes_and_queries_in_client_and_peer_mode() {
         run_client(&py, mode, port, &feeder, &run).await;
     }
 
-    cancel.cancel();
-    tokio::time::timeout(Duration::from_secs(10), task)
-        .await
-        .expect("service drains")
-        .expect("service task")
-        .expect("service ran without error");
+    svc.stop().await;
     publisher.close().await.expect("close");
-    est.close().await.expect("close");
 }
