@@ -179,7 +179,7 @@ fn step_real_time(
     while let Some(output) = sim.next_sample() {
         let due = start + Duration::from_secs_f64(summary.periods as f64 * period_s);
         summary.periods += 1;
-        if !sleep_until(due, cancel) {
+        if !crate::replay::sleep_until(due, cancel) {
             return Ok(summary);
         }
         summary.max_late_s = summary.max_late_s.max(due.elapsed().as_secs_f64());
@@ -264,18 +264,4 @@ fn write_fully(
         }
     }
     Ok(true)
-}
-
-/// Sleep until `due`; false if cancelled first.
-fn sleep_until(due: Instant, cancel: &CancellationToken) -> bool {
-    loop {
-        if cancel.is_cancelled() {
-            return false;
-        }
-        let now = Instant::now();
-        if now >= due {
-            return true;
-        }
-        std::thread::sleep((due - now).min(Duration::from_millis(50)));
-    }
 }

@@ -61,7 +61,9 @@ pub struct Outlet {
     started: Instant,
 }
 
-async fn publisher(
+/// Declare a JSON (`application/json`) publisher on `key` with `congestion`, with one clear
+/// error naming the key.
+pub async fn json_publisher(
     session: &zenoh::Session,
     key: String,
     congestion: CongestionControl,
@@ -80,15 +82,15 @@ impl Outlet {
     pub async fn declare(session: &zenoh::Session, cfg: OutletConfig) -> anyhow::Result<Self> {
         let robot = cfg.robot.as_str();
         let raw = if cfg.publish_raw {
-            Some(publisher(session, keys::raw(robot), CongestionControl::Block).await?)
+            Some(json_publisher(session, keys::raw(robot), CongestionControl::Block).await?)
         } else {
             None
         };
         // Truth is complete too (the accuracy checks compare it sample by sample); log and status
         // are low-rate.
-        let truth = publisher(session, keys::truth(robot), CongestionControl::Block).await?;
-        let log = publisher(session, keys::log(robot), CongestionControl::Block).await?;
-        let status = publisher(session, keys::status(robot), CongestionControl::Drop).await?;
+        let truth = json_publisher(session, keys::truth(robot), CongestionControl::Block).await?;
+        let log = json_publisher(session, keys::log(robot), CongestionControl::Block).await?;
+        let status = json_publisher(session, keys::status(robot), CongestionControl::Drop).await?;
         let alive = keys::alive(robot, cfg.service);
         let token = session
             .liveliness()

@@ -223,8 +223,9 @@ fn read_file(
     }
 }
 
-/// Sleep until `due`; false if cancelled first.
-fn sleep_until(due: Instant, cancel: &CancellationToken) -> bool {
+/// Sleep the current (blocking) thread until `due`, waking every 50 ms to check `cancel`;
+/// false if cancelled first. Shared by replay and the live simulator.
+pub(crate) fn sleep_until(due: Instant, cancel: &CancellationToken) -> bool {
     loop {
         if cancel.is_cancelled() {
             return false;

@@ -268,20 +268,6 @@ fn status_of(st: &RobotState, prev: &mut Previous, dt_s: f64, uptime_s: f64) -> 
     }
 }
 
-/// A JSON publisher on `key` with `congestion`.
-async fn declare_output(
-    session: &zenoh::Session,
-    key: String,
-    congestion: CongestionControl,
-) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
-    session
-        .declare_publisher(key.clone())
-        .encoding(zenoh::bytes::Encoding::from(ENCODING_JSON))
-        .congestion_control(congestion)
-        .await
-        .map_err(|e| anyhow::anyhow!("cannot declare publisher {key}: {e}"))
-}
-
 /// The pipeline a robot runs: `--pipeline`, else its config's, else the service default.
 pub fn pipeline_for(cfg: &RobotConfig, opts: &ServiceOptions) -> anyhow::Result<PipelineKind> {
     if let Some(p) = opts.pipeline_override {
@@ -338,12 +324,20 @@ pub async fn run(
         let pipeline = pipeline_for(cfg, &opts)?;
         let io = Arc::new(RobotIo {
             state: Mutex::new(RobotState::new(cfg, pipeline, opts.decimation)),
-            torque: declare_output(&session, keys::torque(id), congestion).await?,
-            pose: declare_output(&session, keys::pose(id), congestion).await?,
-            contact: declare_output(&session, keys::contact(id), congestion).await?,
+            torque: cpe_bridge::outlet::json_publisher(&session, keys::torque(id), congestion)
+                .await?,
+            pose: cpe_bridge::outlet::json_publisher(&session, keys::pose(id), congestion).await?,
+            contact: cpe_bridge::outlet::json_publisher(&session, keys::contact(id), congestion)
+                .await?,
         });
-        status_pubs
-            .push(declare_output(&session, keys::status(id), CongestionControl::Block).await?);
+        status_pubs.push(
+            cpe_bridge::outlet::json_publisher(
+                &session,
+                keys::status(id),
+                CongestionControl::Block,
+            )
+            .await?,
+        );
         let latest_key = keys::latest(id);
         let q_io = Arc::clone(&io);
         let reply_key = latest_key.clone();
