@@ -3,7 +3,8 @@
 //! Each test starts the real binary on loopback (explicit endpoints, free ports) and checks what
 //! it prints and how it exits: a query nobody answers, a bad config, a port in use, and boot
 //! order (an estimator started before its router or its bridge keeps running, estimates once the
-//! other side appears, and stops cleanly on SIGTERM).
+//! other side appears, answers a `query` process that reaches it only through the router, and
+//! stops cleanly on SIGTERM).
 
 use std::io::Read;
 use std::net::TcpListener;
@@ -220,8 +221,9 @@ fn terminate(mut child: Child) {
     assert!(exit.success(), "clean exit on SIGTERM ({exit}): {err}");
 }
 
-/// Open `other` (the late bridge side), publish raw samples for r1 and wait for contact.
-async fn late_side_gets_estimates(other: ZenohArgs) {
+/// Open `other` (the late bridge side), publish raw samples for r1 and wait for contact; the
+/// session is handed back open.
+async fn late_side_gets_estimates(other: ZenohArgs) -> zenoh::Session {
     let session = other.open().await.expect("late session");
     let got = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let got_in = std::sync::Arc::clone(&got);
@@ -263,7 +265,31 @@ async fn late_side_gets_estimates(other: ZenohArgs) {
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
-    session.close().await.expect("close");
+    session
+}
+
+/// `cpe-estimator query r1 --connect <router>`, as the README's lab PC runs it: a separate
+/// process whose query reaches the estimator only through the router.
+async fn query_through(port: u16) -> serde_json::Value {
+    let ep = endpoint(port);
+    let (out, _) = tokio::task::spawn_blocking(move || {
+        run_bounded(
+            &["query", "r1", "--timeout-ms", "3000", "--connect", &ep],
+            Duration::from_secs(30),
+        )
+    })
+    .await
+    .expect("query task");
+    assert!(
+        out.status.success(),
+        "query through the router failed ({}): {}",
+        out.status,
+        stderr_of(&out)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 1, "one robot, one line: {stdout}");
+    serde_json::from_str(lines[0]).expect("query prints JSON")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -292,7 +318,21 @@ async fn boot_order_does_not_matter_and_sigterm_stops_cleanly() {
             }),
             ..ZenohArgs::default()
         };
-        late_side_gets_estimates(other).await;
+        let session = late_side_gets_estimates(other).await;
+        if mode == Mode::Client {
+            // The README's deployment: bridge as router, estimator as its client, the lab PC's
+            // query a third process connected to the router.
+            let latest = query_through(port).await;
+            assert!(
+                latest["contact"]["seq"].is_u64() && latest["pose"]["seq"].is_u64(),
+                "latest has the estimator's contact and pose: {latest}"
+            );
+            assert!(
+                latest["torque"]["left"]["reaction_nm"].is_number(),
+                "latest has the torques: {latest}"
+            );
+        }
+        session.close().await.expect("close");
         terminate(child);
     }
 }
