@@ -161,9 +161,25 @@ impl ZenohArgs {
     /// Open a session, with one clear error if that is impossible (bad endpoint, port in use).
     ///
     /// In client mode this waits until the router answers; race it against a shutdown signal.
+    ///
+    /// zenoh's `open(…).await` is `ready(open(…).wait())`: it runs synchronously inside the
+    /// first poll, and a client's waits there until its router answers, so nothing could race
+    /// it (a shutdown signal, a timer). Here it runs on a thread of its own and the returned
+    /// future really waits: drop it to give up (the thread ends when zenoh does; a session it
+    /// opens after that is closed at once).
     pub async fn open(&self) -> anyhow::Result<zenoh::Session> {
         let config = self.to_config()?;
-        zenoh::open(config).await.map_err(|e| {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        std::thread::Builder::new()
+            .name("zenoh-open".into())
+            .spawn(move || {
+                let _ = tx.send(zenoh::Wait::wait(zenoh::open(config)));
+            })
+            .context("cannot start a thread to open the zenoh session")?;
+        let opened = rx
+            .await
+            .context("the thread opening the zenoh session ended without a result")?;
+        opened.map_err(|e| {
             anyhow::anyhow!(
                 "cannot open zenoh session (mode {}, listen {:?}, connect {:?}): {}",
                 self.mode.unwrap_or(Mode::Peer).as_str(),

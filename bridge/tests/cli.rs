@@ -309,9 +309,10 @@ fn sigterm_shuts_down_gracefully_with_a_summary() {
     assert_eq!(summary["reconnects"], 0);
 }
 
-/// Zenoh clients exit at once when their router is down, by default; ours keep retrying.
+/// Zenoh clients exit at once when their router is down, by default; ours keep retrying, and
+/// SIGTERM still stops them cleanly while they wait.
 #[test]
-fn a_client_whose_router_is_down_keeps_waiting() {
+fn a_client_whose_router_is_down_keeps_waiting_and_stops_on_sigterm() {
     let port = free_port();
     let mut child = bridge(&[
         "serial",
@@ -325,17 +326,27 @@ fn a_client_whose_router_is_down_keeps_waiting() {
         &format!("tcp/127.0.0.1:{port}"),
     ])
     .stderr(Stdio::piped())
-    .stdout(Stdio::null())
+    .stdout(Stdio::piped())
     .spawn()
     .expect("spawn");
     std::thread::sleep(Duration::from_millis(3000));
-    let still_running = child.try_wait().expect("try_wait").is_none();
-    let err = kill_and_stderr(child);
-    assert!(
-        still_running,
-        "the client exited without its router:\n{err}"
-    );
+    if child.try_wait().expect("try_wait").is_some() {
+        let err = kill_and_stderr(child);
+        panic!("the client exited without its router:\n{err}");
+    }
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(killed.success());
+    let out = wait_exit(child, Duration::from_secs(10));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "exit {:?}:\n{err}", out.status);
     assert_eq!(error_lines(&err), 0, "stderr:\n{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim())
+            .unwrap_or_else(|e| panic!("a JSON summary on stdout ({e}):\n{err}"));
+    assert_eq!(summary["samples"], 0);
 }
 
 #[test]

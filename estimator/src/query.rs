@@ -97,7 +97,16 @@ pub async fn query_latest(
 /// `cpe-estimator query`: print each answer as JSON; fail when nothing answers in time.
 pub async fn run(args: QueryArgs) -> anyhow::Result<()> {
     let timeout = Duration::from_millis(args.timeout_ms);
-    let session = args.zenoh.open().await?;
+    // A client's open waits for its router: bound it by the same timeout.
+    let session = tokio::time::timeout(timeout, args.zenoh.open())
+        .await
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "no zenoh router answered at {:?} within {} ms: is it up, and does --connect reach it?",
+                args.zenoh.connect,
+                args.timeout_ms
+            )
+        })??;
     let answers = query_latest(&session, &args.robot, timeout).await;
     if let Err(e) = session.close().await {
         tracing::debug!(cause = %e, "closing the zenoh session");

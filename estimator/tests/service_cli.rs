@@ -336,3 +336,40 @@ async fn boot_order_does_not_matter_and_sigterm_stops_cleanly() {
         terminate(child);
     }
 }
+
+/// A client whose router never comes up still stops cleanly on SIGTERM while it waits.
+#[test]
+fn a_client_waiting_for_its_router_stops_on_sigterm() {
+    let path = write_config("waiting", REFERENCE_TOML);
+    let port = free_port();
+    let child = spawn_run(&path, &["--mode", "client", "--connect", &endpoint(port)]);
+    std::thread::sleep(Duration::from_millis(1500));
+    terminate(child);
+}
+
+/// A client query whose router is down fails within its timeout instead of waiting forever.
+#[test]
+fn a_client_query_without_its_router_fails_within_the_timeout() {
+    let port = free_port();
+    let (out, elapsed) = run_bounded(
+        &[
+            "query",
+            "r1",
+            "--timeout-ms",
+            "700",
+            "--mode",
+            "client",
+            "--connect",
+            &endpoint(port),
+        ],
+        Duration::from_secs(20),
+    );
+    let err = stderr_of(&out);
+    assert!(!out.status.success(), "query must fail without its router");
+    assert!(
+        err.contains("no zenoh router answered") && err.contains("700 ms"),
+        "stderr: {err}"
+    );
+    assert_eq!(err.matches("error: ").count(), 1, "one error: {err}");
+    assert!(elapsed < Duration::from_secs(10), "query took {elapsed:?}");
+}

@@ -21,8 +21,13 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Log(args) => {
             let opts = args.options()?;
-            let session = args.zenoh().open().await?;
             cpe_bridge::app::cancel_on_signals(cancel.clone());
+            // A client waits here for its router; Ctrl-C/SIGTERM still ends it.
+            let zenoh = args.zenoh();
+            let session = tokio::select! {
+                s = zenoh.open() => s?,
+                () = cancel.cancelled() => return Ok(()),
+            };
             let report = cpe_viewer::logger::run(session, opts, cancel).await?;
             tracing::info!(
                 received = report.received,
