@@ -1,7 +1,8 @@
 //! `cpe-bridge`: serial port, replay or simulated robot → Zenoh.
 //!
 //! Thin main: set up tracing, parse the args, open the Zenoh session (racing Ctrl-C/SIGTERM),
-//! and call the library's `run(…, cancel)`: [`cpe_bridge::serial::run`],
+//! and call the library's `run(…, cancel)`: [`cpe_bridge::serial::run_connecting`] (which
+//! reads and records the port while the session is still opening),
 //! [`cpe_bridge::replay::run`] or [`cpe_bridge::live::run_summary`]. `sim --output` writes a
 //! capture file and needs no network.
 
@@ -171,21 +172,24 @@ async fn serve(command: Command) -> anyhow::Result<()> {
         connect = ?zenoh.connect,
         "opening zenoh session"
     );
+    if let Command::Serial(a) = command {
+        // The port is read and recorded while the session opens (a client waits for its
+        // router): nothing the robot sends before then is lost from the record.
+        let opts = cpe_bridge::serial::SerialOptions {
+            record: a.record,
+            status_interval: interval(a.status_interval_s)?,
+            ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
+        };
+        let stats = cpe_bridge::serial::run_connecting(a.zenoh.open(), opts, cancel).await?;
+        print_json(&stats);
+        return Ok(());
+    }
     let session = tokio::select! {
         s = zenoh.open() => s?,
         _ = cancel.cancelled() => return Ok(()),
     };
     let result = match command {
-        Command::Serial(a) => {
-            let opts = cpe_bridge::serial::SerialOptions {
-                record: a.record,
-                status_interval: interval(a.status_interval_s)?,
-                ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
-            };
-            cpe_bridge::serial::run(session.clone(), opts, cancel)
-                .await
-                .map(|stats| print_json(&stats))
-        }
+        Command::Serial(_) => unreachable!("handled above"),
         Command::Replay(a) => {
             use cpe_bridge::replay::{Pace, ReplayOptions};
             let opts = ReplayOptions {

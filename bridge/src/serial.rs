@@ -91,46 +91,149 @@ pub async fn run(
     opts: SerialOptions,
     cancel: CancellationToken,
 ) -> anyhow::Result<SerialStats> {
-    anyhow::ensure!(!opts.robot.is_empty(), "the robot id must not be empty");
-    anyhow::ensure!(opts.baud > 0, "the baud rate must be positive");
-    anyhow::ensure!(
-        opts.queue_capacity > 0,
-        "the queue capacity must be positive"
-    );
-    let recorder = match &opts.record {
-        Some(path) => Some(Recorder::open(path)?),
-        None => None,
+    let reading = Reading::start(opts, &cancel)?;
+    reading.publish(&session).await
+}
+
+/// Like [`run`], but the port is read (and `--record`ed) from the start, while `connect` is
+/// still opening the Zenoh session: a client whose router is not up yet records everything and
+/// queues up to [`SerialOptions::queue_capacity`] events for when it is; beyond that, samples
+/// are dropped and counted, as for any full queue. The session that `connect` opens is closed
+/// at the end. If `cancel` fires before it opens, the counters so far are returned.
+pub async fn run_connecting(
+    connect: impl std::future::Future<Output = anyhow::Result<zenoh::Session>>,
+    opts: SerialOptions,
+    cancel: CancellationToken,
+) -> anyhow::Result<SerialStats> {
+    let robot = opts.robot.clone();
+    let reading = Reading::start(opts, &cancel)?;
+    tokio::pin!(connect);
+    let mut waited = false;
+    let opened = loop {
+        tokio::select! {
+            s = &mut connect => break Some(s),
+            () = cancel.cancelled() => break None,
+            () = tokio::time::sleep(CONNECT_NOTICE), if !waited => {
+                waited = true;
+                tracing::warn!(robot, "zenoh is not connected yet (is the router up?); \
+                    reading and recording the port meanwhile, publishing once connected");
+            }
+        }
     };
-    let outlet = Outlet::declare(
-        &session,
-        OutletConfig {
-            robot: opts.robot.clone(),
-            service: "bridge",
-            source: "serial",
-            publish_raw: true,
-            status_interval: opts.status_interval,
-        },
-    )
-    .await?;
-    let counters = Arc::new(Counters::new());
-    let (tx, rx) = mpsc::channel(opts.queue_capacity);
-    let stop = cancel.child_token();
-    let reader = {
-        let (counters, stop) = (counters.clone(), stop.clone());
-        std::thread::Builder::new()
-            .name(format!("serial-{}", opts.robot))
-            .spawn(move || Reader::new(opts, counters, tx, recorder).run(&stop))
-            .context("cannot start the serial reader thread")?
+    let session = match opened {
+        Some(Ok(session)) => session,
+        Some(Err(e)) => {
+            reading.stop().await?;
+            return Err(e);
+        }
+        None => return reading.stop().await,
     };
-    let published = outlet.run(rx, counters.clone()).await;
-    // The outlet only ends early on a publish error: stop the reader then.
-    stop.cancel();
-    tokio::task::spawn_blocking(move || reader.join())
+    if waited {
+        tracing::info!(robot, "zenoh connected; publishing");
+    }
+    let result = reading.publish(&session).await;
+    if let Err(e) = session.close().await {
+        tracing::warn!(cause = %e, "zenoh session did not close cleanly");
+    }
+    result
+}
+
+/// How long [`run_connecting`] waits for the session before saying so.
+const CONNECT_NOTICE: Duration = Duration::from_secs(1);
+
+/// The reader thread, started, and the queue it fills.
+struct Reading {
+    robot: String,
+    status_interval: Duration,
+    counters: Arc<Counters>,
+    rx: mpsc::Receiver<Event>,
+    stop: CancellationToken,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl Reading {
+    /// Check `opts`, open the record file and start reading the port.
+    fn start(opts: SerialOptions, cancel: &CancellationToken) -> anyhow::Result<Self> {
+        anyhow::ensure!(!opts.robot.is_empty(), "the robot id must not be empty");
+        anyhow::ensure!(opts.baud > 0, "the baud rate must be positive");
+        anyhow::ensure!(
+            opts.queue_capacity > 0,
+            "the queue capacity must be positive"
+        );
+        let recorder = match &opts.record {
+            Some(path) => Some(Recorder::open(path)?),
+            None => None,
+        };
+        let counters = Arc::new(Counters::new());
+        let (tx, rx) = mpsc::channel(opts.queue_capacity);
+        let stop = cancel.child_token();
+        let (robot, status_interval) = (opts.robot.clone(), opts.status_interval);
+        let thread = {
+            let (counters, stop) = (counters.clone(), stop.clone());
+            std::thread::Builder::new()
+                .name(format!("serial-{}", opts.robot))
+                .spawn(move || Reader::new(opts, counters, tx, recorder).run(&stop))
+                .context("cannot start the serial reader thread")?
+        };
+        Ok(Self {
+            robot,
+            status_interval,
+            counters,
+            rx,
+            stop,
+            thread,
+        })
+    }
+
+    /// Declare the outlet on `session` and publish until cancelled (or a publish error).
+    async fn publish(self, session: &zenoh::Session) -> anyhow::Result<SerialStats> {
+        let outlet = Outlet::declare(
+            session,
+            OutletConfig {
+                robot: self.robot.clone(),
+                service: "bridge",
+                source: "serial",
+                publish_raw: true,
+                status_interval: self.status_interval,
+            },
+        )
+        .await;
+        let outlet = match outlet {
+            Ok(outlet) => outlet,
+            Err(e) => {
+                self.stop().await?;
+                return Err(e);
+            }
+        };
+        let Self {
+            counters,
+            rx,
+            stop,
+            thread,
+            ..
+        } = self;
+        let published = outlet.run(rx, counters.clone()).await;
+        // The outlet only ends early on a publish error: stop the reader then.
+        stop.cancel();
+        join(thread).await?;
+        published?;
+        Ok(counters.snapshot())
+    }
+
+    /// Stop the reader without publishing; the counters so far.
+    async fn stop(self) -> anyhow::Result<SerialStats> {
+        self.stop.cancel();
+        join(self.thread).await?;
+        Ok(self.counters.snapshot())
+    }
+}
+
+/// Wait for the reader thread without blocking the runtime.
+async fn join(thread: std::thread::JoinHandle<()>) -> anyhow::Result<()> {
+    tokio::task::spawn_blocking(move || thread.join())
         .await
         .context("serial reader join")?
-        .map_err(|_| anyhow::anyhow!("the serial reader thread panicked"))?;
-    published?;
-    Ok(counters.snapshot())
+        .map_err(|_| anyhow::anyhow!("the serial reader thread panicked"))
 }
 
 /// The `--record` file: complete lines, exactly as received, written through per line.
