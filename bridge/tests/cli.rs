@@ -269,70 +269,20 @@ fn sim_output_is_deterministic() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn sigterm_shuts_down_gracefully_with_a_summary() {
-    let port = free_port();
-    let mut child = bridge(&[
-        "serial",
-        "--port",
-        "/dev/cpe-no-such-port",
-        "--robot",
-        "r1",
-        "--listen",
-        &format!("tcp/127.0.0.1:{port}"),
-    ])
-    .stderr(Stdio::piped())
-    .stdout(Stdio::piped())
-    .spawn()
-    .expect("spawn");
-    std::thread::sleep(Duration::from_millis(1500));
-    assert!(
-        child.try_wait().expect("try_wait").is_none(),
-        "exited early"
-    );
-    let killed = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .expect("kill");
-    assert!(killed.success());
-    let out = wait_exit(child, Duration::from_secs(15));
-    assert!(
-        out.status.success(),
-        "exit after SIGTERM: {:?}\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let summary: serde_json::Value =
-        serde_json::from_str(stdout.trim()).expect("a JSON summary on stdout");
-    assert_eq!(summary["samples"], 0);
-    assert_eq!(summary["reconnects"], 0);
-}
-
-/// Zenoh clients exit at once when their router is down, by default; ours keep retrying, and
-/// SIGTERM still stops them cleanly while they wait.
-#[test]
-fn a_client_whose_router_is_down_keeps_waiting_and_stops_on_sigterm() {
-    let port = free_port();
-    let mut child = bridge(&[
-        "serial",
-        "--port",
-        "/dev/cpe-no-such-port",
-        "--robot",
-        "r1",
-        "--mode",
-        "client",
-        "--connect",
-        &format!("tcp/127.0.0.1:{port}"),
-    ])
-    .stderr(Stdio::piped())
-    .stdout(Stdio::piped())
-    .spawn()
-    .expect("spawn");
-    std::thread::sleep(Duration::from_millis(3000));
+/// `serial` on a port that does not exist, with `zenoh` flags: still running after `wait`, then
+/// SIGTERM ends it within 10 s, successfully, with no error line and a JSON summary on stdout.
+fn serial_until_sigterm(zenoh: &[&str], wait: Duration) -> serde_json::Value {
+    let mut args = vec!["serial", "--port", "/dev/cpe-no-such-port", "--robot", "r1"];
+    args.extend_from_slice(zenoh);
+    let mut child = bridge(&args)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    std::thread::sleep(wait);
     if child.try_wait().expect("try_wait").is_some() {
         let err = kill_and_stderr(child);
-        panic!("the client exited without its router:\n{err}");
+        panic!("{zenoh:?}: exited before SIGTERM:\n{err}");
     }
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
@@ -341,11 +291,33 @@ fn a_client_whose_router_is_down_keeps_waiting_and_stops_on_sigterm() {
     assert!(killed.success());
     let out = wait_exit(child, Duration::from_secs(10));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "exit {:?}:\n{err}", out.status);
+    assert!(
+        out.status.success(),
+        "exit after SIGTERM {:?}:\n{err}",
+        out.status
+    );
     assert_eq!(error_lines(&err), 0, "stderr:\n{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim())
-            .unwrap_or_else(|e| panic!("a JSON summary on stdout ({e}):\n{err}"));
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim())
+        .unwrap_or_else(|e| panic!("a JSON summary on stdout ({e}):\n{err}"))
+}
+
+#[test]
+fn sigterm_shuts_down_gracefully_with_a_summary() {
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let summary = serial_until_sigterm(&["--listen", &listen], Duration::from_millis(1500));
+    assert_eq!(summary["samples"], 0);
+    assert_eq!(summary["reconnects"], 0);
+}
+
+/// Zenoh clients exit at once when their router is down, by default; ours keep retrying, and
+/// SIGTERM still stops them cleanly while they wait.
+#[test]
+fn a_client_whose_router_is_down_keeps_waiting_and_stops_on_sigterm() {
+    let connect = format!("tcp/127.0.0.1:{}", free_port());
+    let summary = serial_until_sigterm(
+        &["--mode", "client", "--connect", &connect],
+        Duration::from_millis(3000),
+    );
     assert_eq!(summary["samples"], 0);
 }
 

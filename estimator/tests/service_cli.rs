@@ -65,33 +65,31 @@ fn stderr_of(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
-#[test]
-fn query_with_nothing_answering_fails_clearly_within_the_timeout() {
-    let port = free_port();
-    let (out, elapsed) = run_bounded(
-        &[
-            "query",
-            "r1",
-            "--timeout-ms",
-            "700",
-            "--connect",
-            &endpoint(port),
-        ],
-        Duration::from_secs(20),
-    );
+/// `query r1 --timeout-ms 700` with `zenoh` flags, which must fail: one error line, nothing on
+/// stdout, and over within 10 s (the timeout plus session start-up and shutdown). Its stderr.
+fn failing_query(zenoh: &[&str]) -> String {
+    let mut args = vec!["query", "r1", "--timeout-ms", "700"];
+    args.extend_from_slice(zenoh);
+    let (out, elapsed) = run_bounded(&args, Duration::from_secs(20));
     let err = stderr_of(&out);
-    assert!(!out.status.success(), "query must fail when nobody answers");
-    assert!(
-        err.contains("no estimator answered cpe/r1/latest within 700 ms"),
-        "stderr: {err}"
-    );
+    assert!(!out.status.success(), "query {zenoh:?} must fail: {err}");
+    assert_eq!(err.matches("error: ").count(), 1, "one error: {err}");
     assert!(
         out.stdout.is_empty(),
         "nothing on stdout: {:?}",
         String::from_utf8_lossy(&out.stdout)
     );
-    // The timeout bounds the wait (plus session start-up and shutdown).
     assert!(elapsed < Duration::from_secs(10), "query took {elapsed:?}");
+    err
+}
+
+#[test]
+fn query_with_nothing_answering_fails_clearly_within_the_timeout() {
+    let err = failing_query(&["--connect", &endpoint(free_port())]);
+    assert!(
+        err.contains("no estimator answered cpe/r1/latest within 700 ms"),
+        "stderr: {err}"
+    );
 }
 
 #[test]
@@ -350,26 +348,9 @@ fn a_client_waiting_for_its_router_stops_on_sigterm() {
 /// A client query whose router is down fails within its timeout instead of waiting forever.
 #[test]
 fn a_client_query_without_its_router_fails_within_the_timeout() {
-    let port = free_port();
-    let (out, elapsed) = run_bounded(
-        &[
-            "query",
-            "r1",
-            "--timeout-ms",
-            "700",
-            "--mode",
-            "client",
-            "--connect",
-            &endpoint(port),
-        ],
-        Duration::from_secs(20),
-    );
-    let err = stderr_of(&out);
-    assert!(!out.status.success(), "query must fail without its router");
+    let err = failing_query(&["--mode", "client", "--connect", &endpoint(free_port())]);
     assert!(
         err.contains("no zenoh router answered") && err.contains("700 ms"),
         "stderr: {err}"
     );
-    assert_eq!(err.matches("error: ").count(), 1, "one error: {err}");
-    assert!(elapsed < Duration::from_secs(10), "query took {elapsed:?}");
 }
