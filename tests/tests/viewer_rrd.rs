@@ -304,6 +304,32 @@ async fn decimate_keeps_one_in_n_per_sample_messages() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A child in a process group of its own, ended with its children (`python -m rerun` runs the
+/// real viewer binary as a subprocess) by SIGTERM to the group when dropped, also on a panic.
+struct ProcessGroup(std::process::Child);
+
+impl ProcessGroup {
+    fn spawn(command: &mut std::process::Command) -> Self {
+        use std::os::unix::process::CommandExt;
+        Self(
+            command
+                .process_group(0)
+                .spawn()
+                .expect("start `python -m rerun` (pip install -r tests/python/requirements.txt)"),
+        )
+    }
+}
+
+impl Drop for ProcessGroup {
+    fn drop(&mut self) {
+        let group = format!("-{}", self.0.id());
+        let _ = std::process::Command::new("kill")
+            .args(["-TERM", "--", &group])
+            .status();
+        let _ = self.0.wait();
+    }
+}
+
 /// `--connect URL` really reaches a Rerun viewer: the official `rerun` CLI (from the
 /// rerun-sdk wheel, `python -m rerun`) runs as a gRPC server saving what it receives.
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
@@ -316,22 +342,22 @@ async fn connect_streams_to_a_real_rerun_server() {
     let _ = std::process::Command::new(&py)
         .args(["-m", "rerun", "analytics", "disable"])
         .output();
-    let mut server = std::process::Command::new(&py)
-        .args([
-            "-m",
-            "rerun",
-            "--serve-grpc",
-            "--bind",
-            "127.0.0.1",
-            "--port",
-        ])
-        .arg(port.to_string())
-        .arg("--save")
-        .arg(&received)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("start `python -m rerun` (pip install -r tests/python/requirements.txt)");
+    let server = ProcessGroup::spawn(
+        std::process::Command::new(&py)
+            .args([
+                "-m",
+                "rerun",
+                "--serve-grpc",
+                "--bind",
+                "127.0.0.1",
+                "--port",
+            ])
+            .arg(port.to_string())
+            .arg("--save")
+            .arg(&received)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null()),
+    );
     tokio::time::sleep(Duration::from_millis(2500)).await;
     let msgs = synthetic_robot("r1", 2000, SyntheticContact::default());
     let opts = LogOptions {
@@ -351,8 +377,7 @@ async fn connect_streams_to_a_real_rerun_server() {
     );
     assert_eq!(remote.queue.dropped, 0);
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    let _ = server.kill();
-    let _ = server.wait();
+    drop(server);
     let v = check_rrd(
         &received,
         &["--robot", "r1", "--require-truth", "--require-blueprint"],

@@ -26,9 +26,11 @@ fi
 free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
 p_web="$(free_port)"
 p_grpc="$(free_port)"
-rerun --serve-web --bind 127.0.0.1 --web-viewer-port "$p_web" --port "$p_grpc" "$rrd" >/tmp/cpe-shot-rerun.log 2>&1 &
+# In a session (and process group) of its own: the `rerun` entry point runs the viewer binary
+# as a subprocess, and the whole group is ended on exit.
+setsid rerun --serve-web --bind 127.0.0.1 --web-viewer-port "$p_web" --port "$p_grpc" "$rrd" >/tmp/cpe-shot-rerun.log 2>&1 &
 rerun_pid=$!
-trap 'kill "$rerun_pid" 2>/dev/null || true' EXIT
+trap 'kill -TERM -- "-$rerun_pid" 2>/dev/null || true' EXIT
 for _ in $(seq 1 100); do
   curl -sf "http://127.0.0.1:$p_web/" >/dev/null 2>&1 && break
   sleep 0.2
