@@ -119,6 +119,11 @@ pub struct ContactEstimator {
     estimate_m: Option<f64>,
     /// Forgetting factor λ = exp(−Δt / memory).
     forget: DecayCache,
+    /// 1 / wheel radius, 1 / re-zero time constant, 1 / noise time constant (no division per
+    /// sample).
+    inv_radius_m: f64,
+    inv_rezero_tc_s: f64,
+    inv_noise_tc_s: f64,
 }
 
 impl ContactEstimator {
@@ -139,6 +144,9 @@ impl ContactEstimator {
             sum_w: 0.0,
             estimate_m: None,
             forget: DecayCache::new(1.0 / p.wls_memory_s),
+            inv_radius_m: 1.0 / p.wheel_radius_m,
+            inv_rezero_tc_s: 1.0 / p.rezero_tc_s,
+            inv_noise_tc_s: 1.0 / p.noise_tc_s,
         }
     }
 
@@ -171,7 +179,7 @@ impl ContactEstimator {
         let p = self.p;
         let tau = raw_nm - self.offset_nm;
         let sum_nm = tau[R] + tau[L];
-        let force_n = sum_nm / p.wheel_radius_m;
+        let force_n = sum_nm * self.inv_radius_m;
         let sigma_n = self.noise_var_n2.sqrt().max(p.noise_floor_n);
         let enter_n = p.min_force_n.max(p.enter_sigmas * sigma_n);
         let exit_n = enter_n * p.exit_ratio;
@@ -219,11 +227,11 @@ impl ContactEstimator {
                 self.estimate_m = None;
             } else if force_n.abs() < 0.5 * enter_n && self.above_s == 0.0 {
                 // Clearly free motion: learn the offsets and the noise level.
-                let beta = (dt_s / p.rezero_tc_s).min(1.0);
+                let beta = (dt_s * self.inv_rezero_tc_s).min(1.0);
                 if p.rezero {
                     self.offset_nm += (raw_nm - self.offset_nm) * beta;
                 }
-                let beta_noise = (dt_s / p.noise_tc_s).min(1.0);
+                let beta_noise = (dt_s * self.inv_noise_tc_s).min(1.0);
                 self.noise_var_n2 += (force_n * force_n - self.noise_var_n2) * beta_noise;
             }
         }

@@ -98,12 +98,20 @@ pub struct DeadReckoning {
     steps_since_exact: u32,
 }
 
-/// (sin x, cos x) by series for small |x|.
+/// (sin x, cos x) by series for small |x|. Multiplies by reciprocal constants: a division by
+/// 6 or 42 is not a multiplication to the compiler, and seven dependent divisions were a fifth
+/// of the estimator's step.
 #[inline]
 fn small_sin_cos(x: f64) -> (f64, f64) {
+    const I6: f64 = 1.0 / 6.0;
+    const I20: f64 = 1.0 / 20.0;
+    const I42: f64 = 1.0 / 42.0;
+    const I12: f64 = 1.0 / 12.0;
+    const I30: f64 = 1.0 / 30.0;
+    const I56: f64 = 1.0 / 56.0;
     let x2 = x * x;
-    let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
-    let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    let s = x * (1.0 - x2 * I6 * (1.0 - x2 * I20 * (1.0 - x2 * I42)));
+    let c = 1.0 - x2 * 0.5 * (1.0 - x2 * I12 * (1.0 - x2 * I30 * (1.0 - x2 * I56)));
     (s, c)
 }
 

@@ -243,10 +243,6 @@ impl Estimator {
         self.stats.lost += tick.lost_before;
         let motor_nm = self.model.motor_nm(s.i_r_ma, s.i_l_ma);
         let command_nm = self.model.motor_nm(s.iref_r_ma, s.iref_l_ma);
-        let mut out = Output {
-            lost_before: tick.lost_before,
-            ..Output::default()
-        };
         let t_s = tick.t_s;
         let seq = tick.seq;
 
@@ -304,32 +300,36 @@ impl Estimator {
             disturbance_nm: obs.disturbance_nm[i] - offset[i],
             reaction_nm: reaction[i],
         };
-        out.torque = TorqueMsg {
-            t_s,
-            seq,
-            left: wheel(L),
-            right: wheel(R),
-        };
-        out.pose = PoseMsg {
-            t_s,
-            seq,
-            x_m: self.pose.x_m,
-            y_m: self.pose.y_m,
-            heading_rad: self.pose.heading_rad,
-            v_m_s,
-            omega_rad_s: yaw_rad_s,
-        };
         let c = contact.unwrap_or_default();
-        out.contact = ContactMsg {
-            t_s,
-            seq,
-            in_contact: c.in_contact,
-            force_n: c.force_n,
-            from_left_m: c.from_left_m,
-            from_right_m: c.from_left_m.map(|x| self.model.track_width_m - x),
-            std_m: c.std_m,
-        };
-        out
+        // One literal, not `Output::default()` patched field by field: the overlapping stores
+        // of the default, read back at once, stalled store forwarding (10 % of the step).
+        Output {
+            torque: TorqueMsg {
+                t_s,
+                seq,
+                left: wheel(L),
+                right: wheel(R),
+            },
+            pose: PoseMsg {
+                t_s,
+                seq,
+                x_m: self.pose.x_m,
+                y_m: self.pose.y_m,
+                heading_rad: self.pose.heading_rad,
+                v_m_s,
+                omega_rad_s: yaw_rad_s,
+            },
+            contact: ContactMsg {
+                t_s,
+                seq,
+                in_contact: c.in_contact,
+                force_n: c.force_n,
+                from_left_m: c.from_left_m,
+                from_right_m: c.from_left_m.map(|x| self.model.track_width_m - x),
+                std_m: c.std_m,
+            },
+            lost_before: tick.lost_before,
+        }
     }
 
     /// Counters so far.

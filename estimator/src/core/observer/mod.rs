@@ -97,12 +97,16 @@ impl DecayCache {
     /// exp(−rate·Δt).
     #[inline]
     pub fn decay(&mut self, dt_s: f64) -> f64 {
+        // Reciprocal constants: dividing by 3, 5 or 6 is a real division to the compiler.
+        const I3: f64 = 1.0 / 3.0;
+        const I5: f64 = 1.0 / 5.0;
+        const I6: f64 = 1.0 / 6.0;
         let d = -self.rate_per_s * (dt_s - self.base_dt_s);
         if d.abs() < 0.05 {
             let series = 1.0
                 + d * (1.0
-                    + d / 2.0
-                        * (1.0 + d / 3.0 * (1.0 + d / 4.0 * (1.0 + d / 5.0 * (1.0 + d / 6.0)))));
+                    + d * 0.5
+                        * (1.0 + d * I3 * (1.0 + d * 0.25 * (1.0 + d * I5 * (1.0 + d * I6)))));
             self.base_decay * series
         } else {
             self.base_dt_s = dt_s;
