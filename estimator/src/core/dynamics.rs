@@ -17,11 +17,16 @@ pub const R: usize = 0;
 /// Index of the left wheel in every `[R, L]` array.
 pub const L: usize = 1;
 
+/// Where [`fast_tanh`] returns ±1.
+pub const TANH_SATURATED: f64 = 9.0;
+
 /// tanh through one `exp` (libm's `tanh` costs about three times as much): (e^{2x} − 1)/(e^{2x} + 1),
-/// exactly ±1 beyond |x| = 19.5 where tanh rounds to ±1 anyway. Absolute error < 4·10⁻¹⁶.
+/// absolute error < 4·10⁻¹⁶; and ±1 beyond |x| = [`TANH_SATURATED`], where tanh is within
+/// 2e^{−2·9} ≈ 3.05·10⁻⁸ of it. Friction is evaluated every sample and a wheel turning faster than
+/// 9 smoothing speeds (4.5 rad/s by default) is the common case: no `exp` there.
 #[inline]
 pub fn fast_tanh(x: f64) -> f64 {
-    if x.abs() > 19.5 {
+    if x.abs() > TANH_SATURATED {
         return x.signum();
     }
     let t = (2.0 * x).exp();
@@ -189,7 +194,12 @@ mod tests {
     fn fast_tanh_matches_tanh() {
         for k in -40_000..=40_000 {
             let x = f64::from(k) * 1e-3;
-            assert!((fast_tanh(x) - x.tanh()).abs() < 1e-15, "x = {x}");
+            let tol = if x.abs() > TANH_SATURATED {
+                2.0 * (-2.0 * TANH_SATURATED).exp()
+            } else {
+                1e-15
+            };
+            assert!((fast_tanh(x) - x.tanh()).abs() < tol, "x = {x}");
         }
         assert_eq!(fast_tanh(1e300), 1.0);
         assert_eq!(fast_tanh(-1e300), -1.0);
