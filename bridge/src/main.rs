@@ -172,24 +172,19 @@ async fn serve(command: Command) -> anyhow::Result<()> {
         connect = ?zenoh.connect,
         "opening zenoh session"
     );
-    if let Command::Serial(a) = command {
-        // The port is read and recorded while the session opens (a client waits for its
-        // router): nothing the robot sends before then is lost from the record.
-        let opts = cpe_bridge::serial::SerialOptions {
-            record: a.record,
-            status_interval: interval(a.status_interval_s)?,
-            ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
-        };
-        let stats = cpe_bridge::serial::run_connecting(a.zenoh.open(), opts, cancel).await?;
-        print_json(&stats);
-        return Ok(());
-    }
-    let session = tokio::select! {
-        s = zenoh.open() => s?,
-        _ = cancel.cancelled() => return Ok(()),
-    };
-    let result = match command {
-        Command::Serial(_) => unreachable!("handled above"),
+    match command {
+        Command::Serial(a) => {
+            // The port is read and recorded while the session opens (a client waits for its
+            // router): nothing the robot sends before then is lost from the record.
+            let opts = cpe_bridge::serial::SerialOptions {
+                record: a.record,
+                status_interval: interval(a.status_interval_s)?,
+                ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
+            };
+            let stats = cpe_bridge::serial::run_connecting(a.zenoh.open(), opts, cancel).await?;
+            print_json(&stats);
+            Ok(())
+        }
         Command::Replay(a) => {
             use cpe_bridge::replay::{Pace, ReplayOptions};
             let opts = ReplayOptions {
@@ -201,9 +196,10 @@ async fn serve(command: Command) -> anyhow::Result<()> {
                 status_interval: interval(a.status_interval_s)?,
                 ..ReplayOptions::new(a.input, a.robot)
             };
-            cpe_bridge::replay::run(session.clone(), opts, cancel)
-                .await
-                .map(|summary| print_json(&summary))
+            on_session(&a.zenoh, &cancel, |session| {
+                cpe_bridge::replay::run(session, opts, cancel.clone())
+            })
+            .await
         }
         Command::Sim(a) => {
             let opts = cpe_bridge::live::LiveSimOptions {
@@ -213,11 +209,32 @@ async fn serve(command: Command) -> anyhow::Result<()> {
                 status_interval: interval(a.status_interval_s)?,
                 ..cpe_bridge::live::LiveSimOptions::new(a.scenario, a.seed, a.robot)
             };
-            cpe_bridge::live::run_summary(session.clone(), opts, cancel)
-                .await
-                .map(|summary| print_json(&summary))
+            on_session(&a.zenoh, &cancel, |session| {
+                cpe_bridge::live::run_summary(session, opts, cancel.clone())
+            })
+            .await
         }
+    }
+}
+
+/// Open the session (nothing to do if Ctrl-C comes first), run `service` on it, print its
+/// summary as JSON and close the session.
+async fn on_session<T, F, Fut>(
+    zenoh: &ZenohArgs,
+    cancel: &CancellationToken,
+    service: F,
+) -> anyhow::Result<()>
+where
+    T: serde::Serialize,
+    F: FnOnce(zenoh::Session) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<T>>,
+{
+    let Some(session) = zenoh.open_until_cancelled(cancel).await? else {
+        return Ok(());
     };
+    let result = service(session.clone())
+        .await
+        .map(|summary| print_json(&summary));
     if let Err(e) = session.close().await {
         tracing::warn!(cause = %e, "zenoh session did not close cleanly");
     }

@@ -189,6 +189,19 @@ impl ZenohArgs {
             )
         })
     }
+
+    /// [`ZenohArgs::open`], unless `cancel` fires first (Ctrl-C while a client waits for its
+    /// router): then `None`. Problems that fail at once (a port in use, a bad endpoint) are
+    /// still errors.
+    pub async fn open_until_cancelled(
+        &self,
+        cancel: &tokio_util::sync::CancellationToken,
+    ) -> anyhow::Result<Option<zenoh::Session>> {
+        tokio::select! {
+            () = cancel.cancelled() => Ok(None),
+            opened = self.open() => opened.map(Some),
+        }
+    }
 }
 
 fn set(config: &mut zenoh::Config, key: &str, value: String) -> anyhow::Result<()> {

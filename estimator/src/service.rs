@@ -516,20 +516,6 @@ fn load_one(path: &Path) -> anyhow::Result<RobotConfig> {
     Ok(RobotConfig::load(path)?)
 }
 
-/// Open a session from `zenoh`, racing it against `cancel`: a client's `open` waits until its
-/// router answers ([`ZenohArgs::to_config`] sets `connect/timeout_ms = -1` and
-/// `connect/exit_on_failure = false`), so Ctrl-C must still be able to stop it. Listening
-/// problems (port in use, bad endpoint) fail at once. `None` when cancelled first.
-pub async fn open_session(
-    zenoh: &ZenohArgs,
-    cancel: &CancellationToken,
-) -> anyhow::Result<Option<zenoh::Session>> {
-    tokio::select! {
-        _ = cancel.cancelled() => Ok(None),
-        opened = zenoh.open() => opened.map(Some),
-    }
-}
-
 /// `cpe-estimator run`: load the configs, open the session, serve until `cancel`.
 pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result<()> {
     let robots = load_configs(&args.config)?;
@@ -537,7 +523,8 @@ pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result
     for cfg in &robots {
         pipeline_for(cfg, &opts)?;
     }
-    let Some(session) = open_session(&args.zenoh, &cancel).await? else {
+    // A client waits here for its router (retrying forever); Ctrl-C/SIGTERM still ends it.
+    let Some(session) = args.zenoh.open_until_cancelled(&cancel).await? else {
         return Ok(());
     };
     let result = run(session.clone(), robots, opts, cancel).await;

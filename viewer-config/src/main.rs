@@ -23,10 +23,8 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
             let opts = args.options()?;
             cpe_bridge::app::cancel_on_signals(cancel.clone());
             // A client waits here for its router; Ctrl-C/SIGTERM still ends it.
-            let zenoh = args.zenoh();
-            let session = tokio::select! {
-                s = zenoh.open() => s?,
-                () = cancel.cancelled() => return Ok(()),
+            let Some(session) = args.zenoh().open_until_cancelled(&cancel).await? else {
+                return Ok(());
             };
             let report = cpe_viewer::logger::run(session, opts, cancel).await?;
             tracing::info!(
