@@ -233,15 +233,17 @@ fn forward(from: u16, to: u16) {
                 continue;
             };
             let (a2, b2) = (a.try_clone().expect("clone"), b.try_clone().expect("clone"));
-            std::thread::spawn(move || {
-                let _ = std::io::copy(&mut &a, &mut &b);
-                let _ = b.shutdown(std::net::Shutdown::Write);
-            });
-            std::thread::spawn(move || {
-                let _ = std::io::copy(&mut &b2, &mut &a2);
-                let _ = a2.shutdown(std::net::Shutdown::Write);
-            });
+            pipe(a, b);
+            pipe(b2, a2);
         }
+    });
+}
+
+/// Copy `from` into `to` on a thread until `from` ends, then end `to`'s write side.
+fn pipe(from: std::net::TcpStream, to: std::net::TcpStream) {
+    std::thread::spawn(move || {
+        let _ = std::io::copy(&mut &from, &mut &to);
+        let _ = to.shutdown(std::net::Shutdown::Write);
     });
 }
 
