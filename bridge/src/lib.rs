@@ -1,27 +1,18 @@
 //! # cpe-bridge: from the MBED serial port to Zenoh
 //!
-//! The first stage of the pipeline `serial → bridge → Zenoh → estimator → Zenoh → viewer`.
+//! The first stage of the pipeline `serial → bridge → Zenoh → estimator → Zenoh → viewer`. The
+//! wire format and the payloads are in `cpe-protocol`; the simulated robot in `cpe-sim`.
 //!
-//! * [`wire`]: the MBED wire format v1, a sans-IO [`wire::LineDecoder`] and [`wire::encode`].
-//! * [`msg`]: Zenoh key expressions and the JSON payloads every service shares.
-//! * [`sim`]: the simulated robot, an independent forward simulation that emits wire lines
-//!   and ground truth.
-//! * [`net`]: the Zenoh flags every service shares ([`net::ZenohArgs`]).
-//! * [`serial`], [`replay`], [`live`]: the three bridge services (serial port, recorded
-//!   capture, simulated robot in real time), each a `run(session, opts, cancel)`.
+//! * [`serial`], [`replay`], [`live`]: the three bridge services (a serial port, a recorded
+//!   capture, the simulated robot in real time), each a `run(session, opts, cancel)`.
 //! * [`outlet`]: their common Zenoh side (raw/log/truth/status publishers, liveliness);
-//!   [`status`]: their counters and the `cpe/<robot>/status` payload.
+//!   [`status`]: their live counters and the seq-gap tracker.
 //!
-//! Data flows: port bytes → [`wire::LineDecoder`] → [`wire::Sample`] → [`msg::RawMsg`] →
-//! `cpe/<robot>/raw`.
+//! Data flows: port bytes → [`cpe_protocol::wire::LineDecoder`] → [`cpe_protocol::wire::Sample`]
+//! → [`outlet::Event`] → [`cpe_protocol::msg::RawMsg`] on `cpe/<robot>/raw`.
 
-pub mod app;
 pub mod live;
-pub mod msg;
-pub mod net;
 pub mod outlet;
 pub mod replay;
 pub mod serial;
-pub mod sim;
 pub mod status;
-pub mod wire;

@@ -20,17 +20,19 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use cpe_protocol::status::{BridgeStats, Source};
+use cpe_protocol::wire::{Frame, LineDecoder};
+use cpe_protocol::RobotId;
+use cpe_runtime::io::{is_transient, sleep_until, unix_ns_now};
+use cpe_sim::Simulator;
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
-use crate::msg::unix_ns_now;
 use crate::outlet::{Event, Outlet, OutletConfig};
-use crate::sim::Simulator;
-use crate::status::{BridgeStats, Counters, SeqTracker};
-use crate::wire::{Frame, LineDecoder};
+use crate::status::{Counters, SeqTracker};
 
-/// Options of the live simulated robot. Build with [`LiveSimOptions::new`] or
-/// `..Default::default()`.
+/// Options of the live simulated robot. Build with [`LiveSimOptions::new`], then change
+/// fields.
 #[derive(Debug, Clone)]
 pub struct LiveSimOptions {
     /// Scenario name.
@@ -38,7 +40,7 @@ pub struct LiveSimOptions {
     /// Seed.
     pub seed: u64,
     /// Robot id for `cpe/<robot>/…`.
-    pub robot: String,
+    pub robot: RobotId,
     /// Write wire lines to this serial device instead of publishing `raw` (truth is still
     /// published on Zenoh).
     pub serial_out: Option<PathBuf>,
@@ -50,28 +52,17 @@ pub struct LiveSimOptions {
     pub status_interval: Duration,
 }
 
-impl Default for LiveSimOptions {
-    fn default() -> Self {
-        Self {
-            scenario: "straight_center".to_owned(),
-            seed: 1,
-            robot: "r1".to_owned(),
-            serial_out: None,
-            speed: 1.0,
-            baud: 115_200,
-            status_interval: Duration::from_secs(1),
-        }
-    }
-}
-
 impl LiveSimOptions {
     /// Scenario `scenario` with `seed` for `robot`, in real time, published on Zenoh.
-    pub fn new(scenario: impl Into<String>, seed: u64, robot: impl Into<String>) -> Self {
+    pub fn new(scenario: impl Into<String>, seed: u64, robot: RobotId) -> Self {
         Self {
             scenario: scenario.into(),
             seed,
-            robot: robot.into(),
-            ..Self::default()
+            robot,
+            serial_out: None,
+            speed: 1.0,
+            baud: crate::serial::DEFAULT_BAUD,
+            status_interval: Duration::from_secs(1),
         }
     }
 }
@@ -110,7 +101,6 @@ pub async fn run_summary(
         "--speed must be a positive number, got {}",
         opts.speed
     );
-    anyhow::ensure!(!opts.robot.is_empty(), "the robot id must not be empty");
     // Fail early on an unknown scenario, before declaring anything.
     Simulator::new(&opts.scenario, opts.seed)?;
     let serial_out = opts.serial_out.is_some();
@@ -118,10 +108,10 @@ pub async fn run_summary(
         &session,
         OutletConfig {
             robot: opts.robot.clone(),
-            service: if serial_out { "sim" } else { "bridge" },
-            source: "sim",
+            source: Source::Sim,
             publish_raw: !serial_out,
             status_interval: opts.status_interval,
+            line_capacity_bytes_per_s: None,
         },
     )
     .await?;
@@ -179,7 +169,7 @@ fn step_real_time(
     while let Some(output) = sim.next_sample() {
         let due = start + Duration::from_secs_f64(summary.periods as f64 * period_s);
         summary.periods += 1;
-        if !crate::replay::sleep_until(due, cancel) {
+        if !sleep_until(due, cancel) {
             return Ok(summary);
         }
         summary.max_late_s = summary.max_late_s.max(due.elapsed().as_secs_f64());
@@ -194,6 +184,7 @@ fn step_real_time(
                 {
                     return Ok(summary);
                 }
+                counters.add_bytes(output.wire.len());
                 if output.sample.is_some() {
                     counters.add_sample();
                 }
@@ -202,17 +193,14 @@ fn step_real_time(
                 let rx_unix_ns = unix_ns_now();
                 // The wire bytes carry the firmware text and corrupted lines: treat them as the
                 // serial bridge would. The sample itself is taken as sent.
+                counters.add_bytes(output.wire.len());
                 decoder.extend(&output.wire);
                 while let Some(frame) = decoder.next_frame() {
-                    match frame {
-                        Frame::Sample(_) => {}
-                        Frame::Text(text) => {
-                            counters.add_text();
-                            if tx.blocking_send(Event::Text(text, rx_unix_ns)).is_err() {
-                                return Ok(summary);
-                            }
+                    counters.add_frame(&frame);
+                    if let Frame::Text(text) = frame {
+                        if tx.blocking_send(Event::Text(text, rx_unix_ns)).is_err() {
+                            return Ok(summary);
                         }
-                        Frame::Bad(e) => counters.add_bad(e),
                     }
                 }
                 if let Some(sample) = output.sample {
@@ -247,14 +235,7 @@ fn write_fully(
         match port.write(rest) {
             Ok(0) => return Err(std::io::ErrorKind::WriteZero.into()),
             Ok(n) => rest = &rest[n..],
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::Interrupted
-                        | std::io::ErrorKind::WouldBlock
-                ) =>
-            {
+            Err(e) if is_transient(&e) => {
                 if !warned {
                     warned = true;
                     tracing::warn!("serial output is full: is anything reading the other end?");

@@ -9,11 +9,13 @@
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use cpe_bridge::net::ZenohArgs;
+use cpe_bridge::serial::DEFAULT_BAUD;
+use cpe_protocol::RobotId;
+use cpe_runtime::flags::positive_number;
+use cpe_runtime::{StatusArgs, ZenohArgs};
 use tokio_util::sync::CancellationToken;
 
 #[derive(Debug, Parser)]
@@ -52,18 +54,17 @@ struct SerialArgs {
     /// Serial port path, preferably /dev/serial/by-id/usb-… (stable across replugs).
     #[arg(long, value_name = "PATH")]
     port: PathBuf,
-    /// Baud rate of the MBED port.
-    #[arg(long, value_name = "N", default_value_t = 115_200)]
+    /// Baud rate of the MBED port (the reference firmware's; 1 kHz of lines needs > 650 kbit/s).
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_BAUD)]
     baud: u32,
-    /// Robot id: samples go to cpe/<ID>/raw.
+    /// Robot id (letters, digits, '-', '_'): samples go to cpe/<ID>/raw.
     #[arg(long, value_name = "ID")]
-    robot: String,
+    robot: RobotId,
     /// Append the raw lines, exactly as received, to FILE (written through per line).
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
-    /// Period of cpe/<robot>/status, s.
-    #[arg(long, value_name = "S", default_value_t = 1.0)]
-    status_interval_s: f64,
+    #[command(flatten)]
+    status: StatusArgs,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -73,18 +74,18 @@ struct ReplayArgs {
     /// The capture: raw lines as they came off the port (e.g. a --record file).
     #[arg(long, value_name = "FILE")]
     input: PathBuf,
-    /// Robot id: samples go to cpe/<ID>/raw.
+    /// Robot id (letters, digits, '-', '_'): samples go to cpe/<ID>/raw.
     #[arg(long, value_name = "ID")]
-    robot: String,
+    robot: RobotId,
     /// Time scale: 2 replays twice as fast as recorded.
-    #[arg(long, value_name = "X", default_value_t = 1.0, conflicts_with = "max")]
+    #[arg(long, value_name = "X", default_value = "1", conflicts_with = "max",
+          value_parser = positive_number, allow_negative_numbers = true)]
     speed: f64,
     /// As fast as possible (no pacing, still no drops).
     #[arg(long)]
     max: bool,
-    /// Period of cpe/<robot>/status, s.
-    #[arg(long, value_name = "S", default_value_t = 1.0)]
-    status_interval_s: f64,
+    #[command(flatten)]
+    status: StatusArgs,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -107,9 +108,10 @@ struct SimArgs {
     /// Write the scenario's nominal robot config (TOML) here (then run live unless --output).
     #[arg(long)]
     config_out: Option<PathBuf>,
-    /// Robot id: live samples go to cpe/<ID>/raw and cpe/<ID>/truth.
+    /// Robot id (letters, digits, '-', '_'): live samples go to cpe/<ID>/raw and
+    /// cpe/<ID>/truth.
     #[arg(long, default_value = "r1")]
-    robot: String,
+    robot: RobotId,
     /// List the scenarios and exit.
     #[arg(long)]
     list: bool,
@@ -119,21 +121,21 @@ struct SimArgs {
     #[arg(long, value_name = "PATH", conflicts_with = "output")]
     serial_out: Option<PathBuf>,
     /// Live: baud rate set on --serial-out.
-    #[arg(long, default_value_t = 115_200)]
+    #[arg(long, default_value_t = DEFAULT_BAUD)]
     baud: u32,
     /// Live: real-time factor (2 = twice as fast).
-    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    #[arg(long, value_name = "X", default_value = "1", value_parser = positive_number,
+          allow_negative_numbers = true)]
     speed: f64,
-    /// Period of cpe/<robot>/status, s.
-    #[arg(long, value_name = "S", default_value_t = 1.0)]
-    status_interval_s: f64,
+    #[command(flatten)]
+    status: StatusArgs,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
 
 fn main() -> std::process::ExitCode {
-    cpe_bridge::app::init_logging();
-    cpe_bridge::app::exit_code(real_main(Cli::parse()))
+    cpe_runtime::app::init_logging();
+    cpe_runtime::app::exit_code(real_main(Cli::parse()))
 }
 
 fn real_main(cli: Cli) -> anyhow::Result<()> {
@@ -149,18 +151,9 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
         .block_on(serve(cli.command))
 }
 
-fn interval(s: f64) -> anyhow::Result<Duration> {
-    Duration::try_from_secs_f64(s)
-        .ok()
-        .filter(|d| !d.is_zero())
-        .with_context(|| {
-            format!("--status-interval-s must be a positive number of seconds, got {s}")
-        })
-}
-
 async fn serve(command: Command) -> anyhow::Result<()> {
     let cancel = CancellationToken::new();
-    cpe_bridge::app::cancel_on_signals(cancel.clone());
+    cpe_runtime::app::cancel_on_signals(cancel.clone());
     let zenoh = match &command {
         Command::Serial(a) => &a.zenoh,
         Command::Replay(a) => &a.zenoh,
@@ -178,7 +171,7 @@ async fn serve(command: Command) -> anyhow::Result<()> {
             // router): nothing the robot sends before then is lost from the record.
             let opts = cpe_bridge::serial::SerialOptions {
                 record: a.record,
-                status_interval: interval(a.status_interval_s)?,
+                status_interval: a.status.status_interval,
                 ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
             };
             let stats = cpe_bridge::serial::run_connecting(a.zenoh.open(), opts, cancel).await?;
@@ -193,7 +186,7 @@ async fn serve(command: Command) -> anyhow::Result<()> {
                 } else {
                     Pace::Speed(a.speed)
                 },
-                status_interval: interval(a.status_interval_s)?,
+                status_interval: a.status.status_interval,
                 ..ReplayOptions::new(a.input, a.robot)
             };
             on_session(&a.zenoh, &cancel, |session| {
@@ -206,7 +199,7 @@ async fn serve(command: Command) -> anyhow::Result<()> {
                 serial_out: a.serial_out,
                 speed: a.speed,
                 baud: a.baud,
-                status_interval: interval(a.status_interval_s)?,
+                status_interval: a.status.status_interval,
                 ..cpe_bridge::live::LiveSimOptions::new(a.scenario, a.seed, a.robot)
             };
             on_session(&a.zenoh, &cancel, |session| {
@@ -252,16 +245,26 @@ fn print_json(value: &impl serde::Serialize) {
 /// The file side of `sim`: `--list`, `--config-out` and `--output`. True if nothing is left to
 /// do (no live run).
 fn sim_files(args: &SimArgs) -> anyhow::Result<bool> {
-    use cpe_bridge::sim::{write_capture, Simulator};
+    use cpe_sim::{scenario::REGISTRY, write_capture, Simulator};
     if args.list {
-        for name in Simulator::scenario_names() {
-            println!("{name}");
+        let width = REGISTRY.iter().map(|e| e.name.len()).max().unwrap_or(0);
+        for e in REGISTRY {
+            println!("{:width$}  {}", e.name, e.about);
         }
         return Ok(true);
     }
     if let Some(path) = &args.config_out {
         let sim = Simulator::new(&args.scenario, args.seed)?;
-        std::fs::write(path, sim.nominal_config_toml(&args.robot))
+        let text = sim
+            .nominal_config(args.robot.clone())
+            .to_toml_string()
+            .context("cannot write the nominal config")?;
+        let header = format!(
+            "# The nominal config of the simulated scenario `{}`: the robot as the estimator is \
+             told it is.\n",
+            args.scenario
+        );
+        std::fs::write(path, header + &text)
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     let Some(output) = &args.output else {

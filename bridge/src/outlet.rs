@@ -16,13 +16,16 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use cpe_protocol::msg::{LogMsg, RawMsg, TruthMsg};
+use cpe_protocol::status::{BridgeStatus, Source, StatusMsg};
+use cpe_protocol::wire::Sample;
+use cpe_protocol::{keys, RobotId};
+use cpe_runtime::publish::{json_publisher, liveliness_token, put_json_or_warn};
+use cpe_runtime::ZenohContext;
 use tokio::sync::mpsc;
-use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 
-use crate::msg::{keys, LogMsg, RawMsg, TruthMsg};
-use crate::status::{BridgeStatus, Counters};
-use crate::wire::Sample;
+use crate::status::Counters;
 
 /// What a reader hands to the outlet.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,16 +42,33 @@ pub enum Event {
 #[derive(Debug, Clone)]
 pub struct OutletConfig {
     /// Robot id for `cpe/<robot>/…`.
-    pub robot: String,
-    /// `service` field of the status and the liveliness token name.
-    pub service: &'static str,
-    /// `source` field of the status.
-    pub source: &'static str,
-    /// Declare the raw publisher (false for `sim --serial-out`).
+    pub robot: RobotId,
+    /// Where the samples come from (the status's `source`).
+    pub source: Source,
+    /// Declare the raw publisher. False for `sim --serial-out`, which writes a serial device
+    /// instead: its status then says `"service": "sim"` and its token is `alive/sim`.
     pub publish_raw: bool,
     /// Status period.
     pub status_interval: Duration,
+    /// Bytes per second the source can carry (a serial line: baud / 10), to warn when the stream
+    /// comes close to it; `None` for sources without a limit.
+    pub line_capacity_bytes_per_s: Option<f64>,
 }
+
+impl OutletConfig {
+    /// The service name: `bridge` when publishing `raw`, else `sim`.
+    pub fn service(&self) -> &'static str {
+        if self.publish_raw {
+            "bridge"
+        } else {
+            "sim"
+        }
+    }
+}
+
+/// A stream above this fraction of its line's capacity is warned about: a UART that full
+/// delays and drops bytes.
+pub const LINE_CAPACITY_WARN_FRACTION: f64 = 0.9;
 
 /// Declared publishers and the liveliness token of one bridge-side service.
 pub struct Outlet {
@@ -61,26 +81,10 @@ pub struct Outlet {
     started: Instant,
 }
 
-/// Declare a JSON (`application/json`) publisher on `key` with `congestion`, with one clear
-/// error naming the key.
-pub async fn json_publisher(
-    session: &zenoh::Session,
-    key: String,
-    congestion: CongestionControl,
-) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
-    session
-        .declare_publisher(key.clone())
-        .encoding(Encoding::APPLICATION_JSON)
-        .congestion_control(congestion)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("cannot declare publisher on {key}"))
-}
-
 impl Outlet {
     /// Declare the publishers and the liveliness token.
     pub async fn declare(session: &zenoh::Session, cfg: OutletConfig) -> anyhow::Result<Self> {
-        let robot = cfg.robot.as_str();
+        let robot = &cfg.robot;
         let raw = if cfg.publish_raw {
             Some(json_publisher(session, keys::raw(robot), CongestionControl::Block).await?)
         } else {
@@ -91,13 +95,7 @@ impl Outlet {
         let truth = json_publisher(session, keys::truth(robot), CongestionControl::Block).await?;
         let log = json_publisher(session, keys::log(robot), CongestionControl::Block).await?;
         let status = json_publisher(session, keys::status(robot), CongestionControl::Drop).await?;
-        let alive = keys::alive(robot, cfg.service);
-        let token = session
-            .liveliness()
-            .declare_token(alive.clone())
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("cannot declare liveliness token {alive}"))?;
+        let token = liveliness_token(session, keys::alive(robot, cfg.service())).await?;
         Ok(Self {
             cfg,
             raw,
@@ -117,7 +115,7 @@ impl Outlet {
     ) -> anyhow::Result<()> {
         let mut tick = tokio::time::interval(self.cfg.status_interval);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let mut last = (Instant::now(), counters.snapshot().samples);
+        let mut last = Last::new(&counters);
         loop {
             tokio::select! {
                 ev = rx.recv() => match ev {
@@ -134,13 +132,12 @@ impl Outlet {
         token
             .undeclare()
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .context("cannot undeclare liveliness token")?;
+            .zenoh_context(|| "cannot undeclare liveliness token")?;
         Ok(())
     }
 
     async fn publish(&self, ev: Event, counters: &Counters) -> anyhow::Result<()> {
-        let robot = self.cfg.robot.as_str();
+        let robot = &self.cfg.robot;
         match ev {
             Event::Sample(sample, rx_unix_ns) => {
                 let Some(raw) = &self.raw else { return Ok(()) };
@@ -148,48 +145,68 @@ impl Outlet {
                 let payload = serde_json::to_vec(&msg).context("encode raw sample")?;
                 raw.put(payload)
                     .await
-                    .map_err(|e| anyhow::anyhow!("{e}"))
-                    .with_context(|| format!("cannot publish on {}", keys::raw(robot)))?;
+                    .zenoh_context(|| format!("cannot publish on {}", keys::raw(robot)))?;
                 counters.add_sample();
-                tracing::trace!(robot, seq = sample.seq, "raw sample published");
+                tracing::trace!(%robot, seq = sample.seq, "raw sample published");
             }
             Event::Text(text, rx_unix_ns) => {
-                tracing::info!(robot, text = %text, "firmware");
-                let payload =
-                    serde_json::to_vec(&LogMsg { rx_unix_ns, text }).context("encode log line")?;
-                if let Err(e) = self.log.put(payload).await {
-                    tracing::warn!(robot, cause = %e, "cannot publish firmware text");
-                }
+                tracing::info!(%robot, text = %text, "firmware");
+                put_json_or_warn(&self.log, &LogMsg { rx_unix_ns, text }).await;
             }
             Event::Truth(truth) => {
                 let payload = serde_json::to_vec(&truth).context("encode truth")?;
                 self.truth
                     .put(payload)
                     .await
-                    .map_err(|e| anyhow::anyhow!("{e}"))
-                    .with_context(|| format!("cannot publish on {}", keys::truth(robot)))?;
+                    .zenoh_context(|| format!("cannot publish on {}", keys::truth(robot)))?;
             }
         }
         Ok(())
     }
 
-    async fn publish_status(&self, counters: &Counters, last: &mut (Instant, u64)) {
+    async fn publish_status(&self, counters: &Counters, last: &mut Last) {
         let stats = counters.snapshot();
         let now = Instant::now();
-        let dt_s = now.duration_since(last.0).as_secs_f64();
-        let rate_hz = if dt_s > 0.0 {
-            (stats.samples - last.1) as f64 / dt_s
-        } else {
-            0.0
+        let dt_s = now.duration_since(last.at).as_secs_f64();
+        let per_s = |now: u64, before: u64| {
+            if dt_s > 0.0 {
+                now.saturating_sub(before) as f64 / dt_s
+            } else {
+                0.0
+            }
         };
-        *last = (now, stats.samples);
+        let rate_hz = per_s(stats.samples, last.samples);
+        let bytes_per_s = per_s(stats.bytes, last.bytes);
+        *last = Last {
+            at: now,
+            samples: stats.samples,
+            bytes: stats.bytes,
+            warned_capacity: last.warned_capacity,
+        };
+        if let Some(capacity) = self.cfg.line_capacity_bytes_per_s {
+            let full = bytes_per_s > LINE_CAPACITY_WARN_FRACTION * capacity;
+            let due = last
+                .warned_capacity
+                .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(60));
+            if full && due {
+                last.warned_capacity = Some(now);
+                tracing::warn!(
+                    robot = %self.cfg.robot,
+                    bytes_per_s = bytes_per_s.round(),
+                    capacity_bytes_per_s = capacity.round(),
+                    "the serial stream is at {:.0} % of the line's capacity: is --baud the \
+                     firmware's rate (921600 for 1 kHz)? A full UART delays and drops bytes",
+                    100.0 * bytes_per_s / capacity
+                );
+            }
+        }
         let status = BridgeStatus {
-            service: self.cfg.service.to_owned(),
-            source: self.cfg.source.to_owned(),
+            source: self.cfg.source,
             robot: self.cfg.robot.clone(),
             stats,
             port_connected: counters.port_connected(),
             rate_hz,
+            bytes_per_s,
             uptime_s: now.duration_since(self.started).as_secs_f64(),
         };
         tracing::debug!(
@@ -200,13 +217,31 @@ impl Outlet {
             dropped = stats.dropped,
             "status"
         );
-        match serde_json::to_vec(&status) {
-            Ok(payload) => {
-                if let Err(e) = self.status.put(payload).await {
-                    tracing::warn!(robot = %self.cfg.robot, cause = %e, "cannot publish status");
-                }
-            }
-            Err(e) => tracing::warn!(cause = %e, "cannot encode status"),
+        let msg = if self.cfg.publish_raw {
+            StatusMsg::Bridge(status)
+        } else {
+            StatusMsg::Sim(status)
+        };
+        put_json_or_warn(&self.status, &msg).await;
+    }
+}
+
+/// Counters at the previous status, for rates.
+struct Last {
+    at: Instant,
+    samples: u64,
+    bytes: u64,
+    warned_capacity: Option<Instant>,
+}
+
+impl Last {
+    fn new(counters: &Counters) -> Self {
+        let s = counters.snapshot();
+        Self {
+            at: Instant::now(),
+            samples: s.samples,
+            bytes: s.bytes,
+            warned_capacity: None,
         }
     }
 }

@@ -17,13 +17,15 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use cpe_protocol::status::{BridgeStats, Source};
+use cpe_protocol::wire::{Frame, LineDecoder};
+use cpe_protocol::RobotId;
+use cpe_runtime::io::{sleep_until, unix_ns_now};
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
-use crate::msg::unix_ns_now;
 use crate::outlet::{Event, Outlet, OutletConfig};
-use crate::status::{BridgeStats, Counters, SeqTracker};
-use crate::wire::{Frame, LineDecoder};
+use crate::status::{Counters, SeqTracker};
 
 /// How fast to replay.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,37 +36,27 @@ pub enum Pace {
     Max,
 }
 
-/// Options of a replay. Build with [`ReplayOptions::new`] or `..Default::default()`.
+/// Options of a replay. Build with [`ReplayOptions::new`], then change fields.
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
     /// The capture, raw lines exactly as they came off the port (e.g. a `--record` file).
     pub input: PathBuf,
     /// Robot id for `cpe/<robot>/…`.
-    pub robot: String,
+    pub robot: RobotId,
     /// Timing.
     pub pace: Pace,
     /// Period of `cpe/<robot>/status`.
     pub status_interval: Duration,
 }
 
-impl Default for ReplayOptions {
-    fn default() -> Self {
-        Self {
-            input: PathBuf::new(),
-            robot: "r1".to_owned(),
-            pace: Pace::Speed(1.0),
-            status_interval: Duration::from_secs(1),
-        }
-    }
-}
-
 impl ReplayOptions {
     /// Replay `input` for `robot` in real time.
-    pub fn new(input: impl Into<PathBuf>, robot: impl Into<String>) -> Self {
+    pub fn new(input: impl Into<PathBuf>, robot: RobotId) -> Self {
         Self {
             input: input.into(),
-            robot: robot.into(),
-            ..Self::default()
+            robot,
+            pace: Pace::Speed(1.0),
+            status_interval: Duration::from_secs(1),
         }
     }
 }
@@ -116,17 +108,16 @@ pub async fn run(
             "--speed must be a positive number, got {x}"
         );
     }
-    anyhow::ensure!(!opts.robot.is_empty(), "the robot id must not be empty");
     let file = File::open(&opts.input)
         .with_context(|| format!("cannot open capture {}", opts.input.display()))?;
     let outlet = Outlet::declare(
         &session,
         OutletConfig {
             robot: opts.robot.clone(),
-            service: "bridge",
-            source: "replay",
+            source: Source::Replay,
             publish_raw: true,
             status_interval: opts.status_interval,
+            line_capacity_bytes_per_s: None,
         },
     )
     .await?;
@@ -161,6 +152,21 @@ pub async fn run(
         complete,
         "replay finished"
     );
+    if complete && summary.stats.samples == 0 {
+        anyhow::bail!(
+            "{} holds no valid sample ({} bytes: {} bad lines{}, {} firmware text lines, {} blank \
+             lines): is it a capture of the MBED stream (a `cpe-bridge serial --record` file)?",
+            opts.input.display(),
+            summary.stats.bytes,
+            summary.stats.bad_lines,
+            match summary.stats.bad_by_kind.describe() {
+                d if d.is_empty() => String::new(),
+                d => format!(" [{d}]"),
+            },
+            summary.stats.text_lines,
+            summary.stats.blank_lines,
+        );
+    }
     Ok(summary)
 }
 
@@ -187,11 +193,13 @@ fn read_file(
                 return Err(e).with_context(|| format!("cannot read {}", opts.input.display()))
             }
         };
+        counters.add_bytes(n);
         decoder.extend(&buf[..n]);
         while let Some(frame) = decoder.next_frame() {
             if cancel.is_cancelled() {
                 return Ok((offset_us, false));
             }
+            counters.add_frame(&frame);
             let ev = match frame {
                 Frame::Sample(sample) => {
                     offset_us = clock.offset_us(sample.t_us);
@@ -205,12 +213,9 @@ fn read_file(
                     counters.add_seq_event(seq.observe(sample.seq));
                     Event::Sample(sample, unix_ns_now())
                 }
-                Frame::Text(text) => {
-                    counters.add_text();
-                    Event::Text(text, unix_ns_now())
-                }
+                Frame::Text(text) => Event::Text(text, unix_ns_now()),
+                Frame::Blank => continue,
                 Frame::Bad(e) => {
-                    counters.add_bad(e);
                     tracing::debug!(robot = %opts.robot, cause = %e, "bad line dropped");
                     continue;
                 }
@@ -220,21 +225,6 @@ fn read_file(
                 return Ok((offset_us, false));
             }
         }
-    }
-}
-
-/// Sleep the current (blocking) thread until `due`, waking every 50 ms to check `cancel`;
-/// false if cancelled first. Shared by replay and the live simulator.
-pub(crate) fn sleep_until(due: Instant, cancel: &CancellationToken) -> bool {
-    loop {
-        if cancel.is_cancelled() {
-            return false;
-        }
-        let now = Instant::now();
-        if now >= due {
-            return true;
-        }
-        std::thread::sleep((due - now).min(Duration::from_millis(50)));
     }
 }
 

@@ -23,18 +23,27 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use cpe_protocol::status::Source;
+use cpe_protocol::wire::{Frame, LineDecoder};
+use cpe_protocol::RobotId;
+use cpe_runtime::io::{is_transient, sleep_cancellable, unix_ns_now};
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
-use crate::msg::unix_ns_now;
 use crate::outlet::{Event, Outlet, OutletConfig};
 use crate::status::{Counters, SeqEvent, SeqTracker};
-use crate::wire::{Frame, LineDecoder};
 
 /// Counters of a finished (or running) serial bridge (the same counters as the status).
-pub type SerialStats = crate::status::BridgeStats;
+pub type SerialStats = cpe_protocol::status::BridgeStats;
 
-/// Options of the serial bridge. Build with [`SerialOptions::new`] or `..Default::default()`.
+/// The firmware's baud rate: a 1 kHz stream of ~65-byte lines needs about 650 kbit/s with 8N1
+/// framing (10 bits a byte), which 921600 carries and 115200 cannot.
+pub const DEFAULT_BAUD: u32 = 921_600;
+
+/// While the port is missing, how often the WARN that says so is repeated.
+pub const MISSING_WARN_EVERY: Duration = Duration::from_secs(30);
+
+/// Options of the serial bridge. Build with [`SerialOptions::new`], then change fields.
 #[derive(Debug, Clone)]
 pub struct SerialOptions {
     /// Port path, e.g. `/dev/serial/by-id/usb-mbed_…` (stable across replugs) or a pty.
@@ -42,7 +51,7 @@ pub struct SerialOptions {
     /// Baud rate.
     pub baud: u32,
     /// Robot id for `cpe/<robot>/…`.
-    pub robot: String,
+    pub robot: RobotId,
     /// Append exact raw lines here.
     pub record: Option<PathBuf>,
     /// Period of `cpe/<robot>/status`.
@@ -57,30 +66,19 @@ pub struct SerialOptions {
     pub queue_capacity: usize,
 }
 
-impl Default for SerialOptions {
-    fn default() -> Self {
+impl SerialOptions {
+    /// Options for `port` at `baud` for `robot`, the rest default.
+    pub fn new(port: impl Into<PathBuf>, baud: u32, robot: RobotId) -> Self {
         Self {
-            port: PathBuf::new(),
-            baud: 115_200,
-            robot: "r1".to_owned(),
+            port: port.into(),
+            baud,
+            robot,
             record: None,
             status_interval: Duration::from_secs(1),
             backoff_min: Duration::from_millis(100),
             backoff_max: Duration::from_secs(2),
             read_timeout: Duration::from_millis(100),
             queue_capacity: 16_384,
-        }
-    }
-}
-
-impl SerialOptions {
-    /// Options for `port` at `baud` for `robot`, the rest default.
-    pub fn new(port: impl Into<PathBuf>, baud: u32, robot: impl Into<String>) -> Self {
-        Self {
-            port: port.into(),
-            baud,
-            robot: robot.into(),
-            ..Self::default()
         }
     }
 }
@@ -105,7 +103,7 @@ pub async fn run_connecting(
     opts: SerialOptions,
     cancel: CancellationToken,
 ) -> anyhow::Result<SerialStats> {
-    let robot = opts.robot.clone();
+    let robot = opts.robot.to_string();
     let reading = Reading::start(opts, &cancel)?;
     tokio::pin!(connect);
     let mut waited = false;
@@ -143,7 +141,8 @@ const CONNECT_NOTICE: Duration = Duration::from_secs(1);
 
 /// The reader thread, started, and the queue it fills.
 struct Reading {
-    robot: String,
+    robot: RobotId,
+    baud: u32,
     status_interval: Duration,
     counters: Arc<Counters>,
     rx: mpsc::Receiver<Event>,
@@ -154,8 +153,8 @@ struct Reading {
 impl Reading {
     /// Check `opts`, open the record file and start reading the port.
     fn start(opts: SerialOptions, cancel: &CancellationToken) -> anyhow::Result<Self> {
-        anyhow::ensure!(!opts.robot.is_empty(), "the robot id must not be empty");
         anyhow::ensure!(opts.baud > 0, "the baud rate must be positive");
+        check_could_be_a_port(&opts.port)?;
         anyhow::ensure!(
             opts.queue_capacity > 0,
             "the queue capacity must be positive"
@@ -167,7 +166,7 @@ impl Reading {
         let counters = Arc::new(Counters::new());
         let (tx, rx) = mpsc::channel(opts.queue_capacity);
         let stop = cancel.child_token();
-        let (robot, status_interval) = (opts.robot.clone(), opts.status_interval);
+        let (robot, baud, status_interval) = (opts.robot.clone(), opts.baud, opts.status_interval);
         let thread = {
             let (counters, stop) = (counters.clone(), stop.clone());
             std::thread::Builder::new()
@@ -177,6 +176,7 @@ impl Reading {
         };
         Ok(Self {
             robot,
+            baud,
             status_interval,
             counters,
             rx,
@@ -191,10 +191,11 @@ impl Reading {
             session,
             OutletConfig {
                 robot: self.robot.clone(),
-                service: "bridge",
-                source: "serial",
+                source: Source::Serial,
                 publish_raw: true,
                 status_interval: self.status_interval,
+                // 8N1: ten bits on the line per byte.
+                line_capacity_bytes_per_s: Some(f64::from(self.baud) / 10.0),
             },
         )
         .await;
@@ -226,6 +227,27 @@ impl Reading {
         join(self.thread).await?;
         Ok(self.counters.snapshot())
     }
+}
+
+/// A path that exists but can never be a serial device (a regular file, a folder) is an error
+/// now rather than a port waited for forever. A missing path is fine: the device may be
+/// plugged in later.
+fn check_could_be_a_port(path: &Path) -> anyhow::Result<()> {
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(());
+    };
+    let kind = if meta.is_dir() {
+        "a folder"
+    } else if meta.is_file() {
+        "a regular file"
+    } else {
+        return Ok(());
+    };
+    anyhow::bail!(
+        "--port {} is {kind}, not a serial device (give the MBED's /dev/serial/by-id/usb-… \
+         or /dev/ttyACM… path; to publish a recorded capture, use `cpe-bridge replay --input`)",
+        path.display()
+    )
 }
 
 /// Wait for the reader thread without blocking the runtime.
@@ -334,11 +356,12 @@ impl Reader {
 
     fn run(mut self, cancel: &CancellationToken) {
         let port_name = self.opts.port.display().to_string();
-        let robot = self.opts.robot.clone();
+        let robot = self.opts.robot.to_string();
         let mut backoff = self.opts.backoff_min;
         let mut ever_open = false;
-        // True while we are in a known outage (already warned once).
-        let mut warned = false;
+        // Since when the port is unavailable, and when that was last said (WARN, then again
+        // every MISSING_WARN_EVERY so that a wait is never silent).
+        let mut outage: Option<(Instant, Instant)> = None;
         while !cancel.is_cancelled() {
             let port = serialport::new(port_name.clone(), self.opts.baud)
                 .timeout(self.opts.read_timeout)
@@ -346,12 +369,22 @@ impl Reader {
             let mut port = match port {
                 Ok(port) => port,
                 Err(e) => {
-                    if !warned {
-                        tracing::warn!(robot, port = %port_name, cause = %e,
-                            "cannot open serial port; retrying with backoff");
-                        warned = true;
-                    } else {
-                        tracing::debug!(robot, port = %port_name, cause = %e, "serial port still unavailable");
+                    let now = Instant::now();
+                    match &mut outage {
+                        None => {
+                            tracing::warn!(robot, port = %port_name, cause = %e,
+                                "cannot open serial port; retrying with backoff");
+                            outage = Some((now, now));
+                        }
+                        Some((since, said)) if now.duration_since(*said) >= MISSING_WARN_EVERY => {
+                            tracing::warn!(robot, port = %port_name, cause = %e,
+                                waited_s = now.duration_since(*since).as_secs(),
+                                "still waiting for the serial port");
+                            *said = now;
+                        }
+                        Some(_) => {
+                            tracing::debug!(robot, port = %port_name, cause = %e, "serial port still unavailable");
+                        }
                     }
                     sleep_cancellable(backoff, cancel);
                     backoff = (backoff * 2).min(self.opts.backoff_max);
@@ -379,7 +412,8 @@ impl Reader {
                 Closed::Lost(cause) => {
                     tracing::warn!(robot, port = %port_name, cause = %cause,
                         "serial port lost; reopening with backoff");
-                    warned = true;
+                    let now = Instant::now();
+                    outage = Some((now, now));
                     // Never spin: wait before the first reopen too.
                     sleep_cancellable(backoff, cancel);
                     backoff = (backoff * 2).min(self.opts.backoff_max);
@@ -398,9 +432,7 @@ impl Reader {
             match port.read(&mut buf) {
                 Ok(0) => return Closed::Lost("end of file".into()),
                 Ok(n) => self.ingest(&buf[..n]),
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+                Err(e) if is_transient(&e) => {}
                 // BrokenPipe (hang-up), EIO, ENXIO, ENODEV, …: the device is gone.
                 Err(e) => return Closed::Lost(e.to_string()),
             }
@@ -409,11 +441,13 @@ impl Reader {
 
     fn ingest(&mut self, bytes: &[u8]) {
         let rx_unix_ns = unix_ns_now();
+        self.counters.add_bytes(bytes.len());
         if let Some(r) = &mut self.recorder {
             r.write(bytes);
         }
         self.decoder.extend(bytes);
         while let Some(frame) = self.decoder.next_frame() {
+            self.counters.add_frame(&frame);
             match frame {
                 Frame::Sample(sample) => {
                     let ev = self.seq.observe(sample.seq);
@@ -423,12 +457,9 @@ impl Reader {
                     self.counters.add_seq_event(ev);
                     self.send(Event::Sample(sample, rx_unix_ns));
                 }
-                Frame::Text(text) => {
-                    self.counters.add_text();
-                    self.send(Event::Text(text, rx_unix_ns));
-                }
+                Frame::Text(text) => self.send(Event::Text(text, rx_unix_ns)),
+                Frame::Blank => {}
                 Frame::Bad(e) => {
-                    self.counters.add_bad(e);
                     tracing::debug!(robot = %self.opts.robot, cause = %e, "bad line dropped");
                 }
             }
@@ -458,18 +489,6 @@ impl Reader {
     }
 }
 
-/// Sleep `d`, waking early if `cancel` fires.
-fn sleep_cancellable(d: Duration, cancel: &CancellationToken) {
-    let end = Instant::now() + d;
-    while !cancel.is_cancelled() {
-        let now = Instant::now();
-        if now >= end {
-            return;
-        }
-        std::thread::sleep((end - now).min(Duration::from_millis(20)));
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -491,7 +510,7 @@ mod tests {
     }
 
     fn line(seq: u32) -> Vec<u8> {
-        crate::wire::encode(&crate::wire::Sample {
+        cpe_protocol::wire::encode(&cpe_protocol::wire::Sample {
             seq,
             ..Default::default()
         })
@@ -504,7 +523,7 @@ mod tests {
     ) -> (Option<String>, Vec<Event>, BridgeStatsView) {
         let counters = Arc::new(Counters::new());
         let (tx, mut rx) = mpsc::channel(64);
-        let mut reader = Reader::new(SerialOptions::default(), counters.clone(), tx, None);
+        let mut reader = Reader::new(options(), counters.clone(), tx, None);
         let closed =
             reader.read_until_closed(&mut Script(script.into()), &CancellationToken::new());
         let mut events = Vec::new();
@@ -518,7 +537,11 @@ mod tests {
         (why, events, counters.snapshot())
     }
 
-    type BridgeStatsView = crate::status::BridgeStats;
+    type BridgeStatsView = cpe_protocol::status::BridgeStats;
+
+    fn options() -> SerialOptions {
+        SerialOptions::new("/dev/null", DEFAULT_BAUD, RobotId::new("r1").expect("id"))
+    }
 
     fn os_error(code: i32) -> std::io::Error {
         std::io::Error::from_raw_os_error(code)
@@ -560,7 +583,7 @@ mod tests {
     fn a_full_queue_counts_every_dropped_sample() {
         let counters = Arc::new(Counters::new());
         let (tx, _rx) = mpsc::channel(2);
-        let mut reader = Reader::new(SerialOptions::default(), counters.clone(), tx, None);
+        let mut reader = Reader::new(options(), counters.clone(), tx, None);
         let bytes: Vec<u8> = (0..5).flat_map(line).collect();
         reader.ingest(&bytes);
         assert_eq!(counters.snapshot().dropped, 3);
@@ -572,11 +595,27 @@ mod tests {
     }
 
     #[test]
+    fn files_and_folders_can_never_be_ports_but_missing_paths_can_appear() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let file = dir.path().join("capture.log");
+        std::fs::write(&file, b"$CPE1...\n").expect("write");
+        for (path, kind) in [
+            (dir.path().to_owned(), "a folder"),
+            (file, "a regular file"),
+        ] {
+            let err = check_could_be_a_port(&path)
+                .expect_err("not a port")
+                .to_string();
+            assert!(err.contains(kind), "{err}");
+        }
+        check_could_be_a_port(&dir.path().join("not-plugged-in-yet")).expect("may appear later");
+        check_could_be_a_port(Path::new("/dev/null")).expect("a device");
+    }
+
+    #[test]
     fn recorder_writes_only_complete_lines_and_forgets_cut_ones() {
-        let dir = std::env::temp_dir().join(format!("cpe-rec-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("mkdir");
-        let path = dir.join("rec.txt");
-        let _ = std::fs::remove_file(&path);
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("rec.txt");
         let mut r = Recorder::open(&path).expect("open");
         r.write(b"$A*00\r\n$B");
         assert_eq!(std::fs::read(&path).expect("read"), b"$A*00\r\n");
@@ -587,6 +626,5 @@ mod tests {
             std::fs::read(&path).expect("read"),
             b"$A*00\r\n$BC*11\r\nok\n"
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,17 +1,16 @@
-//! Bridge counters and the `cpe/<robot>/status` payload of the bridge-side services.
+//! The bridge-side services' counters.
 //!
 //! * [`SeqTracker`] is pure: it turns the stream of wire `seq` values into lost-sample counts
 //!   (gaps), telling a gap from a firmware restart or a duplicate.
 //! * [`Counters`] are the live counters, shared (lock-free) between a reader thread and the
-//!   async tasks of one service; [`Counters::snapshot`] freezes them as [`BridgeStats`].
-//! * [`BridgeStatus`] is the JSON object published about once a second on `cpe/<robot>/status`
-//!   by `cpe-bridge serial`, `replay` and `sim`.
+//!   async tasks of one service; [`Counters::snapshot`] freezes them as
+//!   [`BridgeStats`], the counters of the [`cpe_protocol::status::BridgeStatus`] payload that
+//!   `cpe-bridge serial`, `replay` and `sim` publish on `cpe/<robot>/status`.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use serde::{Deserialize, Serialize};
-
-use crate::wire::LineError;
+use cpe_protocol::status::{BadLineCounts, BridgeStats};
+use cpe_protocol::wire::{Frame, LineError};
 
 /// What one observed `seq` means, relative to the previous sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,70 +53,19 @@ impl SeqTracker {
     }
 }
 
-/// Dropped lines by [`LineError`] kind.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct BadLineCounts {
-    /// Longer than 256 bytes.
-    pub too_long: u64,
-    /// `$` but not `$CPE1,`.
-    pub unknown_tag: u64,
-    /// No valid `*HH` trailer.
-    pub missing_checksum: u64,
-    /// Checksum mismatch.
-    pub bad_checksum: u64,
-    /// Not eight fields.
-    pub field_count: u64,
-    /// A field that is not a number of its type.
-    pub bad_number: u64,
-    /// Binary garbage.
-    pub binary: u64,
-}
-
-/// Counters of a bridge-side service (the serial bridge, replay or the live simulator).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct BridgeStats {
-    /// Samples published on `cpe/<robot>/raw` (or, for `sim --serial-out`, written).
-    pub samples: u64,
-    /// Samples missing from the seq sequence seen at the bridge (gaps), e.g. while unplugged.
-    pub lost: u64,
-    /// Times seq went backwards or repeated (firmware restart); not counted as lost.
-    pub seq_restarts: u64,
-    /// Dropped lines, all kinds together.
-    pub bad_lines: u64,
-    /// Dropped lines by kind.
-    pub bad_by_kind: BadLineCounts,
-    /// Firmware text lines (logged and published on `cpe/<robot>/log`).
-    pub text_lines: u64,
-    /// Samples (and firmware text lines) dropped because the local queue to the publisher was
-    /// full (data loss; logged at ERROR).
-    pub dropped: u64,
-    /// Times the serial port was reopened after it was lost.
-    pub reconnects: u64,
-}
-
 /// Lock-free live counters shared by the threads and tasks of one service.
 #[derive(Debug, Default)]
 pub struct Counters {
     samples: AtomicU64,
     lost: AtomicU64,
     seq_restarts: AtomicU64,
-    bad: [AtomicU64; 7],
+    bad: [AtomicU64; LineError::KINDS],
     text_lines: AtomicU64,
+    blank_lines: AtomicU64,
     dropped: AtomicU64,
     reconnects: AtomicU64,
+    bytes: AtomicU64,
     port_connected: AtomicBool,
-}
-
-fn bad_index(e: LineError) -> usize {
-    match e {
-        LineError::TooLong => 0,
-        LineError::UnknownTag => 1,
-        LineError::MissingChecksum => 2,
-        LineError::BadChecksum => 3,
-        LineError::FieldCount => 4,
-        LineError::BadNumber(_) => 5,
-        LineError::Binary => 6,
-    }
 }
 
 impl Counters {
@@ -141,13 +89,25 @@ impl Counters {
             SeqEvent::First | SeqEvent::InOrder => {}
         }
     }
-    /// One dropped line.
-    pub fn add_bad(&self, e: LineError) {
-        self.bad[bad_index(e)].fetch_add(1, Ordering::Relaxed);
+    /// Count a decoded frame that is not a sample (text, blank or bad line); samples are counted
+    /// when they are published ([`Counters::add_sample`]) or their seq observed.
+    pub fn add_frame(&self, frame: &Frame) {
+        match frame {
+            Frame::Sample(_) => {}
+            Frame::Text(_) => {
+                self.text_lines.fetch_add(1, Ordering::Relaxed);
+            }
+            Frame::Blank => {
+                self.blank_lines.fetch_add(1, Ordering::Relaxed);
+            }
+            Frame::Bad(e) => {
+                self.bad[e.index()].fetch_add(1, Ordering::Relaxed);
+            }
+        }
     }
-    /// One firmware text line.
-    pub fn add_text(&self) {
-        self.text_lines.fetch_add(1, Ordering::Relaxed);
+    /// Bytes read from the source.
+    pub fn add_bytes(&self, n: usize) {
+        self.bytes.fetch_add(n as u64, Ordering::Relaxed);
     }
     /// One sample or text line dropped locally (queue full).
     pub fn add_dropped(&self) {
@@ -168,48 +128,23 @@ impl Counters {
 
     /// The counters now.
     pub fn snapshot(&self) -> BridgeStats {
-        let b = |i: usize| self.bad[i].load(Ordering::Relaxed);
-        let bad_by_kind = BadLineCounts {
-            too_long: b(0),
-            unknown_tag: b(1),
-            missing_checksum: b(2),
-            bad_checksum: b(3),
-            field_count: b(4),
-            bad_number: b(5),
-            binary: b(6),
-        };
+        let mut bad_by_kind = BadLineCounts::default();
+        for e in LineError::ALL {
+            *bad_by_kind.slot(e) = self.bad[e.index()].load(Ordering::Relaxed);
+        }
         BridgeStats {
             samples: self.samples.load(Ordering::Relaxed),
             lost: self.lost.load(Ordering::Relaxed),
             seq_restarts: self.seq_restarts.load(Ordering::Relaxed),
-            bad_lines: (0..7).map(b).sum(),
+            bad_lines: bad_by_kind.total(),
             bad_by_kind,
             text_lines: self.text_lines.load(Ordering::Relaxed),
+            blank_lines: self.blank_lines.load(Ordering::Relaxed),
             dropped: self.dropped.load(Ordering::Relaxed),
             reconnects: self.reconnects.load(Ordering::Relaxed),
+            bytes: self.bytes.load(Ordering::Relaxed),
         }
     }
-}
-
-/// `cpe/<robot>/status` as published by the bridge-side services.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BridgeStatus {
-    /// `"bridge"` for the services that publish `raw` (serial, replay, sim); `"sim"` for
-    /// `sim --serial-out`, which only writes a serial device.
-    pub service: String,
-    /// Where the samples come from: `"serial"`, `"replay"` or `"sim"`.
-    pub source: String,
-    /// The robot id.
-    pub robot: String,
-    /// The counters (flattened into the object).
-    #[serde(flatten)]
-    pub stats: BridgeStats,
-    /// Whether the serial port is open (replay and sim: whether the source is open).
-    pub port_connected: bool,
-    /// Samples per second published since the previous status.
-    pub rate_hz: f64,
-    /// Seconds since the service started.
-    pub uptime_s: f64,
 }
 
 #[cfg(test)]
@@ -231,38 +166,21 @@ mod tests {
     #[test]
     fn counters_snapshot_sums_bad_kinds() {
         let c = Counters::new();
-        c.add_bad(LineError::BadChecksum);
-        c.add_bad(LineError::BadChecksum);
-        c.add_bad(LineError::BadNumber(3));
+        c.add_frame(&Frame::Bad(LineError::BadChecksum));
+        c.add_frame(&Frame::Bad(LineError::BadChecksum));
+        c.add_frame(&Frame::Bad(LineError::BadNumber(3)));
+        c.add_frame(&Frame::Bad(LineError::StrayCr));
+        c.add_frame(&Frame::Blank);
+        c.add_frame(&Frame::Text("boot".into()));
         c.add_seq_event(SeqEvent::Gap(7));
         c.add_seq_event(SeqEvent::Restart);
         let s = c.snapshot();
-        assert_eq!(s.bad_lines, 3);
+        assert_eq!(s.bad_lines, 4);
         assert_eq!(s.bad_by_kind.bad_checksum, 2);
         assert_eq!(s.bad_by_kind.bad_number, 1);
+        assert_eq!(s.bad_by_kind.stray_cr, 1);
+        assert_eq!((s.blank_lines, s.text_lines), (1, 1));
         assert_eq!(s.lost, 7);
         assert_eq!(s.seq_restarts, 1);
-    }
-
-    #[test]
-    fn status_json_is_flat_and_names_the_service() {
-        let st = BridgeStatus {
-            service: "bridge".into(),
-            source: "serial".into(),
-            robot: "r1".into(),
-            stats: BridgeStats {
-                samples: 3,
-                ..BridgeStats::default()
-            },
-            port_connected: true,
-            rate_hz: 1000.0,
-            uptime_s: 1.5,
-        };
-        let v = serde_json::to_value(&st).expect("json");
-        assert_eq!(v["service"], "bridge");
-        assert_eq!(v["samples"], 3);
-        assert_eq!(v["bad_by_kind"]["bad_checksum"], 0);
-        let back: BridgeStatus = serde_json::from_value(v).expect("round trip");
-        assert_eq!(back, st);
     }
 }

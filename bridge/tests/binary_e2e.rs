@@ -9,17 +9,16 @@ use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use cpe_bridge::msg::{keys, RawMsg};
-use cpe_bridge::net::{Mode, ZenohArgs};
-use cpe_bridge::status::BridgeStatus;
-use cpe_bridge::wire::{self, Sample};
+use cpe_protocol::keys;
+use cpe_protocol::msg::RawMsg;
+use cpe_protocol::status::BridgeStatus;
+use cpe_protocol::wire::{self, Sample};
+use cpe_protocol::RobotId;
+use cpe_runtime::{Mode, ZenohArgs};
 use serialport::{SerialPort, TTYPort};
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("bind 127.0.0.1:0")
+    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
 }
 
 async fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
@@ -74,7 +73,7 @@ async fn collect_raw(
     let raw: Arc<Mutex<Vec<RawMsg>>> = Arc::default();
     let sink = raw.clone();
     let sub = session
-        .declare_subscriber(keys::raw(robot))
+        .declare_subscriber(keys::raw(&RobotId::new(robot).expect("robot id")))
         .callback(move |s| {
             if let Ok(m) = serde_json::from_slice::<RawMsg>(&s.payload().to_bytes()) {
                 sink.lock().expect("raw").push(m);
@@ -123,9 +122,8 @@ async fn terminate(child: std::process::Child) -> (serde_json::Value, String) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_serial_binary_publishes_records_and_stops_on_sigterm() {
-    let dir = std::env::temp_dir().join(format!("cpe-bridge-bin-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("mkdir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let record = dir.join("record.txt");
     let (mut master, slave) = TTYPort::pair().expect("pty pair");
     master
@@ -166,7 +164,7 @@ async fn the_serial_binary_publishes_records_and_stops_on_sigterm() {
     let _status_sub = {
         let status = status.clone();
         session
-            .declare_subscriber(keys::status("rbin"))
+            .declare_subscriber(keys::status(&RobotId::new("rbin").expect("robot id")))
             .callback(move |s| {
                 if let Ok(m) = serde_json::from_slice::<BridgeStatus>(&s.payload().to_bytes()) {
                     *status.lock().expect("status") = Some(m);
@@ -220,7 +218,6 @@ async fn the_serial_binary_publishes_records_and_stops_on_sigterm() {
     );
     drop(slave);
     let _ = session.close().await;
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Forward TCP connections on 127.0.0.1:`from` to 127.0.0.1:`to`, from now on.
@@ -249,9 +246,8 @@ fn pipe(from: std::net::TcpStream, to: std::net::TcpStream) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_records_while_its_router_is_down_and_publishes_the_queue_once_it_is_up() {
-    let dir = std::env::temp_dir().join(format!("cpe-bridge-noroute-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("mkdir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let (record, log) = (dir.join("record.txt"), dir.join("stderr.txt"));
     let (mut master, slave) = TTYPort::pair().expect("pty pair");
     master
@@ -324,5 +320,4 @@ async fn a_client_records_while_its_router_is_down_and_publishes_the_queue_once_
     assert_eq!(summary["dropped"], 0, "{summary}");
     drop(slave);
     let _ = router.close().await;
-    let _ = std::fs::remove_dir_all(&dir);
 }

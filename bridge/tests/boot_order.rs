@@ -2,17 +2,13 @@
 //! and receives once the other side appears, in peer and in client mode, and again after the
 //! other side restarts. Loopback only, explicit endpoints, scouting off.
 
-use std::net::TcpListener;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use cpe_bridge::net::{Mode, ZenohArgs};
+use cpe_runtime::{Mode, ZenohArgs};
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("bind 127.0.0.1:0")
+    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
 }
 
 fn ep(port: u16) -> String {

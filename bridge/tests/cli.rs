@@ -2,25 +2,13 @@
 //! for, session errors are one clear error and a non-zero exit, `sim --output` is deterministic.
 
 use std::io::Read;
-use std::net::TcpListener;
-use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_cpe-bridge");
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("bind 127.0.0.1:0")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cpe-bridge-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("mkdir");
-    dir
+    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
 }
 
 fn bridge(args: &[&str]) -> Command {
@@ -224,15 +212,17 @@ fn replay_of_a_missing_file_is_one_clear_error() {
 
 #[test]
 fn sim_output_is_deterministic() {
-    let dir = scratch("det");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let scenarios = bridge(&["sim", "--list"]).output().expect("run");
     assert!(scenarios.status.success());
     let list = String::from_utf8_lossy(&scenarios.stdout).to_string();
+    // One scenario per line: its name, then what it is for.
     let scenario = list
         .lines()
         .next()
+        .and_then(|l| l.split_whitespace().next())
         .expect("sim --list names at least one scenario")
-        .trim()
         .to_owned();
     let run = |seed: &str, name: &str| {
         let wire = dir.join(format!("{name}.txt"));
@@ -266,7 +256,6 @@ fn sim_output_is_deterministic() {
     assert!(!a.0.is_empty(), "empty capture");
     assert_eq!(a, b, "same seed, different bytes");
     assert_ne!(a.0, c.0, "a different seed gave the same bytes");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `serial` on a port that does not exist, with `zenoh` flags: still running after `wait`, then
@@ -323,7 +312,8 @@ fn a_client_whose_router_is_down_keeps_waiting_and_stops_on_sigterm() {
 
 #[test]
 fn a_broken_zenoh_config_file_is_one_clear_error_naming_it() {
-    let dir = scratch("zcfg");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let file = dir.join("broken.json5");
     std::fs::write(&file, "{ mode: 'peer', listen: ").expect("write");
     let out = bridge(&[
@@ -341,5 +331,4 @@ fn a_broken_zenoh_config_file_is_one_clear_error_naming_it() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(error_lines(&err), 1, "stderr:\n{err}");
     assert!(err.contains("broken.json5"), "stderr:\n{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -2,33 +2,28 @@
 //! exactly what the capture or the simulator holds, in order, with the timing asked for.
 
 use std::io::Read;
-use std::net::TcpListener;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use cpe_bridge::live::{LiveSimOptions, LiveSummary};
-use cpe_bridge::msg::{keys, LogMsg, RawMsg, TruthMsg};
-use cpe_bridge::net::ZenohArgs;
 use cpe_bridge::replay::{Pace, ReplayOptions};
-use cpe_bridge::sim::Simulator;
-use cpe_bridge::status::BridgeStatus;
-use cpe_bridge::wire::{self, Sample};
+use cpe_protocol::keys;
+use cpe_protocol::msg::{LogMsg, RawMsg, TruthMsg};
+use cpe_protocol::status::{Source, StatusMsg};
+use cpe_protocol::wire::{self, Sample};
+use cpe_protocol::RobotId;
+use cpe_runtime::ZenohArgs;
+use cpe_sim::Simulator;
 use serialport::{SerialPort, TTYPort};
 use tokio_util::sync::CancellationToken;
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("bind 127.0.0.1:0")
+    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cpe-bridge-svc-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("mkdir");
-    dir
+fn id(robot: &str) -> RobotId {
+    RobotId::new(robot).expect("robot id")
 }
 
 /// A service session listening on a fresh port and a test session connected to it.
@@ -66,9 +61,11 @@ async fn collect<T: serde::de::DeserializeOwned + Send + 'static>(
     (sub, store)
 }
 
-/// Wait until the route from the service session to our subscribers exists.
-async fn settle() {
-    tokio::time::sleep(Duration::from_millis(700)).await;
+/// Wait until the service session knows our subscribers.
+async fn settle(test: &zenoh::Session, service: &zenoh::Session) {
+    cpe_runtime::publish::wait_declarations_reach(test, service, Duration::from_secs(10))
+        .await
+        .expect("the sessions connect");
 }
 
 fn sample(seq: u32, t_us: u32) -> Sample {
@@ -106,20 +103,21 @@ fn capture(n: u32) -> (Vec<u8>, Vec<Sample>) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_publishes_every_sample_in_order_with_its_timing() {
-    let dir = scratch("replay");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let (bytes, want) = capture(600);
     let file = dir.join("capture.txt");
     std::fs::write(&file, &bytes).expect("write capture");
     let (service, test) = pair().await;
-    let (_r, raw) = collect::<RawMsg>(&test, keys::raw("rrep")).await;
-    let (_l, log) = collect::<LogMsg>(&test, keys::log("rrep")).await;
-    let (_s, status) = collect::<BridgeStatus>(&test, keys::status("rrep")).await;
-    settle().await;
+    let (_r, raw) = collect::<RawMsg>(&test, keys::raw(&id("rrep"))).await;
+    let (_l, log) = collect::<LogMsg>(&test, keys::log(&id("rrep"))).await;
+    let (_s, status) = collect::<StatusMsg>(&test, keys::status(&id("rrep"))).await;
+    settle(&test, &service).await;
 
     let opts = ReplayOptions {
         pace: Pace::Speed(2.0),
         status_interval: Duration::from_millis(100),
-        ..ReplayOptions::new(&file, "rrep")
+        ..ReplayOptions::new(&file, id("rrep"))
     };
     let summary = cpe_bridge::replay::run(service.clone(), opts, CancellationToken::new())
         .await
@@ -169,28 +167,28 @@ async fn replay_publishes_every_sample_in_order_with_its_timing() {
         .last()
         .cloned()
         .expect("a status");
-    assert_eq!(
-        (last.service.as_str(), last.source.as_str()),
-        ("bridge", "replay")
-    );
+    let StatusMsg::Bridge(last) = last else {
+        panic!("not a bridge status: {last:?}")
+    };
+    assert_eq!(last.source, Source::Replay);
     assert_eq!(last.stats.samples, want.len() as u64);
     let _ = service.close().await;
     let _ = test.close().await;
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_max_is_not_paced_and_still_loses_nothing() {
-    let dir = scratch("replay-max");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let (bytes, want) = capture(3000);
     let file = dir.join("capture.txt");
     std::fs::write(&file, &bytes).expect("write capture");
     let (service, test) = pair().await;
-    let (_r, raw) = collect::<RawMsg>(&test, keys::raw("rmax")).await;
-    settle().await;
+    let (_r, raw) = collect::<RawMsg>(&test, keys::raw(&id("rmax"))).await;
+    settle(&test, &service).await;
     let opts = ReplayOptions {
         pace: Pace::Max,
-        ..ReplayOptions::new(&file, "rmax")
+        ..ReplayOptions::new(&file, id("rmax"))
     };
     let summary = cpe_bridge::replay::run(service.clone(), opts, CancellationToken::new())
         .await
@@ -215,12 +213,12 @@ async fn replay_max_is_not_paced_and_still_loses_nothing() {
     );
     let _ = service.close().await;
     let _ = test.close().await;
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_cancel_stops_a_long_capture_early() {
-    let dir = scratch("replay-cancel");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let (bytes, _) = capture(20_000); // 20 s at speed 1
     let file = dir.join("capture.txt");
     std::fs::write(&file, &bytes).expect("write capture");
@@ -233,7 +231,11 @@ async fn replay_cancel_stops_a_long_capture_early() {
     });
     let summary = tokio::time::timeout(
         Duration::from_secs(10),
-        cpe_bridge::replay::run(service.clone(), ReplayOptions::new(&file, "rcan"), cancel),
+        cpe_bridge::replay::run(
+            service.clone(),
+            ReplayOptions::new(&file, id("rcan")),
+            cancel,
+        ),
     )
     .await
     .expect("replay stops on cancel")
@@ -278,14 +280,14 @@ async fn live_sim_publishes_the_simulator_samples_and_truth_in_real_time() {
     let (scenario, seed, speed) = ("straight_center", 3, 8.0);
     let (want_samples, want_truth, _) = reference(scenario, seed);
     let (service, test) = pair().await;
-    let (_r, raw) = collect::<RawMsg>(&test, keys::raw("rlive")).await;
-    let (_t, truth) = collect::<TruthMsg>(&test, keys::truth("rlive")).await;
-    let (_s, status) = collect::<BridgeStatus>(&test, keys::status("rlive")).await;
-    settle().await;
+    let (_r, raw) = collect::<RawMsg>(&test, keys::raw(&id("rlive"))).await;
+    let (_t, truth) = collect::<TruthMsg>(&test, keys::truth(&id("rlive"))).await;
+    let (_s, status) = collect::<StatusMsg>(&test, keys::status(&id("rlive"))).await;
+    settle(&test, &service).await;
     let opts = LiveSimOptions {
         speed,
         status_interval: Duration::from_millis(200),
-        ..LiveSimOptions::new(scenario, seed, "rlive")
+        ..LiveSimOptions::new(scenario, seed, id("rlive"))
     };
     let started = Instant::now();
     let summary: LiveSummary =
@@ -331,10 +333,10 @@ async fn live_sim_publishes_the_simulator_samples_and_truth_in_real_time() {
         .last()
         .cloned()
         .expect("a status");
-    assert_eq!(
-        (last.service.as_str(), last.source.as_str()),
-        ("bridge", "sim")
-    );
+    let StatusMsg::Bridge(last) = last else {
+        panic!("not a bridge status: {last:?}")
+    };
+    assert_eq!(last.source, Source::Sim);
     assert_eq!(last.stats.samples, want_samples.len() as u64);
     let _ = service.close().await;
     let _ = test.close().await;
@@ -350,9 +352,9 @@ async fn live_sim_serial_out_writes_the_exact_wire_bytes_to_the_device() {
         .expect("timeout");
     let slave_path = PathBuf::from(slave.name().expect("slave name"));
     let (service, test) = pair().await;
-    let (_r, raw) = collect::<RawMsg>(&test, keys::raw("rser")).await;
-    let (_t, truth) = collect::<TruthMsg>(&test, keys::truth("rser")).await;
-    settle().await;
+    let (_r, raw) = collect::<RawMsg>(&test, keys::raw(&id("rser"))).await;
+    let (_t, truth) = collect::<TruthMsg>(&test, keys::truth(&id("rser"))).await;
+    settle(&test, &service).await;
 
     let reader = std::thread::spawn(move || {
         let mut got = Vec::new();
@@ -370,7 +372,7 @@ async fn live_sim_serial_out_writes_the_exact_wire_bytes_to_the_device() {
     let opts = LiveSimOptions {
         speed,
         serial_out: Some(slave_path),
-        ..LiveSimOptions::new(scenario, seed, "rser")
+        ..LiveSimOptions::new(scenario, seed, id("rser"))
     };
     let summary = cpe_bridge::live::run_summary(service.clone(), opts, CancellationToken::new())
         .await
@@ -410,33 +412,45 @@ async fn alive(session: &zenoh::Session, pattern: &str) -> Vec<String> {
     keys
 }
 
+/// Poll the tokens matching `pattern` until they are `want` (5 s at most); the last answer.
+async fn alive_becomes(session: &zenoh::Session, pattern: &str, want: &[&str]) -> Vec<String> {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let now = alive(session, pattern).await;
+        if now == want || Instant::now() >= deadline {
+            return now;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_liveliness_token_lives_exactly_as_long_as_the_service() {
-    let dir = scratch("alive");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let (bytes, _) = capture(2_000); // 2 s at speed 1
     let file = dir.join("capture.txt");
     std::fs::write(&file, &bytes).expect("write capture");
     let (service, test) = pair().await;
-    settle().await;
+    settle(&test, &service).await;
     assert!(alive(&test, "cpe/ralive/alive/*").await.is_empty());
     let task = tokio::spawn(cpe_bridge::replay::run(
         service.clone(),
-        ReplayOptions::new(&file, "ralive"),
+        ReplayOptions::new(&file, id("ralive")),
         CancellationToken::new(),
     ));
-    tokio::time::sleep(Duration::from_millis(500)).await;
     assert_eq!(
-        alive(&test, "cpe/ralive/alive/*").await,
+        alive_becomes(&test, "cpe/ralive/alive/*", &["cpe/ralive/alive/bridge"]).await,
         ["cpe/ralive/alive/bridge"]
     );
     let summary = task.await.expect("join").expect("replay");
     assert!(summary.complete);
-    tokio::time::sleep(Duration::from_millis(300)).await;
     assert!(
-        alive(&test, "cpe/ralive/alive/*").await.is_empty(),
+        alive_becomes(&test, "cpe/ralive/alive/*", &[])
+            .await
+            .is_empty(),
         "token still alive after the service ended"
     );
     let _ = service.close().await;
     let _ = test.close().await;
-    let _ = std::fs::remove_dir_all(&dir);
 }

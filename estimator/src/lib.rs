@@ -2,18 +2,27 @@
 //!
 //! The second stage of `serial → bridge → Zenoh → estimator → Zenoh → viewer`.
 //!
-//! * [`config`]: the robot configuration (TOML), validated.
 //! * [`core`]: the pure estimation core. [`core::Estimator::step`] takes one
-//!   [`cpe_bridge::wire::Sample`] and returns torque, pose and contact. No I/O, no clock.
-//! * [`offline`]: the same `step()` over a recorded capture, one JSON line per sample.
-//! * [`service`]: the same `step()` as a Zenoh service for many robots (`cpe-estimator run`).
-//! * [`query`]: ask a running service for `cpe/<robot>/latest` (`cpe-estimator query`).
+//!   [`cpe_protocol::wire::Sample`] and returns torque, pose and contact. No I/O, no clock; it
+//!   depends on `cpe-protocol` and `nalgebra` only (build with `default-features = false`).
+//!
+//! With the `app` feature (on by default), the adapters around that one `step()`:
+//! * `offline`: over a recorded capture, one JSON line per sample (`cpe-estimator offline`).
+//! * `service`: as a Zenoh service for many robots (`cpe-estimator run`).
+//! * `query`: ask a running service for `cpe/<robot>/latest` (`cpe-estimator query`).
+//! * `contact_log`: one INFO line when a contact starts and when it ends.
 //!
 //! Data flows: `Sample` → counter unwrapping → observer pipeline (paper, coupled or kalman) →
-//! reaction torques → contact gate and weighted least squares → [`cpe_bridge::msg`] payloads.
+//! reaction torques → contact gate and weighted least squares → [`cpe_protocol::msg`] payloads.
+//! The physics behind each step is in `docs/physics.md`.
 
-pub mod config;
 pub mod core;
+
+#[cfg(feature = "app")]
+pub mod contact_log;
+#[cfg(feature = "app")]
 pub mod offline;
+#[cfg(feature = "app")]
 pub mod query;
+#[cfg(feature = "app")]
 pub mod service;

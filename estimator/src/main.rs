@@ -28,8 +28,8 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    cpe_bridge::app::init_logging();
-    cpe_bridge::app::exit_code(real_main(Cli::parse()))
+    cpe_runtime::app::init_logging();
+    cpe_runtime::app::exit_code(real_main(Cli::parse()))
 }
 
 fn real_main(cli: Cli) -> anyhow::Result<()> {
@@ -37,7 +37,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
         Command::Offline(args) => cpe_estimator::offline::run(args),
         Command::Run(args) => runtime()?.block_on(async {
             let cancel = CancellationToken::new();
-            cpe_bridge::app::cancel_on_signals(cancel.clone());
+            cpe_runtime::app::cancel_on_signals(cancel.clone());
             cpe_estimator::service::run_cli(args, cancel).await
         }),
         Command::Query(args) => runtime()?.block_on(cpe_estimator::query::run(args)),

@@ -1,12 +1,14 @@
 //! `cpe-estimator offline`: the estimation core over a recorded capture, no Zenoh.
 //!
 //! The capture is read exactly as it came off the serial port (or from stdin with `-`), in
-//! 64 KiB chunks through [`cpe_bridge::wire::LineDecoder`], so memory stays constant however long
+//! 64 KiB chunks through [`cpe_protocol::wire::LineDecoder`], so memory stays constant however long
 //! the file is. Every decoded sample goes through the same [`Estimator::step`] as the live
-//! service, and one JSON line `{"torque": …, "pose": …, "contact": …}` (interface §2 fields) is
+//! service, and one JSON line `{"torque": …, "pose": …, "contact": …}` (docs/interface.md §2 fields) is
 //! written per sample to `--output` or stdout, buffered. A progress bar (by bytes read) is shown
 //! on stderr only when stderr is a terminal and the input is a large file; a summary (samples,
-//! lost, bad lines, text lines, contacts) goes to stderr at the end.
+//! lost, bad lines by kind, text lines, contacts) goes to stderr at the end. An input in which
+//! no sample decodes (an empty file, random bytes, a truth file given as the capture) is an
+//! error, so that scripts can tell.
 //!
 //! The pipeline is `--pipeline`, else `[estimator] pipeline` in the config, else
 //! [`PipelineKind::DEFAULT`]. The output depends only on the input bytes and the config.
@@ -16,10 +18,11 @@ use std::io::{self, BufWriter, IsTerminal, Read, Write};
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use cpe_bridge::msg::LatestMsg;
-use cpe_bridge::wire::{DecodeStats, Frame, LineDecoder};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::msg::LatestMsg;
+use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder};
 
-use crate::config::RobotConfig;
+use crate::contact_log::ContactLog;
 use crate::core::{Estimator, PipelineKind, Stats};
 
 /// Inputs larger than this get a progress bar (when stderr is a terminal).
@@ -39,9 +42,9 @@ pub struct OfflineArgs {
     /// Where to write the JSON lines (default: stdout).
     #[arg(long)]
     pub output: Option<PathBuf>,
-    /// Observer pipeline (default: `[estimator] pipeline` in the config, else the built-in
-    /// default).
-    #[arg(long)]
+    /// Observer pipeline: paper, coupled or kalman (default: `[estimator] pipeline` in the
+    /// config, else kalman).
+    #[arg(long, value_name = "NAME")]
     pub pipeline: Option<PipelineKind>,
 }
 
@@ -56,19 +59,27 @@ pub struct Summary {
     pub estimator: Stats,
 }
 
-/// The pipeline to run: the flag, then the config, then the default.
-pub fn choose_pipeline(
-    flag: Option<PipelineKind>,
-    cfg: &RobotConfig,
-) -> anyhow::Result<PipelineKind> {
-    if let Some(p) = flag {
-        return Ok(p);
-    }
-    match &cfg.estimator.pipeline {
-        Some(name) => name
-            .parse()
-            .map_err(|e: String| anyhow::anyhow!("config key `estimator.pipeline`: {e}")),
-        None => Ok(PipelineKind::DEFAULT),
+impl Summary {
+    /// One line for people: what was read and what came of it.
+    pub fn describe(&self, pipeline: PipelineKind) -> String {
+        let kinds = self.decode.bad_by_kind.describe();
+        format!(
+            "offline ({pipeline}): {} samples, {} lost, {} bad lines{}, {} text lines, {} blank \
+             lines, {} contacts, {} resets ({} bytes)",
+            self.estimator.samples,
+            self.estimator.lost,
+            self.decode.bad_lines,
+            if kinds.is_empty() {
+                String::new()
+            } else {
+                format!(" [{kinds}]")
+            },
+            self.decode.text_lines,
+            self.decode.blank_lines,
+            self.estimator.contacts,
+            self.estimator.resets,
+            self.bytes,
+        )
     }
 }
 
@@ -82,6 +93,7 @@ pub fn process(
     mut on_progress: impl FnMut(u64),
 ) -> anyhow::Result<Summary> {
     let mut est = Estimator::new(cfg, pipeline);
+    let mut contacts = ContactLog::new(cfg.robot.id.clone());
     let mut dec = LineDecoder::new();
     let mut buf = vec![0u8; CHUNK_BYTES];
     let mut bytes = 0u64;
@@ -98,7 +110,9 @@ pub fn process(
             match frame {
                 Frame::Sample(s) => {
                     let o = est.step(&s);
+                    contacts.observe(&o.contact);
                     let line = LatestMsg {
+                        robot: None,
                         torque: o.torque,
                         pose: o.pose,
                         contact: o.contact,
@@ -107,6 +121,7 @@ pub fn process(
                     output.write_all(b"\n").context("writing the output")?;
                 }
                 Frame::Text(t) => tracing::trace!(text = %t, "firmware text line"),
+                Frame::Blank => {}
                 Frame::Bad(e) => tracing::debug!(cause = %e, "bad line dropped"),
             }
         }
@@ -129,7 +144,7 @@ pub fn process(
 /// Run offline estimation (the `offline` subcommand).
 pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
     let cfg = RobotConfig::load(&args.config)?;
-    let pipeline = choose_pipeline(args.pipeline, &cfg)?;
+    let pipeline = cfg.pipeline(args.pipeline);
     let stdin = args.input.as_os_str() == "-";
     let (mut input, size): (Box<dyn Read>, Option<u64>) = if stdin {
         (Box::new(io::stdin().lock()), None)
@@ -175,22 +190,21 @@ pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
-    eprintln!(
-        "offline ({pipeline}): {} samples, {} lost, {} bad lines, {} text lines, {} contacts, {} resets",
-        summary.estimator.samples,
-        summary.estimator.lost,
-        summary.decode.bad_lines,
-        summary.decode.text_lines,
-        summary.estimator.contacts,
-        summary.estimator.resets,
-    );
+    eprintln!("{}", summary.describe(pipeline));
+    if summary.estimator.samples == 0 {
+        bail!(
+            "no sample decoded from {}: it is not a capture of the MBED stream \
+             (`$CPE1,…*CS` lines, as `cpe-bridge serial --record` writes them)",
+            args.input.display()
+        );
+    }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cpe_bridge::wire::{encode, Sample};
+    use cpe_protocol::wire::{encode, Sample};
 
     #[test]
     fn output_is_one_json_line_per_sample_with_interface_fields() {
@@ -235,23 +249,5 @@ mod tests {
         assert_eq!(v["contact"]["in_contact"], false);
         assert!(v["contact"]["from_left_m"].is_null() && v["contact"]["from_right_m"].is_null());
         assert!((v["pose"]["t_s"].as_f64().expect("t_s") - 0.049).abs() < 1e-9);
-    }
-
-    #[test]
-    fn pipeline_precedence_is_flag_then_config_then_default() {
-        let mut cfg = RobotConfig::reference();
-        assert_eq!(
-            choose_pipeline(None, &cfg).expect("default"),
-            PipelineKind::DEFAULT
-        );
-        cfg.estimator.pipeline = Some("paper".into());
-        assert_eq!(
-            choose_pipeline(None, &cfg).expect("config"),
-            PipelineKind::Paper
-        );
-        assert_eq!(
-            choose_pipeline(Some(PipelineKind::Kalman), &cfg).expect("flag"),
-            PipelineKind::Kalman
-        );
     }
 }

@@ -8,14 +8,15 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_bridge::msg::keys;
-use cpe_bridge::net::ZenohArgs;
+use cpe_protocol::keys::Topic;
+use cpe_protocol::RobotPattern;
+use cpe_runtime::{ZenohArgs, ZenohContext};
 
 /// `cpe-estimator query` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct QueryArgs {
     /// Robot id, or `*` for every robot.
-    pub robot: String,
+    pub robot: RobotPattern,
     /// How long to wait for an answer, ms.
     #[arg(long, value_name = "MS", default_value_t = 2000)]
     pub timeout_ms: u64,
@@ -48,20 +49,18 @@ pub struct Answers {
 /// Ask `cpe/<robot>/latest` until someone answers or `timeout` passes.
 pub async fn query_latest(
     session: &zenoh::Session,
-    robot: &str,
+    robot: &RobotPattern,
     timeout: Duration,
 ) -> anyhow::Result<Answers> {
-    let key = keys::latest(robot);
-    let key_expr = zenoh::key_expr::KeyExpr::try_from(key.clone())
-        .map_err(|e| anyhow::anyhow!("{robot:?} is not a robot id or pattern: {e}"))?;
+    let key = Topic::Latest.pattern(robot);
     let deadline = Instant::now() + timeout;
     loop {
         let remaining = deadline.saturating_duration_since(Instant::now());
         let replies = session
-            .get(&key_expr)
+            .get(&key)
             .timeout(remaining.max(Duration::from_millis(1)))
             .await
-            .map_err(|e| anyhow::anyhow!("cannot query {key}: {e}"))?;
+            .zenoh_context(|| format!("cannot query {key}"))?;
         let mut answers = Answers::default();
         while let Ok(reply) = replies.recv_async().await {
             match reply.result() {
@@ -123,7 +122,7 @@ pub async fn run(args: QueryArgs) -> anyhow::Result<()> {
         };
         anyhow::bail!(
             "no estimator answered {} within {} ms: {why}",
-            keys::latest(&args.robot),
+            Topic::Latest.pattern(&args.robot),
             args.timeout_ms
         );
     }

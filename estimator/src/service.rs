@@ -1,6 +1,6 @@
 //! `cpe-estimator run`: the estimation core as a Zenoh service, for one or many robots.
 //!
-//! Data flow per robot (all keys under `cpe/<robot>/`, interface §2):
+//! Data flow per robot (all keys under `cpe/<robot>/`, docs/interface.md §2):
 //!
 //! ```text
 //! raw (RawMsg JSON) ──callback──▶ RobotState::on_raw ── Estimator::step ──▶ torque, pose, contact
@@ -23,23 +23,26 @@
 pub mod robot;
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_bridge::msg::{keys, ENCODING_JSON};
-use cpe_bridge::net::ZenohArgs;
-use serde::{Deserialize, Serialize};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::keys;
+use cpe_protocol::msg::ENCODING_JSON;
+use cpe_protocol::status::{Dropped, EstimatorStatus, Published, Rates, StatusMsg};
+use cpe_runtime::publish::{json_publisher, liveliness_token, put_json_or_warn};
+use cpe_runtime::{StatusArgs, ZenohArgs, ZenohContext};
 use tokio_util::sync::CancellationToken;
 use tracing::{debug, error, info, trace, warn};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-use crate::config::RobotConfig;
 use crate::core::PipelineKind;
-pub use robot::{Decimation, Dropped, Published, RobotState};
+pub use robot::{Decimation, RobotState};
 
-/// Congestion control of the estimator's outputs (`torque`, `pose`, `contact`, `status`).
+/// Congestion control of the estimator's outputs (`torque`, `pose`, `contact`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum OutputCongestion {
     /// Never drop: a consumer that cannot keep up slows the estimator down (and, through
@@ -64,77 +67,56 @@ impl OutputCongestion {
 /// Options of the estimator service.
 #[derive(Debug, Clone)]
 pub struct ServiceOptions {
-    /// Observer pipeline for robots whose config names none (`[estimator] pipeline`).
-    pub pipeline: PipelineKind,
-    /// Pipeline for every robot, whatever its config says (`--pipeline`).
+    /// Pipeline for every robot, whatever its config says (`--pipeline`); else each config's
+    /// `[estimator] pipeline`, else [`PipelineKind::DEFAULT`].
     pub pipeline_override: Option<PipelineKind>,
     /// Publish every n-th output per key.
     pub decimation: Decimation,
     /// Congestion control of the outputs.
     pub output_congestion: OutputCongestion,
     /// Period of `status`.
-    pub status_period: Duration,
+    pub status_interval: Duration,
+    /// WARN when samples are lost upstream (at once, then at most every [`LOST_WARN_EVERY`]);
+    /// off, they are only counted in `status.lost` (the demo, whose simulated firmware drops
+    /// samples on purpose, shows them in its status line instead).
+    pub warn_lost: bool,
 }
 
 impl Default for ServiceOptions {
     fn default() -> Self {
         Self {
-            pipeline: PipelineKind::DEFAULT,
             pipeline_override: None,
             decimation: Decimation::default(),
             output_congestion: OutputCongestion::default(),
-            status_period: Duration::from_secs(1),
+            status_interval: Duration::from_secs(1),
+            warn_lost: true,
         }
     }
 }
 
-/// Sample rates over the last status period, Hz.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Rates {
-    /// Raw samples estimated per second.
-    pub samples_hz: f64,
-    /// `torque` messages per second.
-    pub torque_hz: f64,
-    /// `pose` messages per second.
-    pub pose_hz: f64,
-    /// `contact` messages per second.
-    pub contact_hz: f64,
+/// Counters of what a robot's outputs did, updated after each `put` (outside the lock).
+#[derive(Debug, Default)]
+struct Puts {
+    torque: AtomicU64,
+    pose: AtomicU64,
+    contact: AtomicU64,
+    errors: AtomicU64,
 }
 
-/// `cpe/<robot>/status` of the estimator.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EstimatorStatus {
-    /// Always `"estimator"`.
-    pub service: String,
-    /// Robot id.
-    pub robot: String,
-    /// Observer pipeline.
-    pub pipeline: String,
-    /// Samples estimated.
-    pub samples: u64,
-    /// Samples lost upstream (seq gaps).
-    pub lost: u64,
-    /// Estimator restarts (seq going backwards, large time gaps: a restarted bridge).
-    pub resets: u64,
-    /// Messages this service dropped, by reason.
-    pub dropped: Dropped,
-    /// Raw payloads that were not a JSON `RawMsg`.
-    pub bad_payloads: u64,
-    /// Outputs published per key.
-    pub published: Published,
-    /// Contacts detected.
-    pub contacts: u64,
-    /// Whether the newest estimate is in contact.
-    pub in_contact: bool,
-    /// Rates over the last status period.
-    pub rates: Rates,
-    /// Seconds since the service started.
-    pub uptime_s: f64,
+impl Puts {
+    fn published(&self) -> Published {
+        Published {
+            torque: self.torque.load(Ordering::Relaxed),
+            pose: self.pose.load(Ordering::Relaxed),
+            contact: self.contact.load(Ordering::Relaxed),
+        }
+    }
 }
 
 /// One robot's Zenoh side: its state and its pre-declared publishers.
 struct RobotIo {
     state: Mutex<RobotState>,
+    puts: Puts,
     torque: zenoh::pubsub::Publisher<'static>,
     pose: zenoh::pubsub::Publisher<'static>,
     contact: zenoh::pubsub::Publisher<'static>,
@@ -146,82 +128,79 @@ fn lock(m: &Mutex<RobotState>) -> MutexGuard<'_, RobotState> {
 }
 
 impl RobotIo {
-    /// The per-sample path: runs on Zenoh's receive path, inside the subscriber callback.
+    /// The per-sample path: runs on Zenoh's receive path, inside the subscriber callback. The
+    /// lock is held only to step and encode; the `put`s happen after it is released.
     fn on_raw(&self, sample: &zenoh::sample::Sample) {
         let payload = sample.payload().to_bytes();
-        let mut st = lock(&self.state);
-        let emit = match st.on_raw(&payload) {
-            Ok(emit) => emit,
-            Err(e) => {
-                if st.bad_payloads == 1 {
-                    error!(robot = %st.id, key = %sample.key_expr(), cause = %e, "dropped a raw payload (counted in status.dropped.bad_payload)");
+        let emit = {
+            let mut st = lock(&self.state);
+            match st.on_raw(&payload) {
+                Ok(emit) => {
+                    trace!(robot = %st.id, samples = st.stats().samples, "estimated a sample");
+                    emit
                 }
-                return;
+                Err(e) => {
+                    if st.bad_payloads == 1 {
+                        error!(robot = %st.id, key = %sample.key_expr(), cause = %e, "dropped a raw payload (counted in status.dropped.bad_payload)");
+                    }
+                    return;
+                }
             }
         };
-        trace!(robot = %st.id, samples = st.stats().samples, "estimated a sample");
-        let st = &mut *st;
         // Contact first: it is the product, and the one a robot controller waits for.
-        if emit.contact {
-            put(
-                &self.contact,
-                &st.contact_json,
-                &mut st.dropped,
-                &mut st.published.contact,
-                &st.id,
-            );
+        for (publisher, payload, counter) in [
+            (&self.contact, emit.contact, &self.puts.contact),
+            (&self.torque, emit.torque, &self.puts.torque),
+            (&self.pose, emit.pose, &self.puts.pose),
+        ] {
+            let Some(payload) = payload else { continue };
+            match publisher.put(payload).wait() {
+                Ok(()) => {
+                    counter.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => {
+                    if self.puts.errors.fetch_add(1, Ordering::Relaxed) == 0 {
+                        error!(key = %publisher.key_expr(), cause = %e, "dropped an output (counted in status.dropped.publish_error)");
+                    }
+                }
+            }
         }
-        if emit.torque {
-            put(
-                &self.torque,
-                &st.torque_json,
-                &mut st.dropped,
-                &mut st.published.torque,
-                &st.id,
-            );
-        }
-        if emit.pose {
-            put(
-                &self.pose,
-                &st.pose_json,
-                &mut st.dropped,
-                &mut st.published.pose,
-                &st.id,
-            );
+    }
+
+    fn dropped(&self, st: &RobotState) -> Dropped {
+        Dropped {
+            bad_payload: st.bad_payloads,
+            publish_error: self.puts.errors.load(Ordering::Relaxed),
         }
     }
 }
 
-fn put(
-    publisher: &zenoh::pubsub::Publisher<'static>,
-    json: &[u8],
-    dropped: &mut Dropped,
-    published: &mut u64,
-    robot: &str,
-) {
-    match publisher.put(json).wait() {
-        Ok(()) => *published += 1,
-        Err(e) => {
-            dropped.publish_error += 1;
-            if dropped.publish_error == 1 {
-                error!(robot, key = %publisher.key_expr(), cause = %e, "dropped an output (counted in status.dropped.publish_error)");
-            }
-        }
-    }
-}
+/// How often the WARN about samples lost upstream may repeat (the first loss is said at once).
+pub const LOST_WARN_EVERY: Duration = Duration::from_secs(60);
 
 /// Counters at the previous status tick, for rates and for logging what changed.
 #[derive(Debug, Clone, Copy, Default)]
 struct Previous {
     samples: u64,
-    lost: u64,
     resets: u64,
     dropped: u64,
     published: Published,
+    /// Lost samples already reported, and when.
+    lost_said: u64,
+    lost_said_at: Option<Instant>,
 }
 
-fn status_of(st: &RobotState, prev: &mut Previous, dt_s: f64, uptime_s: f64) -> EstimatorStatus {
+fn status_of(
+    io: &RobotIo,
+    prev: &mut Previous,
+    dt_s: f64,
+    uptime_s: f64,
+    warn_lost: bool,
+) -> EstimatorStatus {
+    let st = lock(&io.state);
     let stats = st.stats();
+    let published = io.puts.published();
+    let dropped = io.dropped(&st);
     let per_s = |now: u64, before: u64| {
         if dt_s > 0.0 {
             now.saturating_sub(before) as f64 / dt_s
@@ -231,53 +210,47 @@ fn status_of(st: &RobotState, prev: &mut Previous, dt_s: f64, uptime_s: f64) -> 
     };
     let rates = Rates {
         samples_hz: per_s(stats.samples, prev.samples),
-        torque_hz: per_s(st.published.torque, prev.published.torque),
-        pose_hz: per_s(st.published.pose, prev.published.pose),
-        contact_hz: per_s(st.published.contact, prev.published.contact),
+        torque_hz: per_s(published.torque, prev.published.torque),
+        pose_hz: per_s(published.pose, prev.published.pose),
+        contact_hz: per_s(published.contact, prev.published.contact),
     };
-    if stats.lost > prev.lost {
-        warn!(robot = %st.id, lost = stats.lost - prev.lost, total_lost = stats.lost, "samples lost upstream (seq gaps)");
+    // Samples lost upstream: said at once the first time, then at most every LOST_WARN_EVERY
+    // (a robot that loses a sample now and then must not fill the log; status counts them all).
+    let now = Instant::now();
+    if warn_lost
+        && stats.lost > prev.lost_said
+        && prev
+            .lost_said_at
+            .is_none_or(|t| now.duration_since(t) >= LOST_WARN_EVERY)
+    {
+        warn!(robot = %st.id, lost = stats.lost - prev.lost_said, total_lost = stats.lost,
+            "samples lost upstream (seq gaps; counted in status.lost)");
+        prev.lost_said = stats.lost;
+        prev.lost_said_at = Some(now);
     }
     if stats.resets > prev.resets {
         warn!(robot = %st.id, resets = stats.resets, "estimator restarted (the sample stream restarted)");
     }
-    if st.dropped.total() > prev.dropped {
-        error!(robot = %st.id, dropped = st.dropped.total() - prev.dropped, bad_payload = st.dropped.bad_payload, publish_error = st.dropped.publish_error, "messages dropped by the estimator");
+    if dropped.total() > prev.dropped {
+        error!(robot = %st.id, dropped = dropped.total() - prev.dropped, bad_payload = dropped.bad_payload, publish_error = dropped.publish_error, "messages dropped by the estimator");
     }
-    *prev = Previous {
-        samples: stats.samples,
-        lost: stats.lost,
-        resets: stats.resets,
-        dropped: st.dropped.total(),
-        published: st.published,
-    };
+    prev.samples = stats.samples;
+    prev.resets = stats.resets;
+    prev.dropped = dropped.total();
+    prev.published = published;
     EstimatorStatus {
-        service: "estimator".to_owned(),
         robot: st.id.clone(),
-        pipeline: st.pipeline.name().to_owned(),
+        pipeline: st.pipeline,
         samples: stats.samples,
         lost: stats.lost,
         resets: stats.resets,
-        dropped: st.dropped,
+        dropped,
         bad_payloads: st.bad_payloads,
-        published: st.published,
+        published,
         contacts: stats.contacts,
         in_contact: st.in_contact(),
         rates,
         uptime_s,
-    }
-}
-
-/// The pipeline a robot runs: `--pipeline`, else its config's, else the service default.
-pub fn pipeline_for(cfg: &RobotConfig, opts: &ServiceOptions) -> anyhow::Result<PipelineKind> {
-    if let Some(p) = opts.pipeline_override {
-        return Ok(p);
-    }
-    match &cfg.estimator.pipeline {
-        Some(name) => name.parse().map_err(|e: String| {
-            anyhow::anyhow!("robot {}: key `estimator.pipeline`: {e}", cfg.robot.id)
-        }),
-        None => Ok(opts.pipeline),
     }
 }
 
@@ -300,19 +273,12 @@ pub async fn run(
         anyhow::ensure!(
             ids.insert(cfg.robot.id.clone()),
             "duplicate robot id {:?} (key `robot.id`)",
-            cfg.robot.id
+            cfg.robot.id.as_str()
         );
-        zenoh::key_expr::KeyExpr::try_from(keys::raw(&cfg.robot.id)).map_err(|e| {
-            anyhow::anyhow!(
-                "robot id {:?} (key `robot.id`) is not usable in a Zenoh key: {e}",
-                cfg.robot.id
-            )
-        })?;
     }
     let started = Instant::now();
     let congestion = opts.output_congestion.zenoh();
     let json = || zenoh::bytes::Encoding::from(ENCODING_JSON);
-    let zerr = |what: String| move |e: zenoh::Error| anyhow::anyhow!("cannot declare {what}: {e}");
 
     let mut ios = Vec::with_capacity(robots.len());
     let mut subscribers = Vec::with_capacity(robots.len());
@@ -320,25 +286,19 @@ pub async fn run(
     let mut tokens = Vec::with_capacity(robots.len());
     let mut status_pubs = Vec::with_capacity(robots.len());
     for cfg in &robots {
-        let id = cfg.robot.id.as_str();
-        let pipeline = pipeline_for(cfg, &opts)?;
+        let id = &cfg.robot.id;
+        let pipeline = cfg.pipeline(opts.pipeline_override);
         let io = Arc::new(RobotIo {
             state: Mutex::new(RobotState::new(cfg, pipeline, opts.decimation)),
-            torque: cpe_bridge::outlet::json_publisher(&session, keys::torque(id), congestion)
-                .await?,
-            pose: cpe_bridge::outlet::json_publisher(&session, keys::pose(id), congestion).await?,
-            contact: cpe_bridge::outlet::json_publisher(&session, keys::contact(id), congestion)
-                .await?,
+            puts: Puts::default(),
+            torque: json_publisher(&session, keys::torque(id), congestion).await?,
+            pose: json_publisher(&session, keys::pose(id), congestion).await?,
+            contact: json_publisher(&session, keys::contact(id), congestion).await?,
         });
-        status_pubs.push(
-            cpe_bridge::outlet::json_publisher(
-                &session,
-                keys::status(id),
-                CongestionControl::Block,
-            )
-            .await?,
-        );
+        status_pubs
+            .push(json_publisher(&session, keys::status(id), CongestionControl::Block).await?);
         let latest_key = keys::latest(id);
+        let raw_key = keys::raw(id);
         let q_io = Arc::clone(&io);
         let reply_key = latest_key.clone();
         queryables.push(
@@ -353,8 +313,7 @@ pub async fn run(
                             .wait(),
                         None => query
                             .reply_err(format!(
-                                "{{\"error\":\"no sample received yet on {}\"}}",
-                                reply_key.replace("/latest", "/raw")
+                                "{{\"error\":\"no sample received yet on {raw_key}\"}}"
                             ))
                             .encoding(json())
                             .wait(),
@@ -364,7 +323,7 @@ pub async fn run(
                     }
                 })
                 .await
-                .map_err(zerr(latest_key))?,
+                .zenoh_context(|| format!("cannot declare the queryable {latest_key}"))?,
         );
         let s_io = Arc::clone(&io);
         subscribers.push(
@@ -372,23 +331,18 @@ pub async fn run(
                 .declare_subscriber(keys::raw(id))
                 .callback(move |sample| s_io.on_raw(&sample))
                 .await
-                .map_err(zerr(keys::raw(id)))?,
+                .zenoh_context(|| format!("cannot subscribe to {}", keys::raw(id)))?,
         );
-        tokens.push(
-            session
-                .liveliness()
-                .declare_token(keys::alive(id, "estimator"))
-                .await
-                .map_err(zerr(keys::alive(id, "estimator")))?,
-        );
-        info!(robot = id, pipeline = pipeline.name(), "serving robot");
+        // The token comes last: whoever waits for it knows the robot is served.
+        tokens.push(liveliness_token(&session, keys::alive(id, "estimator")).await?);
+        info!(robot = %id, pipeline = pipeline.name(), "serving robot");
         ios.push(io);
     }
     info!(robots = ios.len(), zid = %session.zid(), "estimator service running");
 
     let mut prev = vec![Previous::default(); ios.len()];
     let mut last_tick = Instant::now();
-    let mut interval = tokio::time::interval(opts.status_period);
+    let mut interval = tokio::time::interval(opts.status_interval);
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     interval.tick().await;
     let publish_status = |prev: &mut [Previous], last_tick: &mut Instant| {
@@ -396,22 +350,17 @@ pub async fn run(
         let dt_s = now.duration_since(*last_tick).as_secs_f64();
         *last_tick = now;
         let uptime_s = started.elapsed().as_secs_f64();
-        for ((io, p), publisher) in ios.iter().zip(prev.iter_mut()).zip(&status_pubs) {
-            let status = status_of(&lock(&io.state), p, dt_s, uptime_s);
-            match serde_json::to_vec(&status) {
-                Ok(bytes) => {
-                    if let Err(e) = publisher.put(bytes).wait() {
-                        warn!(robot = %status.robot, cause = %e, "cannot publish status");
-                    }
-                }
-                Err(e) => warn!(robot = %status.robot, cause = %e, "cannot encode status"),
-            }
-        }
+        ios.iter()
+            .zip(prev.iter_mut())
+            .map(|(io, p)| StatusMsg::Estimator(status_of(io, p, dt_s, uptime_s, opts.warn_lost)))
+            .collect::<Vec<_>>()
     };
     loop {
         tokio::select! {
             _ = cancel.cancelled() => break,
-            _ = interval.tick() => publish_status(&mut prev, &mut last_tick),
+            _ = interval.tick() => {
+                publish_all(publish_status(&mut prev, &mut last_tick), &status_pubs).await;
+            }
         }
     }
 
@@ -423,7 +372,7 @@ pub async fn run(
             debug!(cause = %e, "undeclare subscriber");
         }
     }
-    publish_status(&mut prev, &mut last_tick);
+    publish_all(publish_status(&mut prev, &mut last_tick), &status_pubs).await;
     for q in queryables {
         if let Err(e) = q.undeclare().await {
             debug!(cause = %e, "undeclare queryable");
@@ -437,9 +386,16 @@ pub async fn run(
     for io in &ios {
         let st = lock(&io.state);
         let stats = st.stats();
-        info!(robot = %st.id, samples = stats.samples, lost = stats.lost, dropped = st.dropped.total(), "robot done");
+        info!(robot = %st.id, samples = stats.samples, lost = stats.lost, dropped = io.dropped(&st).total(), "robot done");
     }
     Ok(())
+}
+
+/// Publish each robot's status on its own publisher.
+async fn publish_all(statuses: Vec<StatusMsg>, publishers: &[zenoh::pubsub::Publisher<'static>]) {
+    for (status, publisher) in statuses.iter().zip(publishers) {
+        put_json_or_warn(publisher, status).await;
+    }
 }
 
 /// `cpe-estimator run` arguments.
@@ -449,7 +405,7 @@ pub struct RunArgs {
     #[arg(long = "config", value_name = "FILE|DIR", required = true)]
     pub config: Vec<PathBuf>,
     /// Observer pipeline for every robot (paper, coupled or kalman); overrides the configs.
-    #[arg(long)]
+    #[arg(long, value_name = "NAME")]
     pub pipeline: Option<PipelineKind>,
     /// Publish every N-th torque.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
@@ -463,9 +419,9 @@ pub struct RunArgs {
     /// Congestion control of the outputs.
     #[arg(long, value_enum, default_value_t = OutputCongestion::Block)]
     pub output_congestion: OutputCongestion,
-    /// Period of `status`, ms.
-    #[arg(long, value_name = "MS", default_value_t = 1000, value_parser = clap::value_parser!(u64).range(10..))]
-    pub status_period_ms: u64,
+    /// How often `status` is published.
+    #[command(flatten)]
+    pub status: StatusArgs,
     /// Zenoh session flags.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -475,7 +431,6 @@ impl RunArgs {
     /// The service options these flags describe.
     pub fn options(&self) -> ServiceOptions {
         ServiceOptions {
-            pipeline: PipelineKind::DEFAULT,
             pipeline_override: self.pipeline,
             decimation: Decimation {
                 torque: self.decimate_torque,
@@ -483,7 +438,8 @@ impl RunArgs {
                 contact: self.decimate_contact,
             },
             output_congestion: self.output_congestion,
-            status_period: Duration::from_millis(self.status_period_ms),
+            status_interval: self.status.status_interval,
+            warn_lost: true,
         }
     }
 }
@@ -520,9 +476,6 @@ fn load_one(path: &Path) -> anyhow::Result<RobotConfig> {
 pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result<()> {
     let robots = load_configs(&args.config)?;
     let opts = args.options();
-    for cfg in &robots {
-        pipeline_for(cfg, &opts)?;
-    }
     // A client waits here for its router (retrying forever); Ctrl-C/SIGTERM still ends it.
     let Some(session) = args.zenoh.open_until_cancelled(&cancel).await? else {
         return Ok(());

@@ -5,14 +5,6 @@ use std::process::{Command, Output};
 
 const BIN: &str = env!("CARGO_BIN_EXE_cpe-estimator");
 
-/// A fresh scratch directory for one test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cpe-offline-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
-
 /// Write the `straight_paper` capture and its nominal config into `dir`.
 fn capture(dir: &Path) -> (PathBuf, PathBuf) {
     let wire = dir.join("capture.raw");
@@ -20,11 +12,14 @@ fn capture(dir: &Path) -> (PathBuf, PathBuf) {
     let config = dir.join("r1.toml");
     let mut w = std::fs::File::create(&wire).expect("wire");
     let mut t = std::fs::File::create(&truth).expect("truth");
-    let summary =
-        cpe_bridge::sim::write_capture("straight_paper", 7, &mut w, &mut t).expect("capture");
+    let summary = cpe_sim::write_capture("straight_paper", 7, &mut w, &mut t).expect("capture");
     assert!(summary.samples > 1000);
-    let sim = cpe_bridge::sim::Simulator::new("straight_paper", 7).expect("sim");
-    std::fs::write(&config, sim.nominal_config_toml("r1")).expect("config");
+    let sim = cpe_sim::Simulator::new("straight_paper", 7).expect("sim");
+    let text = sim
+        .nominal_config(cpe_protocol::RobotId::new("r1").expect("robot id"))
+        .to_toml_string()
+        .expect("toml");
+    std::fs::write(&config, text).expect("config");
     (wire, config)
 }
 
@@ -38,8 +33,9 @@ fn offline(args: &[&str]) -> Output {
 
 #[test]
 fn identical_input_gives_identical_output() {
-    let dir = scratch("identical");
-    let (wire, config) = capture(&dir);
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let (wire, config) = capture(dir);
     let (a, b) = (dir.join("a.jsonl"), dir.join("b.jsonl"));
     for out in [&a, &b] {
         let o = offline(&[
@@ -87,13 +83,13 @@ fn identical_input_gives_identical_output() {
         text.lines().count()
     );
     assert_ne!(o.stdout, text.as_bytes());
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn bad_config_or_missing_input_fail_clearly() {
-    let dir = scratch("errors");
-    let (wire, config) = capture(&dir);
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let (wire, config) = capture(dir);
     // A config with an impossible value names the key.
     let bad = dir.join("bad.toml");
     let text = std::fs::read_to_string(&config).expect("config");
@@ -151,5 +147,4 @@ fn bad_config_or_missing_input_fail_clearly() {
         "magic",
     ]);
     assert!(!o.status.success());
-    let _ = std::fs::remove_dir_all(&dir);
 }

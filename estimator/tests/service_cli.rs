@@ -12,17 +12,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use cpe_bridge::msg::{keys, RawMsg, ENCODING_JSON};
-use cpe_bridge::net::{Mode, ZenohArgs};
-use cpe_estimator::config::REFERENCE_TOML;
+use cpe_protocol::config::REFERENCE_TOML;
+use cpe_protocol::keys;
+use cpe_protocol::msg::{RawMsg, ENCODING_JSON};
+use cpe_runtime::{Mode, ZenohArgs};
 
 const BIN: &str = env!("CARGO_BIN_EXE_cpe-estimator");
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("bind 127.0.0.1:0")
+    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
 }
 
 fn endpoint(port: u16) -> String {
@@ -103,7 +101,11 @@ fn a_bad_config_names_the_key_and_does_not_start() {
         ),
         (
             "missing-radius",
-            REFERENCE_TOML.replace("wheel_radius_m = 0.05\n", ""),
+            REFERENCE_TOML
+                .lines()
+                .filter(|l| !l.starts_with("wheel_radius_m"))
+                .collect::<Vec<_>>()
+                .join("\n"),
             "wheel_radius_m",
         ),
         (
@@ -226,14 +228,18 @@ async fn late_side_gets_estimates(other: ZenohArgs) -> zenoh::Session {
     let got = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let got_in = std::sync::Arc::clone(&got);
     let _sub = session
-        .declare_subscriber(keys::contact("r1"))
+        .declare_subscriber(keys::contact(
+            &cpe_protocol::RobotId::new("r1").expect("robot id"),
+        ))
         .callback(move |_| {
             got_in.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         })
         .await
         .expect("contact subscriber");
     let raw = session
-        .declare_publisher(keys::raw("r1"))
+        .declare_publisher(keys::raw(
+            &cpe_protocol::RobotId::new("r1").expect("robot id"),
+        ))
         .encoding(zenoh::bytes::Encoding::from(ENCODING_JSON))
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .await
@@ -246,7 +252,7 @@ async fn late_side_gets_estimates(other: ZenohArgs) -> zenoh::Session {
             "no estimates within 20 s of the late side coming up"
         );
         for _ in 0..10 {
-            let s = cpe_bridge::wire::Sample {
+            let s = cpe_protocol::wire::Sample {
                 seq,
                 t_us: seq.wrapping_mul(1000),
                 enc_l: 0,

@@ -2,13 +2,13 @@
 //!
 //! `cargo bench -p cpe-tests --bench accuracy`. Prints a table (median / p95 error of
 //! `from_left_m` past settling, settling time, detection latency, false-alarm fraction; the
-//! definitions are on `cpe_tests::offline::Score`) and ends with one JSON line holding the same
+//! definitions are on `cpe_sim::score::Score`) and ends with one JSON line holding the same
 //! figures and a pass/fail per target. Seeds: `CPE_BENCH_SEEDS` (comma-separated, default `1`);
 //! with several seeds the figures are pooled as the worst per scenario.
 
-use cpe_bridge::sim::Simulator;
 use cpe_estimator::core::PipelineKind;
-use cpe_tests::offline::{run_pipelines, score, Score};
+use cpe_sim::score::Score;
+use cpe_tests::offline::{run_pipelines, score};
 use serde_json::json;
 
 fn group(name: &str) -> &'static str {
@@ -40,7 +40,7 @@ fn main() -> anyhow::Result<()> {
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     let started = std::time::Instant::now();
     let mut results: Vec<(String, PipelineKind, Score)> = Vec::new();
-    for &name in Simulator::scenario_names() {
+    for name in cpe_sim::scenario_names() {
         if only.as_deref().is_some_and(|o| o != name) {
             continue;
         }
@@ -61,8 +61,8 @@ fn main() -> anyhow::Result<()> {
                         false_frac: p.false_frac.max(s.false_frac),
                         contacts_true: p.contacts_true + s.contacts_true,
                         contacts_detected: p.contacts_detected + s.contacts_detected,
-                        gate_closings: p.gate_closings + s.gate_closings,
                         free_periods: p.free_periods + s.free_periods,
+                        contacts: [p.contacts, s.contacts].concat(),
                     },
                 });
             }

@@ -26,11 +26,15 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_bridge::msg::{keys, ContactMsg, RawMsg, ENCODING_JSON};
-use cpe_bridge::sim::Simulator;
-use cpe_estimator::config::RobotConfig;
-use cpe_estimator::service::{self, EstimatorStatus, ServiceOptions};
-use cpe_tests::net::{endpoint, free_port, open_peer, workspace_root};
+use cpe_estimator::service::{self, ServiceOptions};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::keys;
+use cpe_protocol::msg::{ContactMsg, RawMsg, ENCODING_JSON};
+use cpe_protocol::status::{EstimatorStatus, StatusMsg};
+use cpe_protocol::RobotId;
+use cpe_runtime::ZenohContext;
+use cpe_sim::Simulator;
+use cpe_tests::net::{endpoint, free_port, open_peer, robot, workspace_root};
 use tokio_util::sync::CancellationToken;
 use zenoh::qos::CongestionControl;
 
@@ -52,7 +56,7 @@ fn sim_samples(n: usize) -> anyhow::Result<Vec<RawMsg>> {
     while out.len() < n {
         let Some(o) = sim.next_sample() else { break };
         if let Some(s) = o.sample {
-            out.push(RawMsg::new(&s, cpe_bridge::msg::unix_ns_now()));
+            out.push(RawMsg::new(&s, cpe_runtime::io::unix_ns_now()));
         }
     }
     Ok(out)
@@ -137,10 +141,7 @@ async fn paced_puts(
         tick.tick().await;
         let payload = serde_json::to_vec(raw)?;
         clocks.sent[raw.seq as usize].store(clocks.now_ns(), Ordering::Relaxed);
-        publisher
-            .put(payload)
-            .await
-            .map_err(|e| anyhow::anyhow!("put: {e}"))?;
+        publisher.put(payload).await.zenoh_context(|| "put")?;
     }
     Ok(())
 }
@@ -154,7 +155,7 @@ async fn raw_publisher(
         .encoding(json_encoding())
         .congestion_control(CongestionControl::Block)
         .await
-        .map_err(|e| anyhow::anyhow!("declare publisher: {e}"))
+        .zenoh_context(|| "declare publisher")
 }
 
 async fn wait_matched(publisher: &zenoh::pubsub::Publisher<'static>) -> anyhow::Result<()> {
@@ -194,14 +195,14 @@ async fn latencies(
             }
         })
         .await
-        .map_err(|e| anyhow::anyhow!("subscriber: {e}"))?;
+        .zenoh_context(|| "subscriber")?;
     let bare_pub = raw_publisher(&bare_tx, "bench/bare/raw".into()).await?;
 
     // (b) pipeline: bridge session → estimator session (service::run) → client session.
     let port = free_port();
     let est = open_peer(Some(port), &[]).await;
     let mut cfg = RobotConfig::reference();
-    cfg.robot.id = "bench".into();
+    cfg.robot.id = robot("bench");
     let cancel = CancellationToken::new();
     let task = tokio::spawn(service::run(
         est.clone(),
@@ -214,7 +215,7 @@ async fn latencies(
     let pipe_clocks = Clocks::new(max_seq + 1);
     let c = Arc::clone(&pipe_clocks);
     let _pipe_sub = client
-        .declare_subscriber(keys::contact("bench"))
+        .declare_subscriber(keys::contact(&robot("bench")))
         .callback(move |sample| {
             if let Ok(contact) = serde_json::from_slice::<ContactMsg>(&sample.payload().to_bytes())
             {
@@ -222,8 +223,8 @@ async fn latencies(
             }
         })
         .await
-        .map_err(|e| anyhow::anyhow!("subscriber: {e}"))?;
-    let pipe_pub = raw_publisher(&bridge, keys::raw("bench")).await?;
+        .zenoh_context(|| "subscriber")?;
+    let pipe_pub = raw_publisher(&bridge, keys::raw(&robot("bench"))).await?;
     wait_matched(&bare_pub).await?;
     wait_matched(&pipe_pub).await?;
     // Let the contact subscription reach the estimator.
@@ -242,7 +243,7 @@ async fn latencies(
     drop(bare_pub);
     drop(pipe_pub);
     for s in [bare_tx, bare_rx, bridge, client, est] {
-        s.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        s.close().await.zenoh_context(|| "zenoh")?;
     }
     Ok((
         (percentiles(bare_lat), bare_missing),
@@ -312,17 +313,17 @@ async fn capacity_step(
     let dir = std::env::temp_dir().join(format!("cpe-bench-pipeline-{}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
-    let ids: Vec<String> = (0..n).map(|i| format!("b{i:03}")).collect();
+    let ids: Vec<RobotId> = (0..n).map(|i| robot(&format!("b{i:03}"))).collect();
     for id in &ids {
         let mut cfg = RobotConfig::reference();
         cfg.robot.id = id.clone();
-        std::fs::write(dir.join(format!("{id}.toml")), cfg.to_toml_string())?;
+        std::fs::write(dir.join(format!("{id}.toml")), cfg.to_toml_string()?)?;
     }
     let port = free_port();
     let child = Command::new(bin)
         .args(["run", "--config"])
         .arg(&dir)
-        .args(["--listen", &endpoint(port), "--status-period-ms", "250"])
+        .args(["--listen", &endpoint(port), "--status-interval-s", "0.25"])
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -331,13 +332,13 @@ async fn capacity_step(
     let pid = child.id();
     let result = async {
         let monitor = open_peer(None, &[port]).await;
-        let statuses: Arc<Mutex<HashMap<String, EstimatorStatus>>> = Arc::default();
+        let statuses: Arc<Mutex<HashMap<RobotId, EstimatorStatus>>> = Arc::default();
         let st = Arc::clone(&statuses);
         let _status_sub = monitor
             .declare_subscriber("cpe/*/status")
             .callback(move |sample| {
-                if let Ok(s) =
-                    serde_json::from_slice::<EstimatorStatus>(&sample.payload().to_bytes())
+                if let Ok(StatusMsg::Estimator(s)) =
+                    serde_json::from_slice::<StatusMsg>(&sample.payload().to_bytes())
                 {
                     if let Ok(mut map) = st.lock() {
                         map.insert(s.robot.clone(), s);
@@ -345,13 +346,13 @@ async fn capacity_step(
                 }
             })
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            .zenoh_context(|| "zenoh")?;
         // A viewer watching one robot's contact.
         let _viewer = monitor
             .declare_subscriber(keys::contact(&ids[0]))
             .callback(|_| {})
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            .zenoh_context(|| "zenoh")?;
         let mut bridges = Vec::new();
         for _ in 0..PUBLISHER_SESSIONS.min(n) {
             bridges.push(open_peer(None, &[port]).await);
@@ -384,9 +385,7 @@ async fn capacity_step(
                     let end = (next + per_batch).min(total);
                     for p in &g {
                         for payload in &samples[next..end] {
-                            p.put(payload.clone())
-                                .await
-                                .map_err(|e| anyhow::anyhow!("put: {e}"))?;
+                            p.put(payload.clone()).await.zenoh_context(|| "put")?;
                         }
                     }
                     next = end;

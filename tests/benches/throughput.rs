@@ -9,8 +9,8 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use cpe_bridge::wire::{encode, Frame, LineDecoder, Sample};
 use cpe_estimator::core::{Estimator, PipelineKind};
+use cpe_protocol::wire::{encode, Frame, LineDecoder, Sample};
 use cpe_tests::offline::scenario_samples;
 use serde_json::json;
 
@@ -18,7 +18,7 @@ const TARGET_SAMPLES: usize = 2_000_000;
 const PASSES: usize = 5;
 const CHUNK_BYTES: usize = 64 << 10;
 
-fn build_capture() -> anyhow::Result<(cpe_estimator::config::RobotConfig, Vec<u8>, usize)> {
+fn build_capture() -> anyhow::Result<(cpe_protocol::config::RobotConfig, Vec<u8>, usize)> {
     let mut cfg = None;
     let mut base: Vec<Sample> = Vec::new();
     for name in [

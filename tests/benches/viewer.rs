@@ -83,6 +83,8 @@ fn run_case(
 struct E2e {
     published: u64,
     received: u64,
+    per_sample_published: u64,
+    per_sample: u64,
     dropped: u64,
     file_events: u64,
     publish_wall_s: f64,
@@ -106,9 +108,9 @@ fn zenoh_end_to_end(
         let pub_session = cpe_tests::net::open_peer(None, &[port]).await;
         let cancel = tokio_util::sync::CancellationToken::new();
         let opts = cpe_viewer::logger::LogOptions {
-            robot: "*".into(),
+            robot: cpe_protocol::RobotPattern::All,
             save: Some(dir.join("e2e.rrd")),
-            publish_status: false,
+            status_interval: Some(std::time::Duration::from_millis(200)),
             ..cpe_viewer::logger::LogOptions::default()
         };
         let task = tokio::spawn(cpe_viewer::logger::run(
@@ -116,18 +118,26 @@ fn zenoh_end_to_end(
             opts,
             cancel.clone(),
         ));
-        tokio::time::sleep(std::time::Duration::from_millis(800)).await;
+        let timeout = std::time::Duration::from_secs(60);
+        cpe_tests::viewer::wait_subscribed(&pub_session, &msgs[0].0, timeout)
+            .await
+            .expect("the logger subscribes");
         let t0 = Instant::now();
         cpe_tests::viewer::publish(&pub_session, msgs, per_ms)
             .await
             .expect("publish");
         let publish_wall_s = t0.elapsed().as_secs_f64();
-        tokio::time::sleep(std::time::Duration::from_millis(1000)).await;
+        let want = cpe_tests::viewer::per_sample_count(msgs);
+        if let Err(e) = cpe_tests::viewer::wait_logged(&pub_session, want, timeout).await {
+            eprintln!("{e:#}");
+        }
         cancel.cancel();
         let report = task.await.expect("logger task").expect("logger");
         E2e {
             published: msgs.len() as u64,
             received: report.received,
+            per_sample_published: want,
+            per_sample: report.per_sample,
             dropped: report.dropped(),
             file_events: report.sinks.iter().map(|s| s.writer.events).sum(),
             publish_wall_s,
@@ -146,8 +156,8 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
     let msgs = synthetic_fleet(robots, samples);
-    let dir = std::env::temp_dir().join(format!("cpe-viewer-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path().to_owned();
 
     let file_stream = |name: &str| {
         let path = dir.join(name);
@@ -216,6 +226,7 @@ fn main() {
     }
     let kept_pace = e2e.publish_wall_s <= e2e.data_s * 1.10;
     let e2e_full_rate = e2e.received >= e2e.published
+        && e2e.per_sample == e2e.per_sample_published
         && e2e.dropped == 0
         && e2e.file_events >= e2e.published
         && kept_pace;

@@ -1,20 +1,22 @@
 //! Loopback networking helpers for the end-to-end tests and benches.
 //!
 //! Every session opened here listens and connects on `tcp/127.0.0.1:<port>` explicitly, with
-//! multicast scouting off (through [`cpe_bridge::net::ZenohArgs`]).
+//! multicast scouting off (through [`cpe_runtime::ZenohArgs`]).
 
-use std::net::TcpListener;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use cpe_bridge::net::ZenohArgs;
+use cpe_protocol::RobotId;
+use cpe_runtime::ZenohArgs;
 
 /// A TCP port on 127.0.0.1 that was free a moment ago.
 pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("bind 127.0.0.1:0")
+    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
+}
+
+/// The robot id `id` (tests use valid literals).
+pub fn robot(id: &str) -> RobotId {
+    RobotId::new(id).expect("a valid robot id")
 }
 
 /// `tcp/127.0.0.1:<port>`.

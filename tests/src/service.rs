@@ -7,14 +7,17 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use cpe_bridge::msg::{keys, ContactMsg, RawMsg, TruthMsg, ENCODING_JSON};
-use cpe_bridge::sim::Simulator;
-use cpe_estimator::config::RobotConfig;
-use cpe_estimator::service::{self, EstimatorStatus, ServiceOptions};
+use cpe_estimator::service::{self, ServiceOptions};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::keys;
+use cpe_protocol::msg::{ContactMsg, RawMsg, TruthMsg};
+use cpe_protocol::status::{EstimatorStatus, StatusMsg};
+use cpe_runtime::publish::json_publisher;
+use cpe_sim::Simulator;
 use tokio_util::sync::CancellationToken;
 use zenoh::qos::CongestionControl;
 
-use crate::net::{open_peer, wait_for};
+use crate::net::{open_peer, robot as id, wait_for};
 
 /// One simulated run: the delivered samples with their truth, and the true contacts.
 pub struct Run {
@@ -39,7 +42,7 @@ pub fn simulate(name: &str, seed: u64) -> Run {
                     gaps += pending_gap;
                 }
                 pending_gap = 0;
-                delivered.push((RawMsg::new(&s, cpe_bridge::msg::unix_ns_now()), out.truth));
+                delivered.push((RawMsg::new(&s, cpe_runtime::io::unix_ns_now()), out.truth));
             }
             None => pending_gap += 1,
         }
@@ -59,8 +62,9 @@ pub fn simulate(name: &str, seed: u64) -> Run {
 
 /// The nominal config of scenario `name` (simulated with `seed`) for robot `robot`.
 pub fn config(name: &str, robot: &str, seed: u64) -> RobotConfig {
-    let sim = Simulator::new(name, seed).expect("scenario exists");
-    RobotConfig::from_toml_str(&sim.nominal_config_toml(robot)).expect("nominal config is valid")
+    Simulator::new(name, seed)
+        .expect("scenario exists")
+        .nominal_config(id(robot))
 }
 
 /// Publishes raw samples and truth for one robot, paced at `speed`× real time in 5 ms batches.
@@ -72,15 +76,11 @@ pub struct Feeder {
 impl Feeder {
     /// Declare the `raw` and `truth` publishers of `robot` on `session`.
     pub async fn new(session: &zenoh::Session, robot: &str) -> Self {
-        let decl = |key: String| {
-            session
-                .declare_publisher(key)
-                .encoding(zenoh::bytes::Encoding::from(ENCODING_JSON))
-                .congestion_control(CongestionControl::Block)
-        };
+        let robot = id(robot);
+        let decl = |key: String| json_publisher(session, key, CongestionControl::Block);
         Self {
-            raw: decl(keys::raw(robot)).await.expect("raw publisher"),
-            truth: decl(keys::truth(robot)).await.expect("truth publisher"),
+            raw: decl(keys::raw(&robot)).await.expect("raw publisher"),
+            truth: decl(keys::truth(&robot)).await.expect("truth publisher"),
         }
     }
 
@@ -139,10 +139,11 @@ pub struct Observer {
 impl Observer {
     /// Subscribe to `robot`'s `contact` and `status` on `session`.
     pub async fn new(session: &zenoh::Session, robot: &str) -> Self {
+        let robot = id(robot);
         let seen = Arc::new(Mutex::new(Seen::default()));
         let s1 = Arc::clone(&seen);
         let contact = session
-            .declare_subscriber(keys::contact(robot))
+            .declare_subscriber(keys::contact(&robot))
             .callback(move |sample| {
                 let c: ContactMsg = serde_json::from_slice(&sample.payload().to_bytes())
                     .expect("contact is JSON ContactMsg");
@@ -152,11 +153,13 @@ impl Observer {
             .expect("contact subscriber");
         let s2 = Arc::clone(&seen);
         let status = session
-            .declare_subscriber(keys::status(robot))
+            .declare_subscriber(keys::status(&robot))
             .callback(move |sample| {
-                let st: EstimatorStatus =
+                let st: StatusMsg =
                     serde_json::from_slice(&sample.payload().to_bytes()).expect("status is JSON");
-                s2.lock().expect("lock").status = Some(st);
+                if let StatusMsg::Estimator(st) = st {
+                    s2.lock().expect("lock").status = Some(st);
+                }
             })
             .await
             .expect("status subscriber");
@@ -166,22 +169,15 @@ impl Observer {
         }
     }
 
-    /// Wait until the estimator's liveliness token is visible (the sessions are connected).
-    pub async fn wait_alive(session: &zenoh::Session, robot: &str) {
-        for _ in 0..500 {
-            let replies = session
-                .liveliness()
-                .get(keys::alive(robot, "estimator"))
-                .await
-                .expect("liveliness get");
-            if replies.recv_async().await.is_ok() {
-                // Give our own subscriptions a moment to reach the estimator too.
-                tokio::time::sleep(Duration::from_millis(300)).await;
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
-        panic!("estimator liveliness token for {robot} not seen within 5 s");
+    /// Wait until the estimator's status has reached this observer: then its subscriptions
+    /// (declared before, on the same session) have reached the estimator too.
+    pub async fn wait_ready(&self) {
+        let seen = Arc::clone(&self.seen);
+        wait_for(Duration::from_secs(10), || {
+            seen.lock().expect("lock").status.clone()
+        })
+        .await
+        .expect("no status from the estimator within 10 s");
     }
 
     /// Wait until status reports `samples` estimated, and return it.
@@ -288,7 +284,11 @@ pub async fn start_service(
     let task = tokio::spawn(service::run(
         session.clone(),
         robots,
-        ServiceOptions::default(),
+        ServiceOptions {
+            // Observers wait for a first status before they trust their subscriptions.
+            status_interval: Duration::from_millis(200),
+            ..ServiceOptions::default()
+        },
         cancel.clone(),
     ));
     Service {

@@ -9,9 +9,12 @@
 
 use std::time::{Duration, Instant};
 
-use cpe_bridge::msg::{
-    keys, ContactMsg, LogMsg, PoseMsg, TorqueMsg, TruthMsg, WheelTorque, ENCODING_JSON,
+use cpe_protocol::keys;
+use cpe_protocol::msg::{
+    ContactMsg, LogMsg, PoseMsg, TorqueMsg, TruthMsg, WheelTorque, ENCODING_JSON,
 };
+use cpe_protocol::status::StatusMsg;
+use cpe_runtime::ZenohContext;
 
 /// The scripted contact of [`synthetic_robot`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,6 +46,7 @@ pub type Msg = (String, Vec<u8>);
 /// Messages of one robot over `samples` periods of 1 ms, in publish order.
 pub fn synthetic_robot(robot: &str, samples: u64, contact: SyntheticContact) -> Vec<Msg> {
     let mut out = Vec::with_capacity(samples as usize * 4 + 16);
+    let robot = &crate::net::robot(robot);
     let (k_torque, k_pose, k_contact, k_truth) = (
         keys::torque(robot),
         keys::pose(robot),
@@ -88,6 +92,8 @@ pub fn synthetic_robot(robot: &str, samples: u64, contact: SyntheticContact) -> 
             from_left_m: x_est,
             from_right_m: x_est.map(|x| w_m - x),
             std_m: in_contact.then_some(0.002),
+            object_depth_m: in_contact.then_some(0.1),
+            object_depth_std_m: in_contact.then_some(0.05),
         };
         let truth = TruthMsg {
             t_s,
@@ -178,7 +184,7 @@ pub async fn publish(session: &zenoh::Session, msgs: &[Msg], per_ms: usize) -> a
                 // bench count every message, so a receiver that cannot keep up must show.
                 .congestion_control(zenoh::qos::CongestionControl::Block)
                 .await
-                .map_err(|e| anyhow::anyhow!("put {key}: {e}"))?;
+                .zenoh_context(|| format!("put {key}"))?;
         }
         let due = start + Duration::from_millis(i as u64 + 1);
         let now = Instant::now();
@@ -187,6 +193,75 @@ pub async fn publish(session: &zenoh::Session, msgs: &[Msg], per_ms: usize) -> a
         }
     }
     Ok(())
+}
+
+/// The per-sample messages (torque, pose, contact, truth) among `msgs`: what a logger's
+/// `per_sample` counter must reach once it has everything.
+pub fn per_sample_count(msgs: &[Msg]) -> u64 {
+    msgs.iter()
+        .filter(|(key, _)| {
+            ["/torque", "/pose", "/contact", "/truth"]
+                .iter()
+                .any(|t| key.ends_with(t))
+        })
+        .count() as u64
+}
+
+/// Wait until a subscriber for `key` is known to `session` (a publisher there matches it).
+pub async fn wait_subscribed(
+    session: &zenoh::Session,
+    key: &str,
+    timeout: Duration,
+) -> anyhow::Result<()> {
+    let publisher = session
+        .declare_publisher(key.to_owned())
+        .await
+        .zenoh_context(|| format!("cannot declare a publisher on {key}"))?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        let matching = publisher
+            .matching_status()
+            .await
+            .zenoh_context(|| format!("matching status of {key}"))?;
+        if matching.matching() {
+            return Ok(());
+        }
+        anyhow::ensure!(
+            Instant::now() < deadline,
+            "nobody subscribed to {key} within {timeout:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// Wait until a logger's status (on `cpe/*/status`, seen from `session`) counts `per_sample`
+/// per-sample messages received: then everything published before has arrived.
+pub async fn wait_logged(
+    session: &zenoh::Session,
+    per_sample: u64,
+    timeout: Duration,
+) -> anyhow::Result<()> {
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let _sub = session
+        .declare_subscriber("cpe/*/status")
+        .callback(move |s| {
+            if let Ok(StatusMsg::Viewer(v)) = serde_json::from_slice(&s.payload().to_bytes()) {
+                let _ = tx.send(v.per_sample);
+            }
+        })
+        .await
+        .zenoh_context(|| "cannot subscribe to cpe/*/status")?;
+    let wait = async {
+        while let Some(n) = rx.recv().await {
+            if n >= per_sample {
+                return Ok(());
+            }
+        }
+        anyhow::bail!("the status subscription ended")
+    };
+    tokio::time::timeout(timeout, wait).await.map_err(|_| {
+        anyhow::anyhow!("the logger did not count {per_sample} messages within {timeout:?}")
+    })?
 }
 
 /// Run `tests/python/check_rrd.py` on `rrd` with `args`; returns its JSON line. Fails with the

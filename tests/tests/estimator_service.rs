@@ -9,10 +9,11 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use cpe_bridge::msg::{keys, ContactMsg};
-use cpe_bridge::net::{Mode, ZenohArgs};
 use cpe_estimator::service::{self, ServiceOptions};
-use cpe_tests::net::{free_port, open_peer, peer_args, wait_for};
+use cpe_protocol::keys;
+use cpe_protocol::msg::ContactMsg;
+use cpe_runtime::{Mode, ZenohArgs};
+use cpe_tests::net::{free_port, open_peer, peer_args, robot, wait_for};
 use cpe_tests::service::{assert_converges, config, simulate, start_service, Feeder, Observer};
 use tokio_util::sync::CancellationToken;
 
@@ -27,7 +28,7 @@ async fn contact_converges_and_latest_has_all_parts() {
     let publisher = open_peer(None, &[port]).await;
     let client = open_peer(None, &[port]).await;
     let observer = Observer::new(&client, "r1").await;
-    Observer::wait_alive(&client, "r1").await;
+    observer.wait_ready().await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
 
@@ -40,13 +41,14 @@ async fn contact_converges_and_latest_has_all_parts() {
         "status.lost counts the simulator's own seq gaps"
     );
     assert_eq!(status.dropped.bad_payload + status.dropped.publish_error, 0);
-    assert_eq!(status.service, "estimator");
+    assert_eq!(status.robot, "r1");
     assert!(status.contacts >= 1, "a contact was detected: {status:?}");
     assert_converges(&run, &observer.contacts(), "straight_paper", TOLERANCE_M);
 
-    let answers = cpe_estimator::query::query_latest(&client, "r1", Duration::from_secs(3))
-        .await
-        .expect("query");
+    let answers =
+        cpe_estimator::query::query_latest(&client, &robot("r1").into(), Duration::from_secs(3))
+            .await
+            .expect("query");
     assert_eq!(answers.ok.len(), 1, "one answer for r1: {answers:?}");
     assert_eq!(answers.ok[0].key, "cpe/r1/latest");
     let latest = &answers.ok[0].json;
@@ -98,7 +100,7 @@ async fn seq_gaps_are_counted_and_the_estimate_recovers() {
     let publisher = open_peer(None, &[port]).await;
     let client = open_peer(None, &[port]).await;
     let observer = Observer::new(&client, "r1").await;
-    Observer::wait_alive(&client, "r1").await;
+    observer.wait_ready().await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
 
@@ -147,7 +149,7 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
     let client = hub_args.open().await.expect("router session");
     let svc = start_service(None, &[port], vec![config("straight_paper", "r1", SEED)]).await;
     let observer = Observer::new(&client, "r1").await;
-    Observer::wait_alive(&client, "r1").await;
+    observer.wait_ready().await;
 
     // First bridge: publishes the first 7 s (into the contact), then goes away.
     let run = simulate("straight_paper", SEED);
@@ -191,7 +193,7 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
     svc.stop().await;
     let svc2 = start_service(None, &[port], vec![config("straight_paper", "r1", SEED)]).await;
     let observer2 = Observer::new(&client, "r1").await;
-    Observer::wait_alive(&client, "r1").await;
+    observer2.wait_ready().await;
     feeder.wait_matched().await;
     feeder.publish(&run.delivered, 20.0).await;
     observer2.wait_samples(run.delivered.len() as u64).await;
@@ -236,13 +238,13 @@ async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest
     let torques = Arc::new(std::sync::atomic::AtomicU64::new(0));
     let t = Arc::clone(&torques);
     let _torque_sub = client
-        .declare_subscriber(keys::torque("r1"))
+        .declare_subscriber(keys::torque(&robot("r1")))
         .callback(move |_| {
             t.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         })
         .await
         .expect("torque subscriber");
-    Observer::wait_alive(&client, "r1").await;
+    observer.wait_ready().await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
 
@@ -251,7 +253,7 @@ async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest
     // The same core, undecimated, in-process: where does in_contact change?
     let mut core = cpe_estimator::core::Estimator::new(
         &cfg,
-        service::pipeline_for(&cfg, &ServiceOptions::default()).expect("pipeline"),
+        cfg.pipeline(ServiceOptions::default().pipeline_override),
     );
     let mut changes = Vec::new();
     let mut state = false;
@@ -312,9 +314,10 @@ async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest
     })
     .await
     .expect("every published torque arrives");
-    let answers = cpe_estimator::query::query_latest(&client, "r1", Duration::from_secs(3))
-        .await
-        .expect("query");
+    let answers =
+        cpe_estimator::query::query_latest(&client, &robot("r1").into(), Duration::from_secs(3))
+            .await
+            .expect("query");
     let last = run.delivered.last().expect("samples").0.seq;
     assert_eq!(
         answers.ok[0].json["torque"]["seq"]

@@ -8,9 +8,10 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use cpe_bridge::msg::{keys, ContactMsg};
-use cpe_estimator::config::RobotConfig;
-use cpe_tests::net::{free_port, open_peer};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::keys;
+use cpe_protocol::msg::ContactMsg;
+use cpe_tests::net::{free_port, open_peer, robot};
 use cpe_tests::service::{assert_converges, config, simulate, start_service, Feeder, Observer};
 
 const SEED: u64 = 7;
@@ -55,8 +56,9 @@ async fn five_robots_each_converge_to_their_own_truth_without_cross_talk() {
     let mut feeders = Vec::new();
     let mut runs = Vec::new();
     for (id, scenario, seed) in ROBOTS {
-        observers.push(Observer::new(&client, id).await);
-        Observer::wait_alive(&client, id).await;
+        let observer = Observer::new(&client, id).await;
+        observer.wait_ready().await;
+        observers.push(observer);
         let feeder = Feeder::new(&publisher, id).await;
         feeder.wait_matched().await;
         feeders.push(Arc::new(feeder));
@@ -102,21 +104,25 @@ async fn five_robots_each_converge_to_their_own_truth_without_cross_talk() {
         "cpe/*/contact: one message per sample over all robots"
     );
     for ((id, _, _), run) in ROBOTS.iter().zip(&runs) {
-        let key = keys::contact(id);
+        let key = keys::contact(&robot(id));
         let n = all.iter().filter(|(k, _)| *k == key).count();
         assert_eq!(n, run.delivered.len(), "{key}");
     }
 
-    let answers = cpe_estimator::query::query_latest(&client, "*", Duration::from_secs(3))
-        .await
-        .expect("query");
+    let answers = cpe_estimator::query::query_latest(
+        &client,
+        &cpe_protocol::RobotPattern::All,
+        Duration::from_secs(3),
+    )
+    .await
+    .expect("query");
     assert_eq!(
         answers.ok.len(),
         ROBOTS.len(),
         "cpe/*/latest answers once per robot: {answers:?}"
     );
     for (((id, _, _), run), answer) in ROBOTS.iter().zip(&runs).zip(&answers.ok) {
-        assert_eq!(answer.key, keys::latest(id));
+        assert_eq!(answer.key, keys::latest(&robot(id)));
         assert_eq!(answer.json["robot"], *id);
         let last = run.delivered.last().expect("samples").0.seq;
         assert_eq!(

@@ -1,10 +1,10 @@
-//! Physical facts about the estimator, checked on the simulated robot (`cpe_bridge::sim`), which
-//! shares no model or observer code with the estimator. Each test can fail.
+//! Physical facts about the estimator, checked on the simulated robot (`cpe_sim`), which shares
+//! no model or observer code with the estimator. Each test can fail.
 
 use cpe_estimator::core::PipelineKind;
 use cpe_tests::offline::{run_pipelines, run_scenario, score, Run};
 
-fn contact_rows(run: &Run, from_s: f64) -> impl Iterator<Item = &cpe_tests::offline::Row> {
+fn contact_rows(run: &Run, from_s: f64) -> impl Iterator<Item = &cpe_sim::score::Row> {
     let onset = run
         .rows
         .iter()
@@ -123,71 +123,6 @@ fn the_default_pipeline_beats_the_paper_on_an_arc() {
 }
 
 #[test]
-#[ignore = "diagnostic dump: CPE_DIAG=scenario:pipeline"]
-fn diag_dump() {
-    let spec = std::env::var("CPE_DIAG").unwrap_or_else(|_| "straight_center:coupled".into());
-    let (name, p) = spec.split_once(':').expect("scenario:pipeline");
-    let run = run_scenario(name, 1, p.parse().expect("pipeline")).expect("run");
-    for r in run.rows.iter().step_by(20) {
-        if r.truth_in_contact || r.in_contact {
-            println!(
-                "t={:.3} truth={} {:?} F={:.2} | est={} {:?} F={:.2}",
-                r.t_s,
-                r.truth_in_contact,
-                r.truth_from_left_m,
-                r.truth_force_n,
-                r.in_contact,
-                r.from_left_m,
-                r.force_n
-            );
-        }
-    }
-    println!("{:?}", score(&run));
-}
-
-#[test]
-#[ignore = "ablation table for ESTIMATOR.md: cargo test --release -p cpe-tests --test physics ablation -- --ignored --nocapture"]
-fn ablation() {
-    type Tweak = fn(&mut cpe_estimator::config::RobotConfig);
-    let variants: [(&str, Tweak); 3] = [
-        ("as configured", |_| {}),
-        ("no onset hold-off", |c| c.estimator.onset_holdoff_s = 0.0),
-        ("no curve correction", |c| {
-            c.estimator.curve_correction = false
-        }),
-    ];
-    for name in [
-        "straight_left",
-        "heavy",
-        "arc_1m",
-        "arc_2m",
-        "s_curve",
-        "coarse_encoder",
-        "mismatch",
-    ] {
-        for (label, tweak) in variants {
-            let runs = run_pipelines(
-                name,
-                1,
-                &[PipelineKind::Coupled, PipelineKind::Kalman],
-                tweak,
-            )
-            .expect("run");
-            for run in &runs {
-                let s = score(run);
-                println!(
-                    "{name:<15} {:<8} {label:<20} median {:>6.2} mm  p95 {:>6.2} mm  settling {:?} s",
-                    run.pipeline.name(),
-                    s.median_mm.unwrap_or(f64::NAN),
-                    s.p95_mm.unwrap_or(f64::NAN),
-                    s.settling_s
-                );
-            }
-        }
-    }
-}
-
-#[test]
 fn a_robot_standing_still_has_zero_reaction_torque() {
     // Every scenario starts with the robot at rest for 0.5 s; nothing touches it.
     for name in ["straight_paper", "free_motion", "coarse_encoder"] {
@@ -216,8 +151,8 @@ fn a_robot_standing_still_has_zero_reaction_torque() {
 
 /// Run the default pipeline over `samples`, returning (seq offset-free index, output).
 fn estimate(
-    cfg: &cpe_estimator::config::RobotConfig,
-    samples: &[cpe_bridge::wire::Sample],
+    cfg: &cpe_protocol::config::RobotConfig,
+    samples: &[cpe_protocol::wire::Sample],
 ) -> Vec<cpe_estimator::core::Output> {
     let mut e = cpe_estimator::core::Estimator::new(cfg, PipelineKind::DEFAULT);
     samples.iter().map(|s| e.step(s)).collect()
@@ -233,7 +168,7 @@ fn wrapping_the_counters_changes_nothing_but_seq() {
     let s0 = samples[k0 as usize];
     let shifted: Vec<_> = samples
         .iter()
-        .map(|s| cpe_bridge::wire::Sample {
+        .map(|s| cpe_protocol::wire::Sample {
             seq: s.seq.wrapping_add(u32::MAX - s0.seq),
             t_us: s.t_us.wrapping_add(u32::MAX - s0.t_us),
             enc_l: s.enc_l.wrapping_add(i32::MAX - s0.enc_l),
@@ -336,46 +271,6 @@ fn the_per_sample_path_does_not_allocate() {
                 after - before,
                 samples.len()
             );
-        }
-    }
-}
-
-#[test]
-#[ignore = "tuning scan: CPE_TUNE=paper|coupled cargo test --release -p cpe-tests --test physics tuning_scan -- --ignored --nocapture"]
-fn tuning_scan() {
-    let p: PipelineKind = std::env::var("CPE_TUNE")
-        .unwrap_or_else(|_| "paper".into())
-        .parse()
-        .expect("pipeline");
-    for g in [50.0, 100.0, 200.0] {
-        for out in [20.0, 50.0, 150.0] {
-            let mut line = format!("{p} g {g:>5} out {out:>5}:");
-            for name in [
-                "straight_left",
-                "straight_paper",
-                "arc_2m",
-                "coarse_encoder",
-                "realistic",
-            ] {
-                let run = run_pipelines(name, 1, &[p], |c| {
-                    if p == PipelineKind::Paper {
-                        c.estimator.paper_observer_gain_rad_s = g;
-                        c.estimator.paper_output_filter_rad_s = out;
-                    } else {
-                        c.estimator.observer_gain_rad_s = g;
-                        c.estimator.output_filter_rad_s = out;
-                    }
-                })
-                .expect("run");
-                let s = score(&run[0]);
-                line += &format!(
-                    " {name} {:.1}mm/{:.0}ms/{:.1}%",
-                    s.median_mm.unwrap_or(f64::NAN),
-                    s.latency_s.unwrap_or(f64::NAN) * 1e3,
-                    s.false_frac * 100.0
-                );
-            }
-            println!("{line}");
         }
     }
 }

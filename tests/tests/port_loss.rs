@@ -12,11 +12,12 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use cpe_bridge::msg::{keys, RawMsg};
 use cpe_bridge::serial::SerialOptions;
-use cpe_bridge::status::BridgeStatus;
-use cpe_bridge::wire::{self, Sample};
-use cpe_tests::net::{free_port, open_peer, wait_for};
+use cpe_protocol::keys;
+use cpe_protocol::msg::RawMsg;
+use cpe_protocol::status::BridgeStatus;
+use cpe_protocol::wire::{self, Sample};
+use cpe_tests::net::{free_port, open_peer, robot as id, wait_for};
 use serialport::{SerialPort, TTYPort};
 use tokio_util::sync::CancellationToken;
 
@@ -77,10 +78,9 @@ fn stream(master: &mut TTYPort, seqs: std::ops::Range<u32>) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unplug_and_replug_at_the_same_path_resumes_and_reports_the_gap() {
-    let robot = "rloss";
-    let dir = std::env::temp_dir().join(format!("cpe-port-loss-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("mkdir");
+    let robot = &id("rloss");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let link = dir.join("usb-mbed_Microcontroller_0001-if01");
 
     let (mut master, slave, slave_path) = pty();
@@ -123,7 +123,7 @@ async fn unplug_and_replug_at_the_same_path_resumes_and_reports_the_gap() {
         status_interval: Duration::from_millis(100),
         backoff_min: Duration::from_millis(50),
         backoff_max: Duration::from_millis(400),
-        ..SerialOptions::new(&link, 115_200, robot)
+        ..SerialOptions::new(&link, 921_600, robot.clone())
     };
     let bridge = tokio::spawn(cpe_bridge::serial::run(
         bridge_session.clone(),
@@ -220,5 +220,4 @@ async fn unplug_and_replug_at_the_same_path_resumes_and_reports_the_gap() {
     assert_eq!(stats.samples, 2000);
     let _ = bridge_session.close().await;
     let _ = test_session.close().await;
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,7 +3,7 @@
 //! The estimator service (`service::run`) listens on a free loopback port and a synthetic
 //! publisher feeds it the simulator's `straight_paper`. `tests/python/client_check.py`, in client
 //! mode and then in peer mode (multicast scouting off), subscribes to `cpe/r1/contact`, queries
-//! `cpe/r1/latest` and checks the interface §2 fields and types; it exits non-zero on failure.
+//! `cpe/r1/latest` and checks the docs/interface.md §2 fields and types; it exits non-zero on failure.
 //! Without the package, this test fails and says how to install it.
 
 use std::io::{BufRead, BufReader};

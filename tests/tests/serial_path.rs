@@ -10,14 +10,16 @@ use std::io::Write;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use cpe_bridge::msg::{keys, LogMsg, RawMsg, TruthMsg};
 use cpe_bridge::serial::{SerialOptions, SerialStats};
-use cpe_bridge::sim::Simulator;
-use cpe_bridge::status::{BridgeStatus, SeqEvent, SeqTracker};
-use cpe_bridge::wire::{self, Frame, LineDecoder, Sample};
-use cpe_estimator::config::RobotConfig;
+use cpe_bridge::status::{SeqEvent, SeqTracker};
 use cpe_estimator::core::{Estimator, PipelineKind};
-use cpe_tests::net::{free_port, open_peer, wait_for};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::keys;
+use cpe_protocol::msg::{LogMsg, RawMsg, TruthMsg};
+use cpe_protocol::status::{BridgeStatus, Source};
+use cpe_protocol::wire::{self, Frame, LineDecoder, Sample};
+use cpe_sim::Simulator;
+use cpe_tests::net::{free_port, open_peer, robot as id, wait_for};
 use serialport::{SerialPort, TTYPort};
 use tokio_util::sync::CancellationToken;
 
@@ -43,6 +45,7 @@ fn sink<T: serde::de::DeserializeOwned + Send + 'static>(
 
 impl Bus {
     async fn listen(session: &zenoh::Session, robot: &str) -> Self {
+        let robot = &id(robot);
         let raw = Arc::default();
         let status = Arc::default();
         let log = Arc::default();
@@ -96,8 +99,10 @@ fn write_pty(master: &mut TTYPort, mut bytes: &[u8]) {
 struct Expected {
     samples: Vec<Sample>,
     texts: Vec<String>,
+    blank_lines: u64,
     bad_lines: u64,
     bad_checksum: u64,
+    stray_cr: u64,
     lost: u64,
 }
 
@@ -107,8 +112,10 @@ fn decode_reference(bytes: &[u8]) -> Expected {
     let mut e = Expected {
         samples: vec![],
         texts: vec![],
+        blank_lines: 0,
         bad_lines: 0,
         bad_checksum: 0,
+        stray_cr: 0,
         lost: 0,
     };
     let mut seq = SeqTracker::new();
@@ -121,10 +128,13 @@ fn decode_reference(bytes: &[u8]) -> Expected {
                 e.samples.push(s);
             }
             Frame::Text(t) => e.texts.push(t),
+            Frame::Blank => e.blank_lines += 1,
             Frame::Bad(err) => {
                 e.bad_lines += 1;
-                if err == wire::LineError::BadChecksum {
-                    e.bad_checksum += 1;
+                match err {
+                    wire::LineError::BadChecksum => e.bad_checksum += 1,
+                    wire::LineError::StrayCr => e.stray_cr += 1,
+                    _ => {}
                 }
             }
         }
@@ -156,7 +166,7 @@ async fn rig(robot: &str, record: Option<std::path::PathBuf>) -> Rig {
     let opts = SerialOptions {
         status_interval: Duration::from_millis(100),
         record,
-        ..SerialOptions::new(path, 115_200, robot)
+        ..SerialOptions::new(path, 921_600, id(robot))
     };
     let bridge = tokio::spawn(cpe_bridge::serial::run(
         bridge_session.clone(),
@@ -229,9 +239,8 @@ impl Rig {
 /// bad line and every text line is counted.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
-    let dir = std::env::temp_dir().join(format!("cpe-serial-path-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("mkdir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let record = dir.join("record.txt");
     let mut rig = rig("rpty", Some(record.clone())).await;
     let mut chunks = Vec::new();
@@ -260,6 +269,10 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
         if i % 1000 == 500 {
             chunk.extend_from_slice(b"\x00\xff\xfe garbage\n");
             chunk.extend_from_slice(format!("${}\n", "9".repeat(300)).as_bytes());
+            // A blank line, and a sample line with a terminal's doubled carriage return.
+            chunk.extend_from_slice(b"\r\n");
+            let doubled = wire::encode(&Sample { seq: 999_998, ..s }).replace("\r\n", "\r\r\n");
+            chunk.extend_from_slice(doubled.as_bytes());
         }
         chunks.push(chunk);
     }
@@ -283,7 +296,7 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
         got == expected.samples,
         "samples differ from what was written (order or content)"
     );
-    let now_ns = cpe_bridge::msg::unix_ns_now();
+    let now_ns = cpe_runtime::io::unix_ns_now();
     assert!(
         raw.windows(2).all(|w| w[0].rx_unix_ns <= w[1].rx_unix_ns),
         "rx time goes backwards"
@@ -292,7 +305,7 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
         .iter()
         .all(|r| r.rx_unix_ns <= now_ns && now_ns - r.rx_unix_ns < 120_000_000_000));
 
-    assert_eq!(status.service, "bridge");
+    assert_eq!(status.source, Source::Serial);
     assert_eq!(status.stats.lost, 0);
     assert_eq!(status.stats.dropped, 0);
     assert_eq!(status.stats.reconnects, 0);
@@ -300,6 +313,9 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
     assert_eq!(status.stats.bad_by_kind.bad_checksum, expected.bad_checksum);
     assert!(status.stats.bad_by_kind.too_long >= 5 && status.stats.bad_by_kind.binary >= 5);
     assert_eq!(status.stats.text_lines, expected.texts.len() as u64);
+    assert_eq!((expected.blank_lines, expected.stray_cr), (5, 5));
+    assert_eq!(status.stats.blank_lines, expected.blank_lines);
+    assert_eq!(status.stats.bad_by_kind.stray_cr, expected.stray_cr);
     assert!(status.port_connected);
     let texts: Vec<String> = log.iter().map(|l| l.text.clone()).collect();
     assert_eq!(texts, expected.texts, "firmware text on cpe/<robot>/log");
@@ -313,7 +329,6 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
         recorded.len(),
         written.len()
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The simulated robot through the pty (its own drops, corrupted lines and firmware text, plus
@@ -323,8 +338,7 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
 async fn simulated_robot_over_the_serial_path_gives_the_right_contact_position() {
     let scenario = "straight_center";
     let mut sim = Simulator::new(scenario, 11).expect("scenario");
-    let config =
-        RobotConfig::from_toml_str(&sim.nominal_config_toml("rsim")).expect("nominal config");
+    let config: RobotConfig = sim.nominal_config(id("rsim"));
     let mut chunks = Vec::new();
     let mut truth: Vec<TruthMsg> = Vec::new();
     let mut n = 0u64;

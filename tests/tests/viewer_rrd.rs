@@ -10,11 +10,14 @@
 //!   each with the blueprint.
 //! * `absent_viewer_does_not_stall_the_file`: `--connect` to a closed port beside `--save`.
 
-use std::path::PathBuf;
 use std::time::Duration;
 
-use cpe_tests::net::{free_port, open_peer};
-use cpe_tests::viewer::{check_rrd, publish, synthetic_fleet, synthetic_robot, SyntheticContact};
+use cpe_protocol::RobotPattern;
+use cpe_tests::net::{free_port, open_peer, robot};
+use cpe_tests::viewer::{
+    check_rrd, per_sample_count, publish, synthetic_fleet, synthetic_robot, wait_logged,
+    wait_subscribed, SyntheticContact,
+};
 use cpe_viewer::logger::{self, LogOptions};
 use cpe_viewer::sinks::Rotation;
 use tokio_util::sync::CancellationToken;
@@ -23,17 +26,11 @@ use tokio_util::sync::CancellationToken;
 /// starved simulator would fall behind the wall clock.
 static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cpe-viewer-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn demo_recording_reads_back_in_python() {
     let _serial = SERIAL.lock().await;
-    let dir = temp_dir("demo");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let rrd = dir.join("demo.rrd");
     let opts = cpe_viewer::demo::DemoOptions {
         seconds: None, // the whole scenario: approach, push, stop
@@ -87,22 +84,33 @@ async fn demo_recording_reads_back_in_python() {
         v["robots"]["r1"]["contact_rows"].as_u64().unwrap_or(0) > 1000,
         "{v}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Run the logger on its own session, publish `msgs` into it once it subscribes, and stop it
+/// once its status says every per-sample message has arrived.
 async fn run_logger_with(
-    opts: LogOptions,
+    mut opts: LogOptions,
     msgs: Vec<(String, Vec<u8>)>,
     per_ms: usize,
 ) -> logger::LogReport {
+    opts.status_interval = Some(Duration::from_millis(100));
     let port = free_port();
     let logger_session = open_peer(Some(port), &[]).await;
     let pub_session = open_peer(None, &[port]).await;
     let cancel = CancellationToken::new();
     let task = tokio::spawn(logger::run(logger_session, opts, cancel.clone()));
-    tokio::time::sleep(Duration::from_millis(700)).await; // subscriber declared, peers linked
+    let first_key = &msgs.first().expect("messages").0;
+    wait_subscribed(&pub_session, first_key, Duration::from_secs(15))
+        .await
+        .expect("the logger subscribes");
     publish(&pub_session, &msgs, per_ms).await.expect("publish");
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    wait_logged(
+        &pub_session,
+        per_sample_count(&msgs),
+        Duration::from_secs(60),
+    )
+    .await
+    .expect("the logger receives everything");
     cancel.cancel();
     tokio::time::timeout(Duration::from_secs(60), task)
         .await
@@ -114,12 +122,13 @@ async fn run_logger_with(
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn logger_takes_every_robot_under_its_own_root() {
     let _serial = SERIAL.lock().await;
-    let dir = temp_dir("fleet");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let rrd = dir.join("fleet.rrd");
     let msgs = synthetic_fleet(2, 2500);
     let n = msgs.len() as u64;
     let opts = LogOptions {
-        robot: "*".into(),
+        robot: RobotPattern::All,
         save: Some(rrd.clone()),
         ..LogOptions::default()
     };
@@ -145,13 +154,13 @@ async fn logger_takes_every_robot_under_its_own_root() {
         (v["robots"]["r2"]["truth_m"].as_f64().unwrap_or(0.0) - 0.06).abs() < 1e-9,
         "{v}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn rotation_writes_complete_numbered_files() {
     let _serial = SERIAL.lock().await;
-    let dir = temp_dir("rotate");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let base = dir.join("long.rrd");
     let msgs = synthetic_robot(
         "r1",
@@ -162,7 +171,7 @@ async fn rotation_writes_complete_numbered_files() {
         },
     );
     let opts = LogOptions {
-        robot: "r1".into(),
+        robot: robot("r1").into(),
         save: Some(base.clone()),
         rotation: Rotation {
             max_age: Some(Duration::from_millis(1000)),
@@ -194,19 +203,19 @@ async fn rotation_writes_complete_numbered_files() {
         newest_t_s > 3.4,
         "the files together hold the data up to its end: {newest_t_s}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn absent_viewer_does_not_stall_the_file() {
     let _serial = SERIAL.lock().await;
-    let dir = temp_dir("absent");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let rrd = dir.join("absent.rrd");
     let closed = free_port(); // nothing listens there
     let msgs = synthetic_robot("r1", 2000, SyntheticContact::default());
     let n = msgs.len() as u64;
     let opts = LogOptions {
-        robot: "r1".into(),
+        robot: robot("r1").into(),
         save: Some(rrd.clone()),
         connect: vec![format!("rerun+http://127.0.0.1:{closed}/proxy")],
         queue_capacity: 1000,
@@ -263,22 +272,21 @@ async fn absent_viewer_does_not_stall_the_file() {
     )
     .expect("python check");
     assert_eq!(v["ok"], true, "{v}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn decimate_keeps_one_in_n_per_sample_messages() {
     let _serial = SERIAL.lock().await;
-    let dir = temp_dir("decimate");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let rrd = dir.join("dec.rrd");
     let samples = 2000u64;
     let msgs = synthetic_robot("r1", samples, SyntheticContact::default());
     let per_sample = samples * 4; // torque, pose, contact, truth
     let opts = LogOptions {
-        robot: "r1".into(),
+        robot: robot("r1").into(),
         save: Some(rrd.clone()),
         decimate: 10,
-        publish_status: false,
         ..LogOptions::default()
     };
     let report = run_logger_with(opts, msgs, 4).await;
@@ -301,7 +309,6 @@ async fn decimate_keeps_one_in_n_per_sample_messages() {
         (90..=110).contains(&rows),
         "1 s of contact at 1 kHz / 10 ≈ 100 truth rows, got {rows}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A child in a process group of its own, ended with its children (`python -m rerun` runs the
@@ -335,7 +342,8 @@ impl Drop for ProcessGroup {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn connect_streams_to_a_real_rerun_server() {
     let _serial = SERIAL.lock().await;
-    let dir = temp_dir("connect");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let received = dir.join("received.rrd");
     let port = free_port();
     let py = cpe_tests::net::python();
@@ -358,10 +366,20 @@ async fn connect_streams_to_a_real_rerun_server() {
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null()),
     );
-    tokio::time::sleep(Duration::from_millis(2500)).await;
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while tokio::net::TcpStream::connect(("127.0.0.1", port))
+        .await
+        .is_err()
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the rerun server never listened on {port}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     let msgs = synthetic_robot("r1", 2000, SyntheticContact::default());
     let opts = LogOptions {
-        robot: "r1".into(),
+        robot: robot("r1").into(),
         connect: vec![format!("rerun+http://127.0.0.1:{port}/proxy")],
         ..LogOptions::default()
     };
@@ -376,13 +394,18 @@ async fn connect_streams_to_a_real_rerun_server() {
         "a live viewer accepts the stream: {remote:?}"
     );
     assert_eq!(remote.queue.dropped, 0);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
+    // The server saves as it receives: poll its file until it holds the whole stream.
+    let args = ["--robot", "r1", "--require-truth", "--require-blueprint"];
+    let mut v = serde_json::Value::Null;
+    for _ in 0..60 {
+        if let Ok(got) = check_rrd(&received, &args) {
+            v = got;
+            if v["ok"] == true {
+                break;
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
     drop(server);
-    let v = check_rrd(
-        &received,
-        &["--robot", "r1", "--require-truth", "--require-blueprint"],
-    )
-    .expect("python check of what the viewer received");
-    assert_eq!(v["ok"], true, "{v}");
-    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(v["ok"], true, "what the viewer received: {v}");
 }

@@ -5,7 +5,9 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
-use cpe_bridge::net::{Mode, ZenohArgs};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::{RobotId, RobotPattern};
+use cpe_runtime::{Mode, StatusArgs, ZenohArgs};
 
 use crate::logger::LogOptions;
 use crate::sinks::{Rotation, ServeSpec};
@@ -36,7 +38,7 @@ pub enum Command {
 pub struct LogArgs {
     /// Robot id, or '*' for every robot (each under its own entity root).
     #[arg(long)]
-    pub robot: String,
+    pub robot: RobotPattern,
     /// Save to this .rrd file.
     #[arg(long, value_name = "FILE.rrd")]
     pub save: Option<PathBuf>,
@@ -84,6 +86,9 @@ pub struct LogArgs {
     /// Enable Zenoh multicast scouting (off by default).
     #[arg(long)]
     pub scout: bool,
+    /// How often the viewer's own status is published.
+    #[command(flatten)]
+    pub status: StatusArgs,
 }
 
 /// Whether a `--connect` value is a Rerun viewer URL (else a Zenoh endpoint).
@@ -112,11 +117,12 @@ impl LogArgs {
     /// Logger options.
     pub fn options(&self) -> anyhow::Result<LogOptions> {
         let geometry = match &self.config {
-            Some(p) => Geometry::from_config(
-                &cpe_estimator::config::RobotConfig::load(p).map_err(|e| anyhow::anyhow!("{e}"))?,
-            ),
+            Some(p) => Geometry::from_config(&RobotConfig::load(p)?),
             None => Geometry::default(),
         };
+        if let Some(path) = &self.save {
+            crate::sinks::check_writable(path)?;
+        }
         for (flag, v) in [
             ("--rotate-minutes", self.rotate_minutes),
             ("--rotate-mb", self.rotate_mb),
@@ -159,7 +165,7 @@ impl LogArgs {
                 geometry,
                 ..WriterOptions::default()
             },
-            publish_status: true,
+            status_interval: Some(self.status.status_interval),
         })
     }
 }
@@ -172,14 +178,14 @@ pub struct BlueprintArgs {
     pub out: PathBuf,
     /// Robots to lay out (repeatable).
     #[arg(long = "robot", default_value = "r1")]
-    pub robots: Vec<String>,
+    pub robots: Vec<RobotId>,
 }
 
 /// `cpe-viewer demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
     /// Stop after N seconds (default: when the scenario ends).
-    #[arg(long)]
+    #[arg(long, value_parser = cpe_runtime::flags::positive_number, allow_negative_numbers = true)]
     pub seconds: Option<f64>,
     /// Simulator scenario (default: `demo`, else `straight_paper`).
     #[arg(long)]
@@ -201,6 +207,9 @@ mod tests {
 
     #[test]
     fn connect_splits_between_rerun_and_zenoh() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let save = dir.path().join("x.rrd");
+        let save = save.to_str().expect("utf-8 path");
         let cli = Cli::try_parse_from([
             "cpe-viewer",
             "log",
@@ -211,7 +220,7 @@ mod tests {
             "--connect",
             "tcp/127.0.0.1:7447",
             "--save",
-            "x.rrd",
+            save,
             "--rotate-mb",
             "100",
         ])
@@ -248,6 +257,49 @@ mod tests {
         assert!(args.options().is_err());
         assert!(
             Cli::try_parse_from(["cpe-viewer", "log", "--robot", "r1", "--decimate", "0"]).is_err()
+        );
+    }
+
+    #[test]
+    fn robot_ids_are_checked_and_star_means_every_robot() {
+        for bad in ["a/b", "r 1", "**"] {
+            let err = Cli::try_parse_from(["cpe-viewer", "log", "--robot", bad, "--serve"])
+                .expect_err(bad)
+                .to_string();
+            assert!(err.contains("letters, digits"), "{bad}: {err}");
+        }
+        let cli =
+            Cli::try_parse_from(["cpe-viewer", "log", "--robot", "*", "--serve"]).expect("star");
+        let Command::Log(args) = cli.command else {
+            panic!("not log")
+        };
+        assert_eq!(args.robot, RobotPattern::All);
+    }
+
+    #[test]
+    fn an_unwritable_save_path_is_one_error_before_anything_starts() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let blocker = dir.path().join("file");
+        std::fs::write(&blocker, b"x").expect("write");
+        let save = blocker.join("sub").join("x.rrd");
+        let cli = Cli::try_parse_from([
+            "cpe-viewer",
+            "log",
+            "--robot",
+            "r1",
+            "--save",
+            save.to_str().expect("utf-8"),
+        ])
+        .expect("parse");
+        let Command::Log(args) = cli.command else {
+            panic!("not log")
+        };
+        let err = format!("{:#}", args.options().expect_err("unwritable"));
+        assert!(err.contains("x.rrd"), "{err}");
+        assert_eq!(
+            err.matches("Not a directory").count(),
+            1,
+            "said once: {err}"
         );
     }
 }

@@ -15,18 +15,21 @@
 //! detection latency.
 
 use std::io::{Read, Write};
-
-use serialport::SerialPort as _;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_bridge::msg::{ContactMsg, TruthMsg};
-use cpe_bridge::net::ZenohArgs;
-use cpe_bridge::sim::Simulator;
-use cpe_estimator::config::RobotConfig;
+use cpe_protocol::keys::{self, Topic};
+use cpe_protocol::msg::{ContactMsg, TruthMsg};
+use cpe_protocol::status::StatusMsg;
+use cpe_protocol::{RobotId, RobotPattern};
+use cpe_runtime::io::{free_loopback_port, is_transient};
+use cpe_runtime::{ZenohArgs, ZenohContext};
+use cpe_sim::score::{self, ContactScore};
+use cpe_sim::Simulator;
+use serialport::SerialPort as _;
 use tokio_util::sync::CancellationToken;
 
 use crate::logger::{self, LogOptions, LogReport};
@@ -50,7 +53,7 @@ pub struct DemoOptions {
     /// Simulator seed.
     pub seed: u64,
     /// Robot id.
-    pub robot: String,
+    pub robot: RobotId,
     /// Real-time factor of the simulator.
     pub speed: f64,
     /// Print progress once a second and the summary table.
@@ -65,111 +68,11 @@ impl Default for DemoOptions {
             save: PathBuf::from("cpe-demo.rrd"),
             connect: None,
             seed: 1,
-            robot: "r1".into(),
+            robot: RobotId::new("r1").unwrap_or_else(|_| unreachable!("a valid id")),
             speed: 1.0,
             print: true,
         }
     }
-}
-
-/// One truth sample, as the monitor keeps it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TruthPoint {
-    /// Wire sequence number (mod 2^32).
-    pub seq: u32,
-    /// MBED time, s.
-    pub t_s: f64,
-    /// Object touching the bumper.
-    pub in_contact: bool,
-    /// True position from the left wheel, m.
-    pub from_left_m: Option<f64>,
-}
-
-/// One estimate.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EstPoint {
-    /// Sequence number (mod 2^32).
-    pub seq: u32,
-    /// Gate closed.
-    pub in_contact: bool,
-    /// Estimated position from the left wheel, m.
-    pub from_left_m: Option<f64>,
-}
-
-/// The result for one true contact.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct ContactSummary {
-    /// Start of the contact (truth), MBED s.
-    pub t_start_s: f64,
-    /// End of the contact (truth), MBED s.
-    pub t_end_s: f64,
-    /// True position (median over the contact), m.
-    pub true_from_left_m: f64,
-    /// Median estimate over the settled (second) half of the contact, m.
-    pub est_from_left_m: Option<f64>,
-    /// Estimate − truth, m.
-    pub error_m: Option<f64>,
-    /// From the true onset to the first in-contact estimate, s.
-    pub latency_s: Option<f64>,
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    })
-}
-
-/// Per true contact (a run of in-contact truth samples), the estimate against the truth,
-/// matching samples by sequence number.
-pub fn summarize(truth: &[TruthPoint], est: &[EstPoint]) -> Vec<ContactSummary> {
-    let by_seq: std::collections::HashMap<u32, EstPoint> =
-        est.iter().map(|e| (e.seq, *e)).collect();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < truth.len() {
-        if !truth[i].in_contact {
-            i += 1;
-            continue;
-        }
-        let start = i;
-        while i < truth.len() && truth[i].in_contact {
-            i += 1;
-        }
-        let run = &truth[start..i];
-        let Some(true_x) = median(run.iter().filter_map(|t| t.from_left_m).collect()) else {
-            continue;
-        };
-        let (t0, t1) = (run[0].t_s, run[run.len() - 1].t_s);
-        let t_settled = t0 + 0.5 * (t1 - t0);
-        let est_x = median(
-            run.iter()
-                .filter(|t| t.t_s >= t_settled)
-                .filter_map(|t| by_seq.get(&t.seq))
-                .filter(|e| e.in_contact)
-                .filter_map(|e| e.from_left_m)
-                .collect(),
-        );
-        let latency_s = run
-            .iter()
-            .find(|t| by_seq.get(&t.seq).is_some_and(|e| e.in_contact))
-            .map(|t| t.t_s - t0);
-        out.push(ContactSummary {
-            t_start_s: t0,
-            t_end_s: t1,
-            true_from_left_m: true_x,
-            est_from_left_m: est_x,
-            error_m: est_x.map(|e| e - true_x),
-            latency_s,
-        });
-    }
-    out
 }
 
 /// What the demo did.
@@ -185,8 +88,8 @@ pub struct DemoReport {
     pub lost: u64,
     /// Truth samples received by the monitor.
     pub truth_samples: u64,
-    /// Per-contact results.
-    pub contacts: Vec<ContactSummary>,
+    /// Per-contact results, from the same scorer as the accuracy benchmark.
+    pub contacts: Vec<ContactScore>,
     /// The logger's report.
     pub log: LogReport,
     /// The recording.
@@ -195,29 +98,32 @@ pub struct DemoReport {
 
 #[derive(Default)]
 struct Monitor {
-    truth: Vec<TruthPoint>,
-    est: Vec<EstPoint>,
-    last_contact: Option<ContactMsg>,
-    last_truth: Option<TruthMsg>,
+    truth: Vec<TruthMsg>,
+    est: Vec<ContactMsg>,
     samples: u64,
     lost: u64,
     last_seq: Option<u64>,
     viewer_dropped: u64,
 }
 
+impl Monitor {
+    fn on_contact(&mut self, c: ContactMsg) {
+        if let Some(last) = self.last_seq {
+            self.lost += c.seq.saturating_sub(last + 1);
+        }
+        self.last_seq = Some(c.seq);
+        self.samples += 1;
+        self.est.push(c);
+    }
+}
+
 /// The default scenario: `demo` if the simulator has it, else `straight_paper`.
 pub fn default_scenario() -> String {
-    let names = Simulator::scenario_names();
-    if names.contains(&"demo") {
+    if cpe_sim::scenario_names().contains(&"demo") {
         "demo".into()
     } else {
         "straight_paper".into()
     }
-}
-
-fn free_port() -> anyhow::Result<u16> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").context("no free loopback port")?;
-    Ok(l.local_addr()?.port())
 }
 
 /// Copies pty A's master to pty B's master until `stop`. Returns bytes copied.
@@ -235,13 +141,7 @@ fn relay(mut from: serialport::TTYPort, mut to: serialport::TTYPort, stop: Arc<A
                     total += n as u64;
                 }
             }
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::WouldBlock
-                        | std::io::ErrorKind::Interrupted
-                ) => {}
+            Err(e) if is_transient(&e) => {}
             Err(e) => {
                 tracing::warn!(cause = %e, "pty relay read failed");
                 std::thread::sleep(Duration::from_millis(20));
@@ -274,15 +174,8 @@ fn fmt_opt_m(v: Option<f64>) -> String {
 /// Run the demo until the scenario ends, `--seconds` pass, or `cancel` fires.
 pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result<DemoReport> {
     let scenario = opts.scenario.clone().unwrap_or_else(default_scenario);
-    let sim = Simulator::new(&scenario, opts.seed).with_context(|| {
-        format!(
-            "scenario {scenario:?} (known: {:?})",
-            Simulator::scenario_names()
-        )
-    })?;
-    let config = RobotConfig::from_toml_str(&sim.nominal_config_toml(&opts.robot))
-        .context("the simulator's nominal config does not load")?;
-    drop(sim);
+    let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
+    crate::sinks::check_writable(&opts.save)?;
 
     // Two pseudo-terminals and a relay: the sim writes to A's slave, the bridge reads B's slave.
     let (master_a, slave_a) =
@@ -301,7 +194,7 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
     };
     tracing::info!(sim_writes = %path_a.display(), bridge_reads = %path_b.display(), "pseudo-terminals ready");
 
-    let port = free_port()?;
+    let port = free_loopback_port().context("no free loopback port")?;
     let est_session = session(Some(port), None)
         .await
         .context("estimator session")?;
@@ -316,7 +209,7 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
     let sim_cancel = CancellationToken::new();
 
     let log_opts = LogOptions {
-        robot: opts.robot.clone(),
+        robot: RobotPattern::One(opts.robot.clone()),
         save: Some(opts.save.clone()),
         connect: opts.connect.clone().into_iter().collect(),
         writer: WriterOptions {
@@ -329,86 +222,68 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
     let est_task = tokio::spawn(cpe_estimator::service::run(
         est_session,
         vec![config.clone()],
-        cpe_estimator::service::ServiceOptions::default(),
+        cpe_estimator::service::ServiceOptions {
+            // The simulated firmware drops samples on purpose; the status line counts them.
+            warn_lost: false,
+            ..cpe_estimator::service::ServiceOptions::default()
+        },
         services.clone(),
     ));
     let bridge_task = tokio::spawn(cpe_bridge::serial::run(
         bridge_session,
-        cpe_bridge::serial::SerialOptions {
-            port: path_b.clone(),
-            baud: DEMO_BAUD,
-            robot: opts.robot.clone(),
-            record: None,
-            ..cpe_bridge::serial::SerialOptions::default()
-        },
+        cpe_bridge::serial::SerialOptions::new(path_b.clone(), DEMO_BAUD, opts.robot.clone()),
         services.clone(),
     ));
 
     // The monitor: contact + truth (+ the viewer's status for its drop counter).
     let monitor = Arc::new(Mutex::new(Monitor::default()));
     let mut subs = Vec::new();
-    for topic in ["contact", "truth", "status"] {
+    for topic in [Topic::Contact, Topic::Truth, Topic::Status] {
         let m = Arc::clone(&monitor);
-        let key = format!("cpe/{}/{topic}", opts.robot);
+        let key = topic.key(&opts.robot);
         let sub = mon_session
             .declare_subscriber(key.clone())
             .callback(move |sample| {
                 let bytes = sample.payload().to_bytes();
                 let Ok(mut st) = m.lock() else { return };
                 match topic {
-                    "contact" => {
+                    Topic::Contact => {
                         if let Ok(c) = serde_json::from_slice::<ContactMsg>(&bytes) {
-                            if let Some(last) = st.last_seq {
-                                st.lost += c.seq.saturating_sub(last + 1);
-                            }
-                            st.last_seq = Some(c.seq);
-                            st.samples += 1;
-                            st.est.push(EstPoint {
-                                seq: c.seq as u32,
-                                in_contact: c.in_contact,
-                                from_left_m: c.from_left_m,
-                            });
-                            st.last_contact = Some(c);
+                            st.on_contact(c);
                         }
                     }
-                    "truth" => {
+                    Topic::Truth => {
                         if let Ok(t) = serde_json::from_slice::<TruthMsg>(&bytes) {
-                            st.truth.push(TruthPoint {
-                                seq: t.seq as u32,
-                                t_s: t.t_s,
-                                in_contact: t.in_contact,
-                                from_left_m: t.from_left_m,
-                            });
-                            st.last_truth = Some(t);
+                            st.truth.push(t);
                         }
                     }
                     _ => {
-                        if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&bytes) {
-                            if v["service"] == "viewer" {
-                                st.viewer_dropped = v["dropped"].as_u64().unwrap_or(0);
-                            }
+                        if let Ok(StatusMsg::Viewer(v)) = serde_json::from_slice(&bytes) {
+                            st.viewer_dropped = v.dropped;
                         }
                     }
                 }
             })
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("cannot subscribe to {key}"))?;
+            .zenoh_context(|| format!("cannot subscribe to {key}"))?;
         subs.push(sub);
     }
 
-    // Let the sessions connect and the services subscribe before the robot starts moving.
-    tokio::time::sleep(Duration::from_millis(800)).await;
+    // The robot starts moving once the bridge, the estimator and the logger say they are up.
+    wait_until_alive(
+        &mon_session,
+        &opts.robot,
+        &["bridge", "estimator", "viewer"],
+        &cancel,
+    )
+    .await?;
     let sim_task = tokio::spawn(cpe_bridge::live::run(
         sim_session,
         cpe_bridge::live::LiveSimOptions {
-            scenario: scenario.clone(),
-            seed: opts.seed,
-            robot: opts.robot.clone(),
             serial_out: Some(path_a.clone()),
             speed: opts.speed,
             baud: DEMO_BAUD,
-            ..cpe_bridge::live::LiveSimOptions::default()
+            ..cpe_bridge::live::LiveSimOptions::new(&scenario, opts.seed, opts.robot.clone())
         },
         sim_cancel.clone(),
     ));
@@ -439,8 +314,8 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
         }
         if opts.print {
             if let Ok(st) = monitor.lock() {
-                let c = st.last_contact;
-                let t = st.last_truth;
+                let c = st.est.last().copied();
+                let t = st.truth.last().copied();
                 let est = c.filter(|c| c.in_contact).and_then(|c| c.from_left_m);
                 let std_mm = c
                     .and_then(|c| c.std_m)
@@ -448,7 +323,7 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
                     .map(|s| format!("±{:4.1} mm", s * 1e3))
                     .unwrap_or_else(|| "         ".into());
                 println!(
-                    "t={:6.1} s  est {} {}  truth {}  force {:6.1} N (truth {:6.1} N)  samples {:7}  lost {:4}  viewer dropped {}",
+                    "t={:6.1} s  est {} {}  truth {}  force {:6.1} N (truth {:6.1} N)  samples {:7}  lost on the wire {:4}  viewer dropped {}",
                     c.map(|c| c.t_s).unwrap_or(0.0),
                     fmt_opt_m(est),
                     std_mm,
@@ -510,7 +385,7 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
             st.samples,
             st.lost,
             st.truth.len() as u64,
-            summarize(&st.truth, &st.est),
+            score::score(&score::join_by_seq(&st.truth, &st.est)).contacts,
         )
     };
     let report = DemoReport {
@@ -539,25 +414,30 @@ pub fn print_summary(r: &DemoReport) {
         r.lost,
         r.log.dropped()
     );
-    println!("  #   from      to   true (m)   est (m)   error (mm)   latency (ms)");
+    println!(
+        "  #   from      to   true (m)   est (m)   median |error| (mm)   p95 (mm)   latency (ms)"
+    );
+    let or_dash = |v: Option<f64>, width: usize, prec: usize| {
+        v.map(|x| format!("{x:width$.prec$}"))
+            .unwrap_or_else(|| format!("{:>width$}", "—"))
+    };
     for (i, c) in r.contacts.iter().enumerate() {
         println!(
-            "  {:<2} {:6.2} s {:6.2} s   {:7.3}   {}   {}   {}",
+            "  {:<2} {:6.2} s {:6.2} s   {:7.3}   {}   {}   {}   {}",
             i + 1,
-            c.t_start_s,
-            c.t_end_s,
+            c.start_t_s,
+            c.end_t_s,
             c.true_from_left_m,
-            c.est_from_left_m
-                .map(|x| format!("{x:7.3}"))
-                .unwrap_or_else(|| "      —".into()),
-            c.error_m
-                .map(|e| format!("{:10.1}", e * 1e3))
-                .unwrap_or_else(|| "         —".into()),
-            c.latency_s
-                .map(|l| format!("{:12.0}", l * 1e3))
-                .unwrap_or_else(|| "           —".into()),
+            or_dash(c.est_from_left_m, 7, 3),
+            or_dash(c.median_mm, 19, 1),
+            or_dash(c.p95_mm, 8, 1),
+            or_dash(c.latency_s.map(|l| l * 1e3), 12, 0),
         );
     }
+    println!(
+        "  (errors over the loaded contact from {:.1} s after its onset, as in the accuracy benchmark)",
+        score::SETTLE_AFTER_ONSET_S
+    );
     if r.contacts.is_empty() {
         println!("  (no contact in this run)");
     }
@@ -570,56 +450,44 @@ pub fn print_summary(r: &DemoReport) {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn truth(seq: u32, in_contact: bool, x: f64) -> TruthPoint {
-        TruthPoint {
-            seq,
-            t_s: seq as f64 * 0.001,
-            in_contact,
-            from_left_m: in_contact.then_some(x),
+/// Wait until every `services` of `robot` holds its liveliness token (`cpe/<robot>/alive/…`),
+/// or fail after a minute naming the missing ones.
+pub async fn wait_until_alive(
+    session: &zenoh::Session,
+    robot: &RobotId,
+    services: &[&str],
+    cancel: &CancellationToken,
+) -> anyhow::Result<()> {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let key = keys::alive_pattern(&RobotPattern::One(robot.clone()));
+    loop {
+        let replies = session
+            .liveliness()
+            .get(&key)
+            .timeout(Duration::from_millis(500))
+            .await
+            .zenoh_context(|| format!("cannot query {key}"))?;
+        let mut alive = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                alive.push(sample.key_expr().to_string());
+            }
         }
-    }
-
-    #[test]
-    fn summary_matches_by_seq_and_uses_the_settled_half() {
-        // Truth: contact 1 over seq 100..300 at 0.10 m, contact 2 over 500..700 at 0.30 m.
-        let t: Vec<TruthPoint> = (0..800)
-            .map(|s| {
-                let c1 = (100..300).contains(&s);
-                let c2 = (500..700).contains(&s);
-                truth(s, c1 || c2, if c1 { 0.10 } else { 0.30 })
-            })
+        let missing: Vec<&str> = services
+            .iter()
+            .copied()
+            .filter(|s| !alive.contains(&keys::alive(robot, s)))
             .collect();
-        // Estimate: detects contact 1 at seq 120 with a transient (0.5 m) until 150, then 0.102;
-        // never detects contact 2.
-        let e: Vec<EstPoint> = (0..800)
-            .map(|s| {
-                let on = (120..300).contains(&s);
-                EstPoint {
-                    seq: s,
-                    in_contact: on,
-                    from_left_m: on.then_some(if s < 150 { 0.5 } else { 0.102 }),
-                }
-            })
-            .collect();
-        let sum = summarize(&t, &e);
-        assert_eq!(sum.len(), 2);
-        assert!((sum[0].true_from_left_m - 0.10).abs() < 1e-12);
-        let est = sum[0].est_from_left_m.expect("estimate");
-        assert!((est - 0.102).abs() < 1e-12, "transient excluded: {est}");
-        assert!((sum[0].error_m.expect("error") - 0.002).abs() < 1e-9);
-        assert!((sum[0].latency_s.expect("latency") - 0.020).abs() < 1e-9);
-        assert_eq!(sum[1].est_from_left_m, None);
-        assert_eq!(sum[1].latency_s, None);
-    }
-
-    #[test]
-    fn median_of_even_and_odd() {
-        assert_eq!(median(vec![3.0, 1.0, 2.0]), Some(2.0));
-        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), Some(2.5));
-        assert_eq!(median(vec![]), None);
+        if missing.is_empty() {
+            return Ok(());
+        }
+        anyhow::ensure!(
+            Instant::now() < deadline,
+            "these services did not come up within 60 s: {missing:?}"
+        );
+        if cancel.is_cancelled() {
+            anyhow::bail!("cancelled while waiting for {missing:?}");
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
     }
 }

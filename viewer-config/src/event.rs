@@ -1,76 +1,14 @@
-//! Decoding of Zenoh samples (`cpe/<robot>/<topic>`, JSON) into logger [`Event`]s.
+//! Zenoh samples (`cpe/<robot>/<topic>`, JSON) as logger [`Event`]s.
 //!
-//! Check-first: the key must have the `cpe/<robot>/<topic>` shape and the payload must parse
-//! as that topic's struct from [`cpe_bridge::msg`], or a [`DecodeError`] says why. Topics the
-//! logger does not draw (`raw`, `latest`, `alive/…`) decode to `Ok(None)`.
+//! The decoding itself is [`cpe_protocol::decode`], check-first: the key must have the
+//! `cpe/<robot>/<topic>` shape and the payload must parse as that topic's struct, or a
+//! [`DecodeError`] says why. Topics the logger does not draw (`raw`, `latest`, `alive/…`) give
+//! `Ok(None)` without being parsed.
 
 use std::sync::Arc;
 
-use cpe_bridge::msg::{keys, ContactMsg, LogMsg, PoseMsg, TorqueMsg, TruthMsg};
-
-/// Why a sample could not be turned into an [`Event`].
-#[derive(Debug, thiserror::Error)]
-pub enum DecodeError {
-    /// The key is not `cpe/<robot>/<topic>`.
-    #[error("key {0:?} is not cpe/<robot>/<topic>")]
-    BadKey(String),
-    /// The payload is not the JSON the topic requires.
-    #[error("bad {topic} payload: {source}")]
-    BadPayload {
-        /// The topic.
-        topic: &'static str,
-        /// The JSON error.
-        #[source]
-        source: serde_json::Error,
-    },
-}
-
-/// What a sample carries.
-#[derive(Debug, Clone)]
-pub enum Payload {
-    /// `torque`.
-    Torque(TorqueMsg),
-    /// `pose`.
-    Pose(PoseMsg),
-    /// `contact`.
-    Contact(ContactMsg),
-    /// `truth`.
-    Truth(TruthMsg),
-    /// `status`: any JSON object of counters.
-    Status(serde_json::Map<String, serde_json::Value>),
-    /// `log`: a firmware text line.
-    Log(LogMsg),
-}
-
-impl Payload {
-    /// Short topic name, for counters.
-    pub fn topic(&self) -> &'static str {
-        match self {
-            Payload::Torque(_) => "torque",
-            Payload::Pose(_) => "pose",
-            Payload::Contact(_) => "contact",
-            Payload::Truth(_) => "truth",
-            Payload::Status(_) => "status",
-            Payload::Log(_) => "log",
-        }
-    }
-
-    /// MBED time of the payload, if it has one.
-    pub fn t_s(&self) -> Option<f64> {
-        match self {
-            Payload::Torque(m) => Some(m.t_s),
-            Payload::Pose(m) => Some(m.t_s),
-            Payload::Contact(m) => Some(m.t_s),
-            Payload::Truth(m) => Some(m.t_s),
-            Payload::Status(_) | Payload::Log(_) => None,
-        }
-    }
-
-    /// Whether `--decimate` applies (the per-sample streams).
-    pub fn is_per_sample(&self) -> bool {
-        self.t_s().is_some()
-    }
-}
+pub use cpe_protocol::decode::{DecodeError, Payload};
+use cpe_protocol::keys::Topic;
 
 /// One decoded sample, with the robot it belongs to and when the logger received it.
 #[derive(Debug, Clone)]
@@ -86,26 +24,15 @@ pub struct Event {
 impl Event {
     /// Decode a sample from its key and payload bytes.
     pub fn decode(key: &str, bytes: &[u8], rx_unix_ns: u64) -> Result<Option<Event>, DecodeError> {
-        let robot = keys::robot_of(key).ok_or_else(|| DecodeError::BadKey(key.to_owned()))?;
-        let topic = keys::topic_of(key).ok_or_else(|| DecodeError::BadKey(key.to_owned()))?;
-        fn parse<T: serde::de::DeserializeOwned>(
-            topic: &'static str,
-            bytes: &[u8],
-        ) -> Result<T, DecodeError> {
-            serde_json::from_slice(bytes)
-                .map_err(|source| DecodeError::BadPayload { topic, source })
-        }
-        let payload = match topic {
-            "torque" => Payload::Torque(parse("torque", bytes)?),
-            "pose" => Payload::Pose(parse("pose", bytes)?),
-            "contact" => Payload::Contact(parse("contact", bytes)?),
-            "truth" => Payload::Truth(parse("truth", bytes)?),
-            "status" => Payload::Status(parse("status", bytes)?),
-            "log" => Payload::Log(parse("log", bytes)?),
-            _ => return Ok(None),
+        let Some((robot, topic)) = cpe_protocol::decode::split_key(key)? else {
+            return Ok(None);
         };
+        if matches!(topic, Topic::Raw | Topic::Latest) {
+            return Ok(None);
+        }
+        let payload = Payload::decode(topic, bytes)?;
         Ok(Some(Event {
-            robot: Arc::from(robot),
+            robot: Arc::from(robot.as_str()),
             rx_unix_ns,
             payload,
         }))
@@ -115,6 +42,7 @@ impl Event {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cpe_protocol::msg::ContactMsg;
 
     #[test]
     fn decodes_contact_with_nulls_and_ignores_raw() {

@@ -34,17 +34,19 @@ pub mod blueprint_file {
     use std::path::Path;
 
     use anyhow::Context;
+    use cpe_protocol::RobotId;
     use rerun::blueprint::BlueprintActivation;
 
     use crate::layout::{self, APPLICATION_ID};
 
     /// Write the blueprint for `robots` to `path` (only the blueprint store, no recording).
-    pub fn write(path: &Path, robots: &[String]) -> anyhow::Result<usize> {
+    pub fn write(path: &Path, robots: &[RobotId]) -> anyhow::Result<usize> {
+        let robots: Vec<String> = robots.iter().map(RobotId::to_string).collect();
         let (rec, storage) = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
             .send_properties(false)
             .memory()
             .context("cannot create an in-memory stream")?;
-        layout::blueprint(robots)
+        layout::blueprint(&robots)
             .send(
                 &rec,
                 BlueprintActivation {
@@ -67,7 +69,6 @@ pub mod blueprint_file {
             sink.send(m);
         }
         sink.flush_blocking(std::time::Duration::from_secs(10))
-            .map_err(|e| anyhow::anyhow!("{e}"))
             .with_context(|| format!("cannot write {}", path.display()))?;
         drop(sink);
         Ok(n)
@@ -78,12 +79,13 @@ pub mod blueprint_file {
 mod tests {
     #[test]
     fn blueprint_file_holds_only_the_blueprint_store() {
-        let path = std::env::temp_dir().join(format!("cpe-bp-{}.rbl", std::process::id()));
-        let n = crate::blueprint_file::write(&path, &["r1".into(), "r2".into()]).expect("write");
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("cpe.rbl");
+        let robots = ["r1", "r2"].map(|r| cpe_protocol::RobotId::new(r).expect("id"));
+        let n = crate::blueprint_file::write(&path, &robots).expect("write");
         // Two robots × 7 views plus containers, viewport, time panel, store info, activation.
         assert!(n > 14, "only {n} blueprint messages");
         let len = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         assert!(len > 1000, "file too small: {len} bytes");
-        let _ = std::fs::remove_file(&path);
     }
 }

@@ -14,7 +14,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_bridge::msg::{keys, unix_ns_now, ENCODING_JSON};
+use cpe_protocol::msg::ENCODING_JSON;
+use cpe_protocol::status::{StatusMsg, ViewerStatus};
+use cpe_protocol::{keys, RobotId, RobotPattern};
+use cpe_runtime::io::unix_ns_now;
+use cpe_runtime::ZenohContext;
 use tokio_util::sync::CancellationToken;
 
 use crate::event::Event;
@@ -24,8 +28,8 @@ use crate::writer::WriterOptions;
 /// Options of the logger.
 #[derive(Debug, Clone)]
 pub struct LogOptions {
-    /// Robot id, or `*` for every robot.
-    pub robot: String,
+    /// One robot, or every robot (`*`).
+    pub robot: RobotPattern,
     /// `--save FILE.rrd`.
     pub save: Option<PathBuf>,
     /// `--connect URL` (repeatable).
@@ -40,14 +44,14 @@ pub struct LogOptions {
     pub queue_capacity: usize,
     /// Writer options (geometry, rates).
     pub writer: WriterOptions,
-    /// Publish the viewer's status on Zenoh once a second.
-    pub publish_status: bool,
+    /// Publish the viewer's status on Zenoh this often (`None`: never).
+    pub status_interval: Option<Duration>,
 }
 
 impl Default for LogOptions {
     fn default() -> Self {
         Self {
-            robot: "*".into(),
+            robot: RobotPattern::All,
             save: None,
             connect: Vec::new(),
             serve: None,
@@ -55,7 +59,7 @@ impl Default for LogOptions {
             decimate: 1,
             queue_capacity: 200_000,
             writer: WriterOptions::default(),
-            publish_status: true,
+            status_interval: Some(Duration::from_secs(1)),
         }
     }
 }
@@ -65,6 +69,8 @@ impl Default for LogOptions {
 pub struct LogReport {
     /// Samples received from Zenoh.
     pub received: u64,
+    /// Of `received`: the per-sample messages (torque, pose, contact, truth).
+    pub per_sample: u64,
     /// Samples that did not decode.
     pub decode_errors: u64,
     /// Samples skipped by `--decimate`.
@@ -90,27 +96,20 @@ impl LogReport {
 #[derive(Default)]
 struct Counters {
     received: AtomicU64,
+    per_sample: AtomicU64,
     decode_errors: AtomicU64,
     decimated: AtomicU64,
-}
-
-/// Key expression for `--robot`.
-pub fn subscription_key(robot: &str) -> String {
-    if robot == "*" {
-        "cpe/*/**".to_owned()
-    } else {
-        format!("cpe/{robot}/**")
-    }
 }
 
 /// Build the sink workers for these options.
 pub fn spawn_sinks(opts: &LogOptions) -> anyhow::Result<Vec<SinkWorker>> {
     let recording_id = format!("cpe-{}", unix_ns_now());
-    let robots = if opts.robot == "*" {
-        Vec::new()
-    } else {
-        vec![opts.robot.clone()]
-    };
+    let robots: Vec<String> = opts
+        .robot
+        .one()
+        .map(RobotId::to_string)
+        .into_iter()
+        .collect();
     let mut targets = Vec::new();
     if let Some(path) = &opts.save {
         targets.push(SinkTarget::File {
@@ -149,9 +148,11 @@ pub async fn run(
     cancel: CancellationToken,
 ) -> anyhow::Result<LogReport> {
     let workers = Arc::new(spawn_sinks(&opts)?);
+    let viewers_watch = cancel.child_token();
+    crate::sinks::watch_viewers(&opts.connect, viewers_watch.clone());
     let counters = Arc::new(Counters::default());
-    let seen: Arc<Mutex<Vec<String>>> = Arc::new(Mutex::new(Vec::new()));
-    let key = subscription_key(&opts.robot);
+    let seen: Arc<Mutex<Vec<RobotId>>> = Arc::new(Mutex::new(Vec::new()));
+    let key = keys::everything(&opts.robot);
     let decimate = u64::from(opts.decimate.max(1));
     let subscriber = {
         let workers = Arc::clone(&workers);
@@ -173,6 +174,9 @@ pub async fn run(
                         return;
                     }
                 };
+                if ev.payload.is_per_sample() {
+                    counters.per_sample.fetch_add(1, Ordering::Relaxed);
+                }
                 if decimate > 1 && ev.payload.is_per_sample() {
                     let n = per_stream.entry(key.to_owned()).or_insert(0);
                     *n += 1;
@@ -182,8 +186,10 @@ pub async fn run(
                     }
                 }
                 if let Ok(mut s) = seen.lock() {
-                    if !s.iter().any(|r| **r == *ev.robot) {
-                        s.push(ev.robot.to_string());
+                    if !s.iter().any(|r| r.as_str() == &*ev.robot) {
+                        if let Ok(id) = RobotId::new(&*ev.robot) {
+                            s.push(id);
+                        }
                     }
                 }
                 tracing::trace!(key, "event");
@@ -193,14 +199,21 @@ pub async fn run(
                 }
             })
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("cannot subscribe to {key}"))?
+            .zenoh_context(|| format!("cannot subscribe to {key}"))?
+    };
+    // Declared once the subscriber is: whoever sees it knows the logger is listening. (With
+    // `--robot '*'` there is no single robot to name.)
+    let token = match opts.robot.one() {
+        Some(id) => {
+            Some(cpe_runtime::publish::liveliness_token(&session, keys::alive(id, "viewer")).await?)
+        }
+        None => None,
     };
     tracing::info!(key = %key, sinks = workers.len(), "logging to rerun");
 
     let started = Instant::now();
     let mut last_dropped = 0u64;
-    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    let mut tick = tokio::time::interval(opts.status_interval.unwrap_or(Duration::from_secs(1)));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tokio::select! {
@@ -216,22 +229,33 @@ pub async fn run(
             );
             last_dropped = dropped;
         }
-        if opts.publish_status {
-            let mut status = serde_json::json!({
-                "service": "viewer",
-                "received": counters.received.load(Ordering::Relaxed),
-                "decode_errors": counters.decode_errors.load(Ordering::Relaxed),
-                "decimated": counters.decimated.load(Ordering::Relaxed),
-                "dropped": dropped,
-                "uptime_s": started.elapsed().as_secs_f64(),
-            });
+        if opts.status_interval.is_some() {
+            let mut status = ViewerStatus {
+                received: counters.received.load(Ordering::Relaxed),
+                per_sample: counters.per_sample.load(Ordering::Relaxed),
+                decode_errors: counters.decode_errors.load(Ordering::Relaxed),
+                decimated: counters.decimated.load(Ordering::Relaxed),
+                dropped,
+                uptime_s: started.elapsed().as_secs_f64(),
+                ..ViewerStatus::default()
+            };
             for w in workers.iter() {
                 let q = w.queue_stats();
-                status[format!("{}_queued", w.name())] = q.len.into();
-                status[format!("{}_dropped", w.name())] = q.dropped.into();
+                let (queued, lost) = match w.name() {
+                    "file" => (&mut status.file_queued, &mut status.file_dropped),
+                    _ => (&mut status.remote_queued, &mut status.remote_dropped),
+                };
+                *queued = Some(q.len as u64);
+                *lost = Some(q.dropped);
             }
-            let robots: Vec<String> = seen.lock().map(|s| s.clone()).unwrap_or_default();
-            let payload = status.to_string();
+            let robots: Vec<RobotId> = seen.lock().map(|s| s.clone()).unwrap_or_default();
+            let payload = match serde_json::to_vec(&StatusMsg::Viewer(status)) {
+                Ok(p) => p,
+                Err(e) => {
+                    tracing::warn!(cause = %e, "cannot encode the viewer status");
+                    continue;
+                }
+            };
             for r in robots {
                 if let Err(e) = session
                     .put(keys::status(&r), payload.clone())
@@ -243,6 +267,12 @@ pub async fn run(
             }
         }
     }
+    viewers_watch.cancel();
+    if let Some(token) = token {
+        if let Err(e) = token.undeclare().await {
+            tracing::debug!(cause = %e, "cannot undeclare the liveliness token");
+        }
+    }
     if let Err(e) = subscriber.undeclare().await {
         tracing::warn!(cause = %e, "cannot undeclare the subscriber");
     }
@@ -252,6 +282,7 @@ pub async fn run(
             .context("sink shutdown task failed")?;
     Ok(LogReport {
         received: counters.received.load(Ordering::Relaxed),
+        per_sample: counters.per_sample.load(Ordering::Relaxed),
         decode_errors: counters.decode_errors.load(Ordering::Relaxed),
         decimated: counters.decimated.load(Ordering::Relaxed),
         sinks,

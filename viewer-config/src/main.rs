@@ -7,13 +7,13 @@ use cpe_viewer::cli::{Cli, Command};
 use tokio_util::sync::CancellationToken;
 
 fn main() -> std::process::ExitCode {
-    cpe_bridge::app::init_logging();
+    cpe_runtime::app::init_logging();
     let cli = Cli::parse();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .context("cannot start the async runtime");
-    cpe_bridge::app::exit_code(runtime.and_then(|rt| rt.block_on(real_main(cli))))
+    cpe_runtime::app::exit_code(runtime.and_then(|rt| rt.block_on(real_main(cli))))
 }
 
 async fn real_main(cli: Cli) -> anyhow::Result<()> {
@@ -21,7 +21,7 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Log(args) => {
             let opts = args.options()?;
-            cpe_bridge::app::cancel_on_signals(cancel.clone());
+            cpe_runtime::app::cancel_on_signals(cancel.clone());
             // A client waits here for its router; Ctrl-C/SIGTERM still ends it.
             let Some(session) = args.zenoh().open_until_cancelled(&cancel).await? else {
                 return Ok(());
@@ -40,7 +40,7 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
             println!("wrote {} ({n} blueprint messages)", args.out.display());
         }
         Command::Demo(args) => {
-            cpe_bridge::app::cancel_on_signals(cancel.clone());
+            cpe_runtime::app::cancel_on_signals(cancel.clone());
             let opts = cpe_viewer::demo::DemoOptions {
                 seconds: args.seconds,
                 scenario: args.scenario,

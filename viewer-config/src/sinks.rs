@@ -139,6 +139,73 @@ pub struct SinkWorker {
     finish_timeout: Duration,
 }
 
+/// Check that a recording can be written at `path` (creating its folder), before any service
+/// starts: an unwritable `--save` is then one clear error, said once.
+pub fn check_writable(path: &Path) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "cannot write {}: cannot create {}",
+                path.display(),
+                dir.display()
+            )
+        })?;
+    }
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Watch that the viewers of `--connect URL` answer: a WARN as soon as one does not (and again
+/// every 30 s while it does not), an INFO when it does. Events for it are queued and, when the
+/// queue is full, dropped (counted in the status); the file is never held up.
+pub fn watch_viewers(urls: &[String], stop: tokio_util::sync::CancellationToken) {
+    for url in urls {
+        let Ok(uri) = url.parse::<rerun::external::re_uri::ProxyUri>() else {
+            continue; // reported by open_remote
+        };
+        let target = format!("{}:{}", uri.origin.host, uri.origin.port);
+        let url = url.clone();
+        let stop = stop.clone();
+        tokio::spawn(async move {
+            let mut answered: Option<bool> = None;
+            let mut said_at = Instant::now();
+            loop {
+                let probe = tokio::time::timeout(
+                    Duration::from_secs(2),
+                    tokio::net::TcpStream::connect(&target),
+                )
+                .await;
+                let up = matches!(probe, Ok(Ok(_)));
+                match (answered, up) {
+                    (Some(true), true) => {}
+                    (_, true) => tracing::info!(url, "the viewer answers"),
+                    (Some(false), false) if said_at.elapsed() < Duration::from_secs(30) => {}
+                    (_, false) => {
+                        let cause = match probe {
+                            Ok(Err(e)) => e.to_string(),
+                            _ => "no answer within 2 s".to_owned(),
+                        };
+                        tracing::warn!(url, cause,
+                            "nobody answers at this viewer URL; the recording goes on, and its \
+                             events wait in the remote queue (the oldest are dropped when it is full)");
+                        said_at = Instant::now();
+                    }
+                }
+                answered = Some(up);
+                tokio::select! {
+                    () = stop.cancelled() => return,
+                    () = tokio::time::sleep(Duration::from_secs(if up { 10 } else { 2 })) => {}
+                }
+            }
+        });
+    }
+}
+
 fn send_blueprint(rec: &RecordingStream, robots: &[String]) {
     if robots.is_empty() {
         return; // `--robot '*'`: the layout is sent once the first robot appears

@@ -12,7 +12,8 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use cpe_bridge::msg::{ContactMsg, PoseMsg, TorqueMsg, TruthMsg};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::msg::{ContactMsg, PoseMsg, TorqueMsg, TruthMsg};
 use rerun::{
     Arrows2D, Boxes2D, LineStrips2D, Points2D, RecordingStream, RecordingStreamError, Scalars,
     SeriesLines, TextLog, TimeColumn, Transform3D,
@@ -31,18 +32,15 @@ pub struct Geometry {
 }
 
 impl Default for Geometry {
-    /// The reference robot of interface §3.
+    /// The reference robot ([`RobotConfig::reference`]).
     fn default() -> Self {
-        Self {
-            track_width_m: 0.375,
-            bumper_offset_m: 0.20,
-        }
+        Self::from_config(&RobotConfig::reference())
     }
 }
 
 impl Geometry {
     /// From a robot configuration.
-    pub fn from_config(cfg: &cpe_estimator::config::RobotConfig) -> Self {
+    pub fn from_config(cfg: &RobotConfig) -> Self {
         Self {
             track_width_m: cfg.robot.track_width_m,
             bumper_offset_m: cfg.robot.bumper_offset_m,
@@ -415,6 +413,8 @@ impl RerunWriter {
             Payload::Log(m) => {
                 self.on_log(&ev.robot, m.rx_unix_ns.min(i64::MAX as u64) as i64, &m.text)
             }
+            // Not drawn (the logger does not even decode them).
+            Payload::Raw(_) | Payload::Latest(_) => Ok(0),
         };
         self.count(res);
         let max = self.opts.max_buffered_rows;

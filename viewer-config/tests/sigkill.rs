@@ -11,8 +11,9 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cpe_bridge::msg::{keys, ContactMsg, PoseMsg, TorqueMsg, ENCODING_JSON};
-use cpe_bridge::net::ZenohArgs;
+use cpe_protocol::keys;
+use cpe_protocol::msg::{ContactMsg, PoseMsg, TorqueMsg, ENCODING_JSON};
+use cpe_runtime::ZenohArgs;
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -46,9 +47,18 @@ async fn publish_for(session: &zenoh::Session, samples: u64) -> f64 {
             ..ContactMsg::default()
         };
         for (key, bytes) in [
-            (keys::torque("r1"), serde_json::to_vec(&torque)),
-            (keys::pose("r1"), serde_json::to_vec(&pose)),
-            (keys::contact("r1"), serde_json::to_vec(&contact)),
+            (
+                keys::torque(&cpe_protocol::RobotId::new("r1").expect("robot id")),
+                serde_json::to_vec(&torque),
+            ),
+            (
+                keys::pose(&cpe_protocol::RobotId::new("r1").expect("robot id")),
+                serde_json::to_vec(&pose),
+            ),
+            (
+                keys::contact(&cpe_protocol::RobotId::new("r1").expect("robot id")),
+                serde_json::to_vec(&contact),
+            ),
         ] {
             session
                 .put(key, bytes.expect("json"))
@@ -99,9 +109,8 @@ fn check(rrd: &std::path::Path, args: &[&str]) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigterm_closes_a_complete_file() {
-    let dir = std::env::temp_dir().join(format!("cpe-viewer-sigterm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let rrd = dir.join("term.rrd");
     let port = free_port();
     let session = ZenohArgs::loopback(&[&format!("tcp/127.0.0.1:{port}")], &[])
@@ -132,14 +141,12 @@ async fn sigterm_closes_a_complete_file() {
             &min_t,
         ],
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigkilled_logger_leaves_a_readable_file() {
-    let dir = std::env::temp_dir().join(format!("cpe-viewer-sigkill-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
     let rrd = dir.join("killed.rrd");
     let port = free_port();
     let session = ZenohArgs::loopback(&[&format!("tcp/127.0.0.1:{port}")], &[])
@@ -181,9 +188,18 @@ async fn sigkilled_logger_leaves_a_readable_file() {
             ..ContactMsg::default()
         };
         for (key, bytes) in [
-            (keys::torque("r1"), serde_json::to_vec(&torque)),
-            (keys::pose("r1"), serde_json::to_vec(&pose)),
-            (keys::contact("r1"), serde_json::to_vec(&contact)),
+            (
+                keys::torque(&cpe_protocol::RobotId::new("r1").expect("robot id")),
+                serde_json::to_vec(&torque),
+            ),
+            (
+                keys::pose(&cpe_protocol::RobotId::new("r1").expect("robot id")),
+                serde_json::to_vec(&pose),
+            ),
+            (
+                keys::contact(&cpe_protocol::RobotId::new("r1").expect("robot id")),
+                serde_json::to_vec(&contact),
+            ),
         ] {
             session
                 .put(key, bytes.expect("json"))
@@ -221,5 +237,4 @@ async fn sigkilled_logger_leaves_a_readable_file() {
         out.status.success(),
         "killed logger's file not readable enough:\n{stdout}\n{stderr}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

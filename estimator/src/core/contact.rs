@@ -1,4 +1,4 @@
-//! The contact estimator (physics.md §4): from per-wheel reaction torques to "is something
+//! The contact estimator (docs/physics.md §4): from per-wheel reaction torques to "is something
 //! touching the bumper, where, and how hard".
 //!
 //! * **Re-zeroing.** During free motion a slow low-pass tracks the torque offsets that the

@@ -1,4 +1,4 @@
-//! Wheel-space dynamics of the differential-drive platform (physics.md §2), order [R, L]:
+//! Wheel-space dynamics of the differential-drive platform (docs/physics.md §2), order [R, L]:
 //!
 //! ```text
 //! M_w θ̈ = K_t·i − τ_f(ω) − τ_ext
@@ -10,7 +10,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
-use crate::config::{RobotConfig, WheelConfig};
+use cpe_protocol::config::{RobotConfig, WheelConfig};
 
 /// Index of the right wheel in every `[R, L]` array.
 pub const R: usize = 0;
@@ -83,7 +83,7 @@ pub struct Model {
     pub rad_per_count: Vector2<f64>,
 }
 
-/// M_w of physics.md §2, [R, L].
+/// M_w of docs/physics.md §2, [R, L].
 pub fn inertia_matrix(
     mass_kg: f64,
     yaw_inertia_kg_m2: f64,
@@ -162,7 +162,7 @@ impl Model {
     }
 
     /// The external torques [R, L] that a force `(fx_n, fy_n)` (body frame) at the bumper point
-    /// `(d, y_c)` causes (physics.md §2).
+    /// `(d, y_c)` causes (docs/physics.md §2).
     pub fn external_torque_nm(&self, fx_n: f64, fy_n: f64, y_c_m: f64) -> Vector2<f64> {
         let mz = self.bumper_offset_m * fy_n - y_c_m * fx_n;
         let r = self.wheel_radius_m;

@@ -1,4 +1,4 @@
-//! Differential-drive kinematics (eqs. 12–17 with the physics.md §1 sign fix, i.e. eq. 20) and
+//! Differential-drive kinematics (eqs. 12–17 with the docs/physics.md §1 sign fix, i.e. eq. 20) and
 //! dead reckoning with the midpoint heading (eqs. 18–20).
 //!
 //! Wheel order is [R, L]; body frame x forward, y left; heading CCW from world X.
@@ -7,7 +7,7 @@ use std::f64::consts::PI;
 
 use nalgebra::{Matrix2x3, Matrix3x2};
 
-/// The direct Jacobian of eqs. (12)–(13) in wheel order [R, L], with the physics.md §1 sign
+/// The direct Jacobian of eqs. (12)–(13) in wheel order [R, L], with the docs/physics.md §1 sign
 /// fix on its third row: `[ẋ, ẏ, φ̇]ᵀ = J(φ)·[θ̇_R, θ̇_L]ᵀ`.
 pub fn jacobian(heading_rad: f64, wheel_radius_m: f64, track_width_m: f64) -> Matrix3x2<f64> {
     let (s, c) = heading_rad.sin_cos();

@@ -19,8 +19,9 @@ pub mod kinematics;
 pub mod observer;
 pub mod unwrap;
 
-use cpe_bridge::msg::{ContactMsg, PoseMsg, TorqueMsg, WheelTorque};
-use cpe_bridge::wire::Sample;
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::msg::{ContactMsg, PoseMsg, TorqueMsg, WheelTorque};
+use cpe_protocol::wire::Sample;
 use nalgebra::Vector2;
 
 use self::contact::{ContactEstimator, ContactParams, EntryTest, PositionMethod};
@@ -31,49 +32,8 @@ use self::observer::kalman::KalmanObserver;
 use self::observer::paper::PaperObserver;
 use self::observer::{DecayCache, ObsInput, ObsOutput, Observer};
 use self::unwrap::{StepKind, Unwrapper};
-use crate::config::RobotConfig;
 
-/// Which observer pipeline turns currents and encoders into reaction torques.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum PipelineKind {
-    /// The paper's per-wheel DOB → RTOB → minus model torque → eq. (7).
-    Paper,
-    /// The coupled reaction-torque observer (physics.md §3).
-    Coupled,
-    /// The Kalman state estimator (physics.md §4).
-    Kalman,
-}
-
-impl PipelineKind {
-    /// Every pipeline, in benchmark order.
-    pub const ALL: [PipelineKind; 3] = [Self::Paper, Self::Coupled, Self::Kalman];
-    /// The default pipeline (the best on the accuracy benchmark, see `estimator/ESTIMATOR.md`).
-    pub const DEFAULT: PipelineKind = Self::Kalman;
-    /// Lower-case name, as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Paper => "paper",
-            Self::Coupled => "coupled",
-            Self::Kalman => "kalman",
-        }
-    }
-}
-
-impl std::fmt::Display for PipelineKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for PipelineKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL
-            .into_iter()
-            .find(|p| p.name() == s)
-            .ok_or_else(|| format!("unknown pipeline {s:?} (expected paper, coupled or kalman)"))
-    }
-}
+pub use cpe_protocol::config::PipelineKind;
 
 /// What one [`Estimator::step`] returns.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -250,7 +210,6 @@ impl Estimator {
             StepKind::Start => {
                 if tick.reset {
                     self.stats.resets += 1;
-                    tracing::trace!(seq, "estimator state restarted");
                 }
                 self.restart_state();
                 (ObsOutput::default(), None, 0.0, 0.0)
@@ -287,7 +246,6 @@ impl Estimator {
                 let c = self.contact.update(&obs.reaction_nm, tick.dt_s, v, yaw);
                 if c.entered {
                     self.stats.contacts += 1;
-                    tracing::trace!(seq, force_n = c.force_n, "contact entered");
                 }
                 (obs, Some(c), v, yaw)
             }
@@ -327,6 +285,8 @@ impl Estimator {
                 from_left_m: c.from_left_m,
                 from_right_m: c.from_left_m.map(|x| self.model.track_width_m - x),
                 std_m: c.std_m,
+                object_depth_m: None,
+                object_depth_std_m: None,
             },
             lost_before: tick.lost_before,
         }

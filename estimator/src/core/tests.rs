@@ -2,7 +2,7 @@
 //! observer code with the estimator): analytic push-force profiles → wheel dynamics → currents in
 //! mA and quantized encoder counts → wire samples.
 
-use cpe_bridge::wire::Sample;
+use cpe_protocol::wire::Sample;
 use nalgebra::{Matrix2, Vector2};
 
 use super::dynamics::inertia_matrix;

@@ -5,7 +5,7 @@
 //! few lost samples, which only lengthen Δt), or a restart (a huge gap, or seq or time going
 //! backwards, as after an MBED reset) after which the estimator state must be rebuilt.
 
-use cpe_bridge::wire::Sample;
+use cpe_protocol::wire::Sample;
 
 /// Largest seq gap (in samples) that is bridged by a longer Δt instead of a reset.
 pub const MAX_BRIDGED_GAP: u32 = 200;

@@ -1,13 +1,18 @@
-//! One robot's share of the service: its estimator, its counters, its newest outputs and the
-//! reused JSON buffers. [`RobotState::on_raw`] is the whole per-sample path minus the network:
-//! decode `RawMsg` → [`Estimator::step`] → encode what the decimation says to publish.
+//! One robot's share of the service: its estimator, its counters and its newest outputs.
+//! [`RobotState::on_raw`] is the whole per-sample path minus the network: decode `RawMsg` →
+//! [`Estimator::step`] → encode what the decimation says to publish, as owned payloads that the
+//! caller publishes *after* releasing the robot's lock (a blocked `put` never holds up the
+//! `latest` queryable or the status task).
 //!
 //! No Zenoh in here, so the per-sample logic is unit-tested without a session.
 
-use cpe_bridge::msg::{LatestMsg, RawMsg};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::decode::DecodeError;
+use cpe_protocol::msg::LatestMsg;
+use cpe_protocol::RobotId;
 use serde::Serialize;
 
-use crate::config::RobotConfig;
+use crate::contact_log::ContactLog;
 use crate::core::{Estimator, PipelineKind};
 
 /// Publish every `n`-th output of each key (1 = every sample).
@@ -36,62 +41,25 @@ impl Default for Decimation {
 pub enum RawError {
     /// The payload is not a JSON `RawMsg`.
     #[error("payload is not a raw sample: {0}")]
-    BadPayload(#[from] serde_json::Error),
+    BadPayload(#[from] DecodeError),
 }
 
-/// What to publish after one sample. The bytes are in [`RobotState`]'s buffers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// What to publish after one sample: the encoded payloads, `None` where the decimation skips.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Emit {
-    /// Publish `torque_json`.
-    pub torque: bool,
-    /// Publish `pose_json`.
-    pub pose: bool,
-    /// Publish `contact_json`.
-    pub contact: bool,
-}
-
-/// Messages dropped by this service, by reason. Every one of them is also logged at ERROR.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
-pub struct Dropped {
-    /// Raw payloads that were not a JSON `RawMsg` (also in `bad_payloads`).
-    pub bad_payload: u64,
-    /// Outputs whose `put` returned an error.
-    pub publish_error: u64,
-}
-
-impl Dropped {
-    /// Sum over all reasons.
-    pub fn total(&self) -> u64 {
-        self.bad_payload + self.publish_error
-    }
-}
-
-/// Outputs published, per key.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
-pub struct Published {
-    /// `torque` messages.
-    pub torque: u64,
-    /// `pose` messages.
-    pub pose: u64,
-    /// `contact` messages.
-    pub contact: u64,
-}
-
-/// The `latest` reply: interface §2's `{"torque", "pose", "contact"}` plus the robot id.
-#[derive(Debug, Clone, Serialize)]
-pub struct LatestReply<'a> {
-    /// Robot id.
-    pub robot: &'a str,
-    /// The newest of each output.
-    #[serde(flatten)]
-    pub latest: LatestMsg,
+    /// The `torque` payload.
+    pub torque: Option<Vec<u8>>,
+    /// The `pose` payload.
+    pub pose: Option<Vec<u8>>,
+    /// The `contact` payload.
+    pub contact: Option<Vec<u8>>,
 }
 
 /// Per-robot state, behind one mutex in the service.
 #[derive(Debug)]
 pub struct RobotState {
     /// Robot id.
-    pub id: String,
+    pub id: RobotId,
     /// Pipeline this robot's estimator runs.
     pub pipeline: PipelineKind,
     estimator: Estimator,
@@ -100,19 +68,10 @@ pub struct RobotState {
     received: u64,
     /// Raw payloads that did not decode.
     pub bad_payloads: u64,
-    /// Dropped messages by reason.
-    pub dropped: Dropped,
-    /// Published outputs by key.
-    pub published: Published,
     /// The newest outputs, `None` before the first sample.
     pub latest: Option<LatestMsg>,
     last_in_contact: bool,
-    /// Reused buffer holding the last encoded torque.
-    pub torque_json: Vec<u8>,
-    /// Reused buffer holding the last encoded pose.
-    pub pose_json: Vec<u8>,
-    /// Reused buffer holding the last encoded contact.
-    pub contact_json: Vec<u8>,
+    contacts: ContactLog,
 }
 
 impl RobotState {
@@ -125,13 +84,9 @@ impl RobotState {
             decimation,
             received: 0,
             bad_payloads: 0,
-            dropped: Dropped::default(),
-            published: Published::default(),
             latest: None,
             last_in_contact: false,
-            torque_json: Vec::with_capacity(256),
-            pose_json: Vec::with_capacity(256),
-            contact_json: Vec::with_capacity(256),
+            contacts: ContactLog::new(cfg.robot.id.clone()),
         }
     }
 
@@ -147,11 +102,10 @@ impl RobotState {
 
     /// Decode one raw payload, step the estimator and encode the outputs to publish.
     pub fn on_raw(&mut self, payload: &[u8]) -> Result<Emit, RawError> {
-        let raw: RawMsg = match serde_json::from_slice(payload) {
+        let raw = match cpe_protocol::decode::raw(payload) {
             Ok(raw) => raw,
             Err(e) => {
                 self.bad_payloads += 1;
-                self.dropped.bad_payload += 1;
                 return Err(e.into());
             }
         };
@@ -160,52 +114,45 @@ impl RobotState {
         self.received += 1;
         let changed = out.contact.in_contact != self.last_in_contact;
         self.last_in_contact = out.contact.in_contact;
+        self.contacts.observe(&out.contact);
         self.latest = Some(LatestMsg {
+            robot: None,
             torque: out.torque,
             pose: out.pose,
             contact: out.contact,
         });
-        let emit = Emit {
-            torque: phase.is_multiple_of(u64::from(self.decimation.torque.max(1))),
-            pose: phase.is_multiple_of(u64::from(self.decimation.pose.max(1))),
-            contact: changed || phase.is_multiple_of(u64::from(self.decimation.contact.max(1))),
-        };
-        if emit.torque {
-            encode(&mut self.torque_json, &out.torque);
-        }
-        if emit.pose {
-            encode(&mut self.pose_json, &out.pose);
-        }
-        if emit.contact {
-            encode(&mut self.contact_json, &out.contact);
-        }
-        Ok(emit)
+        let every = |n: u32| phase.is_multiple_of(u64::from(n.max(1)));
+        Ok(Emit {
+            torque: every(self.decimation.torque).then(|| encode(&out.torque)),
+            pose: every(self.decimation.pose).then(|| encode(&out.pose)),
+            contact: (changed || every(self.decimation.contact)).then(|| encode(&out.contact)),
+        })
     }
 
-    /// The `latest` reply as JSON, `None` before the first sample.
+    /// The `latest` reply as JSON (the newest outputs and the robot id), `None` before the first
+    /// sample.
     pub fn latest_json(&self) -> Option<Vec<u8>> {
-        let latest = self.latest?;
-        serde_json::to_vec(&LatestReply {
-            robot: &self.id,
-            latest,
-        })
-        .ok()
+        let mut latest = self.latest.clone()?;
+        latest.robot = Some(self.id.clone());
+        Some(encode(&latest))
     }
 }
 
-/// Serialize `msg` into `buf`, reusing its allocation. The payload structs are plain numbers,
-/// options and bools, so serialization cannot fail; a failure would leave `buf` empty.
-fn encode<T: Serialize>(buf: &mut Vec<u8>, msg: &T) {
-    buf.clear();
-    if serde_json::to_writer(&mut *buf, msg).is_err() {
+/// Serialize `msg` as JSON. The payload structs are plain numbers, options, bools and ids, so
+/// serialization cannot fail; a failure would give an empty payload, which every reader rejects.
+fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
+    let mut buf = Vec::with_capacity(256);
+    if serde_json::to_writer(&mut buf, msg).is_err() {
         buf.clear();
     }
+    buf
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cpe_bridge::wire::Sample;
+    use cpe_protocol::msg::RawMsg;
+    use cpe_protocol::wire::Sample;
 
     fn raw(seq: u32) -> Vec<u8> {
         let s = Sample {
@@ -231,7 +178,6 @@ mod tests {
         assert!(st.on_raw(b"{not json").is_err());
         assert!(st.on_raw(br#"{"seq": 1}"#).is_err());
         assert_eq!(st.bad_payloads, 2);
-        assert_eq!(st.dropped.bad_payload, 2);
         assert_eq!(st.stats().samples, 0);
         assert!(st.latest.is_none());
         assert!(st.latest_json().is_none());
@@ -242,19 +188,15 @@ mod tests {
         let mut st = state(Decimation::default());
         for seq in 0..5 {
             let emit = st.on_raw(&raw(seq)).expect("valid raw");
-            assert_eq!(
-                emit,
-                Emit {
-                    torque: true,
-                    pose: true,
-                    contact: true
-                }
-            );
             let c: serde_json::Value =
-                serde_json::from_slice(&st.contact_json).expect("contact json");
+                serde_json::from_slice(&emit.contact.expect("contact")).expect("contact json");
             assert!(c.get("in_contact").is_some_and(|v| v.is_boolean()));
-            let p: serde_json::Value = serde_json::from_slice(&st.pose_json).expect("pose json");
+            let p: serde_json::Value =
+                serde_json::from_slice(&emit.pose.expect("pose")).expect("pose json");
             assert!(p.get("x_m").is_some_and(|v| v.is_number()));
+            let t: serde_json::Value =
+                serde_json::from_slice(&emit.torque.expect("torque")).expect("torque json");
+            assert!(t["left"].get("reaction_nm").is_some_and(|v| v.is_number()));
         }
         assert_eq!(st.stats().samples, 5);
     }
@@ -269,9 +211,9 @@ mod tests {
         let mut counts = (0, 0, 0);
         for seq in 0..40 {
             let emit = st.on_raw(&raw(seq)).expect("valid raw");
-            counts.0 += u32::from(emit.torque);
-            counts.1 += u32::from(emit.pose);
-            counts.2 += u32::from(emit.contact);
+            counts.0 += u32::from(emit.torque.is_some());
+            counts.1 += u32::from(emit.pose.is_some());
+            counts.2 += u32::from(emit.contact.is_some());
         }
         assert_eq!(counts, (4, 10, 40));
         let latest: serde_json::Value =

@@ -1,4 +1,4 @@
-//! The coupled reaction-torque observer (physics.md §3), a generalized-momentum observer:
+//! The coupled reaction-torque observer (docs/physics.md §3), a generalized-momentum observer:
 //!
 //! ```text
 //! τ̂_ext = LPF_g(K_t·i − τ̂_f(ω) + g·M_w·ω) − g·M_w·ω

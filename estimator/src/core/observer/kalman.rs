@@ -1,4 +1,4 @@
-//! The state estimator of physics.md §4: one Kalman filter per robot with the states
+//! The state estimator of docs/physics.md §4: one Kalman filter per robot with the states
 //! `x = [θ_R, θ_L, ω_R, ω_L, τ_ext,R, τ_ext,L]`.
 //!
 //! * Model: M_w θ̈ = K_t·i − τ̂_f(ω̂) − τ_ext, the measured current as a known input (its sensor
@@ -381,8 +381,8 @@ impl Observer for FullKalman {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::RobotConfig;
     use crate::core::observer::zoh_alpha;
+    use cpe_protocol::config::RobotConfig;
 
     #[test]
     fn modal_split_equals_the_full_filter() {

@@ -4,8 +4,8 @@
 //! (reaction) torque, [R, L]:
 //! * [`paper::PaperObserver`]: per-wheel DOB → RTOB (minus friction) → minus the platform part of
 //!   M_w·θ̈ from differentiated, filtered encoder data (the paper's method).
-//! * [`coupled::CoupledObserver`]: the coupled reaction-torque observer of physics.md §3.
-//! * [`kalman::KalmanObserver`]: the 6-state Kalman filter of physics.md §4.
+//! * [`coupled::CoupledObserver`]: the coupled reaction-torque observer of docs/physics.md §3.
+//! * [`kalman::KalmanObserver`]: the 6-state Kalman filter of docs/physics.md §4.
 //!
 //! Everything here is pure arithmetic on fixed-size nalgebra types: no I/O, no clock, no heap.
 

@@ -1,6 +1,7 @@
 //! The scenarios: motion profiles, objects, the true robot and the stream's imperfections.
 //!
-//! A [`Scenario`] is plain data. [`Scenario::by_name`] builds one of [`NAMES`]. Its
+//! A [`Scenario`] is plain data. [`REGISTRY`] lists every scenario once, with its name, what it
+//! is for and its builder; [`Scenario::by_name`] looks one up. Its
 //! [`Profile`] is a list of keyframes of the body twist `(v, ω)` joined by smoothstep ramps, so
 //! speed and yaw rate are C¹ and every move starts from rest. Arcs keep `ω = v/R` at both ends of
 //! every ramp, so their radius stays constant while the speed changes. Objects are placed at rest
@@ -12,25 +13,6 @@
 //! cogging, and an irregular floor.
 
 use super::plant::{FloorNoise, Imperfections, ObjectSpec, RobotParams, WheelImperfections};
-
-/// Every scenario name, in a stable order.
-pub const NAMES: &[&str] = &[
-    "straight_center",
-    "straight_left",
-    "straight_right",
-    "straight_paper",
-    "heavy",
-    "arc_1m",
-    "arc_2m",
-    "s_curve",
-    "free_motion",
-    "two_objects",
-    "coarse_encoder",
-    "mismatch",
-    "wrap",
-    "demo",
-    "realistic",
-];
 
 /// One keyframe of the body twist.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -186,7 +168,7 @@ pub struct Realism {
 /// A complete scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
-    /// Its name, one of [`NAMES`].
+    /// Its name, one of [`REGISTRY`]'s.
     pub name: &'static str,
     /// Length, s.
     pub duration_s: f64,
@@ -231,8 +213,332 @@ fn straight_profile(v: f64, stop_t: f64) -> Profile {
     ])
 }
 
+/// One registered scenario.
+#[derive(Debug, Clone, Copy)]
+pub struct ScenarioEntry {
+    /// Its name, as `--scenario` takes it.
+    pub name: &'static str,
+    /// What it is for, one line (`cpe-bridge sim --list` prints it).
+    pub about: &'static str,
+    /// Builds it; the argument is [`ScenarioEntry::name`].
+    pub build: fn(&'static str) -> Scenario,
+}
+
+/// Every scenario, in a stable order: the one list of names.
+pub const REGISTRY: &[ScenarioEntry] = &[
+    ScenarioEntry {
+        name: "straight_center",
+        about: "straight push of a 3 kg box at the bumper centre (from_left 0.1875 m)",
+        build: |n| straight(n, 0.1875),
+    },
+    ScenarioEntry {
+        name: "straight_left",
+        about: "straight push near the left wheel (from_left 0.08 m)",
+        build: |n| straight(n, 0.08),
+    },
+    ScenarioEntry {
+        name: "straight_right",
+        about: "straight push near the right wheel (from_left 0.30 m)",
+        build: |n| straight(n, 0.30),
+    },
+    ScenarioEntry {
+        name: "straight_paper",
+        about: "the paper's loaded case: from_left 0.215 m (0.16 m from the right wheel)",
+        build: |n| straight(n, 0.215),
+    },
+    ScenarioEntry {
+        name: "heavy",
+        about: "a 12 kg box on mu 0.5 (59 N) at 0.15 m, 0.25 m/s",
+        build: heavy,
+    },
+    ScenarioEntry {
+        name: "arc_1m",
+        about: "push on a left arc of radius 1 m at 0.16 m",
+        build: |n| arc(n, 1.0, 0.16),
+    },
+    ScenarioEntry {
+        name: "arc_2m",
+        about: "push on a right arc of radius 2 m at 0.24 m",
+        build: |n| arc(n, -2.0, 0.24),
+    },
+    ScenarioEntry {
+        name: "s_curve",
+        about: "push through a left then right R 1.5 m S-curve at 0.20 m",
+        build: s_curve,
+    },
+    ScenarioEntry {
+        name: "free_motion",
+        about: "no object: hard accelerations, turns, spinning in place, reversing",
+        build: free_motion,
+    },
+    ScenarioEntry {
+        name: "two_objects",
+        about: "a box at 0.10 m lifted away at 8 s, then a 4 kg box at 0.28 m from 11 s",
+        build: two_objects,
+    },
+    ScenarioEntry {
+        name: "coarse_encoder",
+        about: "1024 counts/rev and 30 mA current noise, push at 0.25 m",
+        build: coarse_encoder,
+    },
+    ScenarioEntry {
+        name: "mismatch",
+        about: "the true robot's friction and inertia 5-20 % off its config, push at 0.12 m",
+        build: mismatch,
+    },
+    ScenarioEntry {
+        name: "wrap",
+        about: "seq, t_us and both encoders wrap mid-run, push at 0.22 m",
+        build: wrap,
+    },
+    ScenarioEntry {
+        name: "demo",
+        about: "33 s: S-turns, a push at 0.14 m into an R 1.5 m arc, a spin, a 5 kg push at 0.27 m",
+        build: demo,
+    },
+    ScenarioEntry {
+        name: "realistic",
+        about: "a real drive: sensor offsets and gains, K_t errors, ripple, cogging, floor noise, an arc",
+        build: Scenario::realistic,
+    },
+];
+
+/// Start, ramp to 0.3 m/s, push from 4 s, stop at 12 s, back off: 16 s.
+fn straight(name: &'static str, from_left_m: f64) -> Scenario {
+    Scenario::base(
+        name,
+        16.0,
+        straight_profile(0.3, 12.0),
+        vec![object(from_left_m, 4.0)],
+    )
+}
+
+/// A push at `from_left_m` on an arc of signed radius `radius_m` (positive turns left, CCW).
+fn arc(name: &'static str, radius_m: f64, from_left_m: f64) -> Scenario {
+    let v = 0.25;
+    let w = v / radius_m;
+    Scenario::base(
+        name,
+        16.0,
+        Profile::new(&[
+            (0.0, 0.0, 0.0),
+            (0.5, 0.0, 0.0),
+            (2.0, v, 0.0),
+            (2.5, v, 0.0),
+            (3.5, v, w),
+            (12.0, v, w),
+            (13.0, 0.0, 0.0),
+            (13.3, 0.0, 0.0),
+            (14.0, -0.1, 0.0),
+            (14.8, 0.0, 0.0),
+        ]),
+        vec![object(from_left_m, 5.0)],
+    )
+}
+
+fn heavy(name: &'static str) -> Scenario {
+    Scenario::base(
+        name,
+        16.0,
+        straight_profile(0.25, 12.0),
+        vec![ObjectPlan {
+            mass_kg: 12.0,
+            floor_mu: 0.5,
+            ..object(0.15, 4.0)
+        }],
+    )
+}
+
+fn s_curve(name: &'static str) -> Scenario {
+    let v = 0.25;
+    let w = v / 1.5;
+    let mut s = Scenario::base(
+        name,
+        18.0,
+        Profile::new(&[
+            (0.0, 0.0, 0.0),
+            (0.5, 0.0, 0.0),
+            (2.0, v, 0.0),
+            (4.0, v, 0.0),
+            (5.0, v, w),
+            (8.0, v, w),
+            (9.5, v, -w),
+            (12.5, v, -w),
+            (13.5, v, 0.0),
+            (14.0, v, 0.0),
+            (15.0, 0.0, 0.0),
+            (15.3, 0.0, 0.0),
+            (16.0, -0.1, 0.0),
+            (16.8, 0.0, 0.0),
+        ]),
+        vec![object(0.2, 3.5)],
+    );
+    s.stream.corrupt_prob = 0.0005;
+    s
+}
+
+fn free_motion(name: &'static str) -> Scenario {
+    Scenario::base(
+        name,
+        15.0,
+        Profile::new(&[
+            (0.0, 0.0, 0.0),
+            (0.5, 0.0, 0.0),
+            (1.0, 0.6, 0.0),
+            (2.0, 0.6, 0.0),
+            (2.5, 0.5, 1.5),
+            (3.5, 0.5, 1.5),
+            (4.0, 0.5, -1.5),
+            (5.0, 0.5, -1.5),
+            (5.5, 0.0, 0.0),
+            (6.0, 0.0, 0.0),
+            (6.5, 0.0, 2.0),
+            (7.5, 0.0, 2.0),
+            (8.0, 0.0, 0.0),
+            (8.5, -0.4, 0.0),
+            (9.5, -0.4, 0.5),
+            (10.0, 0.0, 0.0),
+            (10.5, 0.7, 0.0),
+            (11.5, 0.7, 0.0),
+            (12.0, 0.0, 0.0),
+            (12.5, 0.3, -1.0),
+            (13.5, 0.0, 0.0),
+        ]),
+        vec![],
+    )
+}
+
+fn two_objects(name: &'static str) -> Scenario {
+    Scenario::base(
+        name,
+        20.0,
+        straight_profile(0.3, 16.0),
+        vec![
+            ObjectPlan {
+                lift_t_s: Some(8.0),
+                ..object(0.10, 4.0)
+            },
+            ObjectPlan {
+                mass_kg: 4.0,
+                floor_mu: 0.35,
+                ..object(0.28, 11.0)
+            },
+        ],
+    )
+}
+
+fn coarse_encoder(name: &'static str) -> Scenario {
+    let mut s = straight(name, 0.25);
+    for w in [
+        &mut s.truth.left,
+        &mut s.truth.right,
+        &mut s.nominal.left,
+        &mut s.nominal.right,
+    ] {
+        w.counts_per_rev = 1024;
+    }
+    s.stream.current_noise_ma = 30.0;
+    s.stream.corrupt_prob = 0.0005;
+    s
+}
+
+fn mismatch(name: &'static str) -> Scenario {
+    let v = 0.3;
+    let mut s = Scenario::base(
+        name,
+        17.0,
+        Profile::new(&[
+            (0.0, 0.0, 0.0),
+            (0.5, 0.0, 0.0),
+            (1.5, v, 0.0),
+            (2.0, v, 0.0),
+            (2.7, v, 0.6),
+            (3.4, v, -0.6),
+            (4.1, v, 0.0),
+            (13.0, v, 0.0),
+            (14.0, 0.0, 0.0),
+            (14.3, 0.0, 0.0),
+            (15.0, -0.1, 0.0),
+            (15.8, 0.0, 0.0),
+        ]),
+        vec![object(0.12, 6.0)],
+    );
+    let t = &mut s.truth;
+    t.mass_kg *= 0.92;
+    t.yaw_inertia_kg_m2 *= 1.20;
+    t.left.inertia_kg_m2 *= 1.12;
+    t.right.inertia_kg_m2 *= 1.08;
+    t.left.coulomb_nm *= 1.15;
+    t.right.coulomb_nm *= 0.90;
+    t.left.viscous_nm_s *= 1.10;
+    t.right.viscous_nm_s *= 0.85;
+    s.stream.corrupt_prob = 0.0005;
+    s
+}
+
+fn wrap(name: &'static str) -> Scenario {
+    let mut s = straight(name, 0.22);
+    s.stream.seq_start = u32::MAX - 1999; // wraps after 2 s
+    s.stream.t_us_start = Some(u32::MAX - 2_999_999); // wraps at 3 s
+                                                      // About 13 000 counts per metre: both wrap during the push (≈ 6 s).
+    s.stream.enc_start = Some((i32::MAX - 18_000, i32::MAX - 21_000));
+    s.stream.corrupt_prob = 0.0005;
+    s
+}
+
+fn demo(name: &'static str) -> Scenario {
+    let v = 0.3;
+    let w = v / 1.5;
+    let mut s = Scenario::base(
+        name,
+        33.0,
+        Profile::new(&[
+            (0.0, 0.0, 0.0),
+            (0.5, 0.0, 0.0),
+            (2.0, v, 0.0),
+            (2.5, v, 0.0),
+            (3.0, v, v / 0.8),
+            (4.0, v, v / 0.8),
+            (4.5, v, 0.0),
+            (5.0, v, -v / 0.8),
+            (6.0, v, -v / 0.8),
+            (6.5, v, 0.0),
+            (13.0, v, 0.0),
+            (14.0, v, w),
+            (17.5, v, w),
+            (18.5, v, 0.0),
+            (19.0, v, 0.0),
+            (20.0, 0.0, 0.0),
+            (20.3, 0.0, 0.0),
+            (21.0, -0.15, 0.0),
+            (21.8, 0.0, 0.0),
+            (22.0, 0.0, 0.0),
+            (22.5, 0.0, 0.8),
+            (23.96, 0.0, 0.8),
+            (24.46, 0.0, 0.0),
+            (24.6, 0.0, 0.0),
+            (25.6, v, 0.0),
+            (29.5, v, 0.0),
+            (30.5, 0.0, 0.0),
+            (30.8, 0.0, 0.0),
+            (31.5, -0.15, 0.0),
+            (32.3, 0.0, 0.0),
+        ]),
+        vec![
+            object(0.14, 9.0),
+            ObjectPlan {
+                mass_kg: 5.0,
+                floor_mu: 0.45,
+                ..object(0.27, 26.5)
+            },
+        ],
+    );
+    s.stream.corrupt_prob = 0.0003;
+    s
+}
+
 impl Scenario {
-    fn base(
+    pub(crate) fn base(
         name: &'static str,
         duration_s: f64,
         profile: Profile,
@@ -251,247 +557,23 @@ impl Scenario {
         }
     }
 
-    /// The scenario called `name`, if there is one.
+    /// The scenario called `name`, if there is one (see [`REGISTRY`]).
     pub fn by_name(name: &str) -> Option<Self> {
-        let v = 0.3;
-        let straight = |n: &'static str, from_left_m: f64| {
-            Self::base(
-                n,
-                16.0,
-                straight_profile(v, 12.0),
-                vec![object(from_left_m, 4.0)],
-            )
-        };
-        let arc = |n: &'static str, radius_m: f64, from_left_m: f64| {
-            // Signed radius: positive turns left (CCW).
-            let v = 0.25;
-            let w = v / radius_m;
-            Self::base(
-                n,
-                16.0,
-                Profile::new(&[
-                    (0.0, 0.0, 0.0),
-                    (0.5, 0.0, 0.0),
-                    (2.0, v, 0.0),
-                    (2.5, v, 0.0),
-                    (3.5, v, w),
-                    (12.0, v, w),
-                    (13.0, 0.0, 0.0),
-                    (13.3, 0.0, 0.0),
-                    (14.0, -0.1, 0.0),
-                    (14.8, 0.0, 0.0),
-                ]),
-                vec![object(from_left_m, 5.0)],
-            )
-        };
-        let s = match name {
-            "straight_center" => straight("straight_center", 0.1875),
-            "straight_left" => straight("straight_left", 0.08),
-            "straight_right" => straight("straight_right", 0.30),
-            "straight_paper" => straight("straight_paper", 0.215),
-            "heavy" => Self::base(
-                "heavy",
-                16.0,
-                straight_profile(0.25, 12.0),
-                vec![ObjectPlan {
-                    mass_kg: 12.0,
-                    floor_mu: 0.5,
-                    ..object(0.15, 4.0)
-                }],
-            ),
-            "arc_1m" => arc("arc_1m", 1.0, 0.16),
-            "arc_2m" => arc("arc_2m", -2.0, 0.24),
-            "s_curve" => {
-                let v = 0.25;
-                let w = v / 1.5;
-                let mut s = Self::base(
-                    "s_curve",
-                    18.0,
-                    Profile::new(&[
-                        (0.0, 0.0, 0.0),
-                        (0.5, 0.0, 0.0),
-                        (2.0, v, 0.0),
-                        (4.0, v, 0.0),
-                        (5.0, v, w),
-                        (8.0, v, w),
-                        (9.5, v, -w),
-                        (12.5, v, -w),
-                        (13.5, v, 0.0),
-                        (14.0, v, 0.0),
-                        (15.0, 0.0, 0.0),
-                        (15.3, 0.0, 0.0),
-                        (16.0, -0.1, 0.0),
-                        (16.8, 0.0, 0.0),
-                    ]),
-                    vec![object(0.2, 3.5)],
-                );
-                s.stream.corrupt_prob = 0.0005;
-                s
-            }
-            "free_motion" => Self::base(
-                "free_motion",
-                15.0,
-                Profile::new(&[
-                    (0.0, 0.0, 0.0),
-                    (0.5, 0.0, 0.0),
-                    (1.0, 0.6, 0.0),
-                    (2.0, 0.6, 0.0),
-                    (2.5, 0.5, 1.5),
-                    (3.5, 0.5, 1.5),
-                    (4.0, 0.5, -1.5),
-                    (5.0, 0.5, -1.5),
-                    (5.5, 0.0, 0.0),
-                    (6.0, 0.0, 0.0),
-                    (6.5, 0.0, 2.0),
-                    (7.5, 0.0, 2.0),
-                    (8.0, 0.0, 0.0),
-                    (8.5, -0.4, 0.0),
-                    (9.5, -0.4, 0.5),
-                    (10.0, 0.0, 0.0),
-                    (10.5, 0.7, 0.0),
-                    (11.5, 0.7, 0.0),
-                    (12.0, 0.0, 0.0),
-                    (12.5, 0.3, -1.0),
-                    (13.5, 0.0, 0.0),
-                ]),
-                vec![],
-            ),
-            "two_objects" => Self::base(
-                "two_objects",
-                20.0,
-                straight_profile(v, 16.0),
-                vec![
-                    ObjectPlan {
-                        lift_t_s: Some(8.0),
-                        ..object(0.10, 4.0)
-                    },
-                    ObjectPlan {
-                        mass_kg: 4.0,
-                        floor_mu: 0.35,
-                        ..object(0.28, 11.0)
-                    },
-                ],
-            ),
-            "coarse_encoder" => {
-                let mut s = straight("coarse_encoder", 0.25);
-                for w in [
-                    &mut s.truth.left,
-                    &mut s.truth.right,
-                    &mut s.nominal.left,
-                    &mut s.nominal.right,
-                ] {
-                    w.counts_per_rev = 1024;
-                }
-                s.stream.current_noise_ma = 30.0;
-                s.stream.corrupt_prob = 0.0005;
-                s
-            }
-            "mismatch" => {
-                let mut s = Self::base(
-                    "mismatch",
-                    17.0,
-                    Profile::new(&[
-                        (0.0, 0.0, 0.0),
-                        (0.5, 0.0, 0.0),
-                        (1.5, v, 0.0),
-                        (2.0, v, 0.0),
-                        (2.7, v, 0.6),
-                        (3.4, v, -0.6),
-                        (4.1, v, 0.0),
-                        (13.0, v, 0.0),
-                        (14.0, 0.0, 0.0),
-                        (14.3, 0.0, 0.0),
-                        (15.0, -0.1, 0.0),
-                        (15.8, 0.0, 0.0),
-                    ]),
-                    vec![object(0.12, 6.0)],
-                );
-                let t = &mut s.truth;
-                t.mass_kg *= 0.92;
-                t.yaw_inertia_kg_m2 *= 1.20;
-                t.left.inertia_kg_m2 *= 1.12;
-                t.right.inertia_kg_m2 *= 1.08;
-                t.left.coulomb_nm *= 1.15;
-                t.right.coulomb_nm *= 0.90;
-                t.left.viscous_nm_s *= 1.10;
-                t.right.viscous_nm_s *= 0.85;
-                s.stream.corrupt_prob = 0.0005;
-                s
-            }
-            "wrap" => {
-                let mut s = straight("wrap", 0.22);
-                s.stream.seq_start = u32::MAX - 1999; // wraps after 2 s
-                s.stream.t_us_start = Some(u32::MAX - 2_999_999); // wraps at 3 s
-                                                                  // About 13 000 counts per metre: both wrap during the push (≈ 6 s).
-                s.stream.enc_start = Some((i32::MAX - 18_000, i32::MAX - 21_000));
-                s.stream.corrupt_prob = 0.0005;
-                s
-            }
-            "demo" => {
-                let v = 0.3;
-                let w = v / 1.5;
-                let mut s = Self::base(
-                    "demo",
-                    33.0,
-                    Profile::new(&[
-                        (0.0, 0.0, 0.0),
-                        (0.5, 0.0, 0.0),
-                        (2.0, v, 0.0),
-                        (2.5, v, 0.0),
-                        (3.0, v, v / 0.8),
-                        (4.0, v, v / 0.8),
-                        (4.5, v, 0.0),
-                        (5.0, v, -v / 0.8),
-                        (6.0, v, -v / 0.8),
-                        (6.5, v, 0.0),
-                        (13.0, v, 0.0),
-                        (14.0, v, w),
-                        (17.5, v, w),
-                        (18.5, v, 0.0),
-                        (19.0, v, 0.0),
-                        (20.0, 0.0, 0.0),
-                        (20.3, 0.0, 0.0),
-                        (21.0, -0.15, 0.0),
-                        (21.8, 0.0, 0.0),
-                        (22.0, 0.0, 0.0),
-                        (22.5, 0.0, 0.8),
-                        (23.96, 0.0, 0.8),
-                        (24.46, 0.0, 0.0),
-                        (24.6, 0.0, 0.0),
-                        (25.6, v, 0.0),
-                        (29.5, v, 0.0),
-                        (30.5, 0.0, 0.0),
-                        (30.8, 0.0, 0.0),
-                        (31.5, -0.15, 0.0),
-                        (32.3, 0.0, 0.0),
-                    ]),
-                    vec![
-                        object(0.14, 9.0),
-                        ObjectPlan {
-                            mass_kg: 5.0,
-                            floor_mu: 0.45,
-                            ..object(0.27, 26.5)
-                        },
-                    ],
-                );
-                s.stream.corrupt_prob = 0.0003;
-                s
-            }
-            "realistic" => Self::realistic(),
-            _ => return None,
-        };
-        Some(s)
+        REGISTRY
+            .iter()
+            .find(|e| e.name == name)
+            .map(|e| (e.build)(e.name))
     }
 
     /// The `realistic` scenario: a real MBED robot's imperfections on a mismatched robot.
     ///
     /// Left turn in free motion, a straight push at 0.13 m from 4.5 s that goes into a right
     /// R = 1.5 m arc while pushing, a stop on the arc, back-off (release), 18 s.
-    fn realistic() -> Self {
+    fn realistic(name: &'static str) -> Self {
         let v = 0.3;
         let w = -v / 1.5;
         let mut s = Self::base(
-            "realistic",
+            name,
             18.0,
             Profile::new(&[
                 (0.0, 0.0, 0.0),
@@ -587,7 +669,11 @@ mod tests {
 
     #[test]
     fn every_name_builds_and_starts_from_rest() {
-        for &name in NAMES {
+        let mut names = std::collections::BTreeSet::new();
+        for entry in REGISTRY {
+            let name = entry.name;
+            assert!(names.insert(name), "{name} is registered twice");
+            assert!(!entry.about.is_empty(), "{name} says what it is for");
             let s = Scenario::by_name(name).expect(name);
             assert_eq!(s.name, name);
             assert_eq!(

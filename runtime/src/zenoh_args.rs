@@ -1,4 +1,4 @@
-//! Zenoh session flags shared by every cpe service (after zenoh's `examples` `CommonArgs`).
+//! The Zenoh session flags shared by every cpe service (after zenoh's `examples` `CommonArgs`).
 //!
 //! [`ZenohArgs`] is flattened into every networked command. [`ZenohArgs::to_config`] builds a
 //! [`zenoh::Config`] and [`ZenohArgs::open`] opens the session with one clear error on failure.
@@ -22,6 +22,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+
+use crate::error::{without_source_locations, ZenohContext};
 
 /// First retry delay for unreachable connect endpoints, ms.
 pub const RETRY_INIT_MS: i64 = 250;
@@ -54,7 +56,8 @@ impl Mode {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
     /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable). An endpoint that is not
-    /// up yet is retried forever (250 ms doubling to 2 s); the service does not exit.
+    /// up yet is retried (250 ms doubling to 2 s): forever by the services, which do not exit
+    /// for it; until its --timeout-ms by `cpe-estimator query`.
     #[arg(long = "connect", value_name = "ENDPOINT")]
     pub connect: Vec<String>,
     /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable). A malformed endpoint or a
@@ -102,8 +105,7 @@ impl ZenohArgs {
         }
         let mut config = match &self.zenoh_config {
             Some(path) => zenoh::Config::from_file(path)
-                .map_err(|e| anyhow::anyhow!("{e}"))
-                .with_context(|| format!("cannot load zenoh config {}", path.display()))?,
+                .zenoh_context(|| format!("cannot load zenoh config {}", path.display()))?,
             None => zenoh::Config::default(),
         };
         if let Some(mode) = self.mode {
@@ -179,13 +181,12 @@ impl ZenohArgs {
         let opened = rx
             .await
             .context("the thread opening the zenoh session ended without a result")?;
-        opened.map_err(|e| {
-            anyhow::anyhow!(
-                "cannot open zenoh session (mode {}, listen {:?}, connect {:?}): {}",
+        opened.zenoh_context(|| {
+            format!(
+                "cannot open zenoh session (mode {}, listen {:?}, connect {:?})",
                 self.mode.unwrap_or(Mode::Peer).as_str(),
                 self.listen,
                 self.connect,
-                without_source_locations(&e.to_string())
             )
         })
     }
@@ -205,43 +206,9 @@ impl ZenohArgs {
 }
 
 fn set(config: &mut zenoh::Config, key: &str, value: String) -> anyhow::Result<()> {
-    config.insert_json5(key, &value).map_err(|e| {
-        anyhow::anyhow!(
-            "invalid zenoh setting `{key}` = {value}: {}",
-            without_source_locations(&e.to_string())
-        )
-    })
-}
-
-/// Zenoh errors end in ` at /path/to/file.rs:LINE.`: useful to zenoh developers, noise to a
-/// user reading one error line. Remove every such suffix.
-fn without_source_locations(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    let mut rest = text;
-    while let Some(i) = rest.find(" at ") {
-        let after = &rest[i + 4..];
-        // `<path>.rs:<digits>` then an optional `.`
-        let word_end = after.find(char::is_whitespace).unwrap_or(after.len());
-        let location_end = after[..word_end].find(".rs:").and_then(|p| {
-            let digits = after[p + 4..].len()
-                - after[p + 4..]
-                    .trim_start_matches(|c: char| c.is_ascii_digit())
-                    .len();
-            (digits > 0).then_some(p + 4 + digits)
-        });
-        if let Some(mut end) = location_end {
-            if after[end..].starts_with('.') {
-                end += 1;
-            }
-            out.push_str(&rest[..i]);
-            rest = &after[end..];
-        } else {
-            out.push_str(&rest[..i + 4]);
-            rest = after;
-        }
-    }
-    out.push_str(rest);
-    out
+    config
+        .insert_json5(key, &value)
+        .zenoh_context(|| format!("invalid zenoh setting `{key}` = {value}"))
 }
 
 /// Set `key` unless the configuration (a user's file) already has a value there.
@@ -313,9 +280,8 @@ mod tests {
 
     #[test]
     fn a_config_file_is_respected_where_flags_do_not_override() {
-        let dir = std::env::temp_dir().join(format!("cpe-net-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("mkdir");
-        let file = dir.join("z.json5");
+        let dir = tempfile::tempdir().expect("temp dir");
+        let file = dir.path().join("z.json5");
         std::fs::write(
             &file,
             "{ connect: { exit_on_failure: true }, mode: 'router' }",
@@ -331,7 +297,6 @@ mod tests {
         assert_eq!(json(&c, "connect/exit_on_failure"), true);
         assert_eq!(json(&c, "listen/endpoints")[0], "tcp/127.0.0.1:0");
         assert_eq!(json(&c, "scouting/multicast/enabled"), false);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -346,20 +311,6 @@ mod tests {
             .to_config()
             .expect_err("must fail");
         assert!(format!("{err:#}").contains("--connect tcp"), "{err:#}");
-    }
-
-    #[test]
-    fn zenoh_source_locations_are_removed() {
-        let raw = "Can not bind [127.0.0.1:1: in use at /r/zenoh-link/src/tcp.rs:61.] at /r/x/unicast.rs:338.";
-        assert_eq!(
-            without_source_locations(raw),
-            "Can not bind [127.0.0.1:1: in use]"
-        );
-        assert_eq!(without_source_locations("look at me"), "look at me");
-        assert_eq!(
-            without_source_locations(r#"msg: "bad: foo at /r/e.rs:615.", x"#),
-            r#"msg: "bad: foo", x"#
-        );
     }
 
     #[test]

@@ -1,12 +1,68 @@
-//! Robot configuration (interface §3), loaded from TOML and validated.
+//! The robot configuration file (TOML), loaded and validated, and the choice of pipeline.
 //!
 //! [`RobotConfig::load`] reads a file; [`RobotConfig::from_toml_str`] parses text. Every error
 //! names the offending key (`left.counts_per_rev`, `robot.mass_kg`, …), and an invalid config
-//! never reaches the estimator.
+//! never reaches the estimator. [`RobotConfig::reference`] is the reference robot, read from the
+//! shipped `protocol/configs/r1.toml`: that file is the one place its values are written.
+//! [`RobotConfig::to_toml_string`] writes a config back (the simulator writes its nominal
+//! configs this way).
 
+use std::fmt;
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
+
+use crate::keys::RobotId;
+
+/// Which observer pipeline turns currents and encoders into reaction torques
+/// (`[estimator] pipeline`, `--pipeline`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PipelineKind {
+    /// The paper's per-wheel DOB → RTOB → minus model torque → eq. (7).
+    Paper,
+    /// The coupled reaction-torque observer.
+    Coupled,
+    /// The Kalman state estimator (the default).
+    Kalman,
+}
+
+impl PipelineKind {
+    /// Every pipeline, in benchmark order.
+    pub const ALL: [PipelineKind; 3] = [Self::Paper, Self::Coupled, Self::Kalman];
+    /// The default pipeline (the best on the accuracy benchmark).
+    pub const DEFAULT: PipelineKind = Self::Kalman;
+    /// Lower-case name, as in the config and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Coupled => "coupled",
+            Self::Kalman => "kalman",
+        }
+    }
+}
+
+impl fmt::Display for PipelineKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A pipeline name that is not one of [`PipelineKind::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown pipeline {0:?} (expected paper, coupled or kalman)")]
+pub struct UnknownPipeline(pub String);
+
+impl FromStr for PipelineKind {
+    type Err = UnknownPipeline;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| UnknownPipeline(s.to_owned()))
+    }
+}
 
 /// Everything that can be wrong with a config.
 #[derive(Debug, thiserror::Error)]
@@ -37,6 +93,15 @@ pub enum ConfigError {
         /// What is wrong with it.
         problem: String,
     },
+    /// The config could not be written as TOML.
+    #[error("cannot write the config as TOML: {0}")]
+    Write(#[from] toml::ser::Error),
+}
+
+/// `robot.id` through [`RobotId`]'s validation, with an error that names the key.
+fn robot_id<'de, D: Deserializer<'de>>(d: D) -> Result<RobotId, D::Error> {
+    let text = String::deserialize(d)?;
+    RobotId::new(text).map_err(|e| serde::de::Error::custom(format!("key `robot.id`: {e}")))
 }
 
 /// `[robot]`: platform parameters.
@@ -44,7 +109,8 @@ pub enum ConfigError {
 #[serde(deny_unknown_fields)]
 pub struct PlatformConfig {
     /// Robot id used in Zenoh keys (`cpe/<id>/…`).
-    pub id: String,
+    #[serde(deserialize_with = "robot_id")]
+    pub id: RobotId,
     /// Distance between the wheel contact points, m.
     pub track_width_m: f64,
     /// Wheel radius, m.
@@ -84,8 +150,8 @@ fn default_coulomb_smoothing() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorConfig {
-    /// Which pipeline runs: `paper`, `coupled` or `kalman`. `None` is the documented default.
-    pub pipeline: Option<String>,
+    /// Which pipeline runs. `None` is [`PipelineKind::DEFAULT`].
+    pub pipeline: Option<PipelineKind>,
     /// Observer bandwidth g, rad/s (coupled pipeline; 50 measured best on the accuracy bench).
     pub observer_gain_rad_s: f64,
     /// Force below which contact is never declared, N.
@@ -173,34 +239,21 @@ pub struct RobotConfig {
     pub estimator: EstimatorConfig,
 }
 
-/// The reference robot of interface §3, as TOML.
-pub const REFERENCE_TOML: &str = r#"[robot]
-id = "r1"
-track_width_m = 0.375
-wheel_radius_m = 0.05
-mass_kg = 8.0
-yaw_inertia_kg_m2 = 0.25
-bumper_offset_m = 0.20
-
-[left]
-inertia_kg_m2 = 0.004
-torque_constant_nm_per_a = 0.6
-counts_per_rev = 4096
-coulomb_nm = 0.05
-viscous_nm_s = 0.002
-
-[right]
-inertia_kg_m2 = 0.004
-torque_constant_nm_per_a = 0.6
-counts_per_rev = 4096
-coulomb_nm = 0.05
-viscous_nm_s = 0.002
-"#;
+/// The reference robot (the paper's platform), as shipped in `protocol/configs/r1.toml`.
+pub const REFERENCE_TOML: &str = include_str!("../configs/r1.toml");
 
 impl RobotConfig {
-    /// The reference robot of interface §3 with id `r1`.
+    /// The reference robot with id `r1` ([`REFERENCE_TOML`]).
     pub fn reference() -> Self {
-        Self::from_toml_str(REFERENCE_TOML).expect("the reference config is valid")
+        // The shipped file is checked by a unit test; a broken file cannot reach a release.
+        #[allow(clippy::expect_used)]
+        Self::from_toml_str(REFERENCE_TOML).expect("protocol/configs/r1.toml is a valid config")
+    }
+
+    /// The pipeline to run: `flag` if given, else `[estimator] pipeline`, else the default.
+    pub fn pipeline(&self, flag: Option<PipelineKind>) -> PipelineKind {
+        flag.or(self.estimator.pipeline)
+            .unwrap_or(PipelineKind::DEFAULT)
     }
 
     /// Read and validate a TOML file.
@@ -217,9 +270,9 @@ impl RobotConfig {
         Self::parse(text, None)
     }
 
-    /// Serialize back to TOML.
-    pub fn to_toml_string(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
+    /// Serialize back to TOML (every key, defaults included).
+    pub fn to_toml_string(&self) -> Result<String, ConfigError> {
+        Ok(toml::to_string(self)?)
     }
 
     fn parse(text: &str, path: Option<&Path>) -> Result<Self, ConfigError> {
@@ -256,19 +309,6 @@ impl RobotConfig {
             }
         }
         let r = &self.robot;
-        let id_ok = !r.id.is_empty()
-            && r.id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if !id_ok {
-            return Err((
-                "robot.id".into(),
-                format!(
-                    "must be non-empty and use only letters, digits, '-' and '_', got {:?}",
-                    r.id
-                ),
-            ));
-        }
         positive("robot.track_width_m", r.track_width_m)?;
         positive("robot.wheel_radius_m", r.wheel_radius_m)?;
         positive("robot.mass_kg", r.mass_kg)?;
@@ -294,14 +334,6 @@ impl RobotConfig {
             )?;
         }
         let e = &self.estimator;
-        if let Some(p) = &e.pipeline {
-            if !["paper", "coupled", "kalman"].contains(&p.as_str()) {
-                return Err((
-                    "estimator.pipeline".into(),
-                    format!("must be one of paper, coupled, kalman, got {p:?}"),
-                ));
-            }
-        }
         positive("estimator.observer_gain_rad_s", e.observer_gain_rad_s)?;
         non_negative("estimator.min_contact_force_n", e.min_contact_force_n)?;
         non_negative("estimator.current_noise_ma", e.current_noise_ma)?;
@@ -325,24 +357,77 @@ impl RobotConfig {
 mod tests {
     use super::*;
 
+    /// The reference robot without comments, as a fixture to edit key by key.
+    const BASE: &str = r#"[robot]
+id = "r1"
+track_width_m = 0.375
+wheel_radius_m = 0.05
+mass_kg = 8.0
+yaw_inertia_kg_m2 = 0.25
+bumper_offset_m = 0.20
+
+[left]
+inertia_kg_m2 = 0.004
+torque_constant_nm_per_a = 0.6
+counts_per_rev = 4096
+coulomb_nm = 0.05
+viscous_nm_s = 0.002
+
+[right]
+inertia_kg_m2 = 0.004
+torque_constant_nm_per_a = 0.6
+counts_per_rev = 4096
+coulomb_nm = 0.05
+viscous_nm_s = 0.002
+"#;
+
+    #[test]
+    fn the_fixture_is_the_shipped_reference_robot() {
+        assert_eq!(
+            RobotConfig::from_toml_str(BASE).expect("parse"),
+            RobotConfig::reference()
+        );
+    }
+
     #[test]
     fn reference_config_loads() {
         let c = RobotConfig::reference();
-        assert_eq!(c.robot.id, "r1");
+        assert_eq!(c.robot.id.as_str(), "r1");
         assert_eq!(c.left.counts_per_rev, 4096);
         assert_eq!(c.estimator, EstimatorConfig::default());
     }
 
     #[test]
-    fn shipped_example_config_is_the_reference_robot() {
-        let shipped = RobotConfig::from_toml_str(include_str!("../configs/r1.toml"))
-            .expect("estimator/configs/r1.toml is valid");
-        assert_eq!(shipped, RobotConfig::reference());
+    fn a_written_config_reads_back_the_same() {
+        let mut c = RobotConfig::reference();
+        c.estimator.pipeline = Some(PipelineKind::Coupled);
+        c.left.coulomb_nm = 0.061;
+        let text = c.to_toml_string().expect("toml");
+        assert_eq!(RobotConfig::from_toml_str(&text).expect("parse"), c);
+    }
+
+    #[test]
+    fn pipeline_is_typed_and_the_flag_wins() {
+        let text = format!("{BASE}\n[estimator]\npipeline = \"paper\"\n");
+        let c = RobotConfig::from_toml_str(&text).expect("parse");
+        assert_eq!(c.pipeline(None), PipelineKind::Paper);
+        assert_eq!(c.pipeline(Some(PipelineKind::Kalman)), PipelineKind::Kalman);
+        assert_eq!(
+            RobotConfig::reference().pipeline(None),
+            PipelineKind::DEFAULT
+        );
+        let bad = format!("{BASE}\n[estimator]\npipeline = \"fast\"\n");
+        let err = RobotConfig::from_toml_str(&bad)
+            .expect_err("unknown")
+            .to_string();
+        assert!(err.contains("pipeline") && err.contains("fast"), "{err}");
+        assert_eq!("coupled".parse(), Ok(PipelineKind::Coupled));
+        assert!("Kalman".parse::<PipelineKind>().is_err());
     }
 
     #[test]
     fn missing_key_is_named() {
-        let text = REFERENCE_TOML.replace("mass_kg = 8.0\n", "");
+        let text = BASE.replace("mass_kg = 8.0\n", "");
         let err = RobotConfig::from_toml_str(&text)
             .expect_err("must fail")
             .to_string();
@@ -366,8 +451,8 @@ mod tests {
             ("id = \"r1\"", "id = \"r 1/x\"", "robot.id"),
         ];
         for (from, to, key) in cases {
-            let text = REFERENCE_TOML.replacen(from, to, 1);
-            assert_ne!(text, REFERENCE_TOML, "case {key} did not apply");
+            let text = BASE.replacen(from, to, 1);
+            assert_ne!(text, BASE, "case {key} did not apply");
             let err = RobotConfig::from_toml_str(&text)
                 .expect_err(key)
                 .to_string();
@@ -377,12 +462,12 @@ mod tests {
 
     #[test]
     fn unknown_key_and_wrong_type_are_named() {
-        let text = REFERENCE_TOML.replace("mass_kg = 8.0", "mass_kg = 8.0\nmas_kg = 1.0");
+        let text = BASE.replace("mass_kg = 8.0", "mass_kg = 8.0\nmas_kg = 1.0");
         let err = RobotConfig::from_toml_str(&text)
             .expect_err("unknown")
             .to_string();
         assert!(err.contains("mas_kg"), "{err}");
-        let text = REFERENCE_TOML.replace("mass_kg = 8.0", "mass_kg = \"heavy\"");
+        let text = BASE.replace("mass_kg = 8.0", "mass_kg = \"heavy\"");
         let err = RobotConfig::from_toml_str(&text)
             .expect_err("type")
             .to_string();

@@ -1,64 +1,14 @@
-//! Zenoh key expressions and JSON payloads (interface §2), shared by every cpe service.
+//! The JSON payloads of the Zenoh keys (see [`crate::keys`]), shared by every cpe service and
+//! by outside clients.
 //!
-//! Each payload is a serde struct whose field names are the wire names. Services publish them
-//! with encoding `application/json`. Fields may be added; none listed in the interface may be
-//! renamed or removed.
+//! Each payload is a serde struct whose field names are the wire names; services publish them
+//! with encoding [`ENCODING_JSON`]. Fields may be added (clients must ignore fields they do not
+//! know); none may be renamed or removed. Status payloads are in [`crate::status`].
 
 use serde::{Deserialize, Serialize};
 
+use crate::keys::RobotId;
 use crate::wire::Sample;
-
-/// Key expressions under `cpe/<robot>/…`.
-pub mod keys {
-    /// `cpe/<robot>/raw`: one [`super::RawMsg`] per sample, from the bridge.
-    pub fn raw(robot: &str) -> String {
-        format!("cpe/{robot}/raw")
-    }
-    /// `cpe/<robot>/torque`: [`super::TorqueMsg`], from the estimator.
-    pub fn torque(robot: &str) -> String {
-        format!("cpe/{robot}/torque")
-    }
-    /// `cpe/<robot>/pose`: [`super::PoseMsg`], from the estimator.
-    pub fn pose(robot: &str) -> String {
-        format!("cpe/{robot}/pose")
-    }
-    /// `cpe/<robot>/contact`: [`super::ContactMsg`], from the estimator.
-    pub fn contact(robot: &str) -> String {
-        format!("cpe/{robot}/contact")
-    }
-    /// `cpe/<robot>/latest`: queryable answering [`super::LatestMsg`].
-    pub fn latest(robot: &str) -> String {
-        format!("cpe/{robot}/latest")
-    }
-    /// `cpe/<robot>/status`: counters from each service, about once a second.
-    pub fn status(robot: &str) -> String {
-        format!("cpe/{robot}/status")
-    }
-    /// `cpe/<robot>/truth`: [`super::TruthMsg`], from the synthetic publisher only.
-    pub fn truth(robot: &str) -> String {
-        format!("cpe/{robot}/truth")
-    }
-    /// `cpe/<robot>/log`: firmware text lines from the bridge ([`super::LogMsg`]).
-    pub fn log(robot: &str) -> String {
-        format!("cpe/{robot}/log")
-    }
-    /// `cpe/<robot>/alive/<service>`: liveliness token of a running service.
-    pub fn alive(robot: &str, service: &str) -> String {
-        format!("cpe/{robot}/alive/{service}")
-    }
-    /// The robot id in a key `cpe/<robot>/…`, if it has that shape.
-    pub fn robot_of(key: &str) -> Option<&str> {
-        let rest = key.strip_prefix("cpe/")?;
-        let (robot, _) = rest.split_once('/')?;
-        (!robot.is_empty()).then_some(robot)
-    }
-    /// The last segment of a key `cpe/<robot>/<topic>` (for example `"contact"`).
-    pub fn topic_of(key: &str) -> Option<&str> {
-        let rest = key.strip_prefix("cpe/")?;
-        let (_, topic) = rest.split_once('/')?;
-        Some(topic)
-    }
-}
 
 /// The JSON encoding used for every payload.
 pub const ENCODING_JSON: &str = "application/json";
@@ -177,11 +127,22 @@ pub struct ContactMsg {
     pub from_right_m: Option<f64>,
     /// Standard error of `from_left_m`, m.
     pub std_m: Option<f64>,
+    /// The pushed object's centre ahead of the contact point (its half-depth), m, as estimated;
+    /// `null` out of contact or where the pipeline does not model it.
+    #[serde(default)]
+    pub object_depth_m: Option<f64>,
+    /// Standard error of `object_depth_m`, m.
+    #[serde(default)]
+    pub object_depth_std_m: Option<f64>,
 }
 
-/// `cpe/<robot>/latest`: the newest of each estimator output.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+/// `cpe/<robot>/latest`: the newest of each estimator output. The offline mode writes the same
+/// object (without `robot`) once per sample.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct LatestMsg {
+    /// The robot that answered (in `latest` replies; absent in offline output).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotId>,
     /// Newest torque.
     pub torque: TorqueMsg,
     /// Newest pose.
@@ -220,14 +181,6 @@ pub struct LogMsg {
     pub text: String,
 }
 
-/// Host time now, ns since the Unix epoch (0 if the clock is before 1970).
-pub fn unix_ns_now() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -242,12 +195,22 @@ mod tests {
     }
 
     #[test]
-    fn key_helpers_parse_robot_and_topic() {
-        assert_eq!(keys::robot_of(&keys::contact("r7")), Some("r7"));
-        assert_eq!(
-            keys::topic_of(&keys::alive("r7", "bridge")),
-            Some("alive/bridge")
-        );
-        assert_eq!(keys::robot_of("other/r1/raw"), None);
+    fn older_contact_payloads_without_depth_still_parse() {
+        let c: ContactMsg = serde_json::from_str(
+            r#"{"t_s":1.0,"seq":3,"in_contact":true,"force_n":9.0,"from_left_m":0.2,"from_right_m":0.175,"std_m":0.001}"#,
+        )
+        .expect("parse");
+        assert_eq!(c.object_depth_m, None);
+        assert_eq!(c.from_left_m, Some(0.2));
+    }
+
+    #[test]
+    fn latest_names_its_robot_only_when_it_has_one() {
+        let mut l = LatestMsg::default();
+        let v = serde_json::to_value(&l).expect("json");
+        assert!(v.get("robot").is_none());
+        l.robot = Some(RobotId::new("r1").expect("id"));
+        let v = serde_json::to_value(&l).expect("json");
+        assert_eq!(v["robot"], "r1");
     }
 }

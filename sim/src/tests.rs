@@ -1,7 +1,7 @@
 //! Physical and stream facts about the simulator itself (not about any estimator).
 
 use super::*;
-use crate::wire::{Frame, LineDecoder};
+use cpe_protocol::wire::{Frame, LineDecoder, Sample};
 
 const SEED: u64 = 7;
 
@@ -26,7 +26,7 @@ fn mean(xs: impl Iterator<Item = f64>) -> f64 {
     s / n as f64
 }
 
-fn decode(bytes: &[u8]) -> (Vec<crate::wire::Sample>, LineDecoder) {
+fn decode(bytes: &[u8]) -> (Vec<Sample>, LineDecoder) {
     let mut d = LineDecoder::new();
     d.extend(bytes);
     let mut samples = Vec::new();
@@ -47,10 +47,10 @@ fn capture(name: &str, seed: u64) -> (Vec<u8>, Vec<u8>, SimSummary) {
 #[test]
 fn unknown_scenario_is_an_error_that_lists_the_names() {
     let err = Simulator::new("nope", 1).expect_err("unknown").to_string();
-    for name in Simulator::scenario_names() {
+    for name in scenario_names() {
         assert!(err.contains(name), "{err} lists {name}");
     }
-    assert!(Simulator::scenario_names().len() >= 14);
+    assert!(scenario_names().len() >= 14);
 }
 
 #[test]
@@ -180,7 +180,7 @@ fn contact_onset_is_a_force_transient() {
 
 #[test]
 fn object_friction_on_curves_pushes_sideways_as_physics_predicts() {
-    // physics.md §2: the object's friction opposes the velocity of its centre, which on a curve
+    // docs/physics.md §2: the object's friction opposes the velocity of its centre, which on a curve
     // has the lateral part ω·d in the body frame. The force on the robot then has
     // f_y/F = −ω·d/|v_p|, and eq. (7) on its torques would read x̂ = x_c − d·f_y/F.
     for name in ["arc_1m", "arc_2m"] {
@@ -232,7 +232,7 @@ fn object_friction_on_curves_pushes_sideways_as_physics_predicts() {
 fn wrap_scenario_wraps_seq_t_us_and_both_encoders() {
     let (out, _) = run("wrap", SEED);
     let formed: Vec<_> = out.iter().map(|o| o.detail.formed).collect();
-    let wrapped = |f: &dyn Fn(&crate::wire::Sample) -> i64| {
+    let wrapped = |f: &dyn Fn(&Sample) -> i64| {
         formed
             .windows(2)
             .filter(|p| f(&p[1]) < f(&p[0]) - (1 << 30))
@@ -325,9 +325,12 @@ fn lost_samples_are_seq_gaps() {
 #[test]
 fn coarse_encoder_has_1024_counts_per_rev_and_30_ma_noise() {
     let (out, sim) = run("coarse_encoder", SEED);
-    assert!(sim
-        .nominal_config_toml("r1")
-        .contains("counts_per_rev = 1024"));
+    let cfg = sim.nominal_config(RobotId::new("r1").expect("id"));
+    assert_eq!(
+        (cfg.left.counts_per_rev, cfg.right.counts_per_rev),
+        (1024, 1024)
+    );
+    assert_eq!(cfg.estimator.current_noise_ma, 30.0);
     let r = sim.scenario().truth.wheel_radius_m;
     let w = window(&out, 2.0, 11.0);
     let (a, b) = (w[0], w[w.len() - 1]);
@@ -388,7 +391,7 @@ fn free_motion_is_never_in_contact_but_moves_hard() {
 
 #[test]
 fn every_scenario_meets_its_objects_where_planned() {
-    for &name in Simulator::scenario_names() {
+    for name in scenario_names() {
         let (out, sim) = run(name, SEED);
         let plans = sim.scenario().objects.clone();
         let c = sim.contacts();
@@ -421,9 +424,20 @@ fn every_scenario_meets_its_objects_where_planned() {
 #[test]
 fn mismatch_config_is_nominal_while_the_true_robot_differs() {
     let sim = Simulator::new("mismatch", SEED).expect("mismatch");
-    let cfg = sim.nominal_config_toml("r9");
-    assert!(cfg.contains("id = \"r9\""));
-    assert!(cfg.contains("mass_kg = 8.0") && cfg.contains("yaw_inertia_kg_m2 = 0.25"));
+    let cfg = sim.nominal_config(RobotId::new("r9").expect("id"));
+    assert_eq!(cfg.robot.id.as_str(), "r9");
+    let reference = RobotConfig::reference();
+    assert_eq!(
+        (cfg.robot.mass_kg, cfg.robot.yaw_inertia_kg_m2),
+        (8.0, 0.25)
+    );
+    assert_eq!(
+        cfg.left, reference.left,
+        "the estimator is given the reference wheels"
+    );
+    // Written with the config type's serializer, it reads back as the same config.
+    let text = cfg.to_toml_string().expect("toml");
+    assert_eq!(RobotConfig::from_toml_str(&text).expect("valid"), cfg);
     let t = &sim.scenario().truth;
     let n = &sim.scenario().nominal;
     let ratios = [
@@ -480,160 +494,219 @@ proptest::proptest! {
 // ---------------------------------------------------------------------------------------------
 // The `realistic` scenario, and the promise that adding it left every other scenario unchanged.
 
-/// FNV-1a, 64 bit.
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
-/// Every pre-existing scenario's `write_capture` at seed 7, hashed (FNV-1a 64 of the wire bytes
-/// and of the truth) with the `cpe-bridge sim` binary built from the simulator *before* the
-/// `realistic` scenario was added (commit ba1750a). Bit-exact floating point on this toolchain and
-/// platform: a deliberate change to an existing scenario must update this table (the failure
-/// prints the new values).
-const BEFORE_REALISTIC: &[(&str, u64, u64, usize, usize)] = &[
+/// Figures of every scenario at seed 7, recorded from this simulator: stream counters (exact:
+/// they depend on the seeded generators only) and physical outcomes (within tolerances, so a
+/// platform's libm may differ in the last bits without failing). A deliberate change to a
+/// scenario must update this table; the failure prints the new figures.
+///
+/// Columns: name, samples, dropped, corrupted, final x (m), final y (m), final heading (rad),
+/// then per contact (from_left m, mean force N).
+const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
     (
         "straight_center",
-        0x96601499480b9d52,
-        0x13846d11ef45593e,
-        837894,
-        2317909,
+        15974,
+        26,
+        0,
+        3.3001,
+        0.0000,
+        0.0000,
+        &[(0.18750, 11.202)],
     ),
     (
         "straight_left",
-        0x06b60deb3feebb16,
-        0xa431a3d4b9a5f0fb,
-        836953,
-        2850881,
+        15974,
+        26,
+        0,
+        3.3000,
+        0.0190,
+        0.0000,
+        &[(0.08002, 11.225)],
     ),
     (
         "straight_right",
-        0x23e0adbd0edc2949,
-        0x61c4ec0428d98e8c,
-        836896,
-        2866761,
+        15974,
+        26,
+        0,
+        3.3000,
+        -0.0199,
+        0.0000,
+        &[(0.29998, 11.228)],
     ),
     (
         "straight_paper",
-        0x93a1ae48671ddf7b,
-        0xdd9df1ad309c4e34,
-        837939,
-        2884369,
+        15974,
+        26,
+        0,
+        3.3000,
+        -0.0049,
+        0.0000,
+        &[(0.21499, 11.202)],
     ),
     (
         "heavy",
-        0x904d8504d23c12fb,
-        0xbd37500953360654,
-        872504,
-        2847372,
+        15974,
+        26,
+        0,
+        2.7374,
+        0.0274,
+        0.0000,
+        &[(0.14999, 56.485)],
     ),
     (
         "arc_1m",
-        0x19ab7b64ebdd09e0,
-        0xa46e615552dc57ad,
-        833019,
-        2819786,
+        15974,
+        26,
+        0,
+        1.1832,
+        1.6701,
+        2.3750,
+        &[(0.16003, 11.120)],
     ),
     (
         "arc_2m",
-        0x2aa0aab31aec9239,
-        0xfc2c7e1b4ce828c7,
-        833367,
-        2850920,
+        15974,
+        26,
+        0,
+        2.2604,
+        -1.1878,
+        -1.1875,
+        &[(0.23997, 11.124)],
     ),
     (
         "s_curve",
-        0x73f17a4cd6f541a5,
-        0x41e28135b293e81e,
-        943449,
-        3248568,
+        17951,
+        42,
+        7,
+        3.0678,
+        0.7179,
+        0.0000,
+        &[(0.20000, 11.311)],
     ),
-    (
-        "free_motion",
-        0xcb814cc979d28059,
-        0x2ece029baddafb26,
-        791565,
-        2420824,
-    ),
+    ("free_motion", 14975, 25, 0, 0.7831, 0.8611, 2.6249, &[]),
     (
         "two_objects",
-        0xbcfaa0941977db35,
-        0x4b7601e48a256bb7,
-        1050041,
-        3572890,
+        19965,
+        35,
+        0,
+        4.4999,
+        -0.0059,
+        0.0000,
+        &[(0.10004, 12.024), (0.28746, 12.824)],
     ),
     (
         "coarse_encoder",
-        0x069c0e79d628a73f,
-        0x32ca63929e80b990,
-        824243,
-        2871387,
+        15957,
+        36,
+        7,
+        3.3002,
+        -0.0111,
+        0.0000,
+        &[(0.24993, 11.244)],
     ),
     (
         "mismatch",
-        0xbc4adcc8ae87a824,
-        0xe4353ffeba50523e,
-        890665,
-        3099495,
+        16956,
+        37,
+        7,
+        3.6641,
+        0.0989,
+        0.0000,
+        &[(0.12061, 11.140)],
     ),
     (
         "wrap",
-        0xc51115a82690bb71,
-        0xef15c5ed728f20b8,
-        1011352,
-        2889173,
+        15957,
+        36,
+        7,
+        3.3000,
+        -0.0058,
+        0.0000,
+        &[(0.21999, 11.202)],
     ),
     (
         "demo",
-        0xefbc02fb82af0708,
-        0x80705efd61f6042f,
-        1752386,
-        5874538,
+        32947,
+        49,
+        4,
+        3.9348,
+        2.0229,
+        2.4681,
+        &[(0.14004, 11.336), (0.26477, 20.205)],
+    ),
+    (
+        "realistic",
+        17951,
+        42,
+        7,
+        3.2339,
+        1.4233,
+        -0.2599,
+        &[(0.13013, 11.346)],
     ),
 ];
 
+/// One scenario's recorded figures (a [`FIGURES`] row without its name).
+type Figures = (u64, u64, u64, f64, f64, f64, &'static [(f64, f64)]);
+
+/// This scenario's figures now, as a [`FIGURES`] row, and whether they match `want` within the
+/// tolerances: pose 1 mm / 1 mrad, contact position 0.1 mm, force 1 %.
+fn figures(name: &str, want: Option<Figures>) -> (bool, String) {
+    let (out, sim) = run(name, SEED);
+    let s = sim.summary();
+    let last = out.last().expect("samples").truth;
+    let contacts: Vec<(f64, f64)> = s
+        .contacts
+        .iter()
+        .map(|c| (c.from_left_m, c.mean_force_n))
+        .collect();
+    let row = format!(
+        "    (\"{name}\", {}, {}, {}, {:.4}, {:.4}, {:.4}, &[{}]),",
+        s.samples,
+        s.dropped_samples,
+        s.corrupted_lines,
+        last.x_m,
+        last.y_m,
+        last.heading_rad,
+        contacts
+            .iter()
+            .map(|(x, f)| format!("({x:.5}, {f:.3})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let ok = want.is_some_and(|(samples, dropped, corrupted, x, y, h, want_contacts)| {
+        (s.samples, s.dropped_samples, s.corrupted_lines) == (samples, dropped, corrupted)
+            && (last.x_m - x).abs() < 1e-3
+            && (last.y_m - y).abs() < 1e-3
+            && (last.heading_rad - h).abs() < 1e-3
+            && contacts.len() == want_contacts.len()
+            && contacts
+                .iter()
+                .zip(want_contacts)
+                .all(|(a, b)| (a.0 - b.0).abs() < 1e-4 && (a.1 / b.1 - 1.0).abs() < 0.01)
+    });
+    (ok, row)
+}
+
 #[test]
-fn existing_scenarios_are_byte_identical_to_before_realistic() {
-    for &(name, wire_hash, truth_hash, wire_len, truth_len) in BEFORE_REALISTIC {
-        let (wire, truth, _) = capture(name, SEED);
-        let now = (fnv1a64(&wire), fnv1a64(&truth), wire.len(), truth.len());
-        assert_eq!(
-            now,
-            (wire_hash, truth_hash, wire_len, truth_len),
-            "{name} changed: now (0x{:016x}, 0x{:016x}, {}, {})",
-            now.0,
-            now.1,
-            now.2,
-            now.3
-        );
-        assert!(Simulator::new(name, SEED)
-            .expect(name)
-            .scenario()
-            .realism
-            .is_none());
+fn every_scenario_gives_its_recorded_figures() {
+    let mut table = Vec::new();
+    let mut changed = Vec::new();
+    for name in scenario_names() {
+        let want = FIGURES
+            .iter()
+            .find(|f| f.0 == name)
+            .map(|&(_, a, b, c, x, y, h, k)| (a, b, c, x, y, h, k));
+        let (ok, row) = figures(name, want);
+        if !ok {
+            changed.push(name);
+        }
+        table.push(row);
     }
-    // The nominal configs too (same binary, `--config-out`, robot id r1).
-    for (name, hash) in [
-        ("straight_center", 0x0732667a3961581f),
-        ("mismatch", 0x38bb45b7b67f7a31),
-        ("demo", 0x94da86ee5a92f178),
-        ("coarse_encoder", 0x32c3fc7ac3dacc0b),
-    ] {
-        let cfg = Simulator::new(name, SEED)
-            .expect(name)
-            .nominal_config_toml("r1");
-        assert_eq!(
-            fnv1a64(cfg.as_bytes()),
-            hash,
-            "{name}: nominal config changed"
-        );
-    }
-    let names = Simulator::scenario_names();
-    assert_eq!(names.len(), BEFORE_REALISTIC.len() + 1);
-    for (i, &(name, ..)) in BEFORE_REALISTIC.iter().enumerate() {
-        assert_eq!(names[i], name, "the existing names keep their order");
-    }
+    assert!(
+        changed.is_empty() && FIGURES.len() == table.len(),
+        "scenarios changed or unrecorded: {changed:?}; the figures now:\n{}",
+        table.join("\n")
+    );
 }
 
 /// Amplitude of the `order`-per-revolution component of `y` over wheel angle `theta_rad`
@@ -961,15 +1034,12 @@ fn realistic_object_friction_follows_the_floor_along_its_path() {
 #[test]
 fn realistic_true_robot_differs_from_its_nominal_config() {
     let sim = Simulator::new("realistic", SEED).expect("realistic");
-    let cfg = sim.nominal_config_toml("r1");
+    let id = RobotId::new("r1").expect("id");
+    let cfg = sim.nominal_config(id.clone());
     let reference = Simulator::new("mismatch", SEED)
         .expect("mismatch")
-        .nominal_config_toml("r1");
-    assert_eq!(
-        cfg.lines().skip(1).collect::<Vec<_>>(),
-        reference.lines().skip(1).collect::<Vec<_>>(),
-        "the estimator gets the reference robot"
-    );
+        .nominal_config(id);
+    assert_eq!(cfg, reference, "the estimator gets the reference robot");
     let (t, n) = (&sim.scenario().truth, &sim.scenario().nominal);
     let ratios = [
         t.mass_kg / n.mass_kg,

@@ -1,4 +1,4 @@
-//! The MBED serial wire format, v1 (interface §1), as a sans-IO parser and an encoder.
+//! The MBED serial wire format, v1 (docs/interface.md §1), as a sans-IO parser and an encoder.
 //!
 //! A sample is one NMEA-style ASCII line:
 //!
@@ -16,7 +16,7 @@
 
 use std::fmt;
 
-/// Longest accepted line in bytes, excluding the `\n` (interface §1).
+/// Longest accepted line in bytes, excluding the `\n` (docs/interface.md §1).
 pub const MAX_LINE_BYTES: usize = 256;
 
 /// The talker/sentence tag that starts a v1 sample line, after the `$`.
@@ -50,6 +50,8 @@ pub enum Line<'a> {
     Sample(Sample),
     /// Firmware text (the line does not start with `$`), without its line ending.
     Text(&'a str),
+    /// Nothing but the line ending.
+    Blank,
 }
 
 /// Why a line was rejected. Every variant is counted and the line dropped; none is fatal.
@@ -76,6 +78,40 @@ pub enum LineError {
     /// Non-ASCII or control bytes where text was expected.
     #[error("binary garbage")]
     Binary,
+    /// A carriage return that is not the one optional `\r` before the `\n` (for example a
+    /// `\r\r\n` line ending).
+    #[error("stray carriage return (a line must end in \\n or \\r\\n)")]
+    StrayCr,
+}
+
+impl LineError {
+    /// How many kinds there are.
+    pub const KINDS: usize = 8;
+    /// One of each kind ([`LineError::BadNumber`] with field 0).
+    pub const ALL: [LineError; Self::KINDS] = [
+        Self::TooLong,
+        Self::UnknownTag,
+        Self::MissingChecksum,
+        Self::BadChecksum,
+        Self::FieldCount,
+        Self::BadNumber(0),
+        Self::Binary,
+        Self::StrayCr,
+    ];
+
+    /// A dense index of the kind, `0..KINDS` (for counter arrays).
+    pub fn index(self) -> usize {
+        match self {
+            Self::TooLong => 0,
+            Self::UnknownTag => 1,
+            Self::MissingChecksum => 2,
+            Self::BadChecksum => 3,
+            Self::FieldCount => 4,
+            Self::BadNumber(_) => 5,
+            Self::Binary => 6,
+            Self::StrayCr => 7,
+        }
+    }
 }
 
 /// What [`LineDecoder::next_frame`] yields.
@@ -83,8 +119,10 @@ pub enum LineError {
 pub enum Frame {
     /// A valid sample.
     Sample(Sample),
-    /// A firmware text line (lossily decoded as UTF-8).
+    /// A firmware text line.
     Text(String),
+    /// An empty line (`\n` or `\r\n` alone): neither a sample nor text.
+    Blank,
     /// A dropped line and the reason.
     Bad(LineError),
 }
@@ -108,6 +146,12 @@ pub fn parse_line(line: &[u8]) -> Result<Line<'_>, LineError> {
     let line = line.strip_suffix(b"\r").unwrap_or(line);
     if line.len() > MAX_LINE_BYTES {
         return Err(LineError::TooLong);
+    }
+    if line.is_empty() {
+        return Ok(Line::Blank);
+    }
+    if memchr::memchr(b'\r', line).is_some() {
+        return Err(LineError::StrayCr);
     }
     if line.first() != Some(&b'$') {
         // Firmware text: printable ASCII/UTF-8 and tabs only.
@@ -251,12 +295,12 @@ pub struct DecodeStats {
     pub samples: u64,
     /// Firmware text lines.
     pub text_lines: u64,
+    /// Empty lines.
+    pub blank_lines: u64,
     /// Dropped lines, every [`LineError`] kind together.
     pub bad_lines: u64,
-    /// Of `bad_lines`: checksum mismatches.
-    pub bad_checksum: u64,
-    /// Of `bad_lines`: over-long lines.
-    pub too_long: u64,
+    /// Dropped lines by kind.
+    pub bad_by_kind: BadLineCounts,
 }
 
 impl DecodeStats {
@@ -265,15 +309,84 @@ impl DecodeStats {
         match frame {
             Frame::Sample(_) => self.samples += 1,
             Frame::Text(_) => self.text_lines += 1,
+            Frame::Blank => self.blank_lines += 1,
             Frame::Bad(e) => {
                 self.bad_lines += 1;
-                match e {
-                    LineError::BadChecksum => self.bad_checksum += 1,
-                    LineError::TooLong => self.too_long += 1,
-                    _ => {}
-                }
+                self.bad_by_kind.add(*e);
             }
         }
+    }
+}
+
+/// Dropped lines by [`LineError`] kind.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct BadLineCounts {
+    /// Longer than 256 bytes.
+    pub too_long: u64,
+    /// `$` but not `$CPE1,`.
+    pub unknown_tag: u64,
+    /// No valid `*HH` trailer.
+    pub missing_checksum: u64,
+    /// Checksum mismatch.
+    pub bad_checksum: u64,
+    /// Not eight fields.
+    pub field_count: u64,
+    /// A field that is not a number of its type.
+    pub bad_number: u64,
+    /// Binary garbage.
+    pub binary: u64,
+    /// A stray carriage return inside the line or before its end (e.g. `\r\r\n` endings).
+    #[serde(default)]
+    pub stray_cr: u64,
+}
+
+impl BadLineCounts {
+    /// Count one dropped line.
+    pub fn add(&mut self, e: LineError) {
+        *self.slot(e) += 1;
+    }
+
+    /// The counter of kind `e`.
+    pub fn slot(&mut self, e: LineError) -> &mut u64 {
+        match e {
+            LineError::TooLong => &mut self.too_long,
+            LineError::UnknownTag => &mut self.unknown_tag,
+            LineError::MissingChecksum => &mut self.missing_checksum,
+            LineError::BadChecksum => &mut self.bad_checksum,
+            LineError::FieldCount => &mut self.field_count,
+            LineError::BadNumber(_) => &mut self.bad_number,
+            LineError::Binary => &mut self.binary,
+            LineError::StrayCr => &mut self.stray_cr,
+        }
+    }
+
+    /// All kinds together.
+    pub fn total(&self) -> u64 {
+        self.kinds().iter().map(|(_, n)| n).sum()
+    }
+
+    /// Each kind with its JSON name, in [`LineError::ALL`]'s order.
+    pub fn kinds(&self) -> [(&'static str, u64); LineError::KINDS] {
+        [
+            ("too_long", self.too_long),
+            ("unknown_tag", self.unknown_tag),
+            ("missing_checksum", self.missing_checksum),
+            ("bad_checksum", self.bad_checksum),
+            ("field_count", self.field_count),
+            ("bad_number", self.bad_number),
+            ("binary", self.binary),
+            ("stray_cr", self.stray_cr),
+        ]
+    }
+
+    /// The non-zero kinds as `kind=n, …` (empty if none), for messages to people.
+    pub fn describe(&self) -> String {
+        self.kinds()
+            .iter()
+            .filter(|(_, n)| *n > 0)
+            .map(|(k, n)| format!("{k}={n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
@@ -341,6 +454,7 @@ impl LineDecoder {
                     let frame = match parse_line(line) {
                         Ok(Line::Sample(s)) => Frame::Sample(s),
                         Ok(Line::Text(t)) => Frame::Text(t.to_owned()),
+                        Ok(Line::Blank) => Frame::Blank,
                         Err(e) => Frame::Bad(e),
                     };
                     self.stats.record(&frame);
@@ -413,7 +527,8 @@ mod tests {
             parse_line(b"boot ok, fw 1.2\r"),
             Ok(Line::Text("boot ok, fw 1.2"))
         );
-        assert_eq!(parse_line(b""), Ok(Line::Text("")));
+        assert_eq!(parse_line(b""), Ok(Line::Blank));
+        assert_eq!(parse_line(b"\r"), Ok(Line::Blank));
     }
 
     /// Every kind of malformed input is classified, counted and skipped, never a panic, and
@@ -466,6 +581,11 @@ mod tests {
             ),
             (b"\x00\xff\xfe\x01garbage\n".to_vec(), LineError::Binary),
             (
+                good.replace("\r\n", "\r\r\n").into_bytes(),
+                LineError::StrayCr,
+            ),
+            (b"boot\rok\n".to_vec(), LineError::StrayCr),
+            (
                 format!("${}\n", "9".repeat(400)).into_bytes(),
                 LineError::TooLong,
             ),
@@ -511,7 +631,7 @@ mod tests {
             while d.next_frame().is_some() {}
         }
         assert!(d.pending().len() <= MAX_LINE_BYTES + 101);
-        assert_eq!(d.stats.too_long, 1);
+        assert_eq!(d.stats.bad_by_kind.too_long, 1);
         d.extend(b"tail\n");
         d.extend(encode(&sample()).as_bytes());
         assert_eq!(d.next_frame(), Some(Frame::Sample(sample())));
@@ -540,6 +660,35 @@ mod tests {
         assert_eq!(d.stats.bad_lines, 8);
     }
 
+    #[test]
+    fn blank_lines_are_counted_apart_from_text() {
+        let mut d = LineDecoder::new();
+        d.extend(b"\n\r\n\nboot\r\n");
+        let frames: Vec<Frame> = std::iter::from_fn(|| d.next_frame()).collect();
+        assert_eq!(
+            frames,
+            vec![
+                Frame::Blank,
+                Frame::Blank,
+                Frame::Blank,
+                Frame::Text("boot".into())
+            ]
+        );
+        assert_eq!(d.stats.blank_lines, 3);
+        assert_eq!(d.stats.text_lines, 1);
+    }
+
+    #[test]
+    fn bad_line_kinds_are_counted_by_name() {
+        let mut b = BadLineCounts::default();
+        b.add(LineError::BadChecksum);
+        b.add(LineError::BadChecksum);
+        b.add(LineError::BadNumber(3));
+        b.add(LineError::StrayCr);
+        assert_eq!(b.total(), 4);
+        assert_eq!(b.describe(), "bad_checksum=2, bad_number=1, stray_cr=1");
+    }
+
     proptest! {
         #[test]
         fn prop_encode_parse_round_trip(
@@ -559,7 +708,8 @@ mod tests {
             d.extend(&bytes);
             let n = std::iter::from_fn(|| d.next_frame()).count() as u64;
             let st = d.stats;
-            prop_assert_eq!(n, st.samples + st.text_lines + st.bad_lines);
+            prop_assert_eq!(n, st.samples + st.text_lines + st.blank_lines + st.bad_lines);
+            prop_assert_eq!(st.bad_lines, st.bad_by_kind.total());
         }
     }
 }

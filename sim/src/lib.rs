@@ -1,4 +1,8 @@
-//! The simulated robot: an independent forward simulation that emits MBED wire lines and truth.
+//! # cpe-sim: the simulated robot, an independent forward simulation
+//!
+//! It emits the MBED wire lines a real robot would send, and the ground truth beside them. It
+//! shares no code with the estimator (it depends on `cpe-protocol` only): otherwise the tests
+//! would only check that code inverts itself.
 //!
 //! [`Simulator`] runs one [`scenario`] (selected by name, seeded, deterministic). Each call to
 //! [`Simulator::next_sample`] is one 1 kHz firmware period:
@@ -8,7 +12,7 @@
 //!    carries jitter;
 //! 2. the firmware samples the quantized encoders and the noisy, mA-quantized currents;
 //! 3. the [`control`] loop computes the next current references from the counts;
-//! 4. the sample is encoded as a wire line ([`crate::wire::encode`]), unless it is lost (a seq
+//! 4. the sample is encoded as a wire line ([`cpe_protocol::wire::encode`]), unless it is lost (a seq
 //!    gap) or corrupted (bad checksum or truncated), with firmware text lines around it;
 //! 5. ground truth ([`TruthMsg`]) is taken at the same instant.
 //!
@@ -21,13 +25,39 @@ pub mod control;
 pub mod plant;
 pub mod rng;
 pub mod scenario;
+pub mod score;
+
+/// What can go wrong running the simulator.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// No scenario has this name.
+    #[error("unknown scenario {name:?}; valid scenarios: {}", scenario_names().join(", "))]
+    UnknownScenario {
+        /// The name asked for.
+        name: String,
+    },
+    /// Writing the capture or the truth failed.
+    #[error("cannot write the {what}")]
+    Write {
+        /// `wire capture` or `truth`.
+        what: &'static str,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Every scenario name, in the registry's order.
+pub fn scenario_names() -> Vec<&'static str> {
+    scenario::REGISTRY.iter().map(|e| e.name).collect()
+}
 
 use std::io::Write;
 
-use anyhow::Context;
-
-use crate::msg::TruthMsg;
-use crate::wire::{encode, Sample};
+use cpe_protocol::config::RobotConfig;
+use cpe_protocol::msg::TruthMsg;
+use cpe_protocol::wire::{encode, Sample};
+use cpe_protocol::RobotId;
 
 use control::{Controller, ControllerGains};
 use plant::{ContactParams, Plant};
@@ -168,19 +198,11 @@ pub struct Simulator {
 }
 
 impl Simulator {
-    /// Every scenario name.
-    pub fn scenario_names() -> &'static [&'static str] {
-        scenario::NAMES
-    }
-
     /// Start scenario `name` with `seed`.
-    pub fn new(name: &str, seed: u64) -> anyhow::Result<Self> {
-        let Some(scenario) = Scenario::by_name(name) else {
-            anyhow::bail!(
-                "unknown scenario {name:?}; valid scenarios: {}",
-                scenario::NAMES.join(", ")
-            );
-        };
+    pub fn new(name: &str, seed: u64) -> Result<Self, SimError> {
+        let scenario = Scenario::by_name(name).ok_or_else(|| SimError::UnknownScenario {
+            name: name.to_owned(),
+        })?;
         Ok(Self::from_scenario(scenario, seed))
     }
 
@@ -242,48 +264,11 @@ impl Simulator {
         &self.plant
     }
 
-    /// The scenario's nominal robot configuration, as the estimator should be given it (TOML).
-    pub fn nominal_config_toml(&self, robot_id: &str) -> String {
-        let p = &self.scenario.nominal;
-        let wheel = |name: &str, w: &plant::WheelParams| {
-            format!(
-                "[{name}]\n\
-                 inertia_kg_m2 = {:?}\n\
-                 torque_constant_nm_per_a = {:?}\n\
-                 counts_per_rev = {}\n\
-                 coulomb_nm = {:?}\n\
-                 viscous_nm_s = {:?}\n\
-                 coulomb_smoothing_rad_s = {:?}\n",
-                w.inertia_kg_m2,
-                w.torque_constant_nm_per_a,
-                w.counts_per_rev,
-                w.coulomb_nm,
-                w.viscous_nm_s,
-                w.coulomb_smoothing_rad_s
-            )
-        };
-        let id = robot_id.replace('\\', "\\\\").replace('"', "\\\"");
-        format!(
-            "# Nominal config for the simulated scenario `{}` (the estimator's view of the robot).\n\
-             [robot]\n\
-             id = \"{id}\"\n\
-             track_width_m = {:?}\n\
-             wheel_radius_m = {:?}\n\
-             mass_kg = {:?}\n\
-             yaw_inertia_kg_m2 = {:?}\n\
-             bumper_offset_m = {:?}\n\n{}\n{}\n\
-             [estimator]\n\
-             current_noise_ma = {:?}\n",
-            self.scenario.name,
-            p.track_width_m,
-            p.wheel_radius_m,
-            p.mass_kg,
-            p.yaw_inertia_kg_m2,
-            p.bumper_offset_m,
-            wheel("left", &p.left),
-            wheel("right", &p.right),
-            self.scenario.stream.current_noise_ma,
-        )
+    /// The scenario's nominal robot configuration: the robot as the estimator is told it is.
+    pub fn nominal_config(&self, robot: RobotId) -> RobotConfig {
+        let mut cfg = self.scenario.nominal.to_config(robot);
+        cfg.estimator.current_noise_ma = self.scenario.stream.current_noise_ma;
+        cfg
     }
 
     /// Sample period, s (nominal).
@@ -480,13 +465,6 @@ impl Simulator {
             motor_torque_nm: self.plant.motor_torque_nm,
             friction_torque_nm: self.plant.friction_torque_nm,
         };
-        tracing::trace!(
-            seq,
-            t_s,
-            in_contact = truth.in_contact,
-            force_n,
-            "sim period"
-        );
         self.period += 1;
         Some(SimOutput {
             wire,
@@ -581,23 +559,31 @@ pub fn write_capture(
     seed: u64,
     wire: &mut dyn Write,
     truth: &mut dyn Write,
-) -> anyhow::Result<SimSummary> {
+) -> Result<SimSummary, SimError> {
     let mut sim = Simulator::new(name, seed)?;
+    let wire_err = |source| SimError::Write {
+        what: "wire capture",
+        source,
+    };
+    let truth_err = |source| SimError::Write {
+        what: "truth",
+        source,
+    };
     while let Some(out) = sim.next_sample() {
-        wire.write_all(&out.wire)
-            .context("cannot write the wire capture")?;
+        wire.write_all(&out.wire).map_err(wire_err)?;
         if out.sample.is_some() {
-            serde_json::to_writer(&mut *truth, &out.truth).context("cannot encode truth")?;
-            truth.write_all(b"\n").context("cannot write truth")?;
+            serde_json::to_writer(&mut *truth, &out.truth)
+                .map_err(|e| truth_err(std::io::Error::other(e)))?;
+            truth.write_all(b"\n").map_err(truth_err)?;
         }
     }
-    wire.flush().context("cannot flush the wire capture")?;
-    truth.flush().context("cannot flush truth")?;
+    wire.flush().map_err(wire_err)?;
+    truth.flush().map_err(truth_err)?;
     Ok(sim.summary())
 }
 
 /// Run a scenario silently and return its contacts (true positions and intervals).
-pub fn scenario_contacts(name: &str, seed: u64) -> anyhow::Result<Vec<ContactInterval>> {
+pub fn scenario_contacts(name: &str, seed: u64) -> Result<Vec<ContactInterval>, SimError> {
     let mut sim = Simulator::new(name, seed)?;
     while sim.next_sample().is_some() {}
     Ok(sim.contacts())

@@ -15,7 +15,9 @@ use tokio_util::sync::CancellationToken;
 /// The default log filter when `RUST_LOG` is not set.
 pub const DEFAULT_LOG_FILTER: &str = "info,zenoh=error,re_=warn";
 
-/// Install the global tracing subscriber (stderr, colours only on a terminal).
+/// Install the global tracing subscriber (stderr, colours only on a terminal). Binaries only:
+/// it needs the `logging` feature, so that libraries never pull in a subscriber.
+#[cfg(feature = "logging")]
 pub fn init_logging() {
     tracing_subscriber::fmt()
         .with_env_filter(

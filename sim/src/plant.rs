@@ -23,8 +23,11 @@
 //! revolution, a rolling resistance that varies with the distance each wheel has rolled, and
 //! object floor friction that varies over the floor. Without it the plant is the ideal one.
 //!
-//! Frames (physics.md §1): body x forward, y left; heading CCW from world X; the left wheel is
+//! Frames (docs/physics.md §1): body x forward, y left; heading CCW from world X; the left wheel is
 //! at y = +W/2.
+
+use cpe_protocol::config::{EstimatorConfig, PlatformConfig, RobotConfig, WheelConfig};
+use cpe_protocol::RobotId;
 
 /// Standard gravity, m/s².
 pub const GRAVITY_M_S2: f64 = 9.81;
@@ -47,15 +50,27 @@ pub struct WheelParams {
 }
 
 impl WheelParams {
-    /// The reference wheel of interface §3.
-    pub fn reference() -> Self {
+    /// A wheel as a config file describes it.
+    pub fn from_config(w: &WheelConfig) -> Self {
         Self {
-            inertia_kg_m2: 0.004,
-            torque_constant_nm_per_a: 0.6,
-            counts_per_rev: 4096,
-            coulomb_nm: 0.05,
-            viscous_nm_s: 0.002,
-            coulomb_smoothing_rad_s: 0.5,
+            inertia_kg_m2: w.inertia_kg_m2,
+            torque_constant_nm_per_a: w.torque_constant_nm_per_a,
+            counts_per_rev: w.counts_per_rev,
+            coulomb_nm: w.coulomb_nm,
+            viscous_nm_s: w.viscous_nm_s,
+            coulomb_smoothing_rad_s: w.coulomb_smoothing_rad_s,
+        }
+    }
+
+    /// The config file's description of this wheel.
+    pub fn to_config(&self) -> WheelConfig {
+        WheelConfig {
+            inertia_kg_m2: self.inertia_kg_m2,
+            torque_constant_nm_per_a: self.torque_constant_nm_per_a,
+            counts_per_rev: self.counts_per_rev,
+            coulomb_nm: self.coulomb_nm,
+            viscous_nm_s: self.viscous_nm_s,
+            coulomb_smoothing_rad_s: self.coulomb_smoothing_rad_s,
         }
     }
 
@@ -88,17 +103,39 @@ pub struct RobotParams {
 }
 
 impl RobotParams {
-    /// The reference robot of interface §3, with a 1 ms current loop.
+    /// The reference robot ([`RobotConfig::reference`]), with a 1 ms current loop.
     pub fn reference() -> Self {
+        Self::from_config(&RobotConfig::reference())
+    }
+
+    /// A robot as a config file describes it, with a 1 ms current loop.
+    pub fn from_config(c: &RobotConfig) -> Self {
         Self {
-            track_width_m: 0.375,
-            wheel_radius_m: 0.05,
-            mass_kg: 8.0,
-            yaw_inertia_kg_m2: 0.25,
-            bumper_offset_m: 0.20,
-            left: WheelParams::reference(),
-            right: WheelParams::reference(),
+            track_width_m: c.robot.track_width_m,
+            wheel_radius_m: c.robot.wheel_radius_m,
+            mass_kg: c.robot.mass_kg,
+            yaw_inertia_kg_m2: c.robot.yaw_inertia_kg_m2,
+            bumper_offset_m: c.robot.bumper_offset_m,
+            left: WheelParams::from_config(&c.left),
+            right: WheelParams::from_config(&c.right),
             current_lag_s: 0.001,
+        }
+    }
+
+    /// The config file that describes this robot (with default `[estimator]` settings).
+    pub fn to_config(&self, id: RobotId) -> RobotConfig {
+        RobotConfig {
+            robot: PlatformConfig {
+                id,
+                track_width_m: self.track_width_m,
+                wheel_radius_m: self.wheel_radius_m,
+                mass_kg: self.mass_kg,
+                yaw_inertia_kg_m2: self.yaw_inertia_kg_m2,
+                bumper_offset_m: self.bumper_offset_m,
+            },
+            left: self.left.to_config(),
+            right: self.right.to_config(),
+            estimator: EstimatorConfig::default(),
         }
     }
 }
@@ -667,7 +704,7 @@ mod tests {
         assert!(s.x_m.abs() < 1e-9 && s.y_m.abs() < 1e-9);
     }
 
-    /// Cross-check against physics.md §2, a different formulation written out here: the
+    /// Cross-check against docs/physics.md §2, a different formulation written out here: the
     /// Newton–Euler substeps must satisfy M_w·θ̈ = K_t·i − τ_f(ω) − τ_ext with
     /// τ_ext,R = −r(f_x/2 + M_z/W), τ_ext,L = −r(f_x/2 − M_z/W), while turning and pushing.
     #[test]

@@ -1,0 +1,174 @@
+//! Decoding what arrives on a key: `cpe/<robot>/<topic>` and its JSON bytes → a typed
+//! [`Payload`], check-first.
+//!
+//! The key must have the `cpe/<robot>/<topic>` shape with a valid robot id, and the bytes must
+//! parse as that topic's payload, or a [`DecodeError`] says why. This is the one decoder every
+//! subscriber uses (the estimator for `raw`, the logger for the rest), so a publisher that sends
+//! garbage is refused the same way everywhere; `fuzz/` runs it on arbitrary input.
+
+use crate::keys::{self, RobotId, Topic};
+use crate::msg::{ContactMsg, LatestMsg, LogMsg, PoseMsg, RawMsg, TorqueMsg, TruthMsg};
+
+/// Why a sample could not be decoded.
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    /// The key is not `cpe/<robot>/<topic>` with a valid robot id.
+    #[error("key {0:?} is not cpe/<robot>/<topic>")]
+    BadKey(String),
+    /// The payload is not the JSON the topic requires.
+    #[error("bad {topic} payload: {source}")]
+    BadPayload {
+        /// The topic.
+        topic: &'static str,
+        /// The JSON error.
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+/// What a sample carries.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Payload {
+    /// `raw`.
+    Raw(RawMsg),
+    /// `torque`.
+    Torque(TorqueMsg),
+    /// `pose`.
+    Pose(PoseMsg),
+    /// `contact`.
+    Contact(ContactMsg),
+    /// `latest` (a query reply).
+    Latest(LatestMsg),
+    /// `truth`.
+    Truth(TruthMsg),
+    /// `status`: any JSON object of counters (read [`crate::status::StatusMsg`] from it for the
+    /// typed fields; unknown services are kept).
+    Status(serde_json::Map<String, serde_json::Value>),
+    /// `log`: a firmware text line.
+    Log(LogMsg),
+}
+
+/// Decode a `cpe/<robot>/raw` payload (what the estimator does for every sample).
+pub fn raw(bytes: &[u8]) -> Result<RawMsg, DecodeError> {
+    serde_json::from_slice(bytes).map_err(|source| DecodeError::BadPayload {
+        topic: Topic::Raw.name(),
+        source,
+    })
+}
+
+impl Payload {
+    /// Decode `bytes` as the payload of `topic`.
+    pub fn decode(topic: Topic, bytes: &[u8]) -> Result<Self, DecodeError> {
+        fn parse<T: serde::de::DeserializeOwned>(
+            topic: Topic,
+            bytes: &[u8],
+        ) -> Result<T, DecodeError> {
+            serde_json::from_slice(bytes).map_err(|source| DecodeError::BadPayload {
+                topic: topic.name(),
+                source,
+            })
+        }
+        Ok(match topic {
+            Topic::Raw => Self::Raw(raw(bytes)?),
+            Topic::Torque => Self::Torque(parse(topic, bytes)?),
+            Topic::Pose => Self::Pose(parse(topic, bytes)?),
+            Topic::Contact => Self::Contact(parse(topic, bytes)?),
+            Topic::Latest => Self::Latest(parse(topic, bytes)?),
+            Topic::Truth => Self::Truth(parse(topic, bytes)?),
+            Topic::Status => Self::Status(parse(topic, bytes)?),
+            Topic::Log => Self::Log(parse(topic, bytes)?),
+        })
+    }
+
+    /// The topic it came on.
+    pub fn topic(&self) -> Topic {
+        match self {
+            Self::Raw(_) => Topic::Raw,
+            Self::Torque(_) => Topic::Torque,
+            Self::Pose(_) => Topic::Pose,
+            Self::Contact(_) => Topic::Contact,
+            Self::Latest(_) => Topic::Latest,
+            Self::Truth(_) => Topic::Truth,
+            Self::Status(_) => Topic::Status,
+            Self::Log(_) => Topic::Log,
+        }
+    }
+
+    /// MBED time of the payload, if it has one.
+    pub fn t_s(&self) -> Option<f64> {
+        match self {
+            Self::Torque(m) => Some(m.t_s),
+            Self::Pose(m) => Some(m.t_s),
+            Self::Contact(m) => Some(m.t_s),
+            Self::Truth(m) => Some(m.t_s),
+            Self::Raw(_) | Self::Latest(_) | Self::Status(_) | Self::Log(_) => None,
+        }
+    }
+
+    /// Whether this is one of the per-sample estimate or truth streams (torque, pose, contact,
+    /// truth).
+    pub fn is_per_sample(&self) -> bool {
+        self.t_s().is_some()
+    }
+}
+
+/// Split a received key into its robot and topic. `Ok(None)` for keys under `cpe/<robot>/` that
+/// are not a payload topic (`alive/<service>`).
+pub fn split_key(key: &str) -> Result<Option<(RobotId, Topic)>, DecodeError> {
+    let (robot, rest) = keys::split(key).ok_or_else(|| DecodeError::BadKey(key.to_owned()))?;
+    Ok(Topic::from_name(rest).map(|t| (robot, t)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_topic_decodes_its_own_payload() {
+        let c = ContactMsg {
+            t_s: 1.5,
+            seq: 3,
+            ..ContactMsg::default()
+        };
+        let bytes = serde_json::to_vec(&c).expect("json");
+        assert_eq!(
+            Payload::decode(Topic::Contact, &bytes).expect("contact"),
+            Payload::Contact(c)
+        );
+        let raw =
+            serde_json::to_vec(&RawMsg::new(&crate::wire::Sample::default(), 9)).expect("raw");
+        assert!(
+            matches!(Payload::decode(Topic::Raw, &raw), Ok(Payload::Raw(r)) if r.rx_unix_ns == 9)
+        );
+        assert!(
+            Payload::decode(Topic::Pose, &raw).is_err(),
+            "a raw sample is not a pose"
+        );
+    }
+
+    #[test]
+    fn keys_and_bad_json_are_refused_with_the_reason() {
+        assert!(matches!(split_key("zzz"), Err(DecodeError::BadKey(_))));
+        assert!(matches!(
+            split_key("cpe/r 1/raw"),
+            Err(DecodeError::BadKey(_))
+        ));
+        assert!(matches!(split_key("cpe/r1/alive/bridge"), Ok(None)));
+        let (robot, topic) = split_key("cpe/r1/torque").expect("ok").expect("topic");
+        assert_eq!((robot.as_str(), topic), ("r1", Topic::Torque));
+        assert!(matches!(
+            Payload::decode(Topic::Torque, b"{\"t_s\": \"x\"}"),
+            Err(DecodeError::BadPayload {
+                topic: "torque",
+                ..
+            })
+        ));
+        assert!(matches!(
+            Payload::decode(Topic::Status, b"[1,2]"),
+            Err(DecodeError::BadPayload {
+                topic: "status",
+                ..
+            })
+        ));
+    }
+}

@@ -1,0 +1,24 @@
+//! # cpe-runtime: what every cpe service does the same way
+//!
+//! The plumbing shared by `cpe-bridge`, `cpe-estimator` and `cpe-viewer`, so that each service
+//! is only its own data flow:
+//!
+//! * [`zenoh_args`]: the Zenoh flags of every networked command ([`ZenohArgs`]): multicast
+//!   scouting off unless `--scout`, loopback listeners unless `--listen`, endpoints retried
+//!   forever, and a session open that a shutdown signal can interrupt.
+//! * [`publish`]: JSON publishers and liveliness tokens, declared with one clear error.
+//! * [`error`]: zenoh errors as `anyhow` causes that keep their chain ([`ZenohContext`]).
+//! * [`flags`]: the other shared flags (`--status-interval-s`) and value parsers.
+//! * [`app`]: logging set-up, Ctrl-C/SIGTERM, and the process exit status.
+//! * [`io`]: the transient-I/O check, the host clock, a free loopback port, cancellable sleeps.
+
+pub mod app;
+pub mod error;
+pub mod flags;
+pub mod io;
+pub mod publish;
+pub mod zenoh_args;
+
+pub use error::ZenohContext;
+pub use flags::StatusArgs;
+pub use zenoh_args::{Mode, ZenohArgs};
