@@ -23,6 +23,10 @@ pub const MAX_LINE_BYTES: usize = 256;
 pub const TAG: &[u8] = b"CPE1";
 
 /// One raw MBED sample, exactly as the firmware reported it (no unwrapping, no units changed).
+///
+/// `repr(C)`: it has the layout of the firmware's `cpe_sample_t` (`firmware/cpe_wire.h`), so
+/// the host tests hand it to the C encoder as it is.
+#[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Sample {
     /// Sample counter; +1 per sample, wraps at 2^32.

@@ -2,10 +2,12 @@
 //!
 //! Helpers shared by the tests in `tests/` and the benches in `benches/`:
 //! * [`offline`]: run a scenario through the core and score it against truth.
+//! * [`env`]: which tools the machine has, and when a test may skip without them.
 //! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
 //! * [`service`]: the estimator service in-process, fed by the simulator and observed.
 //! * [`viewer`]: helpers for the Rerun logger tests.
 
+pub mod env;
 pub mod net;
 pub mod offline;
 pub mod service;
