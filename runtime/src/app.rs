@@ -19,10 +19,16 @@ pub const DEFAULT_LOG_FILTER: &str = "info,zenoh=error,re_=warn";
 /// it needs the `logging` feature, so that libraries never pull in a subscriber.
 #[cfg(feature = "logging")]
 pub fn init_logging() {
+    init_logging_with(DEFAULT_LOG_FILTER);
+}
+
+/// [`init_logging`] with another default filter (`RUST_LOG` still overrides it).
+#[cfg(feature = "logging")]
+pub fn init_logging_with(default_filter: &str) {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG_FILTER)),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter)),
         )
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))

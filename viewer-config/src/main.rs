@@ -6,9 +6,16 @@ use clap::Parser;
 use cpe_viewer::cli::{Cli, Command};
 use tokio_util::sync::CancellationToken;
 
+/// The demo's console is its status line and its final table: the simulated firmware's debug
+/// prints (firmware text, INFO in the bridge) stay out of it (`RUST_LOG` brings them back).
+const DEMO_LOG_FILTER: &str = "info,zenoh=error,re_=warn,cpe_bridge::outlet=warn";
+
 fn main() -> std::process::ExitCode {
-    cpe_runtime::app::init_logging();
     let cli = Cli::parse();
+    match cli.command {
+        Command::Demo(_) => cpe_runtime::app::init_logging_with(DEMO_LOG_FILTER),
+        _ => cpe_runtime::app::init_logging(),
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
