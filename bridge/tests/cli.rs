@@ -332,3 +332,58 @@ fn a_broken_zenoh_config_file_is_one_clear_error_naming_it() {
     assert_eq!(error_lines(&err), 1, "stderr:\n{err}");
     assert!(err.contains("broken.json5"), "stderr:\n{err}");
 }
+
+/// What a new user trips on is one clear error, at once: a robot id that cannot be a key
+/// segment, a negative speed, a port path that is a file or a folder, a capture with no sample.
+#[test]
+fn bad_arguments_are_one_clear_error() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let capture = dir.join("capture.log");
+    std::fs::write(&capture, b"not a sample\r\n\r\n").expect("write");
+    let input = capture.to_str().expect("utf8");
+    let folder = dir.to_str().expect("utf8");
+    for (args, says) in [
+        (vec!["replay", "--input", input, "--robot", "*"], "robot id"),
+        (
+            vec!["replay", "--input", input, "--robot", "a/b"],
+            "letters, digits",
+        ),
+        (
+            vec!["sim", "--robot", "r 1", "--output", "x"],
+            "letters, digits",
+        ),
+        (
+            vec!["replay", "--input", input, "--robot", "r1", "--speed", "-1"],
+            "positive",
+        ),
+        (
+            vec!["serial", "--port", input, "--robot", "r1"],
+            "regular file",
+        ),
+        (vec!["serial", "--port", folder, "--robot", "r1"], "folder"),
+        (
+            vec!["replay", "--input", input, "--robot", "r1", "--max"],
+            "no valid sample",
+        ),
+    ] {
+        let child = bridge(&args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        let out = wait_exit(child, Duration::from_secs(30));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} exited 0:\n{err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!err.contains("unexpected argument"), "{args:?}: {err}");
+    }
+}
+
+/// The baud rate defaults to the firmware's (921600), not 115200.
+#[test]
+fn the_default_baud_is_the_firmwares() {
+    let out = bridge(&["serial", "--help"]).output().expect("run");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("default: 921600"), "{text}");
+}

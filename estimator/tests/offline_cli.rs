@@ -148,3 +148,51 @@ fn bad_config_or_missing_input_fail_clearly() {
     ]);
     assert!(!o.status.success());
 }
+
+/// Input that holds no sample is an error (so that scripts can tell), and the bad lines are
+/// broken down by kind: an empty file, random bytes, a truth file given as the capture, and a
+/// capture whose lines end in `\r\r\n`.
+#[test]
+fn useless_input_exits_non_zero_and_says_why() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let (wire, config) = capture(dir);
+    let truth = dir.join("truth.jsonl");
+    let empty = dir.join("empty.raw");
+    std::fs::write(&empty, b"").expect("write");
+    let random = dir.join("random.raw");
+    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let bytes: Vec<u8> = (0..1 << 20)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 24) as u8
+        })
+        .collect();
+    std::fs::write(&random, bytes).expect("write");
+    let crcrlf = dir.join("crcrlf.raw");
+    let text = String::from_utf8(std::fs::read(&wire).expect("capture")).expect("ascii");
+    std::fs::write(&crcrlf, text.replace("\r\n", "\r\r\n")).expect("write");
+    for (input, says) in [
+        (&empty, "0 samples"),
+        (&random, "binary="),
+        (&truth, "text lines"),
+        (&crcrlf, "stray_cr="),
+    ] {
+        let o = offline(&[
+            "--config",
+            config.to_str().expect("utf8"),
+            "--input",
+            input.to_str().expect("utf8"),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{}: exit 0\n{err}", input.display());
+        assert!(
+            err.contains("no sample decoded"),
+            "{}: {err}",
+            input.display()
+        );
+        assert!(err.contains(says), "{}: {err}", input.display());
+    }
+}
