@@ -170,6 +170,10 @@ pub struct TruthMsg {
     pub y_m: f64,
     /// True heading, rad.
     pub heading_rad: f64,
+    /// The pushed box's half-depth: its centre is this far ahead of the contact face, m
+    /// (`null` outside contact and in captures from before it was recorded).
+    #[serde(default)]
+    pub object_depth_m: Option<f64>,
 }
 
 /// `cpe/<robot>/log`: one firmware text line.

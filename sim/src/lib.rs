@@ -10,7 +10,8 @@
 //! 1. the [`plant`] (Newton–Euler platform + wheels + motors + pushed objects) is integrated with
 //!    `substeps` steps (20 kHz) from the previous sample instant to this one, whose timestamp
 //!    carries jitter;
-//! 2. the firmware samples the quantized encoders and the noisy, mA-quantized currents;
+//! 2. the firmware samples the noisy, mA-quantized currents (in some scenarios up to 1 ms
+//!    before the encoders) and the quantized encoders;
 //! 3. the [`control`] loop computes the next current references from the counts;
 //! 4. the sample is encoded as a wire line ([`cpe_protocol::wire::encode`]), unless it is lost (a seq
 //!    gap) or corrupted (bad checksum or truncated), with firmware text lines around it;
@@ -60,7 +61,7 @@ use cpe_protocol::wire::{encode, Sample};
 use cpe_protocol::RobotId;
 
 use control::{Controller, ControllerGains};
-use plant::{ContactParams, Plant};
+use plant::Plant;
 use rng::Rng;
 use scenario::Scenario;
 
@@ -100,8 +101,23 @@ pub struct SimDetail {
     /// True motor torques at the wheels `(left, right)`, N·m (`K_t·i` plus ripple and cogging;
     /// last substep before the sample).
     pub motor_torque_nm: (f64, f64),
-    /// True wheel friction torques `(left, right)`, N·m (floor variation included).
+    /// True wheel friction torques `(left, right)`, N·m (Coulomb, viscous, stiction, gear loss,
+    /// floor variation).
     pub friction_torque_nm: (f64, f64),
+    /// Moment of the object forces on the robot about the axle midpoint, N·m.
+    pub moment_z_nm: f64,
+    /// The caster's force on the platform, body frame, N.
+    pub caster_force_n: (f64, f64),
+    /// The true currents at the instant the firmware read them `(left, right)`, A (older than
+    /// `current_a` by the scenario's current-read age).
+    pub current_read_a: (f64, f64),
+    /// The contacting box's centre in the body frame, m.
+    pub object_centre_body_m: Option<(f64, f64)>,
+    /// The contacting box's heading relative to the robot, rad.
+    pub object_yaw_rel_rad: Option<f64>,
+    /// Whether the contact slides along the bumper (some pressing corner is at its friction
+    /// limit).
+    pub sliding: bool,
 }
 
 /// One emitted sample period.
@@ -143,6 +159,30 @@ pub struct ContactInterval {
     pub mass_kg: f64,
     /// Object floor friction coefficient.
     pub floor_mu: f64,
+    /// The box's half-depth: its centre is this far ahead of the face on the bumper, m.
+    pub object_depth_m: f64,
+    /// The box's width, m.
+    pub object_width_m: f64,
+    /// Friction coefficient between box and bumper.
+    pub bumper_friction: f64,
+    /// Smallest and largest true `from_left_m` over the *pushing* periods: loaded, from
+    /// [`score::SETTLE_AFTER_ONSET_S`] after the onset, the robot moving at ≥ 0.05 m/s (so the
+    /// release and a stop against the box are left out), m (`None` if there are none).
+    pub from_left_min_m: Option<f64>,
+    /// See `from_left_min_m`.
+    pub from_left_max_m: Option<f64>,
+    /// Mean rate at which the box slides along the bumper over the pushing periods (the change of
+    /// its centre's position along the bumper from the first to the last, over the time), m/s;
+    /// positive towards the right wheel.
+    pub slide_mean_m_s: f64,
+    /// Fastest |slide rate| over any 100 ms of pushing periods, m/s.
+    pub slide_max_m_s: f64,
+    /// Fastest |rate| of the contact point (`from_left_m`) over any 100 ms of pushing periods,
+    /// m/s: it moves when the box slides, and also when the lateral force shifts the centre of
+    /// pressure across a flush face (curves).
+    pub contact_rate_max_m_s: f64,
+    /// Fraction of the loaded periods in which the contact slides along the bumper.
+    pub sliding_frac: f64,
 }
 
 /// Summary of a finished simulation.
@@ -172,6 +212,12 @@ struct OpenContact {
     sum_from_left_m: f64,
     sum_force_n: f64,
     periods: u64,
+    loaded: u64,
+    sliding: u64,
+    /// First (t, from_left, centre from_left) of the pushing periods past the settling allowance.
+    first_settled: Option<(f64, f64, f64)>,
+    /// The last 100 ms of those, for the fastest rates.
+    recent: std::collections::VecDeque<(f64, f64, f64)>,
 }
 
 /// A seeded, deterministic simulated robot running one scenario.
@@ -193,6 +239,9 @@ pub struct Simulator {
     iref_ma: (i32, i32),
     drop_left: u32,
     lifted: Vec<bool>,
+    /// True currents `(t_us, left, right)` at each substep of the last two periods (for a
+    /// current read older than the encoder read).
+    current_history: std::collections::VecDeque<(f64, f64, f64)>,
     summary: SimSummary,
     open: Option<OpenContact>,
 }
@@ -221,12 +270,13 @@ impl Simulator {
         });
         let mut plant = Plant::new(
             scenario.truth.clone(),
-            ContactParams::default(),
+            scenario.contact.clone(),
             scenario.placed_objects(),
         );
-        if let Some(realism) = &scenario.realism {
-            let mut imperfections = realism.plant.clone();
-            imperfections.floor.seed = Rng::new(seed, 5).next_u64();
+        if let Some(mut imperfections) = scenario.realism.imperfections() {
+            if let Some(floor) = &mut imperfections.floor {
+                floor.seed = Rng::new(seed, 5).next_u64();
+            }
             plant = plant.with_imperfections(imperfections);
         }
         let controller = Controller::new(scenario.nominal.clone(), ControllerGains::default());
@@ -248,6 +298,7 @@ impl Simulator {
             iref_ma: (0, 0),
             drop_left: 0,
             lifted,
+            current_history: std::collections::VecDeque::new(),
             summary: SimSummary::default(),
             open: None,
             scenario,
@@ -303,18 +354,39 @@ impl Simulator {
         offset.wrapping_add(counts) as i32
     }
 
-    /// The firmware's current reading of wheel `left`/right: noise, whole mA and, in scenarios
-    /// with [`scenario::Realism`], the sensor's gain and offset. (The drive's own current loop
-    /// regulates the true current; only the reading is off.)
+    /// The firmware's current reading of wheel `left`/right: noise, whole mA and the sensor's
+    /// gain and offset ([`scenario::Realism`]). (The drive's own current loop regulates the true
+    /// current; only the reading is off.)
     fn measured_ma(&mut self, current_a: f64, left: bool) -> i32 {
         let noise = self.scenario.stream.current_noise_ma * self.rng_current.normal();
-        match &self.scenario.realism {
-            Some(r) => {
-                let sensor = if left { r.sensor_left } else { r.sensor_right };
-                (sensor.gain * current_a * 1000.0 + sensor.offset_ma + noise).round() as i32
-            }
-            None => (current_a * 1000.0 + noise).round() as i32,
+        let r = &self.scenario.realism;
+        let sensor = if left { r.left.sensor } else { r.right.sensor };
+        if sensor == scenario::CurrentSensor::EXACT {
+            (current_a * 1000.0 + noise).round() as i32
+        } else {
+            (sensor.gain * current_a * 1000.0 + sensor.offset_ma + noise).round() as i32
         }
+    }
+
+    /// The true currents `(left, right)` at `t_us` (within the last two periods), by linear
+    /// interpolation between substeps.
+    fn current_at(&self, t_us: f64) -> (f64, f64) {
+        let h = &self.current_history;
+        let Some(&last) = h.back() else {
+            let st = &self.plant.state;
+            return (st.current_l_a, st.current_r_a);
+        };
+        if t_us >= last.0 {
+            return (last.1, last.2);
+        }
+        for (a, b) in h.iter().zip(h.iter().skip(1)).rev() {
+            if t_us >= a.0 {
+                let f = (t_us - a.0) / (b.0 - a.0);
+                return (a.1 + (b.1 - a.1) * f, a.2 + (b.2 - a.2) * f);
+            }
+        }
+        let first = h[0];
+        (first.1, first.2)
     }
 
     /// Advance one sample period. `None` when the scenario is over.
@@ -335,8 +407,19 @@ impl Simulator {
                 f64::from(self.iref_ma.0) * 1e-3,
                 f64::from(self.iref_ma.1) * 1e-3,
             );
-            for _ in 0..self.scenario.substeps {
+            let record = self.scenario.realism.current_read_age_s > 0.0;
+            let keep = 2 * self.scenario.substeps as usize + 2;
+            for k in 0..self.scenario.substeps {
                 self.plant.step(dt_s, il, ir);
+                if record {
+                    let st = &self.plant.state;
+                    let t = self.t_us as f64 + f64::from(k + 1) * dt_s * 1e6;
+                    self.current_history
+                        .push_back((t, st.current_l_a, st.current_r_a));
+                    while self.current_history.len() > keep {
+                        self.current_history.pop_front();
+                    }
+                }
             }
             self.t_us = next_us;
         }
@@ -356,8 +439,15 @@ impl Simulator {
         );
         let enc_l = Self::quantize_counts(st.theta_l_rad, cpr.0, self.enc_offset.0);
         let enc_r = Self::quantize_counts(st.theta_r_rad, cpr.1, self.enc_offset.1);
-        let i_l_ma = self.measured_ma(st.current_l_a, true);
-        let i_r_ma = self.measured_ma(st.current_r_a, false);
+        // The firmware reads the currents first, `current_read_age_s` before the encoders.
+        let age_s = self.scenario.realism.current_read_age_s;
+        let current_read_a = if age_s > 0.0 {
+            self.current_at(self.t_us as f64 - age_s * 1e6)
+        } else {
+            (st.current_l_a, st.current_r_a)
+        };
+        let i_l_ma = self.measured_ma(current_read_a.0, true);
+        let i_r_ma = self.measured_ma(current_read_a.1, false);
         let twist = self.scenario.profile.at(t_s);
         self.iref_ma = self.controller.step(t_s, enc_l, enc_r, twist);
         let seq = stream.seq_start.wrapping_add(self.period as u32);
@@ -427,6 +517,7 @@ impl Simulator {
         // Truth at this instant.
         let p = self.plant.params();
         let half_w = 0.5 * p.track_width_m;
+        let d = p.bumper_offset_m;
         let engaged = self
             .plant
             .objects
@@ -434,13 +525,24 @@ impl Simulator {
             .enumerate()
             .filter(|(_, o)| o.present && o.engaged)
             .max_by(|a, b| a.1.force_n().total_cmp(&b.1.force_n()));
-        let (mut fx, mut fy) = (0.0, 0.0);
+        let (mut fx, mut fy, mut mz) = (0.0, 0.0, 0.0);
         for o in self.plant.objects.iter().filter(|o| o.present && o.engaged) {
             fx += o.force_on_robot_body_n[0];
             fy += o.force_on_robot_body_n[1];
+            mz += o.moment_on_robot_nm;
         }
-        let contact = engaged.map(|(i, o)| (i, half_w - o.contact_lateral_m));
+        // Where the transmitted force's line of action crosses the bumper line: with one box,
+        // its own contact point; with several, their resultant's (what the torques measure).
+        let contact = engaged.map(|(i, o)| {
+            let y_c = if fx < -1e-9 {
+                (d * fy - mz) / fx
+            } else {
+                o.contact_lateral_m
+            };
+            (i, half_w - y_c)
+        });
         let force_n = fx.hypot(fy);
+        let object = engaged.map(|(i, _)| i);
         let truth = TruthMsg {
             t_s,
             seq: u64::from(seq),
@@ -450,8 +552,14 @@ impl Simulator {
             x_m: st.x_m,
             y_m: st.y_m,
             heading_rad: st.heading_rad,
+            object_depth_m: engaged.map(|(_, o)| o.spec.half_depth_m),
         };
-        self.track_contact(contact, force_n, t_s, seq, 2.0 * half_w);
+        let sliding = engaged.is_some_and(|(_, o)| o.sliding());
+        let pose = object.and_then(|i| self.plant.object_in_body(i));
+        let pushing = (st.v_m_s.abs() >= 0.05)
+            .then(|| pose.map(|(c, _)| half_w - c[1]))
+            .flatten();
+        self.track_contact(contact, force_n, sliding, pushing, t_s, seq, 2.0 * half_w);
         let detail = SimDetail {
             fate,
             formed: sample,
@@ -459,11 +567,20 @@ impl Simulator {
             omega_rad_s: st.omega_rad_s,
             force_x_n: fx,
             force_y_n: fy,
-            object: contact.map(|c| c.0),
+            object,
             current_a: (st.current_l_a, st.current_r_a),
             wheel_angle_rad: (st.theta_l_rad, st.theta_r_rad),
             motor_torque_nm: self.plant.motor_torque_nm,
             friction_torque_nm: self.plant.friction_torque_nm,
+            moment_z_nm: mz,
+            caster_force_n: (
+                self.plant.caster_force_body_n[0],
+                self.plant.caster_force_body_n[1],
+            ),
+            current_read_a,
+            object_centre_body_m: pose.map(|(c, _)| (c[0], c[1])),
+            object_yaw_rel_rad: pose.map(|(_, y)| y),
+            sliding,
         };
         self.period += 1;
         Some(SimOutput {
@@ -504,6 +621,8 @@ impl Simulator {
         &mut self,
         contact: Option<(usize, f64)>,
         force_n: f64,
+        sliding: bool,
+        pushing: Option<f64>,
         t_s: f64,
         seq: u32,
         track_width_m: f64,
@@ -529,10 +648,23 @@ impl Simulator {
                         peak_force_n: force_n,
                         mass_kg: plan.mass_kg,
                         floor_mu: plan.floor_mu,
+                        object_depth_m: plan.depth_m,
+                        object_width_m: plan.width_m,
+                        bumper_friction: self.scenario.contact.bumper_friction,
+                        from_left_min_m: None,
+                        from_left_max_m: None,
+                        slide_mean_m_s: 0.0,
+                        slide_max_m_s: 0.0,
+                        contact_rate_max_m_s: 0.0,
+                        sliding_frac: 0.0,
                     },
                     sum_from_left_m: 0.0,
                     sum_force_n: 0.0,
                     periods: 0,
+                    loaded: 0,
+                    sliding: 0,
+                    first_settled: None,
+                    recent: std::collections::VecDeque::new(),
                 });
             }
         }
@@ -548,6 +680,44 @@ impl Simulator {
             iv.from_right_m = track_width_m - iv.from_left_m;
             iv.mean_force_n = open.sum_force_n / n;
             iv.peak_force_n = iv.peak_force_n.max(force_n);
+            if force_n >= score::LOADED_FORCE_N {
+                open.loaded += 1;
+                open.sliding += u64::from(sliding);
+                iv.sliding_frac = open.sliding as f64 / open.loaded as f64;
+                let settled = t_s >= iv.start_t_s + score::SETTLE_AFTER_ONSET_S;
+                if let Some(centre_m) = pushing.filter(|_| settled) {
+                    let now = (t_s, from_left_m, centre_m);
+                    let first = *open.first_settled.get_or_insert(now);
+                    iv.from_left_min_m = Some(
+                        iv.from_left_min_m
+                            .map_or(from_left_m, |m| m.min(from_left_m)),
+                    );
+                    iv.from_left_max_m = Some(
+                        iv.from_left_max_m
+                            .map_or(from_left_m, |m| m.max(from_left_m)),
+                    );
+                    if t_s > first.0 {
+                        iv.slide_mean_m_s = (centre_m - first.2) / (t_s - first.0);
+                    }
+                    open.recent.push_back(now);
+                    while open.recent.front().is_some_and(|r| t_s - r.0 > 0.1 + 1e-6) {
+                        open.recent.pop_front();
+                    }
+                    if let Some(&(t0, x0, c0)) = open.recent.front() {
+                        if t_s - t0 >= 0.095 {
+                            let dt = t_s - t0;
+                            iv.slide_max_m_s = iv.slide_max_m_s.max((centre_m - c0).abs() / dt);
+                            iv.contact_rate_max_m_s =
+                                iv.contact_rate_max_m_s.max((from_left_m - x0).abs() / dt);
+                        }
+                    }
+                } else {
+                    // A gap in the pushing periods: rates span only contiguous ones.
+                    open.recent.clear();
+                }
+            } else {
+                open.recent.clear();
+            }
         }
     }
 }

@@ -7,10 +7,27 @@
 //! * each wheel with its own inertia (wheel + gear + rotor, referred to the wheel), a motor torque
 //!   `K_t·i`, and smooth Coulomb (`tanh`) plus viscous friction;
 //! * each motor's current loop as a first-order lag towards the commanded current;
-//! * pushed objects as point masses on the floor with Coulomb floor friction opposing the
-//!   velocity of their own centre, in contact with the bumper through a stiff, unilateral
-//!   spring–damper along the bumper normal (body x) and a stick–slip tangential spring (the
-//!   object is held where it touched as long as the bumper friction allows).
+//! * pushed objects as planar rigid boxes ([`ObjectSpec`]): mass, yaw inertia, a footprint
+//!   `2a × 2b` whose centre is the half-depth `a` ahead of the face that meets the bumper, and
+//!   floor friction from a uniform pressure patch. The floor's friction wrench follows Lynch and
+//!   Mason's ellipsoidal limit surface: the force opposes the velocity of the box's centre
+//!   (isotropic Coulomb), the torque opposes its rotation, and together they never exceed
+//!   `μ·m·g` and `μ·m·g·ρ` (`ρ` the footprint's mean distance from its centre). A box at rest
+//!   sticks while the wrench on it stays inside that limit (Karnopp's stick band), so a box the
+//!   robot stops against keeps its place and its load.
+//! * the contact between a box and the bumper (the straight segment `x = d`, `|y| ≤ h` of the
+//!   body frame) at each of the box's four corners that is on the bumper and behind its line:
+//!   a stiff, unilateral spring–damper along the bumper normal (body x) and a stick–slip
+//!   tangential spring along it (body y), limited to `μ_bumper·N` ([`ContactParams`]). A flush
+//!   face touches at its two corners, and the resultant acts at its centre of pressure; a box
+//!   that is turned touches at one corner, turns (Mason's pushing) and can slide along the
+//!   bumper; a box whose required tangential force exceeds `μ_bumper·N` slides.
+//!
+//! Each contact force acts on the robot at the contact point and, equal and opposite, on the
+//! box: the force and moment the platform feels are exactly what the boxes' floor friction,
+//! inertia (`m·v·ω` on curves) and yaw inertia demand through the contact. The truth position of
+//! a contact ([`Object::contact_lateral_m`]) is where the line of action of the transmitted force
+//! crosses the bumper line, i.e. the `y_c` for which `M_z = d·f_y − y_c·f_x` holds exactly.
 //!
 //! The unknowns of each substep are the platform accelerations `(v̇, ω̇)` and the two wheel
 //! traction forces `(F_L, F_R)`. They come from four equations: the platform's linear and
@@ -20,8 +37,9 @@
 //!
 //! [`Plant::with_imperfections`] adds what a real drive has on top of its rigid-body parameters
 //! ([`Imperfections`]): torque ripple and cogging at a fixed number of cycles per wheel
-//! revolution, a rolling resistance that varies with the distance each wheel has rolled, and
-//! object floor friction that varies over the floor. Without it the plant is the ideal one.
+//! revolution, a load-dependent gear loss, Stribeck stiction, a caster's rolling resistance, a
+//! rolling resistance that varies with the distance each wheel has rolled, and object floor
+//! friction that varies over the floor. Without it the plant is the ideal one.
 //!
 //! Frames (docs/physics.md §1): body x forward, y left; heading CCW from world X; the left wheel is
 //! at y = +W/2.
@@ -143,20 +161,28 @@ impl RobotParams {
 /// Contact and floor model constants.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContactParams {
-    /// Bumper stiffness along its normal, N/m.
+    /// Bumper stiffness along its normal, per contact corner, N/m.
     pub normal_stiffness_n_per_m: f64,
-    /// Bumper damping along its normal, N·s/m.
+    /// Bumper damping along its normal, per contact corner, N·s/m.
     pub normal_damping_n_s_per_m: f64,
-    /// Tangential (holding) stiffness, N/m.
+    /// Tangential (holding) stiffness, per contact corner, N/m.
     pub tangential_stiffness_n_per_m: f64,
-    /// Tangential damping, N·s/m.
+    /// Tangential damping, per contact corner, N·s/m.
     pub tangential_damping_n_s_per_m: f64,
-    /// Friction coefficient between object and bumper (limits the tangential hold).
+    /// Friction coefficient between an object and the bumper face: a sliding contact transmits
+    /// `bumper_friction·N` along the bumper, against the sliding. A plastic bumper is about
+    /// 0.1–0.3; rubber 0.5–1.
     pub bumper_friction: f64,
-    /// Speed scale of the objects' smooth floor friction, m/s.
-    pub floor_smoothing_m_s: f64,
+    /// Half the bumper's lateral extent, m: it spans body `y ∈ [−h, h]` at `x = d`.
+    pub bumper_half_width_m: f64,
+    /// Stick band of the objects' floor friction (Karnopp): a box slower than this (centre
+    /// speed and `ρ·ω` combined) whose applied wrench is inside the limit surface sticks, m/s.
+    pub floor_stick_speed_m_s: f64,
     /// Gap beyond which an object no longer counts as in contact, m.
     pub release_gap_m: f64,
+    /// A corner further behind the bumper line than this is not on the bumper (it is beside or
+    /// behind the robot), m.
+    pub max_penetration_m: f64,
 }
 
 impl Default for ContactParams {
@@ -166,62 +192,134 @@ impl Default for ContactParams {
             normal_damping_n_s_per_m: 400.0,
             tangential_stiffness_n_per_m: 1.0e5,
             tangential_damping_n_s_per_m: 400.0,
-            bumper_friction: 1.0,
-            floor_smoothing_m_s: 0.01,
+            bumper_friction: 0.3,
+            bumper_half_width_m: 0.3,
+            floor_stick_speed_m_s: 0.002,
             release_gap_m: 0.002,
+            max_penetration_m: 0.05,
         }
     }
 }
 
-/// A pushable object as placed in the world.
+/// A pushable box as placed in the world.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObjectSpec {
     /// Mass, kg.
     pub mass_kg: f64,
     /// Floor friction coefficient.
     pub floor_mu: f64,
-    /// Lateral body coordinate y_c at which the bumper meets it, m (from_left = W/2 − y_c).
-    pub lateral_m: f64,
-    /// World position of the object's centre (at rest), m.
+    /// Half-depth `a`: the centre is this far ahead of the face that meets the bumper, m.
+    pub half_depth_m: f64,
+    /// Half-width `b` of that face, m.
+    pub half_width_m: f64,
+    /// Yaw inertia about the centre, kg·m².
+    pub yaw_inertia_kg_m2: f64,
+    /// World position of the centre (at rest), m.
     pub world_x_m: f64,
-    /// World position of the object's centre (at rest), m.
+    /// World position of the centre (at rest), m.
     pub world_y_m: f64,
+    /// World heading of the box's x axis (its depth direction), rad.
+    pub heading_rad: f64,
 }
 
-/// A pushable object and its state.
+impl ObjectSpec {
+    /// Yaw inertia of a uniform box of footprint `2a × 2b`, kg·m².
+    pub fn uniform_box_inertia_kg_m2(mass_kg: f64, half_depth_m: f64, half_width_m: f64) -> f64 {
+        mass_kg * (half_depth_m * half_depth_m + half_width_m * half_width_m) / 3.0
+    }
+
+    /// Mean distance of the footprint's points from its centre, m: under uniform pressure the
+    /// largest floor friction torque is `μ·m·g` times this.
+    pub fn pressure_radius_m(&self) -> f64 {
+        // Midpoint rule on one quadrant (the others are mirror images).
+        let n = 64;
+        let (a, b) = (self.half_depth_m, self.half_width_m);
+        let mut sum = 0.0;
+        for i in 0..n {
+            let x = a * (i as f64 + 0.5) / n as f64;
+            for j in 0..n {
+                let y = b * (j as f64 + 0.5) / n as f64;
+                sum += x.hypot(y);
+            }
+        }
+        sum / (n * n) as f64
+    }
+}
+
+/// Box corners in the box frame, as multiples of `(a, b)`: rear-left, rear-right, front-left,
+/// front-right (the rear face is the one that meets the bumper when the box is square to it).
+const CORNERS: [[f64; 2]; 4] = [[-1.0, 1.0], [-1.0, -1.0], [1.0, 1.0], [1.0, -1.0]];
+
+/// One box corner against the bumper (last substep).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CornerContact {
+    /// On the bumper and behind its line: pressing.
+    pub active: bool,
+    /// Position in the body frame, m.
+    pub body_m: [f64; 2],
+    /// Normal force on the box, along body +x, N.
+    pub normal_n: f64,
+    /// Tangential force on the box, along body +y, N.
+    pub tangential_n: f64,
+    /// Sliding along the bumper (the tangential force is at its limit `μ_bumper·N`).
+    pub sliding: bool,
+    /// Velocity of the box's corner relative to the bumper, along body y, m/s.
+    pub slip_velocity_m_s: f64,
+}
+
+/// A pushable box and its state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Object {
     /// Its specification.
     pub spec: ObjectSpec,
-    /// World position, m.
+    /// World position of the centre, m.
     pub pos_m: [f64; 2],
-    /// World velocity, m/s.
+    /// World heading, rad.
+    pub heading_rad: f64,
+    /// World velocity of the centre, m/s.
     pub vel_m_s: [f64; 2],
+    /// Yaw rate, rad/s.
+    pub omega_rad_s: f64,
     /// Still in the world (false once lifted away).
     pub present: bool,
-    /// In contact: from the first touch until the gap exceeds the release gap or it is lifted.
+    /// In contact: from the first touch until every corner's gap exceeds the release gap, it
+    /// leaves the bumper or it is lifted.
     pub engaged: bool,
-    /// Tangential anchor: the lateral offset from `lateral_m` where the bumper holds it, m.
-    anchor_m: Option<f64>,
-    /// Force of the object on the robot in the body frame, N (last substep).
+    /// Each corner's tangential anchor: the body y where the bumper holds it, m.
+    anchors_m: [Option<f64>; 4],
+    /// Each corner's contact (last substep).
+    pub corners: [CornerContact; 4],
+    /// Force of the box on the robot in the body frame, N (last substep).
     pub force_on_robot_body_n: [f64; 2],
-    /// Lateral body coordinate of the contact point, m (last substep).
+    /// Moment of that force about the axle midpoint, N·m (last substep).
+    pub moment_on_robot_nm: f64,
+    /// Body y where the line of action of the force on the robot crosses the bumper line
+    /// `x = d`: the true contact point, m (last substep with a force; kept while the force is 0).
     pub contact_lateral_m: f64,
-    /// Acceleration from the last force evaluation, m/s² (world).
-    pending_accel: [f64; 2],
+    pressure_radius_m: f64,
+    /// Acceleration from the last force evaluation: world x, world y (m/s²), yaw (rad/s²).
+    pending_accel: [f64; 3],
+    /// Held by static floor friction (last substep).
+    pub stuck: bool,
 }
 
 impl Object {
     fn new(spec: ObjectSpec) -> Self {
         Self {
             pos_m: [spec.world_x_m, spec.world_y_m],
+            heading_rad: spec.heading_rad,
             vel_m_s: [0.0, 0.0],
+            omega_rad_s: 0.0,
             present: true,
             engaged: false,
-            anchor_m: None,
+            anchors_m: [None; 4],
+            corners: [CornerContact::default(); 4],
             force_on_robot_body_n: [0.0, 0.0],
-            contact_lateral_m: spec.lateral_m,
-            pending_accel: [0.0, 0.0],
+            moment_on_robot_nm: 0.0,
+            contact_lateral_m: f64::NAN,
+            pressure_radius_m: spec.pressure_radius_m(),
+            pending_accel: [0.0; 3],
+            stuck: false,
             spec,
         }
     }
@@ -229,6 +327,13 @@ impl Object {
     /// Magnitude of the contact force, N.
     pub fn force_n(&self) -> f64 {
         self.force_on_robot_body_n[0].hypot(self.force_on_robot_body_n[1])
+    }
+
+    /// Whether the contact slides along the bumper: every pressing corner is at its friction
+    /// limit (one corner slipping while the other holds is a partial slip, not a slide).
+    pub fn sliding(&self) -> bool {
+        let mut active = self.corners.iter().filter(|c| c.active).peekable();
+        active.peek().is_some() && active.all(|c| c.sliding)
     }
 }
 
@@ -264,8 +369,28 @@ pub fn wheel_speeds_rad_s(p: &RobotParams, v_m_s: f64, omega_rad_s: f64) -> (f64
     )
 }
 
+/// Stribeck stiction: extra Coulomb-like torque at low speed, `breakaway·exp(−(ω/ω_s)²)`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Stiction {
+    /// Breakaway torque above the Coulomb torque, at rest, N·m.
+    pub breakaway_nm: f64,
+    /// Stribeck speed: the extra torque decays as `exp(−(ω/ω_s)²)`, rad/s of wheel speed.
+    pub stribeck_speed_rad_s: f64,
+}
+
+impl Stiction {
+    /// The extra friction magnitude at wheel speed `omega_rad_s`, N·m.
+    pub fn extra_nm(&self, omega_rad_s: f64) -> f64 {
+        if self.breakaway_nm == 0.0 {
+            return 0.0;
+        }
+        let x = omega_rad_s / self.stribeck_speed_rad_s;
+        self.breakaway_nm * (-x * x).exp()
+    }
+}
+
 /// Drive imperfections of one wheel (all torques referred to the wheel).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct WheelImperfections {
     /// Torque ripple and cogging cycles per wheel revolution.
     pub cycles_per_rev: f64,
@@ -277,17 +402,72 @@ pub struct WheelImperfections {
     pub cogging_nm: f64,
     /// A stable cogging detent, rad of wheel angle; the wheel starts at rest there.
     pub detent_rad: f64,
-    /// Amplitude of the rolling-resistance variation along the floor, N·m (added to Coulomb).
+    /// Amplitude of the rolling-resistance variation along the floor, N·m (added to Coulomb;
+    /// needs [`Imperfections::floor`]).
     pub rolling_nm: f64,
+    /// Load-dependent gear loss: a friction torque of this fraction of the transmitted motor
+    /// torque `|τ_m|`, opposing the wheel's motion (0.05 = 5 %).
+    pub gear_loss_fraction: f64,
+    /// Stribeck stiction.
+    pub stiction: Stiction,
 }
 
 impl WheelImperfections {
     /// Ripple and cogging torque at wheel angle `theta_rad` for the motor torque `motor_nm`.
     pub fn ripple_nm(&self, theta_rad: f64, motor_nm: f64) -> f64 {
+        if self.ripple_fraction == 0.0 && self.cogging_nm == 0.0 {
+            return 0.0;
+        }
         let x = self.cycles_per_rev * (theta_rad - self.detent_rad);
         // −sin: the cogging torque pulls the wheel back towards the detent (stable at x = 0).
         motor_nm * self.ripple_fraction * (x + self.ripple_phase_rad).sin()
             - self.cogging_nm * x.sin()
+    }
+
+    /// Friction torque of wheel `w` at speed `omega_rad_s` with motor torque `motor_nm` and the
+    /// floor's extra rolling resistance `rolling_nm`, N·m: every Coulomb-like part
+    /// (Coulomb, stiction, gear loss, rolling) times `tanh(ω/ω_ε)`, plus viscous.
+    pub fn friction_nm(
+        &self,
+        w: &WheelParams,
+        omega_rad_s: f64,
+        motor_nm: f64,
+        rolling_nm: f64,
+    ) -> f64 {
+        let coulomb = w.coulomb_nm
+            + self.stiction.extra_nm(omega_rad_s)
+            + self.gear_loss_fraction * motor_nm.abs()
+            + rolling_nm;
+        coulomb * (omega_rad_s / w.coulomb_smoothing_rad_s).tanh() + w.viscous_nm_s * omega_rad_s
+    }
+}
+
+/// A passive caster: rolling resistance at its position, opposing that point's velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Caster {
+    /// Position in the body frame (forward of the axle), m; behind the axle is negative.
+    pub x_m: f64,
+    /// Lateral position in the body frame, m.
+    pub y_m: f64,
+    /// Normal load on the caster, N.
+    pub normal_load_n: f64,
+    /// Rolling-resistance coefficient (force / normal load).
+    pub rolling_coefficient: f64,
+    /// Speed scale of the smooth (`tanh`) resistance, m/s.
+    pub smoothing_m_s: f64,
+}
+
+impl Caster {
+    /// Force on the platform, body frame, N, at body twist `(v, ω)`.
+    pub fn force_body_n(&self, v_m_s: f64, omega_rad_s: f64) -> [f64; 2] {
+        let u = [v_m_s - omega_rad_s * self.y_m, omega_rad_s * self.x_m];
+        let speed = u[0].hypot(u[1]);
+        if speed < 1e-12 {
+            return [0.0, 0.0];
+        }
+        let f = self.rolling_coefficient * self.normal_load_n * (speed / self.smoothing_m_s).tanh()
+            / speed;
+        [-f * u[0], -f * u[1]]
     }
 }
 
@@ -357,14 +537,16 @@ impl FloorNoise {
 }
 
 /// What a real robot has beyond the rigid-body parameters of [`RobotParams`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Imperfections {
     /// Left drive.
     pub left: WheelImperfections,
     /// Right drive.
     pub right: WheelImperfections,
-    /// Floor irregularity.
-    pub floor: FloorNoise,
+    /// A caster's rolling resistance.
+    pub caster: Option<Caster>,
+    /// Floor irregularity (wheel rolling resistance and object friction along the floor).
+    pub floor: Option<FloorNoise>,
 }
 
 /// Invert a 4×4 matrix by Gauss–Jordan elimination with partial pivoting.
@@ -414,8 +596,15 @@ pub struct Plant {
     /// Motor torques `(left, right)` at the wheel of the last substep, N·m: `K_t·i` plus ripple
     /// and cogging.
     pub motor_torque_nm: (f64, f64),
-    /// Wheel friction torques `(left, right)` of the last substep, N·m (floor variation included).
+    /// Wheel friction torques `(left, right)` of the last substep, N·m (Coulomb, viscous,
+    /// stiction, gear loss and floor variation).
     pub friction_torque_nm: (f64, f64),
+    /// The caster's force on the platform, body frame, N (last substep).
+    pub caster_force_body_n: [f64; 2],
+    /// Every external force on the platform (objects and caster), body frame, N (last substep).
+    pub external_force_body_n: [f64; 2],
+    /// Their moment about the axle midpoint, N·m (last substep).
+    pub external_moment_nm: f64,
     imperfections: Option<Imperfections>,
 }
 
@@ -445,6 +634,9 @@ impl Plant {
             traction_n: (0.0, 0.0),
             motor_torque_nm: (0.0, 0.0),
             friction_torque_nm: (0.0, 0.0),
+            caster_force_body_n: [0.0, 0.0],
+            external_force_body_n: [0.0, 0.0],
+            external_moment_nm: 0.0,
             imperfections: None,
         }
     }
@@ -468,120 +660,182 @@ impl Plant {
         &self.params
     }
 
+    /// The contact and floor constants.
+    pub fn contact_params(&self) -> &ContactParams {
+        &self.contact
+    }
+
     /// Lift object `index` out of the world (explicit release).
     pub fn lift(&mut self, index: usize) {
         if let Some(o) = self.objects.get_mut(index) {
             o.present = false;
             o.engaged = false;
-            o.anchor_m = None;
+            o.anchors_m = [None; 4];
+            o.corners = [CornerContact::default(); 4];
             o.force_on_robot_body_n = [0.0, 0.0];
+            o.moment_on_robot_nm = 0.0;
         }
     }
 
-    /// World → body rotation of a world vector.
-    fn to_body(&self, w: [f64; 2]) -> [f64; 2] {
-        let (s, c) = self.state.heading_rad.sin_cos();
-        [c * w[0] + s * w[1], -s * w[0] + c * w[1]]
-    }
-
-    /// Body → world rotation of a body vector.
-    fn to_world(&self, b: [f64; 2]) -> [f64; 2] {
-        let (s, c) = self.state.heading_rad.sin_cos();
-        [c * b[0] - s * b[1], s * b[0] + c * b[1]]
-    }
-
-    /// Position and velocity of object `o` relative to its bumper point `(d, y_c)`, body frame.
-    fn relative(&self, o: &Object) -> ([f64; 2], [f64; 2]) {
+    /// Object `index`'s centre in the body frame (m) and its heading relative to the robot
+    /// (rad).
+    pub fn object_in_body(&self, index: usize) -> Option<([f64; 2], f64)> {
+        let o = self.objects.get(index)?;
         let st = &self.state;
-        let bp = [self.params.bumper_offset_m, o.spec.lateral_m];
-        let bp_w = self.to_world(bp);
-        let rel_w = [
-            o.pos_m[0] - (st.x_m + bp_w[0]),
-            o.pos_m[1] - (st.y_m + bp_w[1]),
-        ];
-        // Velocity of the bumper point: v·x̂ + ω × r.
         let (s, c) = st.heading_rad.sin_cos();
-        let vb_w = [
-            st.v_m_s * c - st.omega_rad_s * bp_w[1],
-            st.v_m_s * s + st.omega_rad_s * bp_w[0],
-        ];
-        let rel = self.to_body(rel_w);
-        let dv = self.to_body([o.vel_m_s[0] - vb_w[0], o.vel_m_s[1] - vb_w[1]]);
-        // Derivative in the rotating body frame: subtract ω × rel.
-        let rel_dot = [
-            dv[0] + st.omega_rad_s * rel[1],
-            dv[1] - st.omega_rad_s * rel[0],
-        ];
-        (rel, rel_dot)
+        let (dx, dy) = (o.pos_m[0] - st.x_m, o.pos_m[1] - st.y_m);
+        Some((
+            [c * dx + s * dy, -s * dx + c * dy],
+            o.heading_rad - st.heading_rad,
+        ))
     }
 
-    /// Contact forces of every object; returns (force on robot, body, N) and yaw moment, N·m.
+    /// Contact forces of every object; returns their total force on the robot (body, N) and its
+    /// moment about the axle midpoint (N·m). Stores each object's acceleration for `step`.
     fn contact_forces(&mut self) -> ([f64; 2], f64) {
-        let cp = self.contact.clone();
+        let cp = &self.contact;
+        let st = self.state;
         let d = self.params.bumper_offset_m;
+        let (s, c) = st.heading_rad.sin_cos();
+        let floor = self.imperfections.as_ref().and_then(|i| i.floor.as_ref());
         let mut total = [0.0, 0.0];
         let mut moment = 0.0;
-        for i in 0..self.objects.len() {
-            if !self.objects[i].present {
-                continue;
-            }
-            let (rel, rel_dot) = self.relative(&self.objects[i]);
-            let o = &mut self.objects[i];
-            let depth_m = -rel[0];
-            // Only the object's own bumper patch can touch it (it is placed on this line).
-            let on_patch = rel[1].abs() < 0.05 && depth_m < 0.05;
-            let mut f_obj = [0.0, 0.0];
-            if depth_m > 0.0 && on_patch {
-                o.engaged = true;
-                let normal_n = (cp.normal_stiffness_n_per_m * depth_m
-                    - cp.normal_damping_n_s_per_m * rel_dot[0])
+        for o in self.objects.iter_mut().filter(|o| o.present) {
+            // The box in the body frame: centre, velocity of the centre, relative heading.
+            let (dx, dy) = (o.pos_m[0] - st.x_m, o.pos_m[1] - st.y_m);
+            let centre = [c * dx + s * dy, -s * dx + c * dy];
+            let u = [
+                c * o.vel_m_s[0] + s * o.vel_m_s[1],
+                -s * o.vel_m_s[0] + c * o.vel_m_s[1],
+            ];
+            let (sr, cr) = (o.heading_rad - st.heading_rad).sin_cos();
+            let (a, b) = (o.spec.half_depth_m, o.spec.half_width_m);
+            let mut f_box = [0.0, 0.0]; // on the box, body axes
+            let mut torque_box = 0.0; // on the box, about its centre
+            let mut f_robot = [0.0, 0.0];
+            let mut m_robot = 0.0;
+            let mut pressing = false;
+            let mut min_gap = f64::INFINITY;
+            for (k, q) in CORNERS.iter().enumerate() {
+                let q = [q[0] * a, q[1] * b];
+                // Corner offset from the centre and position, body frame.
+                let r = [cr * q[0] - sr * q[1], sr * q[0] + cr * q[1]];
+                let p = [centre[0] + r[0], centre[1] + r[1]];
+                let pen = d - p[0];
+                let on_bumper = p[1].abs() <= cp.bumper_half_width_m;
+                if !on_bumper || pen <= 0.0 || pen > cp.max_penetration_m {
+                    if on_bumper && pen <= 0.0 {
+                        min_gap = min_gap.min(-pen);
+                    }
+                    o.anchors_m[k] = None;
+                    o.corners[k] = CornerContact {
+                        body_m: p,
+                        ..CornerContact::default()
+                    };
+                    continue;
+                }
+                pressing = true;
+                // Velocity of the box's material point at the corner relative to the robot's
+                // material point there, body axes.
+                let v_box = [u[0] - o.omega_rad_s * r[1], u[1] + o.omega_rad_s * r[0]];
+                let v_robot = [st.v_m_s - st.omega_rad_s * p[1], st.omega_rad_s * p[0]];
+                let rel = [v_box[0] - v_robot[0], v_box[1] - v_robot[1]];
+                let normal_n = (cp.normal_stiffness_n_per_m * pen
+                    - cp.normal_damping_n_s_per_m * rel[0])
                     .max(0.0);
-                let anchor = *o.anchor_m.get_or_insert(rel[1]);
-                let spring_n = -cp.tangential_stiffness_n_per_m * (rel[1] - anchor);
-                let trial_n = spring_n - cp.tangential_damping_n_s_per_m * rel_dot[1];
+                let anchor = *o.anchors_m[k].get_or_insert(p[1]);
+                let trial_n = -cp.tangential_stiffness_n_per_m * (p[1] - anchor)
+                    - cp.tangential_damping_n_s_per_m * rel[1];
                 let limit_n = cp.bumper_friction * normal_n;
-                let tangential_n = if trial_n.abs() > limit_n {
+                let (tangential_n, sliding) = if trial_n.abs() > limit_n {
                     // Slip: move the anchor so that the spring alone gives the limit.
                     let f = limit_n.copysign(trial_n);
-                    o.anchor_m = Some(rel[1] + f / cp.tangential_stiffness_n_per_m);
-                    f
+                    o.anchors_m[k] = Some(p[1] + f / cp.tangential_stiffness_n_per_m);
+                    (f, true)
                 } else {
-                    trial_n
+                    (trial_n, false)
                 };
-                f_obj = [normal_n, tangential_n];
-            } else if o.engaged && (-depth_m > cp.release_gap_m || !on_patch) {
-                o.engaged = false;
-                o.anchor_m = None;
+                o.corners[k] = CornerContact {
+                    active: true,
+                    body_m: p,
+                    normal_n,
+                    tangential_n,
+                    sliding,
+                    slip_velocity_m_s: rel[1],
+                };
+                f_box[0] += normal_n;
+                f_box[1] += tangential_n;
+                torque_box += r[0] * tangential_n - r[1] * normal_n;
+                // On the robot: equal and opposite, at the same point.
+                f_robot[0] -= normal_n;
+                f_robot[1] -= tangential_n;
+                m_robot += p[0] * -tangential_n - p[1] * -normal_n;
             }
-            let f_robot = [-f_obj[0], -f_obj[1]];
-            let y_contact = o.spec.lateral_m + rel[1];
+            if pressing {
+                o.engaged = true;
+            } else if o.engaged && min_gap > cp.release_gap_m {
+                // Every corner on the bumper is clear of it (or none is on it any more).
+                o.engaged = false;
+            }
             o.force_on_robot_body_n = f_robot;
-            o.contact_lateral_m = y_contact;
+            o.moment_on_robot_nm = m_robot;
+            if f_robot[0] < -1e-9 {
+                // Where the line of action crosses x = d: M_z = d·f_y − y_c·f_x.
+                o.contact_lateral_m = (d * f_robot[1] - m_robot) / f_robot[0];
+            } else if pressing && !o.contact_lateral_m.is_finite() {
+                let active: Vec<f64> = o
+                    .corners
+                    .iter()
+                    .filter(|k| k.active)
+                    .map(|k| k.body_m[1])
+                    .collect();
+                o.contact_lateral_m = active.iter().sum::<f64>() / active.len() as f64;
+            }
             total[0] += f_robot[0];
             total[1] += f_robot[1];
-            // M_z = x·f_y − y·f_x at the contact point (d, y_contact).
-            moment += d * f_robot[1] - y_contact * f_robot[0];
-            // The object's acceleration uses the force on it (in world frame); stored for `step`.
-            let f_obj_w = {
-                let (s, c) = self.state.heading_rad.sin_cos();
-                [c * f_obj[0] - s * f_obj[1], s * f_obj[0] + c * f_obj[1]]
+            moment += m_robot;
+
+            // The box's accelerations: contact (world) plus floor friction (limit surface).
+            let mut fw = [c * f_box[0] - s * f_box[1], s * f_box[0] + c * f_box[1]];
+            let mut torque = torque_box;
+            let mu = match floor {
+                Some(f) => o.spec.floor_mu * f.object_mu_factor(o.pos_m[0], o.pos_m[1]),
+                None => o.spec.floor_mu,
             };
-            let o = &mut self.objects[i];
-            let speed = o.vel_m_s[0].hypot(o.vel_m_s[1]);
-            let mut a = [f_obj_w[0] / o.spec.mass_kg, f_obj_w[1] / o.spec.mass_kg];
-            if speed > 1e-12 {
-                let mu = match &self.imperfections {
-                    Some(imp) => {
-                        o.spec.floor_mu * imp.floor.object_mu_factor(o.pos_m[0], o.pos_m[1])
-                    }
-                    None => o.spec.floor_mu,
-                };
-                let fric = mu * GRAVITY_M_S2 * (speed / cp.floor_smoothing_m_s).tanh();
-                a[0] -= fric * o.vel_m_s[0] / speed;
-                a[1] -= fric * o.vel_m_s[1] / speed;
+            let f_max = mu * o.spec.mass_kg * GRAVITY_M_S2;
+            let rho = o.pressure_radius_m;
+            let w = o.omega_rad_s;
+            let speed =
+                (o.vel_m_s[0] * o.vel_m_s[0] + o.vel_m_s[1] * o.vel_m_s[1] + rho * rho * w * w)
+                    .sqrt();
+            o.stuck = false;
+            if speed >= cp.floor_stick_speed_m_s {
+                // Sliding: the limit-surface wrench against the motion.
+                let k = f_max / speed;
+                fw[0] -= k * o.vel_m_s[0];
+                fw[1] -= k * o.vel_m_s[1];
+                torque -= k * rho * rho * w;
+            } else {
+                // In the stick band: held while the applied wrench is inside the limit surface;
+                // otherwise it breaks away against the limit.
+                let m_max = f_max * rho;
+                let load = (fw[0] * fw[0] + fw[1] * fw[1]) / (f_max * f_max)
+                    + torque * torque / (m_max * m_max);
+                if load <= 1.0 {
+                    o.stuck = true;
+                    fw = [0.0, 0.0];
+                    torque = 0.0;
+                } else {
+                    let keep = 1.0 - 1.0 / load.sqrt();
+                    fw = [fw[0] * keep, fw[1] * keep];
+                    torque *= keep;
+                }
             }
-            // Stash the acceleration in the velocity update below (semi-implicit Euler).
-            o.pending_accel = a;
+            o.pending_accel = [
+                fw[0] / o.spec.mass_kg,
+                fw[1] / o.spec.mass_kg,
+                torque / o.spec.yaw_inertia_kg_m2,
+            ];
         }
         (total, moment)
     }
@@ -596,27 +850,43 @@ impl Plant {
         let (wl, wr) = wheel_speeds_rad_s(p, st.v_m_s, st.omega_rad_s);
         let mut motor_l_nm = p.left.torque_constant_nm_per_a * st.current_l_a;
         let mut motor_r_nm = p.right.torque_constant_nm_per_a * st.current_r_a;
-        let mut fric_l_nm = p.left.friction_nm(wl);
-        let mut fric_r_nm = p.right.friction_nm(wr);
-        if let Some(imp) = &self.imperfections {
-            let r = p.wheel_radius_m;
-            motor_l_nm += imp.left.ripple_nm(st.theta_l_rad, motor_l_nm);
-            motor_r_nm += imp.right.ripple_nm(st.theta_r_rad, motor_r_nm);
-            // Rolling resistance opposes the motion like the Coulomb term and varies along the
-            // floor; at rest it is zero.
-            fric_l_nm += imp.left.rolling_nm
-                * imp.floor.wheel(0, st.theta_l_rad * r)
-                * (wl / p.left.coulomb_smoothing_rad_s).tanh();
-            fric_r_nm += imp.right.rolling_nm
-                * imp.floor.wheel(1, st.theta_r_rad * r)
-                * (wr / p.right.coulomb_smoothing_rad_s).tanh();
-        }
+        let (fric_l_nm, fric_r_nm, caster_n) = match &self.imperfections {
+            None => (p.left.friction_nm(wl), p.right.friction_nm(wr), [0.0, 0.0]),
+            Some(imp) => {
+                let r = p.wheel_radius_m;
+                motor_l_nm += imp.left.ripple_nm(st.theta_l_rad, motor_l_nm);
+                motor_r_nm += imp.right.ripple_nm(st.theta_r_rad, motor_r_nm);
+                // Rolling resistance varies along the floor; at rest it is zero.
+                let (roll_l, roll_r) = imp.floor.as_ref().map_or((0.0, 0.0), |f| {
+                    (
+                        imp.left.rolling_nm * f.wheel(0, st.theta_l_rad * r),
+                        imp.right.rolling_nm * f.wheel(1, st.theta_r_rad * r),
+                    )
+                });
+                (
+                    imp.left.friction_nm(&p.left, wl, motor_l_nm, roll_l),
+                    imp.right.friction_nm(&p.right, wr, motor_r_nm, roll_r),
+                    imp.caster
+                        .map_or([0.0, 0.0], |k| k.force_body_n(st.v_m_s, st.omega_rad_s)),
+                )
+            }
+        };
         self.motor_torque_nm = (motor_l_nm, motor_r_nm);
         self.friction_torque_nm = (fric_l_nm, fric_r_nm);
         let drive_l_nm = motor_l_nm - fric_l_nm;
         let drive_r_nm = motor_r_nm - fric_r_nm;
 
-        let (f_body, m_z) = self.contact_forces();
+        let (f_obj, m_obj) = self.contact_forces();
+        let (kx, ky) = self
+            .imperfections
+            .as_ref()
+            .and_then(|i| i.caster)
+            .map_or((0.0, 0.0), |k| (k.x_m, k.y_m));
+        self.caster_force_body_n = caster_n;
+        let f_body = [f_obj[0] + caster_n[0], f_obj[1] + caster_n[1]];
+        let m_z = m_obj + kx * caster_n[1] - ky * caster_n[0];
+        self.external_force_body_n = f_body;
+        self.external_moment_nm = m_z;
         let rhs = [f_body[0], m_z, drive_l_nm, drive_r_nm];
         let mut u = [0.0; 4];
         for (ui, row) in u.iter_mut().zip(&self.solve) {
@@ -626,10 +896,17 @@ impl Plant {
         self.traction_n = (f_l, f_r);
 
         for o in self.objects.iter_mut().filter(|o| o.present) {
+            if o.stuck {
+                o.vel_m_s = [0.0, 0.0];
+                o.omega_rad_s = 0.0;
+                continue;
+            }
             o.vel_m_s[0] += o.pending_accel[0] * dt_s;
             o.vel_m_s[1] += o.pending_accel[1] * dt_s;
+            o.omega_rad_s += o.pending_accel[2] * dt_s;
             o.pos_m[0] += o.vel_m_s[0] * dt_s;
             o.pos_m[1] += o.vel_m_s[1] * dt_s;
+            o.heading_rad += o.omega_rad_s * dt_s;
         }
 
         let p = &self.params;
@@ -704,25 +981,69 @@ mod tests {
         assert!(s.x_m.abs() < 1e-9 && s.y_m.abs() < 1e-9);
     }
 
+    /// The friction of docs/physics.md §2 plus the drive's extras, written out independently of
+    /// [`WheelImperfections::friction_nm`].
+    fn friction_formula(w: &WheelParams, imp: &WheelImperfections, omega: f64, motor: f64) -> f64 {
+        let st = imp.stiction;
+        let stiction = st.breakaway_nm * (-(omega / st.stribeck_speed_rad_s).powi(2)).exp();
+        (w.coulomb_nm + stiction + imp.gear_loss_fraction * motor.abs())
+            * (omega / w.coulomb_smoothing_rad_s).tanh()
+            + w.viscous_nm_s * omega
+    }
+
     /// Cross-check against docs/physics.md §2, a different formulation written out here: the
     /// Newton–Euler substeps must satisfy M_w·θ̈ = K_t·i − τ_f(ω) − τ_ext with
-    /// τ_ext,R = −r(f_x/2 + M_z/W), τ_ext,L = −r(f_x/2 − M_z/W), while turning and pushing.
+    /// τ_ext,R = −r(f_x/2 + M_z/W), τ_ext,L = −r(f_x/2 − M_z/W), while turning and pushing a box
+    /// with a depth, with gear loss, stiction, ripple and a caster; f and M_z are summed here
+    /// from the box's corner forces and the caster law.
     #[test]
     fn dynamics_match_the_wheel_space_model_of_physics_md() {
         let rp = RobotParams::reference();
         let (r, w) = (rp.wheel_radius_m, rp.track_width_m);
         let (m, j) = (rp.mass_kg, rp.yaw_inertia_kg_m2);
+        let d = rp.bumper_offset_m;
+        let (a, b) = (0.15, 0.1);
         let object = ObjectSpec {
             mass_kg: 3.0,
             floor_mu: 0.4,
-            lateral_m: 0.05,
-            world_x_m: rp.bumper_offset_m + 0.02,
+            half_depth_m: a,
+            half_width_m: b,
+            yaw_inertia_kg_m2: ObjectSpec::uniform_box_inertia_kg_m2(3.0, a, b),
+            world_x_m: d + a + 0.02,
             world_y_m: 0.05,
+            heading_rad: 0.0,
         };
-        let mut p = plant(vec![object]);
+        let drive = |detent_rad: f64| WheelImperfections {
+            cycles_per_rev: 24.0,
+            ripple_fraction: 0.02,
+            ripple_phase_rad: 0.7,
+            cogging_nm: 0.01,
+            detent_rad,
+            rolling_nm: 0.0,
+            gear_loss_fraction: 0.06,
+            stiction: Stiction {
+                breakaway_nm: 0.03,
+                stribeck_speed_rad_s: 0.8,
+            },
+        };
+        let caster = Caster {
+            x_m: -0.18,
+            y_m: 0.01,
+            normal_load_n: 20.0,
+            rolling_coefficient: 0.04,
+            smoothing_m_s: 0.01,
+        };
+        let imp = Imperfections {
+            left: drive(0.01),
+            right: drive(0.03),
+            caster: Some(caster),
+            floor: None,
+        };
+        let mut p = plant(vec![object]).with_imperfections(imp.clone());
         let dt = 5e-5;
         let mut pushed = 0;
         let mut max_lateral: f64 = 0.0;
+        let mut max_caster: f64 = 0.0;
         for k in 0..40_000 {
             let before = p.state;
             let (il, ir) = (1.0, 1.0 + 0.2 * (k as f64 * dt).min(1.0));
@@ -733,17 +1054,35 @@ mod tests {
             let acc_r = (v_dot + w_dot * w / 2.0) / r;
             let acc_l = (v_dot - w_dot * w / 2.0) / r;
             let (wl, wr) = wheel_speeds_rad_s(&rp, before.v_m_s, before.omega_rad_s);
-            let o = &p.objects[0];
-            let [fx, fy] = o.force_on_robot_body_n;
-            let m_z = rp.bumper_offset_m * fy - o.contact_lateral_m * fx;
+            // External force and moment, summed from the corners and the caster law.
+            let (mut fx, mut m_z) = (0.0, 0.0);
+            for c in p.objects[0].corners.iter().filter(|c| c.active) {
+                let (cx, cy) = (-c.normal_n, -c.tangential_n);
+                fx += cx;
+                m_z += c.body_m[0] * cy - c.body_m[1] * cx;
+            }
+            let u = [
+                before.v_m_s - before.omega_rad_s * caster.y_m,
+                before.omega_rad_s * caster.x_m,
+            ];
+            let speed = u[0].hypot(u[1]);
+            if speed > 0.0 {
+                let f = caster.rolling_coefficient
+                    * caster.normal_load_n
+                    * (speed / caster.smoothing_m_s).tanh();
+                let (cx, cy) = (-f * u[0] / speed, -f * u[1] / speed);
+                fx += cx;
+                m_z += caster.x_m * cy - caster.y_m * cx;
+                max_caster = max_caster.max(f);
+            }
             let ext_r = -r * (fx / 2.0 + m_z / w);
             let ext_l = -r * (fx / 2.0 - m_z / w);
-            let rhs_r = rp.right.torque_constant_nm_per_a * after.current_r_a
-                - rp.right.friction_nm(wr)
-                - ext_r;
-            let rhs_l = rp.left.torque_constant_nm_per_a * after.current_l_a
-                - rp.left.friction_nm(wl)
-                - ext_l;
+            let kt_r = rp.right.torque_constant_nm_per_a * after.current_r_a;
+            let kt_l = rp.left.torque_constant_nm_per_a * after.current_l_a;
+            let motor_r = kt_r + imp.right.ripple_nm(before.theta_r_rad, kt_r);
+            let motor_l = kt_l + imp.left.ripple_nm(before.theta_l_rad, kt_l);
+            let rhs_r = motor_r - friction_formula(&rp.right, &imp.right, wr, motor_r) - ext_r;
+            let rhs_l = motor_l - friction_formula(&rp.left, &imp.left, wl, motor_l) - ext_l;
             let a = r * r * (m / 4.0 + j / (w * w));
             let b = r * r * (m / 4.0 - j / (w * w));
             let lhs_r = (a + rp.right.inertia_kg_m2) * acc_r + b * acc_l;
@@ -756,9 +1095,18 @@ mod tests {
                 (lhs_l - rhs_l).abs() < 1e-6 * (1.0 + rhs_l.abs()),
                 "L {lhs_l} vs {rhs_l}"
             );
-            if fx < -1.0 {
+            // The truth's contact point is where that force's line of action crosses x = d.
+            let o = &p.objects[0];
+            let f = o.force_on_robot_body_n;
+            if f[0] < -1.0 {
                 pushed += 1;
-                max_lateral = max_lateral.max(fy.abs());
+                max_lateral = max_lateral.max(f[1].abs());
+                let m_obj = o.moment_on_robot_nm;
+                let y_c = o.contact_lateral_m;
+                assert!(
+                    (d * f[1] - y_c * f[0] - m_obj).abs() < 1e-9 * (1.0 + m_obj.abs()),
+                    "M_z = d·f_y − y_c·f_x"
+                );
             }
         }
         assert!(
@@ -769,6 +1117,72 @@ mod tests {
             max_lateral > 0.5,
             "and the turn produced a lateral force: {max_lateral} N"
         );
+        assert!(max_caster > 0.7, "the caster resisted: {max_caster} N");
+    }
+
+    #[test]
+    fn a_uniform_square_patch_has_the_known_mean_radius() {
+        // Mean distance from the centre of a unit square: (√2 + ln(1 + √2))/6 ≈ 0.3826.
+        let spec = ObjectSpec {
+            mass_kg: 1.0,
+            floor_mu: 0.4,
+            half_depth_m: 0.5,
+            half_width_m: 0.5,
+            yaw_inertia_kg_m2: 1.0,
+            world_x_m: 0.0,
+            world_y_m: 0.0,
+            heading_rad: 0.0,
+        };
+        let want = (2f64.sqrt() + (1.0 + 2f64.sqrt()).ln()) / 6.0;
+        assert!((spec.pressure_radius_m() - want).abs() < 1e-4);
+    }
+
+    #[test]
+    fn floor_friction_of_a_free_box_stops_its_sliding_and_its_spinning() {
+        // A box sliding and spinning on its own: the limit surface's wrench never exceeds
+        // μ·m·g and μ·m·g·ρ, and brings both motions to rest.
+        let spec = ObjectSpec {
+            mass_kg: 2.0,
+            floor_mu: 0.5,
+            half_depth_m: 0.1,
+            half_width_m: 0.15,
+            yaw_inertia_kg_m2: ObjectSpec::uniform_box_inertia_kg_m2(2.0, 0.1, 0.15),
+            world_x_m: 5.0,
+            world_y_m: 5.0,
+            heading_rad: 0.3,
+        };
+        let rho = spec.pressure_radius_m();
+        let mut p = plant(vec![spec.clone()]);
+        p.objects[0].vel_m_s = [0.5, 0.0];
+        p.objects[0].omega_rad_s = 3.0;
+        let g = 0.5 * GRAVITY_M_S2;
+        let dt = 5e-5;
+        for _ in 0..40_000 {
+            let (v0, w0) = (p.objects[0].vel_m_s, p.objects[0].omega_rad_s);
+            p.step(dt, 0.0, 0.0);
+            let o = &p.objects[0];
+            if o.stuck {
+                // Entering the stick band zeroes what is left of the motion (< 2 mm/s).
+                let band = p.contact_params().floor_stick_speed_m_s;
+                assert!(v0[0].hypot(v0[1]) < band && (w0 * rho).abs() < band);
+                continue;
+            }
+            let acc = (o.vel_m_s[0] - v0[0]).hypot(o.vel_m_s[1] - v0[1]) / dt;
+            let alpha = (o.omega_rad_s - w0).abs() / dt;
+            assert!(acc <= g * (1.0 + 1e-9), "deceleration {acc} ≤ μg");
+            let alpha_max = g * spec.mass_kg * rho / spec.yaw_inertia_kg_m2;
+            assert!(alpha <= alpha_max * (1.0 + 1e-9), "{alpha} ≤ {alpha_max}");
+            // Friction never reverses a motion.
+            assert!(o.vel_m_s[0] >= -1e-6 && o.omega_rad_s >= -1e-6);
+        }
+        let o = &p.objects[0];
+        assert_eq!(
+            (o.vel_m_s, o.omega_rad_s),
+            ([0.0, 0.0], 0.0),
+            "at rest: it sticks"
+        );
+        assert!(o.stuck && !o.engaged, "nothing touched it");
+        assert_eq!(p.state, RobotState::default(), "the robot felt nothing");
     }
 
     #[test]

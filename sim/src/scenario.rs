@@ -1,18 +1,37 @@
 //! The scenarios: motion profiles, objects, the true robot and the stream's imperfections.
 //!
 //! A [`Scenario`] is plain data. [`REGISTRY`] lists every scenario once, with its name, what it
-//! is for and its builder; [`Scenario::by_name`] looks one up. Its
-//! [`Profile`] is a list of keyframes of the body twist `(v, ω)` joined by smoothstep ramps, so
-//! speed and yaw rate are C¹ and every move starts from rest. Arcs keep `ω = v/R` at both ends of
-//! every ramp, so their radius stays constant while the speed changes. Objects are placed at rest
-//! where the bumper point `(d, y_c)` of the *nominal* path will be at a chosen time.
+//! is for, the [`ScenarioSet`] it belongs to, its kind, its robot, the calibration run of that
+//! robot, and its builder; [`Scenario::by_name`] looks one up. Its [`Profile`] is a list of
+//! keyframes of the body twist `(v, ω)` joined by smoothstep ramps, so speed and yaw rate are C¹
+//! and every move starts from rest. Arcs keep `ω = v/R` at both ends of every ramp, so their
+//! radius stays constant while the speed changes. Objects are boxes placed at rest where the
+//! bumper point `(d, y_c)` of the *nominal* path will be at a chosen time.
 //!
-//! Most scenarios use the ideal robot (the true parameters are the nominal ones). `mismatch`
-//! changes the true inertias and friction; `realistic` adds on top what a real drive has
-//! ([`Realism`]): current-sensor offset and gain errors, torque-constant errors, torque ripple and
-//! cogging, and an irregular floor.
+//! **Robots.** Each scenario drives one of a few named robots ([`Robot`]): the nominal
+//! parameters its config gives the estimator, and the [`Realism`] knobs that make the true robot
+//! differ from them. `ideal` (truth = config) is kept for a few control scenarios; `worn`
+//! (friction and inertias 15–30 % off, current-sensor offsets) drives most scenarios; `kt` has
+//! torque constants off by +4.5 % / −3.5 %; `field` has every knob on; `coarse` is the ideal
+//! robot with 1024-count encoders. Every robot that pushes has a calibration run (free motion,
+//! the same true robot), named in its registry entry.
+//!
+//! **Sets.** `Tuning` scenarios are for developing and tuning estimators; `HeldOut` ones are
+//! scored by the accuracy benchmark and nobody tunes on them (each has a `Tuning` sibling of
+//! the same kind with other geometry); `Calibration` runs are free motion for identifying a
+//! robot. Seeds: tune on [`TUNING_SEEDS`]; the benchmark scores [`HELD_OUT_SEEDS`].
 
-use super::plant::{FloorNoise, Imperfections, ObjectSpec, RobotParams, WheelImperfections};
+use std::ops::RangeInclusive;
+
+use super::plant::{
+    Caster, ContactParams, FloorNoise, Imperfections, ObjectSpec, RobotParams, Stiction,
+    WheelImperfections,
+};
+
+/// Seeds for tuning (noise, jitter, losses and floor fields are drawn from the seed).
+pub const TUNING_SEEDS: RangeInclusive<u64> = 1..=99;
+/// Seeds the accuracy benchmark scores the held-out scenarios with; nobody tunes on them.
+pub const HELD_OUT_SEEDS: [u64; 3] = [101, 102, 103];
 
 /// One keyframe of the body twist.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,15 +106,25 @@ impl Profile {
     }
 }
 
-/// An object of a scenario, before placement.
+/// A box of a scenario, before placement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectPlan {
     /// Mass, kg.
     pub mass_kg: f64,
     /// Floor friction coefficient.
     pub floor_mu: f64,
-    /// True contact point from the left wheel, m.
+    /// Where the centre line of the box's rear face meets the bumper, from the left wheel, m:
+    /// the true contact point of a square box pushed straight.
     pub from_left_m: f64,
+    /// Half-depth `a`: the centre is this far ahead of the face that meets the bumper, m.
+    pub depth_m: f64,
+    /// Width of that face, m.
+    pub width_m: f64,
+    /// Yaw inertia about the centre, kg·m² (`None`: a uniform box).
+    pub yaw_inertia_kg_m2: Option<f64>,
+    /// Heading relative to the robot's at contact, rad (0: square to the bumper; otherwise it
+    /// touches with a corner first and turns).
+    pub yaw_offset_rad: f64,
     /// Time at which the nominal path's bumper reaches it, s.
     pub contact_t_s: f64,
     /// Lifted away (explicit release) at this time, s.
@@ -153,16 +182,272 @@ pub struct CurrentSensor {
     pub gain: f64,
 }
 
-/// A real robot's imperfections beyond its rigid-body parameters (the `realistic` scenario).
+impl CurrentSensor {
+    /// An exact sensor.
+    pub const EXACT: Self = Self {
+        offset_ma: 0.0,
+        gain: 1.0,
+    };
+}
+
+/// The knobs of one drive (wheel, gear, motor, current sensor). Scales are true / nominal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveKnobs {
+    /// The current sensor (offset mA, gain).
+    pub sensor: CurrentSensor,
+    /// True torque constant `K_t` / the config's (1.03: 3 % stronger than configured).
+    pub torque_constant_scale: f64,
+    /// True Coulomb friction torque / the config's.
+    pub coulomb_scale: f64,
+    /// True viscous friction / the config's.
+    pub viscous_scale: f64,
+    /// True wheel + gear + rotor inertia / the config's.
+    pub inertia_scale: f64,
+    /// The drive's physical extras: torque ripple (fraction of `K_t·i`) and cogging (N·m) at
+    /// `cycles_per_rev`, floor rolling resistance (N·m), gear loss (fraction of `|τ_m|`), Stribeck
+    /// stiction (N·m above Coulomb, decaying over rad/s).
+    pub drive: WheelImperfections,
+}
+
+impl DriveKnobs {
+    /// A drive exactly as configured.
+    pub fn exact() -> Self {
+        Self {
+            sensor: CurrentSensor::EXACT,
+            torque_constant_scale: 1.0,
+            coulomb_scale: 1.0,
+            viscous_scale: 1.0,
+            inertia_scale: 1.0,
+            drive: WheelImperfections::default(),
+        }
+    }
+}
+
+/// Every way a scenario's true robot differs from its config, one named knob each. The ideal
+/// robot is [`Realism::ideal`].
+///
+/// | knob | unit | what it does |
+/// |---|---|---|
+/// | `left/right.sensor.offset_ma`, `.gain` | mA, 1 | the current reading is `gain·i + offset` (the drive regulates the true current) |
+/// | `left/right.torque_constant_scale` | 1 | true `K_t` / configured |
+/// | `left/right.coulomb_scale`, `.viscous_scale`, `.inertia_scale` | 1 | true wheel friction and inertia / configured |
+/// | `left/right.drive.gear_loss_fraction` | 1 | friction torque `η·|τ_m|` against the motion |
+/// | `left/right.drive.stiction` | N·m, rad/s | breakaway above Coulomb, `exp(−(ω/ω_s)²)` |
+/// | `left/right.drive.ripple_fraction`, `.cogging_nm`, `.cycles_per_rev` | 1, N·m, 1/rev | torque ripple and cogging |
+/// | `left/right.drive.rolling_nm` | N·m | floor rolling-resistance variation (needs `floor`) |
+/// | `mass_scale`, `yaw_inertia_scale` | 1 | true platform mass and yaw inertia / configured |
+/// | `caster` | m, N, 1 | rolling resistance at the caster, against its velocity |
+/// | `current_read_age_s` | s | the current is read this long before the encoders (0–0.001) |
+/// | `floor` | m, 1 | object friction ± fraction over the floor; wheel rolling noise |
 #[derive(Debug, Clone, PartialEq)]
 pub struct Realism {
-    /// Left current sensor.
-    pub sensor_left: CurrentSensor,
-    /// Right current sensor.
-    pub sensor_right: CurrentSensor,
-    /// Ripple, cogging and floor of the plant. `floor.seed` is replaced by one drawn from the
-    /// simulator's seed, so each seed has its own floor.
-    pub plant: Imperfections,
+    /// Left drive.
+    pub left: DriveKnobs,
+    /// Right drive.
+    pub right: DriveKnobs,
+    /// True platform mass / configured.
+    pub mass_scale: f64,
+    /// True platform yaw inertia / configured.
+    pub yaw_inertia_scale: f64,
+    /// A caster's rolling resistance.
+    pub caster: Option<Caster>,
+    /// How much older the current reading is than the encoder reading, s (the firmware samples
+    /// the currents first); 0–0.001.
+    pub current_read_age_s: f64,
+    /// Floor irregularity. `seed` is replaced by one drawn from the simulator's seed, so each
+    /// seed has its own floor.
+    pub floor: Option<FloorNoise>,
+}
+
+impl Realism {
+    /// The robot exactly as configured, with exact sensors.
+    pub fn ideal() -> Self {
+        Self {
+            left: DriveKnobs::exact(),
+            right: DriveKnobs::exact(),
+            mass_scale: 1.0,
+            yaw_inertia_scale: 1.0,
+            caster: None,
+            current_read_age_s: 0.0,
+            floor: None,
+        }
+    }
+
+    /// Whether every knob is at its ideal value.
+    pub fn is_ideal(&self) -> bool {
+        *self == Self::ideal()
+    }
+
+    /// The true robot of this realism on the `nominal` one.
+    pub fn truth(&self, nominal: &RobotParams) -> RobotParams {
+        let mut t = nominal.clone();
+        t.mass_kg *= self.mass_scale;
+        t.yaw_inertia_kg_m2 *= self.yaw_inertia_scale;
+        for (w, k) in [(&mut t.left, &self.left), (&mut t.right, &self.right)] {
+            w.torque_constant_nm_per_a *= k.torque_constant_scale;
+            w.coulomb_nm *= k.coulomb_scale;
+            w.viscous_nm_s *= k.viscous_scale;
+            w.inertia_kg_m2 *= k.inertia_scale;
+        }
+        t
+    }
+
+    /// The plant's imperfections, `None` when it has none (the ideal plant).
+    pub fn imperfections(&self) -> Option<Imperfections> {
+        let imp = Imperfections {
+            left: self.left.drive.clone(),
+            right: self.right.drive.clone(),
+            caster: self.caster,
+            floor: self.floor.clone(),
+        };
+        (imp != Imperfections::default()).then_some(imp)
+    }
+}
+
+/// A named robot: its config (what the estimator is told) and how the true one differs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    /// Its name (`ideal`, `worn`, `kt`, `field`, `coarse`).
+    pub name: &'static str,
+    /// The robot as its config describes it.
+    pub nominal: RobotParams,
+    /// How the true robot differs.
+    pub realism: Realism,
+}
+
+impl Robot {
+    /// The true robot.
+    pub fn truth(&self) -> RobotParams {
+        self.realism.truth(&self.nominal)
+    }
+
+    /// The reference robot, exactly as configured (the controls).
+    pub fn ideal() -> Self {
+        Self {
+            name: "ideal",
+            nominal: RobotParams::reference(),
+            realism: Realism::ideal(),
+        }
+    }
+
+    /// The ideal robot with 1024-count encoders (its config says so too).
+    pub fn coarse() -> Self {
+        let mut r = Self::ideal();
+        r.name = "coarse";
+        r.nominal.left.counts_per_rev = 1024;
+        r.nominal.right.counts_per_rev = 1024;
+        r
+    }
+
+    /// A robot whose friction and inertias drifted 15–30 % from its config, with small
+    /// current-sensor offsets; torque constants and mass as configured.
+    pub fn worn() -> Self {
+        let mut k = Realism::ideal();
+        k.yaw_inertia_scale = 1.25;
+        k.left.inertia_scale = 1.20;
+        k.right.inertia_scale = 0.85;
+        k.left.coulomb_scale = 1.25;
+        k.right.coulomb_scale = 0.80;
+        k.left.viscous_scale = 0.80;
+        k.right.viscous_scale = 1.30;
+        k.left.sensor.offset_ma = 5.0;
+        k.right.sensor.offset_ma = -3.0;
+        Self {
+            name: "worn",
+            nominal: RobotParams::reference(),
+            realism: k,
+        }
+    }
+
+    /// Torque constants off by +4.5 % (left) and −3.5 % (right); nothing else.
+    pub fn kt() -> Self {
+        let mut k = Realism::ideal();
+        k.left.torque_constant_scale = 1.045;
+        k.right.torque_constant_scale = 0.965;
+        Self {
+            name: "kt",
+            nominal: RobotParams::reference(),
+            realism: k,
+        }
+    }
+
+    /// A field robot with every knob on: friction and inertias 25–50 % off, torque constants
+    /// +3 % / −4 %, current-sensor offsets and gains, gear loss, stiction, a caster, a current
+    /// read 0.6 ms before the encoders, ripple, cogging and an irregular floor.
+    pub fn field() -> Self {
+        let drive = |ripple_phase_rad: f64,
+                     detent_rad: f64,
+                     gear_loss_fraction: f64,
+                     stiction: Stiction| WheelImperfections {
+            cycles_per_rev: 24.0,
+            ripple_fraction: 0.02,
+            ripple_phase_rad,
+            cogging_nm: 0.01,
+            detent_rad,
+            rolling_nm: 0.02,
+            gear_loss_fraction,
+            stiction,
+        };
+        let knobs = |offset_ma: f64, gain: f64, scales: [f64; 4], drive| DriveKnobs {
+            sensor: CurrentSensor { offset_ma, gain },
+            torque_constant_scale: scales[0],
+            coulomb_scale: scales[1],
+            viscous_scale: scales[2],
+            inertia_scale: scales[3],
+            drive,
+        };
+        let k = Realism {
+            left: knobs(
+                9.0,
+                1.015,
+                [1.03, 1.45, 1.50, 1.35],
+                drive(
+                    0.9,
+                    0.011,
+                    0.05,
+                    Stiction {
+                        breakaway_nm: 0.03,
+                        stribeck_speed_rad_s: 0.8,
+                    },
+                ),
+            ),
+            right: knobs(
+                -6.0,
+                0.988,
+                [0.96, 0.70, 0.75, 1.50],
+                drive(
+                    2.4,
+                    0.037,
+                    0.07,
+                    Stiction {
+                        breakaway_nm: 0.025,
+                        stribeck_speed_rad_s: 1.0,
+                    },
+                ),
+            ),
+            mass_scale: 1.02,
+            yaw_inertia_scale: 1.40,
+            caster: Some(Caster {
+                x_m: -0.18,
+                y_m: 0.0,
+                normal_load_n: 22.0,
+                rolling_coefficient: 0.035,
+                smoothing_m_s: 0.01,
+            }),
+            current_read_age_s: 0.0006,
+            floor: Some(FloorNoise {
+                seed: 0,
+                wheel_knot_m: 0.05,
+                object_cell_m: 0.10,
+                object_mu_fraction: 0.10,
+            }),
+        };
+        Self {
+            name: "field",
+            nominal: RobotParams::reference(),
+            realism: k,
+        }
+    }
 }
 
 /// A complete scenario.
@@ -174,28 +459,94 @@ pub struct Scenario {
     pub duration_s: f64,
     /// Motion reference.
     pub profile: Profile,
-    /// Objects to push.
+    /// Boxes to push.
     pub objects: Vec<ObjectPlan>,
-    /// The true robot.
+    /// The robot's name ([`Robot::name`]).
+    pub robot: &'static str,
+    /// The true robot (its config's parameters with [`Scenario::realism`]'s scales).
     pub truth: RobotParams,
     /// The robot as the estimator's config describes it.
     pub nominal: RobotParams,
+    /// How the true robot differs from its config.
+    pub realism: Realism,
+    /// Bumper and floor contact constants (the bumper friction knob is here).
+    pub contact: ContactParams,
     /// Stream imperfections.
     pub stream: StreamNoise,
     /// Physics substeps per sample.
     pub substeps: u32,
-    /// Sensor, drive and floor imperfections (`None`: ideal sensors, drive and floor).
-    pub realism: Option<Realism>,
 }
 
-/// The usual object: 3 kg on μ = 0.4.
+/// Which use a scenario is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScenarioSet {
+    /// Estimator developers may tune on it.
+    Tuning,
+    /// Scored by the accuracy benchmark; nobody tunes on it.
+    HeldOut,
+    /// A free-motion run for identifying a robot (`cpe-estimator calibrate`).
+    Calibration,
+}
+
+/// What a scenario exercises (a held-out scenario's tuning siblings are of the same kind).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScenarioKind {
+    /// Straight pushes.
+    Straight,
+    /// Pushes along a constant arc.
+    Arc,
+    /// Pushes through an S-curve.
+    SCurve,
+    /// A contact that slides along the bumper.
+    Slide,
+    /// A box that touches with a corner and turns flush.
+    Turning,
+    /// Torque constants off (pushes).
+    TorqueConstant,
+    /// The field robot pushing straight.
+    FieldStraight,
+    /// The field robot pushing on curves.
+    FieldCurve,
+    /// No object at all.
+    FreeMotion,
+    /// Several contacts and manoeuvres in one run.
+    Mixed,
+    /// A calibration run.
+    Calibration,
+}
+
+/// The usual box: 3 kg on μ = 0.4, half-depth 0.1 m, 0.2 m wide, square to the bumper.
 fn object(from_left_m: f64, contact_t_s: f64) -> ObjectPlan {
     ObjectPlan {
         mass_kg: 3.0,
         floor_mu: 0.4,
         from_left_m,
+        depth_m: 0.1,
+        width_m: 0.2,
+        yaw_inertia_kg_m2: None,
+        yaw_offset_rad: 0.0,
         contact_t_s,
         lift_t_s: None,
+    }
+}
+
+/// A box of `mass_kg` on `floor_mu`, half-depth `depth_m`, `width_m` wide.
+fn boxed(
+    from_left_m: f64,
+    contact_t_s: f64,
+    mass_kg: f64,
+    floor_mu: f64,
+    depth_m: f64,
+    width_m: f64,
+) -> ObjectPlan {
+    ObjectPlan {
+        mass_kg,
+        floor_mu,
+        depth_m,
+        width_m,
+        ..object(from_left_m, contact_t_s)
     }
 }
 
@@ -213,6 +564,46 @@ fn straight_profile(v: f64, stop_t: f64) -> Profile {
     ])
 }
 
+/// Speed `v` straight, then an arc of signed radius `radius_m` (positive turns left) from 3.5 s
+/// to 12 s, stop, back off: 16 s.
+fn arc_profile(v: f64, radius_m: f64) -> Profile {
+    let w = v / radius_m;
+    Profile::new(&[
+        (0.0, 0.0, 0.0),
+        (0.5, 0.0, 0.0),
+        (2.0, v, 0.0),
+        (2.5, v, 0.0),
+        (3.5, v, w),
+        (12.0, v, w),
+        (13.0, 0.0, 0.0),
+        (13.3, 0.0, 0.0),
+        (14.0, -0.1, 0.0),
+        (14.8, 0.0, 0.0),
+    ])
+}
+
+/// Straight to 4 s, a left arc of radius `radius_m` (5–8 s), a right one (9.5–12.5 s),
+/// straight, stop, back off: 18 s.
+fn s_curve_profile(v: f64, radius_m: f64) -> Profile {
+    let w = v / radius_m;
+    Profile::new(&[
+        (0.0, 0.0, 0.0),
+        (0.5, 0.0, 0.0),
+        (2.0, v, 0.0),
+        (4.0, v, 0.0),
+        (5.0, v, w),
+        (8.0, v, w),
+        (9.5, v, -w),
+        (12.5, v, -w),
+        (13.5, v, 0.0),
+        (14.0, v, 0.0),
+        (15.0, 0.0, 0.0),
+        (15.3, 0.0, 0.0),
+        (16.0, -0.1, 0.0),
+        (16.8, 0.0, 0.0),
+    ])
+}
+
 /// One registered scenario.
 #[derive(Debug, Clone, Copy)]
 pub struct ScenarioEntry {
@@ -220,161 +611,501 @@ pub struct ScenarioEntry {
     pub name: &'static str,
     /// What it is for, one line (`cpe-bridge sim --list` prints it).
     pub about: &'static str,
+    /// Who may use it for what.
+    pub set: ScenarioSet,
+    /// What it exercises.
+    pub kind: ScenarioKind,
+    /// Its robot ([`Robot::name`]).
+    pub robot: &'static str,
+    /// The calibration run of the same true robot (`None` for calibration runs themselves and
+    /// for runs without a contact).
+    pub calibration: Option<&'static str>,
     /// Builds it; the argument is [`ScenarioEntry::name`].
     pub build: fn(&'static str) -> Scenario,
 }
 
+use ScenarioKind as K;
+use ScenarioSet::{Calibration, HeldOut, Tuning};
+
 /// Every scenario, in a stable order: the one list of names.
 pub const REGISTRY: &[ScenarioEntry] = &[
+    // ---- Tuning: the original scenarios (their purposes kept) and siblings of the held-out ones.
     ScenarioEntry {
         name: "straight_center",
-        about: "straight push of a 3 kg box at the bumper centre (from_left 0.1875 m)",
-        build: |n| straight(n, 0.1875),
+        about: "control: the ideal robot pushes a 3 kg box straight at the bumper centre (from_left 0.1875 m)",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "ideal",
+        calibration: Some("ideal_calibration"),
+        build: |n| straight(n, 0.1875).with_robot(Robot::ideal()),
     },
     ScenarioEntry {
         name: "straight_left",
-        about: "straight push near the left wheel (from_left 0.08 m)",
-        build: |n| straight(n, 0.08),
+        about: "straight push near the left wheel (from_left 0.08 m), worn robot",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| straight(n, 0.08).with_robot(Robot::worn()),
     },
     ScenarioEntry {
         name: "straight_right",
-        about: "straight push near the right wheel (from_left 0.30 m)",
-        build: |n| straight(n, 0.30),
+        about: "straight push near the right wheel (from_left 0.30 m), worn robot",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| straight(n, 0.30).with_robot(Robot::worn()),
     },
     ScenarioEntry {
         name: "straight_paper",
-        about: "the paper's loaded case: from_left 0.215 m (0.16 m from the right wheel)",
-        build: |n| straight(n, 0.215),
+        about: "control: the paper's loaded case, from_left 0.215 m (0.16 m from the right wheel), ideal robot",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "ideal",
+        calibration: Some("ideal_calibration"),
+        build: |n| straight(n, 0.215).with_robot(Robot::ideal()),
     },
     ScenarioEntry {
         name: "heavy",
-        about: "a 12 kg box on mu 0.5 (59 N) at 0.15 m, 0.25 m/s",
+        about: "a 12 kg box (half-depth 0.2 m) on mu 0.5 (59 N) at 0.15 m, 0.25 m/s, worn robot",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "worn",
+        calibration: Some("calibration"),
         build: heavy,
     },
     ScenarioEntry {
         name: "arc_1m",
-        about: "push on a left arc of radius 1 m at 0.16 m",
-        build: |n| arc(n, 1.0, 0.16),
+        about: "control: the ideal robot pushes a shallow box (half-depth 0.05 m) on a left arc of radius 1 m at 0.16 m",
+        set: Tuning,
+        kind: K::Arc,
+        robot: "ideal",
+        calibration: Some("ideal_calibration"),
+        build: |n| {
+            let b = ObjectPlan {
+                depth_m: 0.05,
+                ..object(0.16, 5.0)
+            };
+            arc(n, 0.25, 1.0, b).with_robot(Robot::ideal())
+        },
     },
     ScenarioEntry {
         name: "arc_2m",
-        about: "push on a right arc of radius 2 m at 0.24 m",
-        build: |n| arc(n, -2.0, 0.24),
+        about: "push on a right arc of radius 2 m at 0.24 m, box half-depth 0.15 m, worn robot",
+        set: Tuning,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            let b = ObjectPlan {
+                depth_m: 0.15,
+                ..object(0.24, 5.0)
+            };
+            arc(n, 0.25, -2.0, b).with_robot(Robot::worn())
+        },
+    },
+    ScenarioEntry {
+        name: "arc_1m5_box15",
+        about: "a 5 kg box (half-depth 0.15 m, mu 0.3) on a left arc of radius 1.5 m at 0.12 m, worn robot",
+        set: Tuning,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| arc(n, 0.25, 1.5, boxed(0.12, 5.0, 5.0, 0.3, 0.15, 0.2)).with_robot(Robot::worn()),
+    },
+    ScenarioEntry {
+        name: "arc_2m5_box30",
+        about: "a deep box (half-depth 0.3 m, 0.3 m wide) on a right arc of radius 2.5 m at 0.25 m, worn robot",
+        set: Tuning,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| arc(n, 0.3, -2.5, boxed(0.25, 5.0, 3.0, 0.4, 0.3, 0.3)).with_robot(Robot::worn()),
     },
     ScenarioEntry {
         name: "s_curve",
-        about: "push through a left then right R 1.5 m S-curve at 0.20 m",
-        build: s_curve,
+        about: "push through a left then right R 1.5 m S-curve at 0.20 m, box half-depth 0.1 m, worn robot",
+        set: Tuning,
+        kind: K::SCurve,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| s_curve(n, 0.25, 1.5, object(0.2, 3.5)).with_robot(Robot::worn()),
+    },
+    ScenarioEntry {
+        name: "s_curve_2m_box20",
+        about: "an R 2 m S-curve with a box of half-depth 0.2 m (0.24 m wide, 4 kg) at 0.14 m, worn robot",
+        set: Tuning,
+        kind: K::SCurve,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            s_curve(n, 0.3, 2.0, boxed(0.14, 3.5, 4.0, 0.4, 0.2, 0.24)).with_robot(Robot::worn())
+        },
+    },
+    ScenarioEntry {
+        name: "slide_1m",
+        about: "a box (half-depth 0.13 m) on a right R 1 m arc slides along a plastic bumper (mu 0.25) at about 20 mm/s towards the left wheel",
+        set: Tuning,
+        kind: K::Slide,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| slide(n, -1.0, boxed(0.27, 5.0, 3.0, 0.4, 0.13, 0.2)),
+    },
+    ScenarioEntry {
+        name: "tilted_box",
+        about: "a box turned 20 degrees touches with a corner, turns flush and slides along the bumper (Mason), then is pushed straight",
+        set: Tuning,
+        kind: K::Turning,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: tilted_box,
     },
     ScenarioEntry {
         name: "free_motion",
-        about: "no object: hard accelerations, turns, spinning in place, reversing",
+        about: "control: no object, ideal robot: hard accelerations, turns, spinning in place, reversing",
+        set: Tuning,
+        kind: K::FreeMotion,
+        robot: "ideal",
+        calibration: None,
         build: free_motion,
     },
     ScenarioEntry {
         name: "two_objects",
-        about: "a box at 0.10 m lifted away at 8 s, then a 4 kg box at 0.28 m from 11 s",
+        about: "a box at 0.10 m lifted away at 8 s, then a 4 kg box at 0.28 m from 11 s, worn robot",
+        set: Tuning,
+        kind: K::Mixed,
+        robot: "worn",
+        calibration: Some("calibration"),
         build: two_objects,
     },
     ScenarioEntry {
         name: "coarse_encoder",
-        about: "1024 counts/rev and 30 mA current noise, push at 0.25 m",
+        about: "control: 1024 counts/rev and 30 mA current noise (the config says so), push at 0.25 m",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "coarse",
+        calibration: Some("coarse_calibration"),
         build: coarse_encoder,
     },
     ScenarioEntry {
         name: "mismatch",
-        about: "the true robot's friction and inertia 5-20 % off its config, push at 0.12 m",
+        about: "the worn robot (friction and inertias 15-30 % off its config): S-wiggle, then a push at 0.12 m",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "worn",
+        calibration: Some("calibration"),
         build: mismatch,
     },
     ScenarioEntry {
         name: "wrap",
-        about: "seq, t_us and both encoders wrap mid-run, push at 0.22 m",
+        about: "control: seq, t_us and both encoders wrap mid-push, push at 0.22 m, ideal robot",
+        set: Tuning,
+        kind: K::Straight,
+        robot: "ideal",
+        calibration: Some("ideal_calibration"),
         build: wrap,
     },
     ScenarioEntry {
         name: "demo",
-        about: "33 s: S-turns, a push at 0.14 m into an R 1.5 m arc, a spin, a 5 kg push at 0.27 m",
+        about: "33 s: S-turns, a push at 0.14 m into an R 1.5 m arc, a spin, a 5 kg push at 0.27 m, worn robot",
+        set: Tuning,
+        kind: K::Mixed,
+        robot: "worn",
+        calibration: Some("calibration"),
         build: demo,
     },
     ScenarioEntry {
         name: "realistic",
-        about: "a real drive: sensor offsets and gains, K_t errors, ripple, cogging, floor noise, an arc",
-        build: Scenario::realistic,
+        about: "the field robot (every knob on): a left turn, a push at 0.13 m into a right R 1.5 m arc",
+        set: Tuning,
+        kind: K::FieldCurve,
+        robot: "field",
+        calibration: Some("field_calibration"),
+        build: realistic,
+    },
+    ScenarioEntry {
+        name: "field_straight_tuning",
+        about: "the field robot pushes a 3 kg box (half-depth 0.08 m) straight at 0.27 m, 0.25 m/s",
+        set: Tuning,
+        kind: K::FieldStraight,
+        robot: "field",
+        calibration: Some("field_calibration"),
+        build: |n| {
+            straight_with(n, 0.25, 12.0, boxed(0.27, 4.0, 3.0, 0.4, 0.08, 0.2))
+                .with_robot(Robot::field())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "kt_push_tuning",
+        about: "torque constants +4.5 % / -3.5 %: a 3 kg box pushed straight at 0.24 m",
+        set: Tuning,
+        kind: K::TorqueConstant,
+        robot: "kt",
+        calibration: Some("kt_calibration"),
+        build: |n| straight_with(n, 0.25, 12.0, object(0.24, 4.0)).with_robot(Robot::kt()),
+    },
+    // ---- Held out: scored by the accuracy benchmark, never tuned on.
+    ScenarioEntry {
+        name: "push_left_light",
+        about: "held out: a 2 kg box (mu 0.5, half-depth 0.08 m) pushed straight at 0.06 m, 0.25 m/s, worn robot",
+        set: HeldOut,
+        kind: K::Straight,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            straight_with(n, 0.25, 12.5, boxed(0.06, 4.5, 2.0, 0.5, 0.08, 0.16))
+                .with_robot(Robot::worn())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "push_right_6kg",
+        about: "held out: a 6 kg box (mu 0.35, half-depth 0.2 m) pushed straight at 0.32 m, 0.3 m/s, worn robot",
+        set: HeldOut,
+        kind: K::Straight,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            straight_with(n, 0.3, 12.0, boxed(0.32, 4.0, 6.0, 0.35, 0.2, 0.24))
+                .with_robot(Robot::worn())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "push_offcentre_fast",
+        about: "held out: a 4 kg box (mu 0.45, half-depth 0.15 m) pushed straight at 0.245 m, 0.4 m/s, worn robot",
+        set: HeldOut,
+        kind: K::Straight,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            straight_with(n, 0.4, 11.0, boxed(0.245, 4.0, 4.0, 0.45, 0.15, 0.2))
+                .with_robot(Robot::worn())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "arc_1m2_box10",
+        about: "held out: a 3 kg box (half-depth 0.1 m) on a left arc of radius 1.2 m at 0.20 m, worn robot",
+        set: HeldOut,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| arc(n, 0.25, 1.2, object(0.20, 5.0)).with_robot(Robot::worn()).lossy(),
+    },
+    ScenarioEntry {
+        name: "arc_2m_box30",
+        about: "held out: a deep 4 kg box (half-depth 0.3 m, 0.3 m wide, mu 0.35) on a right arc of radius 2 m at 0.16 m, worn robot",
+        set: HeldOut,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            arc(n, 0.25, -2.0, boxed(0.16, 5.0, 4.0, 0.35, 0.3, 0.3))
+                .with_robot(Robot::worn())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "arc_3m_box20_wrap",
+        about: "held out: a box (half-depth 0.2 m) on a left arc of radius 3 m at 0.24 m while seq, t_us and both encoders wrap, worn robot",
+        set: HeldOut,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: arc_3m_wrap,
+    },
+    ScenarioEntry {
+        name: "s_curve_1m8_box25",
+        about: "held out: an R 1.8 m S-curve with a 3.5 kg box of half-depth 0.25 m (0.3 m wide) at 0.17 m, worn robot",
+        set: HeldOut,
+        kind: K::SCurve,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            s_curve(n, 0.25, 1.8, boxed(0.17, 3.5, 3.5, 0.4, 0.25, 0.3)).with_robot(Robot::worn())
+        },
+    },
+    ScenarioEntry {
+        name: "s_curve_1m2_box05",
+        about: "held out: an R 1.2 m S-curve with a shallow 2.5 kg box (half-depth 0.05 m) at 0.23 m, worn robot",
+        set: HeldOut,
+        kind: K::SCurve,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            s_curve(n, 0.25, 1.2, boxed(0.23, 3.5, 2.5, 0.4, 0.05, 0.2)).with_robot(Robot::worn())
+        },
+    },
+    ScenarioEntry {
+        name: "slide_1m2",
+        about: "held out: a box (half-depth 0.2 m) on a left R 1.2 m arc slides along a plastic bumper (mu 0.25) at about 20 mm/s towards the right wheel",
+        set: HeldOut,
+        kind: K::Slide,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| slide(n, 1.2, boxed(0.10, 5.0, 3.0, 0.4, 0.2, 0.2)),
+    },
+    ScenarioEntry {
+        name: "kt_push",
+        about: "held out: torque constants +4.5 % / -3.5 %: a 5 kg box pushed straight at 0.16 m, 0.3 m/s",
+        set: HeldOut,
+        kind: K::TorqueConstant,
+        robot: "kt",
+        calibration: Some("kt_calibration"),
+        build: |n| {
+            straight_with(n, 0.3, 12.0, boxed(0.16, 4.0, 5.0, 0.4, 0.12, 0.2))
+                .with_robot(Robot::kt())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "field_straight",
+        about: "held out: the field robot pushes a 4 kg box (half-depth 0.12 m) straight at 0.12 m, 0.3 m/s",
+        set: HeldOut,
+        kind: K::FieldStraight,
+        robot: "field",
+        calibration: Some("field_calibration"),
+        build: |n| {
+            straight_with(n, 0.3, 12.0, boxed(0.12, 4.0, 4.0, 0.4, 0.12, 0.2))
+                .with_robot(Robot::field())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "field_curve",
+        about: "held out: the field robot pushes a box (half-depth 0.12 m) on a left arc of radius 1.3 m at 0.22 m",
+        set: HeldOut,
+        kind: K::FieldCurve,
+        robot: "field",
+        calibration: Some("field_calibration"),
+        build: |n| {
+            arc(n, 0.25, 1.3, boxed(0.22, 5.0, 3.0, 0.4, 0.12, 0.2))
+                .with_robot(Robot::field())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
+        name: "free_roam",
+        about: "held out: no object, worn robot: sprints, stops, turns and spins unlike free_motion's",
+        set: HeldOut,
+        kind: K::FreeMotion,
+        robot: "worn",
+        calibration: None,
+        build: free_roam,
+    },
+    // ---- Calibration runs: free motion of each robot that pushes.
+    ScenarioEntry {
+        name: "calibration",
+        about: "calibration run of the worn robot: speeds both ways, accelerations, turns in place both ways, arcs",
+        set: Calibration,
+        kind: K::Calibration,
+        robot: "worn",
+        calibration: None,
+        build: |n| calibration_run(n, Robot::worn(), true),
+    },
+    ScenarioEntry {
+        name: "calibration_straight",
+        about: "the worn robot driving straight only (speeds both ways, accelerations): it must not excite the yaw inertia",
+        set: Calibration,
+        kind: K::Calibration,
+        robot: "worn",
+        calibration: None,
+        build: |n| calibration_run(n, Robot::worn(), false),
+    },
+    ScenarioEntry {
+        name: "field_calibration",
+        about: "calibration run of the field robot (the same true robot and knobs as field_*)",
+        set: Calibration,
+        kind: K::Calibration,
+        robot: "field",
+        calibration: None,
+        build: |n| calibration_run(n, Robot::field(), true),
+    },
+    ScenarioEntry {
+        name: "kt_calibration",
+        about: "calibration run of the robot with torque constants +4.5 % / -3.5 %",
+        set: Calibration,
+        kind: K::Calibration,
+        robot: "kt",
+        calibration: None,
+        build: |n| calibration_run(n, Robot::kt(), true),
+    },
+    ScenarioEntry {
+        name: "ideal_calibration",
+        about: "calibration run of the ideal robot (truth = config): what calibrate must leave alone",
+        set: Calibration,
+        kind: K::Calibration,
+        robot: "ideal",
+        calibration: None,
+        build: |n| calibration_run(n, Robot::ideal(), true),
+    },
+    ScenarioEntry {
+        name: "coarse_calibration",
+        about: "calibration run of the ideal robot with 1024-count encoders and 30 mA current noise",
+        set: Calibration,
+        kind: K::Calibration,
+        robot: "coarse",
+        calibration: None,
+        build: |n| {
+            let mut s = calibration_run(n, Robot::coarse(), true);
+            s.stream.current_noise_ma = 30.0;
+            s
+        },
     },
 ];
 
-/// Start, ramp to 0.3 m/s, push from 4 s, stop at 12 s, back off: 16 s.
+/// Start, ramp to 0.3 m/s, push the box from 4 s, stop at 12 s, back off: 16 s (ideal robot).
 fn straight(name: &'static str, from_left_m: f64) -> Scenario {
+    straight_with(name, 0.3, 12.0, object(from_left_m, 4.0))
+}
+
+/// A straight push of `plan` at `v_m_s` until `stop_t_s`, then stop and back off (ideal robot).
+fn straight_with(name: &'static str, v_m_s: f64, stop_t_s: f64, plan: ObjectPlan) -> Scenario {
     Scenario::base(
         name,
-        16.0,
-        straight_profile(0.3, 12.0),
-        vec![object(from_left_m, 4.0)],
+        stop_t_s + 4.0,
+        straight_profile(v_m_s, stop_t_s),
+        vec![plan],
     )
 }
 
-/// A push at `from_left_m` on an arc of signed radius `radius_m` (positive turns left, CCW).
-fn arc(name: &'static str, radius_m: f64, from_left_m: f64) -> Scenario {
-    let v = 0.25;
-    let w = v / radius_m;
-    Scenario::base(
-        name,
-        16.0,
-        Profile::new(&[
-            (0.0, 0.0, 0.0),
-            (0.5, 0.0, 0.0),
-            (2.0, v, 0.0),
-            (2.5, v, 0.0),
-            (3.5, v, w),
-            (12.0, v, w),
-            (13.0, 0.0, 0.0),
-            (13.3, 0.0, 0.0),
-            (14.0, -0.1, 0.0),
-            (14.8, 0.0, 0.0),
-        ]),
-        vec![object(from_left_m, 5.0)],
-    )
+/// A push of `plan` on an arc of signed radius `radius_m` (positive turns left, CCW) at
+/// `v_m_s` (ideal robot).
+fn arc(name: &'static str, v_m_s: f64, radius_m: f64, plan: ObjectPlan) -> Scenario {
+    Scenario::base(name, 16.0, arc_profile(v_m_s, radius_m), vec![plan])
+}
+
+/// A push of `plan` through an S-curve of radius `radius_m` at `v_m_s` (ideal robot).
+fn s_curve(name: &'static str, v_m_s: f64, radius_m: f64, plan: ObjectPlan) -> Scenario {
+    let mut s = Scenario::base(name, 18.0, s_curve_profile(v_m_s, radius_m), vec![plan]);
+    s.stream.corrupt_prob = 0.0005;
+    s
+}
+
+/// The worn robot pushes `plan` on an arc of signed radius `radius_m` with a plastic bumper
+/// (μ 0.25): the box's floor friction needs more tangential force than the bumper can hold, so
+/// it slides outwards along the bumper.
+fn slide(name: &'static str, radius_m: f64, plan: ObjectPlan) -> Scenario {
+    let mut s = arc(name, 0.25, radius_m, plan)
+        .with_robot(Robot::worn())
+        .lossy();
+    s.contact.bumper_friction = 0.25;
+    s
+}
+
+fn tilted_box(name: &'static str) -> Scenario {
+    let plan = ObjectPlan {
+        yaw_offset_rad: 0.35,
+        ..boxed(0.19, 4.0, 3.0, 0.4, 0.12, 0.24)
+    };
+    straight_with(name, 0.25, 12.0, plan).with_robot(Robot::worn())
 }
 
 fn heavy(name: &'static str) -> Scenario {
-    Scenario::base(
-        name,
-        16.0,
-        straight_profile(0.25, 12.0),
-        vec![ObjectPlan {
-            mass_kg: 12.0,
-            floor_mu: 0.5,
-            ..object(0.15, 4.0)
-        }],
-    )
-}
-
-fn s_curve(name: &'static str) -> Scenario {
-    let v = 0.25;
-    let w = v / 1.5;
-    let mut s = Scenario::base(
-        name,
-        18.0,
-        Profile::new(&[
-            (0.0, 0.0, 0.0),
-            (0.5, 0.0, 0.0),
-            (2.0, v, 0.0),
-            (4.0, v, 0.0),
-            (5.0, v, w),
-            (8.0, v, w),
-            (9.5, v, -w),
-            (12.5, v, -w),
-            (13.5, v, 0.0),
-            (14.0, v, 0.0),
-            (15.0, 0.0, 0.0),
-            (15.3, 0.0, 0.0),
-            (16.0, -0.1, 0.0),
-            (16.8, 0.0, 0.0),
-        ]),
-        vec![object(0.2, 3.5)],
-    );
-    s.stream.corrupt_prob = 0.0005;
-    s
+    straight_with(name, 0.25, 12.0, boxed(0.15, 4.0, 12.0, 0.5, 0.2, 0.3)).with_robot(Robot::worn())
 }
 
 fn free_motion(name: &'static str) -> Scenario {
@@ -408,6 +1139,39 @@ fn free_motion(name: &'static str) -> Scenario {
     )
 }
 
+fn free_roam(name: &'static str) -> Scenario {
+    Scenario::base(
+        name,
+        16.0,
+        Profile::new(&[
+            (0.0, 0.0, 0.0),
+            (0.5, 0.0, 0.0),
+            (1.2, 0.8, 0.0),
+            (2.5, 0.8, 0.0),
+            (3.0, 0.8, -1.0),
+            (4.0, 0.8, -1.0),
+            (4.6, 0.2, 0.8),
+            (5.6, 0.2, 0.8),
+            (6.0, 0.0, 0.0),
+            (6.4, 0.0, -2.5),
+            (7.6, 0.0, -2.5),
+            (8.0, 0.0, 0.0),
+            (8.3, 0.0, 0.0),
+            (9.0, -0.5, 0.0),
+            (9.8, -0.5, -0.6),
+            (10.4, 0.0, 0.0),
+            (11.0, 0.5, 0.4),
+            (12.5, 0.5, 0.4),
+            (13.0, 0.0, 0.0),
+            (13.4, 0.0, 1.2),
+            (14.2, 0.0, 0.0),
+        ]),
+        vec![],
+    )
+    .with_robot(Robot::worn())
+    .lossy()
+}
+
 fn two_objects(name: &'static str) -> Scenario {
     Scenario::base(
         name,
@@ -416,35 +1180,24 @@ fn two_objects(name: &'static str) -> Scenario {
         vec![
             ObjectPlan {
                 lift_t_s: Some(8.0),
+                width_m: 0.16,
                 ..object(0.10, 4.0)
             },
-            ObjectPlan {
-                mass_kg: 4.0,
-                floor_mu: 0.35,
-                ..object(0.28, 11.0)
-            },
+            boxed(0.28, 11.0, 4.0, 0.35, 0.1, 0.2),
         ],
     )
+    .with_robot(Robot::worn())
 }
 
 fn coarse_encoder(name: &'static str) -> Scenario {
-    let mut s = straight(name, 0.25);
-    for w in [
-        &mut s.truth.left,
-        &mut s.truth.right,
-        &mut s.nominal.left,
-        &mut s.nominal.right,
-    ] {
-        w.counts_per_rev = 1024;
-    }
+    let mut s = straight(name, 0.25).with_robot(Robot::coarse()).lossy();
     s.stream.current_noise_ma = 30.0;
-    s.stream.corrupt_prob = 0.0005;
     s
 }
 
 fn mismatch(name: &'static str) -> Scenario {
     let v = 0.3;
-    let mut s = Scenario::base(
+    Scenario::base(
         name,
         17.0,
         Profile::new(&[
@@ -462,27 +1215,28 @@ fn mismatch(name: &'static str) -> Scenario {
             (15.8, 0.0, 0.0),
         ]),
         vec![object(0.12, 6.0)],
-    );
-    let t = &mut s.truth;
-    t.mass_kg *= 0.92;
-    t.yaw_inertia_kg_m2 *= 1.20;
-    t.left.inertia_kg_m2 *= 1.12;
-    t.right.inertia_kg_m2 *= 1.08;
-    t.left.coulomb_nm *= 1.15;
-    t.right.coulomb_nm *= 0.90;
-    t.left.viscous_nm_s *= 1.10;
-    t.right.viscous_nm_s *= 0.85;
-    s.stream.corrupt_prob = 0.0005;
-    s
+    )
+    .with_robot(Robot::worn())
+    .lossy()
 }
 
 fn wrap(name: &'static str) -> Scenario {
-    let mut s = straight(name, 0.22);
+    let mut s = straight(name, 0.22).with_robot(Robot::ideal()).lossy();
     s.stream.seq_start = u32::MAX - 1999; // wraps after 2 s
     s.stream.t_us_start = Some(u32::MAX - 2_999_999); // wraps at 3 s
                                                       // About 13 000 counts per metre: both wrap during the push (≈ 6 s).
     s.stream.enc_start = Some((i32::MAX - 18_000, i32::MAX - 21_000));
-    s.stream.corrupt_prob = 0.0005;
+    s
+}
+
+fn arc_3m_wrap(name: &'static str) -> Scenario {
+    let mut s = arc(name, 0.25, 3.0, boxed(0.24, 5.0, 3.0, 0.4, 0.2, 0.24))
+        .with_robot(Robot::worn())
+        .lossy();
+    s.stream.seq_start = u32::MAX - 7999; // wraps at 8 s
+    s.stream.t_us_start = Some(u32::MAX - 8_999_999); // wraps at 9 s
+                                                      // ≈ 1.44 m driven by 7 s (13 000 counts/m): the encoders wrap at about 6.9 s and 7.4 s.
+    s.stream.enc_start = Some((i32::MAX - 17_500, i32::MAX - 19_500));
     s
 }
 
@@ -510,7 +1264,7 @@ fn demo(name: &'static str) -> Scenario {
             (19.0, v, 0.0),
             (20.0, 0.0, 0.0),
             (20.3, 0.0, 0.0),
-            (21.0, -0.15, 0.0),
+            (21.0, -0.3, 0.0),
             (21.8, 0.0, 0.0),
             (22.0, 0.0, 0.0),
             (22.5, 0.0, 0.8),
@@ -524,116 +1278,180 @@ fn demo(name: &'static str) -> Scenario {
             (31.5, -0.15, 0.0),
             (32.3, 0.0, 0.0),
         ]),
-        vec![
-            object(0.14, 9.0),
-            ObjectPlan {
-                mass_kg: 5.0,
-                floor_mu: 0.45,
-                ..object(0.27, 26.5)
-            },
-        ],
-    );
+        vec![object(0.14, 9.0), boxed(0.27, 26.5, 5.0, 0.45, 0.15, 0.2)],
+    )
+    .with_robot(Robot::worn());
     s.stream.corrupt_prob = 0.0003;
     s
 }
 
+/// The field robot: left turn in free motion, a straight push at 0.13 m from 4.5 s that goes
+/// into a right R = 1.5 m arc while pushing, a stop on the arc, back-off (release), 18 s.
+fn realistic(name: &'static str) -> Scenario {
+    let v = 0.3;
+    let w = -v / 1.5;
+    Scenario::base(
+        name,
+        18.0,
+        Profile::new(&[
+            (0.0, 0.0, 0.0),
+            (0.5, 0.0, 0.0),
+            (1.5, v, 0.0),
+            (2.0, v, 0.0),
+            (2.4, v, 0.8),
+            (2.8, v, 0.8),
+            (3.2, v, 0.0),
+            (8.5, v, 0.0),
+            (9.5, v, w),
+            (13.0, v, w),
+            (14.0, 0.0, 0.0),
+            (14.3, 0.0, 0.0),
+            (15.0, -0.1, 0.0),
+            (15.8, 0.0, 0.0),
+        ]),
+        vec![object(0.13, 4.5)],
+    )
+    .with_robot(Robot::field())
+    .lossy()
+}
+
+/// The calibration manoeuvre (`turns`: also turns in place and arcs): rest; forward at 0.1,
+/// 0.3, 0.6 and 0.2 m/s with accelerations up to ≈ 2 m/s² and a hard brake; the same
+/// backwards; turns in place at ±1, ±3 and ±0.5 rad/s with yaw accelerations up to
+/// ≈ 12 rad/s²; arcs forward and backward to both sides; pivots about either standing wheel,
+/// forward and back. 50 s with turns, 18 s without.
+pub fn calibration_profile(turns: bool) -> Profile {
+    let mut keys = vec![
+        (0.0, 0.0, 0.0),
+        (1.0, 0.0, 0.0),
+        (2.0, 0.1, 0.0),
+        (3.5, 0.1, 0.0),
+        (4.0, 0.3, 0.0),
+        (5.5, 0.3, 0.0),
+        (5.9, 0.6, 0.0),
+        (7.0, 0.6, 0.0),
+        (7.3, 0.2, 0.0),
+        (8.3, 0.2, 0.0),
+        (8.8, 0.0, 0.0),
+        (9.5, 0.0, 0.0),
+        (10.5, -0.1, 0.0),
+        (12.0, -0.1, 0.0),
+        (12.5, -0.3, 0.0),
+        (14.0, -0.3, 0.0),
+        (14.4, -0.6, 0.0),
+        (15.5, -0.6, 0.0),
+        (15.8, -0.2, 0.0),
+        (16.8, -0.2, 0.0),
+        (17.3, 0.0, 0.0),
+        (18.0, 0.0, 0.0),
+    ];
+    if turns {
+        keys.extend_from_slice(&[
+            (18.5, 0.0, 1.0),
+            (20.0, 0.0, 1.0),
+            (20.5, 0.0, 3.0),
+            (21.5, 0.0, 3.0),
+            (21.8, 0.0, 0.5),
+            (22.8, 0.0, 0.5),
+            (23.3, 0.0, 0.0),
+            (24.0, 0.0, 0.0),
+            (24.5, 0.0, -1.0),
+            (26.0, 0.0, -1.0),
+            (26.5, 0.0, -3.0),
+            (27.5, 0.0, -3.0),
+            (27.8, 0.0, -0.5),
+            (28.8, 0.0, -0.5),
+            (29.3, 0.0, 0.0),
+            (30.0, 0.0, 0.0),
+            (31.0, 0.4, 1.2),
+            (32.5, 0.4, 1.2),
+            (33.0, 0.4, -1.2),
+            (34.5, 0.4, -1.2),
+            (35.0, 0.0, 0.0),
+            (35.5, 0.0, 0.0),
+            (36.5, -0.3, 0.8),
+            (38.0, -0.3, 0.8),
+            (38.5, -0.3, -0.8),
+            (40.0, -0.3, -0.8),
+            (40.5, 0.0, 0.0),
+            (41.0, 0.0, 0.0),
+            // Pivots about one standing wheel, forward and back, both sides: the wheels'
+            // coupling (the off-diagonal of M_w) is all the standing wheel feels.
+            (41.4, 0.3, 1.6),
+            (42.2, 0.3, 1.6),
+            (42.5, 0.0, 0.0),
+            (43.0, 0.0, 0.0),
+            (43.4, 0.3, -1.6),
+            (44.2, 0.3, -1.6),
+            (44.5, 0.0, 0.0),
+            (45.0, 0.0, 0.0),
+            (45.4, -0.3, -1.6),
+            (46.2, -0.3, -1.6),
+            (46.5, 0.0, 0.0),
+            (47.0, 0.0, 0.0),
+            (47.4, -0.3, 1.6),
+            (48.2, -0.3, 1.6),
+            (48.5, 0.0, 0.0),
+            (50.0, 0.0, 0.0),
+        ]);
+    }
+    Profile::new(&keys)
+}
+
+fn calibration_run(name: &'static str, robot: Robot, turns: bool) -> Scenario {
+    let duration_s = if turns { 50.0 } else { 18.0 };
+    Scenario::base(name, duration_s, calibration_profile(turns), vec![])
+        .with_robot(robot)
+        .lossy()
+}
+
 impl Scenario {
+    /// A scenario on the ideal robot with the default bumper and stream.
     pub(crate) fn base(
         name: &'static str,
         duration_s: f64,
         profile: Profile,
         objects: Vec<ObjectPlan>,
     ) -> Self {
+        let robot = Robot::ideal();
         Self {
             name,
             duration_s,
             profile,
             objects,
-            truth: RobotParams::reference(),
-            nominal: RobotParams::reference(),
+            robot: robot.name,
+            truth: robot.truth(),
+            nominal: robot.nominal,
+            realism: robot.realism,
+            contact: ContactParams::default(),
             stream: StreamNoise::default(),
             substeps: 20,
-            realism: None,
         }
+    }
+
+    /// The same scenario driven by `robot`.
+    pub fn with_robot(mut self, robot: Robot) -> Self {
+        self.robot = robot.name;
+        self.truth = robot.truth();
+        self.nominal = robot.nominal;
+        self.realism = robot.realism;
+        self
+    }
+
+    /// The same scenario with ≈ 0.05 % of its sample lines corrupted.
+    fn lossy(mut self) -> Self {
+        self.stream.corrupt_prob = 0.0005;
+        self
     }
 
     /// The scenario called `name`, if there is one (see [`REGISTRY`]).
     pub fn by_name(name: &str) -> Option<Self> {
-        REGISTRY
-            .iter()
-            .find(|e| e.name == name)
-            .map(|e| (e.build)(e.name))
+        Self::entry(name).map(|e| (e.build)(e.name))
     }
 
-    /// The `realistic` scenario: a real MBED robot's imperfections on a mismatched robot.
-    ///
-    /// Left turn in free motion, a straight push at 0.13 m from 4.5 s that goes into a right
-    /// R = 1.5 m arc while pushing, a stop on the arc, back-off (release), 18 s.
-    fn realistic(name: &'static str) -> Self {
-        let v = 0.3;
-        let w = -v / 1.5;
-        let mut s = Self::base(
-            name,
-            18.0,
-            Profile::new(&[
-                (0.0, 0.0, 0.0),
-                (0.5, 0.0, 0.0),
-                (1.5, v, 0.0),
-                (2.0, v, 0.0),
-                (2.4, v, 0.8),
-                (2.8, v, 0.8),
-                (3.2, v, 0.0),
-                (8.5, v, 0.0),
-                (9.5, v, w),
-                (13.0, v, w),
-                (14.0, 0.0, 0.0),
-                (14.3, 0.0, 0.0),
-                (15.0, -0.1, 0.0),
-                (15.8, 0.0, 0.0),
-            ]),
-            vec![object(0.13, 4.5)],
-        );
-        let t = &mut s.truth;
-        t.mass_kg *= 1.10;
-        t.yaw_inertia_kg_m2 *= 0.85;
-        t.left.inertia_kg_m2 *= 1.15;
-        t.right.inertia_kg_m2 *= 0.92;
-        t.left.coulomb_nm *= 1.20;
-        t.right.coulomb_nm *= 0.88;
-        t.left.viscous_nm_s *= 0.90;
-        t.right.viscous_nm_s *= 1.18;
-        t.left.torque_constant_nm_per_a *= 1.03;
-        t.right.torque_constant_nm_per_a *= 0.98;
-        let drive = |ripple_phase_rad: f64, detent_rad: f64| WheelImperfections {
-            cycles_per_rev: 24.0,
-            ripple_fraction: 0.02,
-            ripple_phase_rad,
-            cogging_nm: 0.01,
-            detent_rad,
-            rolling_nm: 0.02,
-        };
-        s.realism = Some(Realism {
-            sensor_left: CurrentSensor {
-                offset_ma: 6.0,
-                gain: 1.015,
-            },
-            sensor_right: CurrentSensor {
-                offset_ma: -4.0,
-                gain: 0.988,
-            },
-            plant: Imperfections {
-                left: drive(0.9, 0.011),
-                right: drive(2.4, 0.037),
-                floor: FloorNoise {
-                    seed: 0,
-                    wheel_knot_m: 0.05,
-                    object_cell_m: 0.10,
-                    object_mu_fraction: 0.10,
-                },
-            },
-        });
-        s.stream.corrupt_prob = 0.0005;
-        s
+    /// The registry entry called `name`.
+    pub fn entry(name: &str) -> Option<&'static ScenarioEntry> {
+        REGISTRY.iter().find(|e| e.name == name)
     }
 
     /// Lateral body coordinate `y_c = W/2 − from_left`, m.
@@ -641,8 +1459,9 @@ impl Scenario {
         0.5 * self.truth.track_width_m - plan.from_left_m
     }
 
-    /// The objects placed in the world: at rest where the nominal path's bumper point
-    /// `(d, y_c)` is at each object's contact time.
+    /// The boxes placed in the world, at rest: the centre line of the rear face where the
+    /// nominal path's bumper point `(d, y_c)` is at each box's contact time, the centre the
+    /// half-depth ahead (a box turned by its yaw offset touches with its rear-most corner).
     pub fn placed_objects(&self) -> Vec<ObjectSpec> {
         self.objects
             .iter()
@@ -650,13 +1469,21 @@ impl Scenario {
                 let (x, y, h) = self.profile.pose_at(plan.contact_t_s);
                 let lateral_m = self.lateral_m(plan);
                 let d = self.truth.bumper_offset_m;
+                let (a, b) = (plan.depth_m, 0.5 * plan.width_m);
+                let psi = plan.yaw_offset_rad;
+                let ahead = d + a * psi.cos().abs() + b * psi.sin().abs();
                 let (s, c) = h.sin_cos();
                 ObjectSpec {
                     mass_kg: plan.mass_kg,
                     floor_mu: plan.floor_mu,
-                    lateral_m,
-                    world_x_m: x + c * d - s * lateral_m,
-                    world_y_m: y + s * d + c * lateral_m,
+                    half_depth_m: a,
+                    half_width_m: b,
+                    yaw_inertia_kg_m2: plan.yaw_inertia_kg_m2.unwrap_or_else(|| {
+                        ObjectSpec::uniform_box_inertia_kg_m2(plan.mass_kg, a, b)
+                    }),
+                    world_x_m: x + c * ahead - s * lateral_m,
+                    world_y_m: y + s * ahead + c * lateral_m,
+                    heading_rad: h + psi,
                 }
             })
             .collect()
@@ -676,21 +1503,148 @@ mod tests {
             assert!(!entry.about.is_empty(), "{name} says what it is for");
             let s = Scenario::by_name(name).expect(name);
             assert_eq!(s.name, name);
+            assert_eq!(s.robot, entry.robot, "{name}: the entry names its robot");
             assert_eq!(
                 s.profile.at(0.0),
                 (0.0, 0.0, 0.0, 0.0),
                 "{name} starts at rest"
             );
-            assert!(s.duration_s >= 8.0 && s.duration_s <= 35.0, "{name} length");
+            assert!(s.duration_s >= 8.0 && s.duration_s <= 50.0, "{name} length");
             for o in &s.objects {
                 assert!(
                     o.contact_t_s >= 3.0,
                     "{name}: free motion before the first contact"
                 );
                 assert!(o.from_left_m > 0.0 && o.from_left_m < s.truth.track_width_m);
+                assert!(
+                    (0.05..=0.3).contains(&o.depth_m),
+                    "{name}: box half-depth {}",
+                    o.depth_m
+                );
             }
+            assert!(s.realism.current_read_age_s <= 0.001);
         }
         assert!(Scenario::by_name("nope").is_none());
+    }
+
+    #[test]
+    fn every_pushing_robot_has_a_calibration_run_of_the_same_true_robot() {
+        for entry in REGISTRY {
+            let s = Scenario::by_name(entry.name).expect("builds");
+            match entry.set {
+                ScenarioSet::Calibration => {
+                    assert!(s.objects.is_empty(), "{}: free motion", entry.name);
+                    assert!(entry.calibration.is_none());
+                }
+                _ if s.objects.is_empty() => {}
+                _ => {
+                    let cal = entry.calibration.expect("a calibration run");
+                    let c = Scenario::by_name(cal).expect("the calibration run exists");
+                    assert_eq!(
+                        Scenario::entry(cal).map(|e| e.set),
+                        Some(ScenarioSet::Calibration),
+                        "{cal}"
+                    );
+                    assert_eq!(c.robot, s.robot, "{}: {cal}", entry.name);
+                    assert_eq!(c.truth, s.truth, "{}: same true robot", entry.name);
+                    assert_eq!(c.nominal, s.nominal, "{}: same config", entry.name);
+                    assert_eq!(c.realism, s.realism, "{}: same knobs", entry.name);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_held_out_scenario_has_a_tuning_sibling_with_other_geometry() {
+        let held: Vec<_> = REGISTRY
+            .iter()
+            .filter(|e| e.set == ScenarioSet::HeldOut)
+            .collect();
+        assert!(held.len() >= 10, "{} held out", held.len());
+        for h in held {
+            let hs = Scenario::by_name(h.name).expect("builds");
+            let siblings: Vec<_> = REGISTRY
+                .iter()
+                .filter(|e| e.set == ScenarioSet::Tuning && e.kind == h.kind)
+                .collect();
+            assert!(!siblings.is_empty(), "{}: no tuning sibling", h.name);
+            for t in siblings {
+                let ts = Scenario::by_name(t.name).expect("builds");
+                assert!(
+                    ts.objects != hs.objects || ts.profile != hs.profile,
+                    "{} and {} are the same geometry",
+                    h.name,
+                    t.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn most_scenarios_are_mismatched_and_the_controls_are_ideal() {
+        let ideal: Vec<_> = REGISTRY
+            .iter()
+            .filter(|e| e.set != ScenarioSet::Calibration)
+            .filter(|e| Scenario::by_name(e.name).is_some_and(|s| s.truth == s.nominal))
+            .map(|e| e.name)
+            .collect();
+        let total = REGISTRY
+            .iter()
+            .filter(|e| e.set != ScenarioSet::Calibration)
+            .count();
+        assert!(
+            ideal.len() * 4 < total,
+            "{} of {total} ideal: {ideal:?}",
+            ideal.len()
+        );
+        for name in ideal {
+            let e = Scenario::entry(name).expect("entry");
+            assert!(e.about.starts_with("control"), "{name} is a control");
+            assert_eq!(e.set, ScenarioSet::Tuning, "{name}: controls are tuning");
+        }
+    }
+
+    #[test]
+    fn robots_are_off_by_what_they_say() {
+        let ratios = |r: &Robot| {
+            let (t, n) = (r.truth(), r.nominal.clone());
+            [
+                t.yaw_inertia_kg_m2 / n.yaw_inertia_kg_m2,
+                t.left.inertia_kg_m2 / n.left.inertia_kg_m2,
+                t.right.inertia_kg_m2 / n.right.inertia_kg_m2,
+                t.left.coulomb_nm / n.left.coulomb_nm,
+                t.right.coulomb_nm / n.right.coulomb_nm,
+                t.left.viscous_nm_s / n.left.viscous_nm_s,
+                t.right.viscous_nm_s / n.right.viscous_nm_s,
+            ]
+        };
+        for r in ratios(&Robot::worn()) {
+            assert!(
+                (0.15 - 1e-9..=0.30 + 1e-9).contains(&(r - 1.0).abs()),
+                "{r}"
+            );
+        }
+        for r in ratios(&Robot::field()) {
+            assert!(
+                (0.25 - 1e-9..=0.50 + 1e-9).contains(&(r - 1.0).abs()),
+                "{r}"
+            );
+        }
+        let kt = Robot::kt().truth();
+        let n = RobotParams::reference();
+        let (kl, kr) = (
+            kt.left.torque_constant_nm_per_a / n.left.torque_constant_nm_per_a,
+            kt.right.torque_constant_nm_per_a / n.right.torque_constant_nm_per_a,
+        );
+        assert!((0.03..=0.05).contains(&(kl - 1.0).abs()) && kl > 1.0);
+        assert!((0.03..=0.05).contains(&(kr - 1.0).abs()) && kr < 1.0);
+        assert!(Robot::ideal().realism.is_ideal());
+        assert!(Robot::ideal().realism.imperfections().is_none());
+        let f = Robot::field().realism;
+        let imp = f.imperfections().expect("field imperfections");
+        assert!(imp.caster.is_some() && imp.floor.is_some());
+        assert!(imp.left.gear_loss_fraction > 0.0 && imp.right.stiction.breakaway_nm > 0.0);
+        assert!(f.current_read_age_s > 0.0 && f.left.sensor.offset_ma != 0.0);
     }
 
     #[test]
@@ -706,5 +1660,22 @@ mod tests {
         let (v1, ..) = s.profile.at(t + h);
         let (_, _, a, _) = s.profile.at(t);
         assert!(((v1 - v0) / (2.0 * h) - a).abs() < 1e-5);
+    }
+
+    #[test]
+    fn the_straight_calibration_never_turns_and_the_full_one_turns_both_ways() {
+        let straight = calibration_profile(false);
+        let full = calibration_profile(true);
+        let (mut max_w, mut min_w) = (0.0f64, 0.0f64);
+        for k in 0..50_000 {
+            let t = k as f64 * 1e-3;
+            assert_eq!(straight.at(t).1, 0.0);
+            let (v, w, ..) = full.at(t);
+            if v == 0.0 {
+                max_w = max_w.max(w);
+                min_w = min_w.min(w);
+            }
+        }
+        assert!(max_w >= 3.0 && min_w <= -3.0, "turns in place both ways");
     }
 }

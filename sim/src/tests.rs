@@ -132,6 +132,9 @@ fn arcs_follow_their_radius() {
 
 #[test]
 fn steady_straight_push_force_is_mu_m_g_at_the_true_point() {
+    // The box's centre of pressure sits under its centre line. The speed loop's yaw jitter
+    // (a few mrad/s at ≈ 10 Hz) makes the box's inertia and floor torque rock it on its two
+    // corners, which moves the centre of pressure by a few mm; on average it is exact.
     for (name, from_left_m) in [("straight_center", 0.1875), ("straight_paper", 0.215)] {
         let (out, _) = run(name, SEED);
         let w = window(&out, 7.0, 11.0);
@@ -142,13 +145,16 @@ fn steady_straight_push_force_is_mu_m_g_at_the_true_point() {
             (f / want_n - 1.0).abs() < 0.02,
             "{name}: force {f} vs {want_n}"
         );
+        let x = mean(w.iter().filter_map(|o| o.truth.from_left_m));
+        assert!((x - from_left_m).abs() < 5e-4, "{name}: mean from_left {x}");
         for o in &w {
             let x = o.truth.from_left_m.expect("position in contact");
-            assert!((x - from_left_m).abs() < 1e-3, "{name}: from_left {x}");
+            assert!((x - from_left_m).abs() < 5e-3, "{name}: from_left {x}");
             assert!(
                 o.detail.force_y_n.abs() < 0.05 * want_n,
                 "no lateral force when straight"
             );
+            assert!(!o.detail.sliding, "{name}: the bumper holds the box");
         }
     }
 }
@@ -178,29 +184,67 @@ fn contact_onset_is_a_force_transient() {
     );
 }
 
+/// The quasi-static force of a box held on the bumper while the robot turns, on the robot,
+/// body frame: floor friction `μ·m·g` against the velocity `u` of the box's centre (reduced by
+/// the limit surface's rotation share `|u|/√(|u|² + ρ²ω²)`) plus the centripetal inertia `m·ω×u`.
+fn held_box_force(m: f64, mu_g: f64, rho: f64, v: f64, w: f64, centre: (f64, f64)) -> (f64, f64) {
+    let u = (v - w * centre.1, w * centre.0);
+    let speed = u.0.hypot(u.1);
+    let fric = m * mu_g / (speed * speed + rho * rho * w * w).sqrt();
+    // Force on the box = m·a + friction; on the robot the opposite.
+    let on_box = (-m * w * u.1 + fric * u.0, m * w * u.0 + fric * u.1);
+    (-on_box.0, -on_box.1)
+}
+
 #[test]
-fn object_friction_on_curves_pushes_sideways_as_physics_predicts() {
-    // docs/physics.md §2: the object's friction opposes the velocity of its centre, which on a curve
-    // has the lateral part ω·d in the body frame. The force on the robot then has
-    // f_y/F = −ω·d/|v_p|, and eq. (7) on its torques would read x̂ = x_c − d·f_y/F.
-    for name in ["arc_1m", "arc_2m"] {
-        let (out, sim) = run(name, SEED);
+fn a_box_with_depth_on_an_arc_pushes_sideways_as_physics_predicts() {
+    // docs/physics.md §2: the box's floor friction opposes the velocity of its centre, a distance
+    // a ahead of the contact, which on a curve moves sideways at ω·(d + a): f_y/F ≈
+    // ω·(d + a)/(v − ω·y_c), plus the box's inertia m·v·ω. Checked per sample against the
+    // quasi-static balance at the box's actual centre (its limit-surface share included),
+    // within 2 % on the mean: what is left is the controller's speed ripple and the box's own
+    // small oscillation on the bumper springs. The physics.md approximation (contact y_c in
+    // place of the centre's) is checked within 10 %.
+    let mut seen_depths = Vec::new();
+    for name in [
+        "arc_1m",
+        "arc_2m",
+        "arc_1m2_box10",
+        "arc_2m_box30",
+        "arc_2m5_box30",
+    ] {
+        let mut sim = Simulator::new(name, SEED).expect("scenario");
         let d = sim.scenario().truth.bumper_offset_m;
         let half = 0.5 * sim.scenario().truth.track_width_m;
         let plan = sim.scenario().objects[0];
-        let (m, mu_g) = (plan.mass_kg, plan.floor_mu * plant::GRAVITY_M_S2);
-        let (mut got_sum, mut want_sum, mut n) = (0.0, 0.0, 0.0);
-        for o in window(&out, 7.0, 11.0) {
-            let x_c = o.truth.from_left_m.expect("in contact");
-            let y_c = half - x_c;
-            let w = o.detail.omega_rad_s;
-            // Velocity of the object's centre (held at the bumper point), body frame.
-            let (vx, vy) = (o.detail.v_m_s - w * y_c, w * d);
-            let speed = vx.hypot(vy);
-            // Force on the robot = −(floor friction + centripetal inertia of the object).
-            let want_fy = -(m * w * vx + m * mu_g * vy / speed);
-            got_sum += o.detail.force_y_n;
-            want_sum += want_fy;
+        let spec = sim.scenario().placed_objects()[0].clone();
+        let rho = spec.pressure_radius_m();
+        let (m, mu_g, a) = (
+            plan.mass_kg,
+            plan.floor_mu * plant::GRAVITY_M_S2,
+            plan.depth_m,
+        );
+        let (mut got, mut want, mut approx, mut n) = (0.0, 0.0, 0.0, 0.0);
+        while let Some(o) = sim.next_sample() {
+            if o.truth.t_s < 7.0 || o.truth.t_s > 11.0 {
+                continue;
+            }
+            assert!(o.truth.in_contact, "{name} pushes along the arc");
+            assert!(!o.detail.sliding, "{name}: the bumper holds the box");
+            assert_eq!(
+                o.truth.object_depth_m,
+                Some(a),
+                "{name}: truth has the depth"
+            );
+            let (v, w) = (o.detail.v_m_s, o.detail.omega_rad_s);
+            let centre = o.detail.object_centre_body_m.expect("a box");
+            let (fx, fy) = held_box_force(m, mu_g, rho, v, w, centre);
+            let f = o.truth.force_n;
+            got += o.detail.force_y_n / f;
+            want += fy / fx.hypot(fy);
+            // physics.md: friction share ω(d + a)/(v − ω·y_c), inertia m·v·ω over μ·m·g.
+            let y_c = half - o.truth.from_left_m.expect("in contact");
+            approx += -(w * (d + a) / (v - w * y_c) + v * w / mu_g);
             n += 1.0;
             assert_eq!(
                 o.detail.force_y_n.signum(),
@@ -208,23 +252,72 @@ fn object_friction_on_curves_pushes_sideways_as_physics_predicts() {
                 "{name}: lateral force against the turn at {}",
                 o.truth.t_s
             );
-            // Eq. (7) on the true wheel reaction torques is biased by −d·f_y/F, towards the
-            // outside of the turn.
-            let (fx, fy) = (o.detail.force_x_n, o.detail.force_y_n);
-            let m_z = d * fy - y_c * fx;
+            // Eq. (7) on the true wheel reaction torques reads x_c − d·f_y/F.
+            let (fx, fy, m_z) = (o.detail.force_x_n, o.detail.force_y_n, o.detail.moment_z_nm);
+            let x_c = o.truth.from_left_m.expect("in contact");
             let tau_r = -(fx / 2.0 + m_z / (2.0 * half));
             let tau_l = -(fx / 2.0 - m_z / (2.0 * half));
             let x_hat = tau_r * 2.0 * half / (tau_l + tau_r);
-            assert!(((x_hat - x_c) - (-d * fy / -fx)).abs() < 1e-9);
-            assert_eq!((x_hat - x_c).signum(), w.signum());
+            assert!(((x_hat - x_c) - (-d * fy / -fx)).abs() < 1e-6, "{name}");
         }
-        let (got, want) = (got_sum / n, want_sum / n);
+        let (got, want, approx) = (got / n, want / n, approx / n);
         assert!(
-            (got / want - 1.0).abs() < 0.05,
-            "{name}: mean f_y {got} N vs {want} N"
+            (got / want - 1.0).abs() < 0.02,
+            "{name}: mean f_y/F {got} vs {want}"
         );
-        // The friction part alone is the bulk of it (d/R ≈ 0.2 or 0.1 of the push force).
-        assert!(got.abs() > 0.08 * m * mu_g, "{name}: f_y {got}");
+        assert!(
+            (got / approx - 1.0).abs() < 0.10,
+            "{name}: mean f_y/F {got} vs physics.md's {approx}"
+        );
+        seen_depths.push((a, got.abs()));
+    }
+    // Deeper boxes on the same arc push harder sideways: arc_2m (a 0.15) vs arc_2m_box30 (a 0.3).
+    let (a1, f1) = seen_depths[1];
+    let (a2, f2) = seen_depths[3];
+    assert!(
+        a2 > a1 && f2 > f1 * 1.2,
+        "depth {a1}: {f1}, depth {a2}: {f2}"
+    );
+}
+
+#[test]
+fn the_contact_point_is_where_the_box_balances_its_moments() {
+    // A square box pushed flush along an arc: its centre of pressure on the bumper is not under
+    // its centre. The lateral force T acts at the face, a behind the centre, and the floor
+    // resists the box's rotation with τ_f, so the normal force N must act at
+    // y_p = y_o + (τ_f − a·T)/N (yaw inertia aside: ω is constant). That is where the truth
+    // puts the contact, within 1 mm (what the box's small rocking on its corner springs
+    // leaves).
+    for name in ["arc_2m_box30", "arc_1m2_box10"] {
+        let mut sim = Simulator::new(name, SEED).expect("scenario");
+        let half = 0.5 * sim.scenario().truth.track_width_m;
+        let plan = sim.scenario().objects[0];
+        let spec = sim.scenario().placed_objects()[0].clone();
+        let rho = spec.pressure_radius_m();
+        let mu_g = plan.floor_mu * plant::GRAVITY_M_S2;
+        let (mut shift, mut want, mut n) = (0.0, 0.0, 0.0);
+        while let Some(o) = sim.next_sample() {
+            if o.truth.t_s < 7.0 || o.truth.t_s > 11.0 {
+                continue;
+            }
+            let centre = o.detail.object_centre_body_m.expect("a box");
+            let y_p = half - o.truth.from_left_m.expect("in contact");
+            let (v, w) = (o.detail.v_m_s, o.detail.omega_rad_s);
+            let u = (v - w * centre.1, w * centre.0);
+            let s = (u.0 * u.0 + u.1 * u.1 + rho * rho * w * w).sqrt();
+            let tau_f = -plan.mass_kg * mu_g * rho * rho * w / s;
+            let (t, nn) = (-o.detail.force_y_n, -o.detail.force_x_n);
+            let a = centre.0 - sim.plant().params().bumper_offset_m;
+            shift += y_p - centre.1;
+            want += (tau_f - a * t) / nn;
+            n += 1.0;
+        }
+        let (shift, want) = (shift / n, want / n);
+        assert!(
+            (shift - want).abs() < 1e-3,
+            "{name}: centre of pressure {shift} m from the centre line, balance says {want}"
+        );
+        assert!(shift.abs() > 0.01, "{name}: the shift is real: {shift} m");
     }
 }
 
@@ -351,9 +444,10 @@ fn two_objects_are_pushed_released_and_pushed() {
     let (out, sim) = run("two_objects", SEED);
     let c = sim.contacts();
     assert_eq!(c.len(), 2, "{c:?}");
-    // The first contact is exact; the onset's yaw kick shifts the path a few mm before the second.
-    assert!((c[0].from_left_m - 0.10).abs() < 1e-3, "{:?}", c[0]);
-    assert!((c[1].from_left_m - 0.28).abs() < 0.01, "{:?}", c[1]);
+    // The first contact is exact; the onset's yaw kick and the worn robot's tracking shift the
+    // path about a centimetre before the second.
+    assert!((c[0].from_left_m - 0.10).abs() < 2e-3, "{:?}", c[0]);
+    assert!((c[1].from_left_m - 0.28).abs() < 0.015, "{:?}", c[1]);
     assert!(
         (c[0].end_t_s - 8.0).abs() < 0.01,
         "released by lifting at 8 s: {}",
@@ -391,21 +485,71 @@ fn free_motion_is_never_in_contact_but_moves_hard() {
 
 #[test]
 fn every_scenario_meets_its_objects_where_planned() {
-    for name in scenario_names() {
-        let (out, sim) = run(name, SEED);
+    use scenario::ScenarioKind as K;
+    for entry in scenario::REGISTRY {
+        let name = entry.name;
+        let mut sim = Simulator::new(name, SEED).expect("scenario");
         let plans = sim.scenario().objects.clone();
+        let half = 0.5 * sim.scenario().truth.track_width_m;
+        let h = sim.scenario().contact.bumper_half_width_m;
+        let mut onset_centre: Vec<Option<f64>> = vec![None; plans.len()];
+        let mut out = Vec::new();
+        while let Some(o) = sim.next_sample() {
+            if let Some(i) = o.detail.object {
+                // The box's centre at its onset is where it was placed (plus the few mm the
+                // true path strays from the nominal one).
+                if onset_centre[i].is_none() {
+                    onset_centre[i] = o.detail.object_centre_body_m.map(|c| c.1);
+                }
+                // The face that touches stays on the bumper: no corner in contact is beyond
+                // its ends, and the box's rear corners are on it.
+                let obj = &sim.plant().objects[i];
+                for c in obj.corners.iter().filter(|c| c.active) {
+                    assert!(c.body_m[1].abs() <= h, "{name}: corner off the bumper");
+                }
+                let mut xs: Vec<[f64; 2]> = obj.corners.iter().map(|c| c.body_m).collect();
+                xs.sort_by(|a, b| a[0].total_cmp(&b[0]));
+                assert!(
+                    xs[..2].iter().all(|c| c[1].abs() <= h),
+                    "{name}: the box hangs over the bumper's end at {}",
+                    o.truth.t_s
+                );
+            }
+            out.push(o);
+        }
         let c = sim.contacts();
         assert_eq!(c.len(), plans.len(), "{name}: {c:?}");
-        for (iv, plan) in c.iter().zip(&plans) {
+        for ((iv, plan), centre) in c.iter().zip(&plans).zip(&onset_centre) {
+            let want_y = half - plan.from_left_m;
+            let y = centre.expect("a centre at the onset");
             assert!(
-                (iv.from_left_m - plan.from_left_m).abs() < 0.01,
-                "{name}: {iv:?}"
+                (y - want_y).abs() < 0.01,
+                "{name}: centre at {y}, planned {want_y}"
             );
             assert!(
                 (iv.start_t_s - plan.contact_t_s).abs() < 0.1,
                 "{name}: {iv:?}"
             );
             assert!(iv.end_t_s - iv.start_t_s > 2.0, "{name}: a real push");
+            assert_eq!(iv.object_depth_m, plan.depth_m);
+            match entry.kind {
+                K::Slide => assert!(iv.sliding_frac > 0.5, "{name} slides: {iv:?}"),
+                K::Turning => {}
+                _ => {
+                    // Nothing else slides along the bumper (bar the onset's bounce).
+                    assert!(iv.sliding_frac < 0.05, "{name}: {iv:?}");
+                    assert!(iv.slide_max_m_s < 0.01, "{name}: {iv:?}");
+                }
+            }
+            if matches!(
+                entry.kind,
+                K::Straight | K::FieldStraight | K::TorqueConstant
+            ) {
+                assert!(
+                    (iv.from_left_m - plan.from_left_m).abs() < 0.005,
+                    "{name}: {iv:?}"
+                );
+            }
         }
         // Never in contact in the first three seconds (the estimator settles).
         assert!(
@@ -441,19 +585,23 @@ fn mismatch_config_is_nominal_while_the_true_robot_differs() {
     let t = &sim.scenario().truth;
     let n = &sim.scenario().nominal;
     let ratios = [
-        t.mass_kg / n.mass_kg,
         t.yaw_inertia_kg_m2 / n.yaw_inertia_kg_m2,
         t.left.inertia_kg_m2 / n.left.inertia_kg_m2,
+        t.right.inertia_kg_m2 / n.right.inertia_kg_m2,
         t.left.coulomb_nm / n.left.coulomb_nm,
         t.right.coulomb_nm / n.right.coulomb_nm,
     ];
     for r in ratios {
         let off = (r - 1.0).abs();
-        assert!(off > 0.05 - 1e-9 && off < 0.20 + 1e-9, "ratio {r}");
+        assert!(off > 0.15 - 1e-9 && off < 0.30 + 1e-9, "ratio {r}");
     }
     assert!(
         ratios.iter().any(|&r| r < 1.0) && ratios.iter().any(|&r| r > 1.0),
         "mixed signs"
+    );
+    assert_eq!(
+        t.mass_kg, n.mass_kg,
+        "the mass is weighed, so the config has it right"
     );
 }
 
@@ -492,7 +640,7 @@ proptest::proptest! {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The `realistic` scenario, and the promise that adding it left every other scenario unchanged.
+// Recorded figures of every scenario, and the `realistic` scenario (the field robot).
 
 /// Figures of every scenario at seed 7, recorded from this simulator: stream counters (exact:
 /// they depend on the seeded generators only) and physical outcomes (within tolerances, so a
@@ -507,10 +655,10 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         15974,
         26,
         0,
-        3.3001,
+        3.3000,
         0.0000,
         0.0000,
-        &[(0.18750, 11.202)],
+        &[(0.18750, 11.543)],
     ),
     (
         "straight_left",
@@ -518,9 +666,9 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         26,
         0,
         3.3000,
-        0.0190,
-        0.0000,
-        &[(0.08002, 11.225)],
+        0.0202,
+        -0.0000,
+        &[(0.07874, 11.510)],
     ),
     (
         "straight_right",
@@ -528,9 +676,9 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         26,
         0,
         3.3000,
-        -0.0199,
-        0.0000,
-        &[(0.29998, 11.228)],
+        -0.0186,
+        -0.0000,
+        &[(0.30170, 11.519)],
     ),
     (
         "straight_paper",
@@ -539,8 +687,8 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         0,
         3.3000,
         -0.0049,
-        0.0000,
-        &[(0.21499, 11.202)],
+        -0.0000,
+        &[(0.21631, 11.546)],
     ),
     (
         "heavy",
@@ -548,39 +696,89 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         26,
         0,
         2.7374,
-        0.0274,
+        0.0276,
         0.0000,
-        &[(0.14999, 56.485)],
+        &[(0.14827, 57.338)],
     ),
     (
         "arc_1m",
         15974,
         26,
         0,
-        1.1832,
-        1.6701,
+        1.1862,
+        1.6697,
         2.3750,
-        &[(0.16003, 11.120)],
+        &[(0.17919, 11.504)],
     ),
     (
         "arc_2m",
         15974,
         26,
         0,
-        2.2604,
-        -1.1878,
+        2.2649,
+        -1.1823,
         -1.1875,
-        &[(0.23997, 11.124)],
+        &[(0.20534, 11.495)],
+    ),
+    (
+        "arc_1m5_box15",
+        15974,
+        26,
+        0,
+        1.9386,
+        1.4450,
+        1.5835,
+        &[(0.16761, 14.359)],
+    ),
+    (
+        "arc_2m5_box30",
+        15974,
+        26,
+        0,
+        2.7699,
+        -1.3828,
+        -1.1401,
+        &[(0.17081, 11.483)],
     ),
     (
         "s_curve",
         17951,
         42,
         7,
-        3.0678,
-        0.7179,
+        3.0675,
+        0.7191,
+        -0.0000,
+        &[(0.20104, 11.582)],
+    ),
+    (
+        "s_curve_2m_box20",
+        17951,
+        42,
+        7,
+        3.7301,
+        0.7982,
+        -0.0000,
+        &[(0.13970, 15.413)],
+    ),
+    (
+        "slide_1m",
+        15957,
+        36,
+        7,
+        1.1932,
+        -1.6714,
+        -2.3750,
+        &[(0.12428, 11.443)],
+    ),
+    (
+        "tilted_box",
+        15974,
+        26,
+        0,
+        2.7375,
+        -0.0014,
         0.0000,
-        &[(0.20000, 11.311)],
+        &[(0.20914, 11.486)],
     ),
     ("free_motion", 14975, 25, 0, 0.7831, 0.8611, 2.6249, &[]),
     (
@@ -589,9 +787,9 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         35,
         0,
         4.4999,
-        -0.0059,
+        -0.0043,
         0.0000,
-        &[(0.10004, 12.024), (0.28746, 12.824)],
+        &[(0.10093, 12.000), (0.29049, 13.285)],
     ),
     (
         "coarse_encoder",
@@ -600,8 +798,8 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         7,
         3.3002,
         -0.0111,
-        0.0000,
-        &[(0.24993, 11.244)],
+        0.0001,
+        &[(0.25091, 11.558)],
     ),
     (
         "mismatch",
@@ -609,9 +807,9 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         37,
         7,
         3.6641,
-        0.0989,
+        0.0990,
         0.0000,
-        &[(0.12061, 11.140)],
+        &[(0.11892, 11.483)],
     ),
     (
         "wrap",
@@ -619,29 +817,221 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         36,
         7,
         3.3000,
-        -0.0058,
+        -0.0057,
         0.0000,
-        &[(0.21999, 11.202)],
+        &[(0.22133, 11.538)],
     ),
     (
         "demo",
         32947,
         49,
         4,
-        3.9348,
-        2.0229,
-        2.4681,
-        &[(0.14004, 11.336), (0.26477, 20.205)],
+        3.8656,
+        1.9328,
+        2.4679,
+        &[(0.15036, 11.622), (0.26801, 21.145)],
     ),
     (
         "realistic",
         17951,
         42,
         7,
-        3.2339,
-        1.4233,
+        3.2321,
+        1.4288,
         -0.2599,
-        &[(0.13013, 11.346)],
+        &[(0.11534, 11.611)],
+    ),
+    (
+        "field_straight_tuning",
+        15957,
+        36,
+        7,
+        2.7374,
+        -0.0121,
+        0.0000,
+        &[(0.27170, 11.609)],
+    ),
+    (
+        "kt_push_tuning",
+        15974,
+        26,
+        0,
+        2.7375,
+        -0.0091,
+        0.0000,
+        &[(0.24130, 11.537)],
+    ),
+    (
+        "push_left_light",
+        16457,
+        36,
+        7,
+        2.8625,
+        0.0168,
+        -0.0000,
+        &[(0.05894, 9.592)],
+    ),
+    (
+        "push_right_6kg",
+        15957,
+        36,
+        7,
+        3.2997,
+        -0.0394,
+        0.0000,
+        &[(0.32186, 20.096)],
+    ),
+    (
+        "push_offcentre_fast",
+        14965,
+        28,
+        7,
+        4.0250,
+        -0.0166,
+        0.0000,
+        &[(0.24689, 17.229)],
+    ),
+    (
+        "arc_1m2_box10",
+        15957,
+        36,
+        7,
+        1.5750,
+        1.6068,
+        1.9791,
+        &[(0.23293, 11.483)],
+    ),
+    (
+        "arc_2m_box30",
+        15957,
+        36,
+        7,
+        2.2789,
+        -1.1661,
+        -1.1875,
+        &[(0.06670, 13.346)],
+    ),
+    (
+        "arc_3m_box20_wrap",
+        15957,
+        36,
+        7,
+        2.5249,
+        0.8289,
+        0.7916,
+        &[(0.27423, 11.492)],
+    ),
+    (
+        "s_curve_1m8_box25",
+        17951,
+        42,
+        7,
+        3.1174,
+        0.6123,
+        0.0000,
+        &[(0.16873, 13.482)],
+    ),
+    (
+        "s_curve_1m2_box05",
+        17951,
+        42,
+        7,
+        2.9766,
+        0.8749,
+        0.0000,
+        &[(0.23116, 9.645)],
+    ),
+    (
+        "slide_1m2",
+        15957,
+        36,
+        7,
+        1.5781,
+        1.6084,
+        1.9791,
+        &[(0.26744, 11.436)],
+    ),
+    (
+        "kt_push",
+        15957,
+        36,
+        7,
+        3.3000,
+        0.0055,
+        -0.0000,
+        &[(0.15864, 19.222)],
+    ),
+    (
+        "field_straight",
+        15957,
+        36,
+        7,
+        3.2999,
+        0.0173,
+        0.0000,
+        &[(0.11921, 15.318)],
+    ),
+    (
+        "field_curve",
+        15957,
+        36,
+        7,
+        1.7235,
+        1.5536,
+        1.8267,
+        &[(0.25798, 11.310)],
+    ),
+    ("free_roam", 15957, 36, 7, 2.3279, -0.7769, -3.2299, &[]),
+    ("calibration", 49899, 81, 20, -0.6259, 1.0267, 0.5001, &[]),
+    (
+        "calibration_straight",
+        17951,
+        42,
+        7,
+        0.0001,
+        0.0014,
+        -0.0000,
+        &[],
+    ),
+    (
+        "field_calibration",
+        49899,
+        81,
+        20,
+        -0.6266,
+        1.0273,
+        0.5005,
+        &[],
+    ),
+    (
+        "kt_calibration",
+        49899,
+        81,
+        20,
+        -0.6249,
+        1.0250,
+        0.5001,
+        &[],
+    ),
+    (
+        "ideal_calibration",
+        49899,
+        81,
+        20,
+        -0.6251,
+        1.0258,
+        0.5001,
+        &[],
+    ),
+    (
+        "coarse_calibration",
+        49899,
+        81,
+        20,
+        -0.6250,
+        1.0257,
+        0.4999,
+        &[],
     ),
 ];
 
@@ -740,11 +1130,7 @@ fn floor_amplitude(theta_rad: &[f64], y: &[f64], lo: u32, hi: u32, skip: u32) ->
 #[test]
 fn realistic_at_rest_the_current_readings_show_the_sensor_offsets() {
     let (out, sim) = run("realistic", SEED);
-    let r = sim
-        .scenario()
-        .realism
-        .clone()
-        .expect("realistic has realism");
+    let r = sim.scenario().realism.clone();
     let rest = window(&out, 0.0, 0.45);
     assert!(rest.len() > 400);
     let first = rest[0].detail.formed;
@@ -759,14 +1145,14 @@ fn realistic_at_rest_the_current_readings_show_the_sensor_offsets() {
     let mr = mean(rest.iter().map(|o| f64::from(o.detail.formed.i_r_ma)));
     // 5 mA noise over > 400 samples: the standard error is ≈ 0.25 mA.
     assert!(
-        (ml - r.sensor_left.offset_ma).abs() < 1.2,
+        (ml - r.left.sensor.offset_ma).abs() < 1.2,
         "left reads {ml} mA at rest"
     );
     assert!(
-        (mr - r.sensor_right.offset_ma).abs() < 1.2,
+        (mr - r.right.sensor.offset_ma).abs() < 1.2,
         "right reads {mr} mA at rest"
     );
-    assert!(ml > 4.0 && mr < -2.0, "offsets +6 / −4 mA: {ml} {mr}");
+    assert!(ml > 7.0 && mr < -4.0, "offsets +9 / −6 mA: {ml} {mr}");
     // The ideal robot's readings average to zero at rest.
     let (ideal, _) = run("free_motion", SEED);
     let ideal_rest = window(&ideal, 0.0, 0.45);
@@ -787,16 +1173,17 @@ fn fit_line(x: &[f64], y: &[f64]) -> (f64, f64) {
 #[test]
 fn realistic_current_readings_have_the_sensor_gain_and_offset() {
     let (out, sim) = run("realistic", SEED);
-    let r = sim.scenario().realism.clone().expect("realism");
-    for (left, sensor) in [(true, r.sensor_left), (false, r.sensor_right)] {
+    let r = sim.scenario().realism.clone();
+    for (left, sensor) in [(true, r.left.sensor), (false, r.right.sensor)] {
+        // The true current when the firmware read it (0.6 ms before the encoders).
         let true_ma: Vec<f64> = out
             .iter()
             .map(|o| {
                 1000.0
                     * if left {
-                        o.detail.current_a.0
+                        o.detail.current_read_a.0
                     } else {
-                        o.detail.current_a.1
+                        o.detail.current_read_a.1
                     }
             })
             .collect();
@@ -821,8 +1208,8 @@ fn realistic_current_readings_have_the_sensor_gain_and_offset() {
         );
         assert!((gain - 1.0).abs() > 0.01, "a real gain error");
     }
-    // The ideal sensor of `mismatch`, same fit: gain 1, no offset.
-    let (ideal, _) = run("mismatch", SEED);
+    // The ideal sensor of `straight_center`, same fit: gain 1, no offset.
+    let (ideal, _) = run("straight_center", SEED);
     let x: Vec<f64> = ideal
         .iter()
         .map(|o| 1000.0 * o.detail.current_a.0)
@@ -853,7 +1240,7 @@ fn wheel_series(out: &[SimOutput], t0: f64, t1: f64, left: bool) -> [Vec<f64>; 3
 fn realistic_wheel_torque_ripples_at_24_cycles_per_revolution() {
     let (out, sim) = run("realistic", SEED);
     let sc = sim.scenario().clone();
-    let imp = sc.realism.clone().expect("realism").plant;
+    let imp = sc.realism.imperfections().expect("imperfections");
     // Constant speed 0.3 m/s, straight, no contact: 3.4–4.4 s.
     let w = window(&out, 3.4, 4.4);
     assert!(w.iter().all(|o| !o.truth.in_contact));
@@ -922,9 +1309,8 @@ fn realistic_floor_noise_is_smooth_bounded_and_seeded() {
     let floor = sim
         .plant()
         .imperfections()
-        .expect("imperfections")
-        .floor
-        .clone();
+        .and_then(|i| i.floor.clone())
+        .expect("a floor");
     let xs: Vec<f64> = (0..20_000)
         .map(|i| floor.wheel(0, i as f64 * 1e-3))
         .collect();
@@ -946,11 +1332,11 @@ fn realistic_floor_noise_is_smooth_bounded_and_seeded() {
         .collect();
     assert_ne!(xs, other, "each wheel has its own floor");
     let reseeded = Simulator::new("realistic", SEED + 1).expect("realistic");
-    let floor2 = &reseeded
+    let floor2 = reseeded
         .plant()
         .imperfections()
-        .expect("imperfections")
-        .floor;
+        .and_then(|i| i.floor.clone())
+        .expect("a floor");
     assert_ne!(
         floor.wheel(0, 0.123),
         floor2.wheel(0, 0.123),
@@ -967,12 +1353,17 @@ fn realistic_floor_noise_is_smooth_bounded_and_seeded() {
 fn realistic_wheel_friction_varies_along_the_floor_within_its_band() {
     let (out, sim) = run("realistic", SEED);
     let sc = sim.scenario().clone();
-    let band = sc.realism.clone().expect("realism").plant.left.rolling_nm;
+    let drive = sc.realism.left.drive.clone();
+    let band = drive.rolling_nm;
     let (r, half) = (sc.truth.wheel_radius_m, 0.5 * sc.truth.track_width_m);
     let mut dev = Vec::new();
     for o in window(&out, 3.4, 4.4) {
         let wl = (o.detail.v_m_s - o.detail.omega_rad_s * half) / r;
-        dev.push(o.detail.friction_torque_nm.0 - sc.truth.left.friction_nm(wl));
+        // Everything but the floor: Coulomb, viscous, gear loss (stiction has decayed).
+        let gear = drive.gear_loss_fraction * o.detail.motor_torque_nm.0.abs();
+        let base = sc.truth.left.friction_nm(wl)
+            + gear * (wl / sc.truth.left.coulomb_smoothing_rad_s).tanh();
+        dev.push(o.detail.friction_torque_nm.0 - base);
     }
     let max = dev.iter().copied().fold(f64::MIN, f64::max);
     let min = dev.iter().copied().fold(f64::MAX, f64::min);
@@ -992,9 +1383,8 @@ fn realistic_object_friction_follows_the_floor_along_its_path() {
     let floor = sim
         .plant()
         .imperfections()
-        .expect("imperfections")
-        .floor
-        .clone();
+        .and_then(|i| i.floor.clone())
+        .expect("a floor");
     let plan = sim.scenario().objects[0];
     let nominal_n = plan.floor_mu * plan.mass_kg * plant::GRAVITY_M_S2;
     // Straight push at constant speed, 6.0–8.4 s: force = μ(x, y)·m·g, 20 ms means.
@@ -1042,7 +1432,6 @@ fn realistic_true_robot_differs_from_its_nominal_config() {
     assert_eq!(cfg, reference, "the estimator gets the reference robot");
     let (t, n) = (&sim.scenario().truth, &sim.scenario().nominal);
     let ratios = [
-        t.mass_kg / n.mass_kg,
         t.yaw_inertia_kg_m2 / n.yaw_inertia_kg_m2,
         t.left.inertia_kg_m2 / n.left.inertia_kg_m2,
         t.right.inertia_kg_m2 / n.right.inertia_kg_m2,
@@ -1053,15 +1442,23 @@ fn realistic_true_robot_differs_from_its_nominal_config() {
     ];
     for r in ratios {
         let off = (r - 1.0).abs();
-        assert!(off > 0.05 - 1e-9 && off < 0.20 + 1e-9, "ratio {r}");
+        assert!(off > 0.25 - 1e-9 && off < 0.50 + 1e-9, "ratio {r}");
     }
     assert!(ratios.iter().any(|&r| r < 1.0) && ratios.iter().any(|&r| r > 1.0));
+    assert!(
+        (t.mass_kg / n.mass_kg - 1.02).abs() < 1e-9,
+        "2 % unweighed mass"
+    );
     let kl = t.left.torque_constant_nm_per_a / n.left.torque_constant_nm_per_a;
     let kr = t.right.torque_constant_nm_per_a / n.right.torque_constant_nm_per_a;
     assert!(
-        (kl - 1.03).abs() < 1e-9 && (kr - 0.98).abs() < 1e-9,
+        (kl - 1.03).abs() < 1e-9 && (kr - 0.96).abs() < 1e-9,
         "{kl} {kr}"
     );
+    // The field calibration run is the same true robot.
+    let cal = Simulator::new("field_calibration", SEED).expect("field_calibration");
+    assert_eq!(cal.scenario().truth, sim.scenario().truth);
+    assert_eq!(cal.scenario().realism, sim.scenario().realism);
 }
 
 #[test]
@@ -1084,7 +1481,9 @@ fn realistic_pushes_straight_then_along_a_1_5_m_arc_then_releases() {
     let (out, sim) = run("realistic", SEED);
     let c = sim.contacts();
     assert_eq!(c.len(), 1, "{c:?}");
-    assert!((c[0].from_left_m - 0.13).abs() < 0.01, "{:?}", c[0]);
+    let straight = window(&out, 6.0, 8.4);
+    let x = mean(straight.iter().filter_map(|o| o.truth.from_left_m));
+    assert!((x - 0.13).abs() < 0.003, "pushed straight at {x}");
     assert!(c[0].start_t_s > 4.0 && c[0].start_t_s < 5.0, "{:?}", c[0]);
     assert!(
         c[0].end_t_s > 14.0 && c[0].end_t_s < 16.0,
@@ -1111,4 +1510,1013 @@ fn realistic_pushes_straight_then_along_a_1_5_m_arc_then_releases() {
     let turn_rad = arc[arc.len() - 1].truth.heading_rad - arc[0].truth.heading_rad;
     let radius = path_m / turn_rad;
     assert!((radius / -1.5 - 1.0).abs() < 0.05, "radius {radius} m");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sliding contacts and turning boxes.
+
+/// Least-squares slope of `y` over `t`.
+fn slope(t: &[f64], y: &[f64]) -> f64 {
+    fit_line(t, y).0
+}
+
+/// The quasi-static slide rate of a flush box along the bumper on a constant arc: the rate
+/// `ṡ` (body y of its centre) at which the tangential force the box needs, friction share plus
+/// centripetal inertia, is `μ_bumper` times the normal force, with the tangential force against
+/// the slide. `centre` is the box's centre (body frame); `rho` its pressure radius.
+fn predicted_slide_m_s(v: f64, w: f64, centre: (f64, f64), rho: f64, mu_g: f64, mu_b: f64) -> f64 {
+    // Force on the box from the bumper: N = −m·ω·(u_y) − m·ω·ṡ + friction_x,
+    // T = m·ω·u_x + friction_y, with u = (v − ω·y_o, ω·x_o + ṡ) and the friction share
+    // μ·g·u/√(|u|² + ρ²ω²) per unit mass. Sliding: T = −sign(ṡ)·μ_b·N.
+    let residual = |sdot: f64| {
+        let u = (v - w * centre.1, w * centre.0 + sdot);
+        let share = mu_g / (u.0 * u.0 + u.1 * u.1 + rho * rho * w * w).sqrt();
+        let n = -w * u.1 - w * sdot + share * u.0;
+        let t = w * u.0 + share * u.1;
+        t + sdot.signum() * mu_b * n
+    };
+    // The slide is outwards: against the turn's lateral drag, −sign(ω).
+    let (mut lo, mut hi) = if w > 0.0 { (-0.3, -1e-6) } else { (1e-6, 0.3) };
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if residual(mid).signum() == residual(lo).signum() {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn a_sliding_contact_moves_at_its_rate_and_transmits_bumper_friction() {
+    // On a plastic bumper (μ 0.25) the box needs more tangential force than the bumper can give,
+    // so it slides outwards: the tangential force is exactly μ_bumper·N (both corners slide),
+    // against the slide, and the slide rate is the quasi-static one within 10 % (what is left:
+    // the box's rocking and the speed loop's ripple). The truth's contact point follows the
+    // sliding box sample by sample.
+    for (name, sign) in [("slide_1m2", 1.0), ("slide_1m", -1.0)] {
+        let mut sim = Simulator::new(name, SEED).expect("scenario");
+        let half = 0.5 * sim.scenario().truth.track_width_m;
+        let mu_b = sim.scenario().contact.bumper_friction;
+        let plan = sim.scenario().objects[0];
+        let rho = sim.scenario().placed_objects()[0].pressure_radius_m();
+        let mu_g = plan.floor_mu * plant::GRAVITY_M_S2;
+        let (mut t, mut xs, mut centres, mut offsets) = (vec![], vec![], vec![], vec![]);
+        let (mut ratio, mut want, mut n) = (0.0, 0.0, 0.0);
+        while let Some(o) = sim.next_sample() {
+            if o.truth.t_s < 7.0 || o.truth.t_s > 11.0 {
+                continue;
+            }
+            let d = &o.detail;
+            assert!(d.sliding, "{name} slides at {}", o.truth.t_s);
+            let (fx, fy) = (d.force_x_n, d.force_y_n);
+            assert!(
+                ((fy / fx).abs() / mu_b - 1.0).abs() < 0.01,
+                "{name}: tangential {fy} N of normal {fx} N at {}",
+                o.truth.t_s
+            );
+            let x = o.truth.from_left_m.expect("in contact");
+            let centre = d.object_centre_body_m.expect("a box");
+            assert!(
+                d.object_yaw_rel_rad.expect("a box").abs() < 0.02,
+                "{name}: flush"
+            );
+            t.push(o.truth.t_s);
+            xs.push(x);
+            centres.push(half - centre.1);
+            offsets.push(x - (half - centre.1));
+            ratio += fy;
+            want += predicted_slide_m_s(d.v_m_s, d.omega_rad_s, centre, rho, mu_g, mu_b);
+            n += 1.0;
+        }
+        let rate = slope(&t, &centres);
+        let want = -want / n; // from_left grows as the centre's body y falls
+        assert!(
+            rate * sign > 0.01 && rate.abs() <= 0.03,
+            "{name}: {rate} m/s"
+        );
+        assert!(
+            (rate / want - 1.0).abs() < 0.10,
+            "{name}: slides at {rate} m/s, quasi-static {want}"
+        );
+        // The bumper's friction on the robot points along the box's slide (it drags the
+        // bumper with it): f_y > 0 when the box moves to +y, i.e. from_left falls.
+        assert_eq!(
+            (ratio / n).signum(),
+            -sign,
+            "{name}: friction against the slide"
+        );
+        // The contact point moves with the box: its offset from the centre line, (τ_f − a·T)/N
+        // (some 5 cm here, T = μ_bumper·N), changes by a few mm only as the box's lateral
+        // position changes its velocity.
+        let (lo, hi) = offsets
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        assert!(hi - lo < 0.006, "{name}: offset {lo}..{hi}");
+        assert!((slope(&t, &xs) / rate - 1.0).abs() < 0.05, "{name}");
+        let c = &sim.contacts()[0];
+        assert!(c.sliding_frac > 0.8, "{c:?}");
+        assert!((c.slide_mean_m_s / rate - 1.0).abs() < 0.25, "{c:?}");
+        assert!(c.slide_max_m_s <= 0.03 + 1e-9, "at most 30 mm/s: {c:?}");
+    }
+}
+
+#[test]
+fn a_box_touched_at_a_corner_turns_flush_and_slides_on_the_way() {
+    // Mason's pushing: a box turned by 20° meets the bumper with its rear-left corner; the push
+    // at that corner turns it flush, and the corner slides along the bumper meanwhile (its
+    // tangential force at μ_bumper·N). Once flush, both corners press and the contact point
+    // jumps to the centre of pressure under the box's centre.
+    let mut sim = Simulator::new("tilted_box", SEED).expect("tilted_box");
+    let half = 0.5 * sim.scenario().truth.track_width_m;
+    let mu_b = sim.scenario().contact.bumper_friction;
+    let plan = sim.scenario().objects[0];
+    let (mut first, mut flush_t, mut slid) = (None, None, 0);
+    let mut yaw_at_touch = None;
+    let mut corner_track = Vec::new();
+    while let Some(o) = sim.next_sample() {
+        let d = &o.detail;
+        let Some(yaw) = d.object_yaw_rel_rad else {
+            continue;
+        };
+        yaw_at_touch.get_or_insert(yaw);
+        let obj = &sim.plant().objects[0];
+        let pressing = obj.corners.iter().filter(|c| c.active).count();
+        if first.is_none() && pressing > 0 {
+            first = o.truth.from_left_m;
+        }
+        if flush_t.is_none() && pressing == 1 && o.truth.force_n > 2.0 {
+            if d.sliding {
+                slid += 1;
+                assert!(((d.force_y_n / d.force_x_n).abs() / mu_b - 1.0).abs() < 0.01);
+            }
+            corner_track.push((o.truth.t_s, o.truth.from_left_m.expect("in contact")));
+        }
+        if flush_t.is_none() && pressing == 2 && yaw.abs() < 1e-3 {
+            flush_t = Some(o.truth.t_s);
+        }
+    }
+    let yaw0 = yaw_at_touch.expect("it touched");
+    assert!(
+        (yaw0 - plan.yaw_offset_rad).abs() < 0.03,
+        "turned {yaw0} at the touch"
+    );
+    // The first touch is the rear-left corner: a·sin ψ − b·cos ψ to the left of the centre line.
+    let (a, b, psi) = (plan.depth_m, 0.5 * plan.width_m, plan.yaw_offset_rad);
+    let corner = plan.from_left_m - (b * psi.cos() - a * psi.sin());
+    let x0 = first.expect("a first touch");
+    assert!(
+        (x0 - corner).abs() < 0.01,
+        "first touch at {x0}, corner at {corner}"
+    );
+    let flush_t = flush_t.expect("it turned flush");
+    assert!(
+        flush_t - plan.contact_t_s < 1.5,
+        "flush after {} s",
+        flush_t - plan.contact_t_s
+    );
+    assert!(slid > 100, "the corner slid for {slid} ms");
+    let (t0, x_start) = corner_track[0];
+    let (t1, x_end) = corner_track[corner_track.len() - 1];
+    assert!(
+        (x_end - x_start).abs() > 0.01,
+        "the corner moved along the bumper: {x_start} → {x_end} in {} s",
+        t1 - t0
+    );
+    // Flush and pushed straight: the contact is the centre of pressure, under the centre.
+    let c = &sim.contacts()[0];
+    let (lo, hi) = (
+        c.from_left_min_m.expect("pushed"),
+        c.from_left_max_m.expect("pushed"),
+    );
+    let centre = sim
+        .plant()
+        .objects
+        .first()
+        .map(|o| o.pos_m)
+        .expect("the box");
+    assert!(hi - lo < 0.02, "steady once flush: {lo}..{hi}");
+    assert!(centre[0].is_finite() && (0.0..2.0 * half).contains(&lo));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The drive's knobs, each seen in the signals.
+
+/// A scenario on the reference robot whose truth differs by `realism`.
+fn custom(
+    duration_s: f64,
+    profile: scenario::Profile,
+    objects: Vec<scenario::ObjectPlan>,
+    realism: scenario::Realism,
+) -> scenario::Scenario {
+    let mut s = scenario::Scenario::base("custom", duration_s, profile, objects);
+    s.truth = realism.truth(&s.nominal);
+    s.realism = realism;
+    s
+}
+
+fn run_custom(s: scenario::Scenario) -> Vec<SimOutput> {
+    let mut sim = Simulator::from_scenario(s, SEED);
+    let mut out = Vec::new();
+    while let Some(o) = sim.next_sample() {
+        out.push(o);
+    }
+    out
+}
+
+fn centred_box() -> scenario::ObjectPlan {
+    scenario::ObjectPlan {
+        mass_kg: 3.0,
+        floor_mu: 0.4,
+        from_left_m: 0.1875,
+        depth_m: 0.1,
+        width_m: 0.2,
+        yaw_inertia_kg_m2: None,
+        yaw_offset_rad: 0.0,
+        contact_t_s: 4.0,
+        lift_t_s: None,
+    }
+}
+
+fn straight_push_profile() -> scenario::Profile {
+    scenario::Profile::new(&[
+        (0.0, 0.0, 0.0),
+        (0.5, 0.0, 0.0),
+        (2.0, 0.3, 0.0),
+        (12.0, 0.3, 0.0),
+        (13.0, 0.0, 0.0),
+        (13.3, 0.0, 0.0),
+        (14.0, -0.1, 0.0),
+        (14.8, 0.0, 0.0),
+    ])
+}
+
+#[test]
+fn gear_loss_takes_its_fraction_of_the_motor_torque() {
+    // At constant speed K_t·i = F_c + B·ω + τ_ext + η·K_t·i, so the current needed for the same
+    // push grows by 1/(1 − η), on both wheels (within 0.3 %: the speed loop's ripple).
+    let eta = 0.08;
+    let mut lossy = scenario::Realism::ideal();
+    lossy.left.drive.gear_loss_fraction = eta;
+    lossy.right.drive.gear_loss_fraction = eta;
+    let base = run_custom(custom(
+        16.0,
+        straight_push_profile(),
+        vec![centred_box()],
+        scenario::Realism::ideal(),
+    ));
+    let geared = run_custom(custom(
+        16.0,
+        straight_push_profile(),
+        vec![centred_box()],
+        lossy,
+    ));
+    for left in [true, false] {
+        let pick = |o: &&SimOutput| {
+            let s = o.detail.formed;
+            f64::from(if left { s.i_l_ma } else { s.i_r_ma })
+        };
+        let i0 = mean(window(&base, 7.0, 11.0).iter().map(pick));
+        let i1 = mean(window(&geared, 7.0, 11.0).iter().map(pick));
+        assert!(
+            (i1 / i0 * (1.0 - eta) - 1.0).abs() < 0.003,
+            "left={left}: {i1} mA vs {i0} mA"
+        );
+        assert!(i0 > 300.0, "a real load: {i0} mA");
+    }
+    // The same push, the same force: the loss is in the drive, not in the contact.
+    let f0 = mean(window(&base, 7.0, 11.0).iter().map(|o| o.truth.force_n));
+    let f1 = mean(window(&geared, 7.0, 11.0).iter().map(|o| o.truth.force_n));
+    assert!((f1 / f0 - 1.0).abs() < 0.005, "{f0} vs {f1}");
+}
+
+#[test]
+fn stiction_raises_friction_at_low_speed_and_fades_with_speed() {
+    // Slow, slower and fast constant speeds: what the current pays beyond Coulomb + viscous is
+    // the Stribeck term breakaway·exp(−(ω/ω_s)²)·tanh(ω/ω_ε) (evaluated on the true wheel speed,
+    // since the wheel may stick and slip), within 10 %; at 6 rad/s it is gone; the ideal drive
+    // pays nothing extra.
+    let profile = scenario::Profile::new(&[
+        (0.0, 0.0, 0.0),
+        (0.5, 0.0, 0.0),
+        (2.0, 0.02, 0.0),
+        (6.0, 0.02, 0.0),
+        (6.5, 0.04, 0.0),
+        (10.0, 0.04, 0.0),
+        (11.0, 0.3, 0.0),
+        (14.0, 0.3, 0.0),
+        (15.0, 0.0, 0.0),
+    ]);
+    let st = plant::Stiction {
+        breakaway_nm: 0.03,
+        stribeck_speed_rad_s: 0.8,
+    };
+    let mut sticky = scenario::Realism::ideal();
+    sticky.left.drive.stiction = st;
+    sticky.right.drive.stiction = st;
+    let p = plant::RobotParams::reference();
+    let (r, half) = (p.wheel_radius_m, 0.5 * p.track_width_m);
+    let excess = |out: &[SimOutput], t0: f64, t1: f64| {
+        let w = window(out, t0, t1);
+        let mut got = 0.0;
+        let mut want = 0.0;
+        for o in &w {
+            let wl = (o.detail.v_m_s - o.detail.omega_rad_s * half) / r;
+            got += p.left.torque_constant_nm_per_a * o.detail.current_a.0 - p.left.friction_nm(wl);
+            want += st.extra_nm(wl) * (wl / p.left.coulomb_smoothing_rad_s).tanh();
+        }
+        (got / w.len() as f64, want / w.len() as f64)
+    };
+    let ideal = run_custom(custom(
+        16.0,
+        profile.clone(),
+        vec![],
+        scenario::Realism::ideal(),
+    ));
+    let out = run_custom(custom(16.0, profile, vec![], sticky));
+    for (t0, t1) in [(3.0, 6.0), (7.0, 10.0)] {
+        let (got, want) = excess(&out, t0, t1);
+        assert!(want > 0.008, "the Stribeck term matters here: {want} N·m");
+        assert!(
+            (got / want - 1.0).abs() < 0.10,
+            "{t0}–{t1} s: {got} vs {want} N·m"
+        );
+        let (none, _) = excess(&ideal, t0, t1);
+        assert!(none.abs() < 0.1 * want, "ideal drive: {none} N·m");
+    }
+    let (fast, want) = excess(&out, 11.5, 14.0);
+    assert!(want < 1e-6 && fast.abs() < 6e-4, "at speed: {fast} N·m");
+}
+
+#[test]
+fn the_caster_resists_driving_and_turning_at_its_position() {
+    // A caster 0.18 m behind the axle rolls with resistance c·N against its own velocity:
+    // driving straight it costs r·c·N of wheel torque in all; turning in place, its lateral
+    // force at x_k makes a moment c·N·|x_k| that the wheels pay as 2·r·c·N·|x_k|/W of torque
+    // difference. Both within 3 %.
+    let caster = plant::Caster {
+        x_m: -0.18,
+        y_m: 0.0,
+        normal_load_n: 22.0,
+        rolling_coefficient: 0.035,
+        smoothing_m_s: 0.01,
+    };
+    let profile = scenario::Profile::new(&[
+        (0.0, 0.0, 0.0),
+        (0.5, 0.0, 0.0),
+        (1.5, 0.3, 0.0),
+        (5.0, 0.3, 0.0),
+        (6.0, 0.0, 0.0),
+        (6.5, 0.0, 0.0),
+        (7.2, 0.0, 1.5),
+        (10.0, 0.0, 1.5),
+        (10.7, 0.0, 0.0),
+    ]);
+    let mut with = scenario::Realism::ideal();
+    with.caster = Some(caster);
+    let ideal = run_custom(custom(
+        12.0,
+        profile.clone(),
+        vec![],
+        scenario::Realism::ideal(),
+    ));
+    let out = run_custom(custom(12.0, profile, vec![], with));
+    let p = plant::RobotParams::reference();
+    let (r, w, k) = (
+        p.wheel_radius_m,
+        p.track_width_m,
+        p.left.torque_constant_nm_per_a,
+    );
+    let cn = caster.rolling_coefficient * caster.normal_load_n;
+    let torque = |o: &&SimOutput, sum: bool| {
+        let (l, rr) = o.detail.current_a;
+        k * if sum { l + rr } else { rr - l }
+    };
+    let straight = mean(window(&out, 2.5, 4.8).iter().map(|o| torque(o, true)))
+        - mean(window(&ideal, 2.5, 4.8).iter().map(|o| torque(o, true)));
+    assert!(
+        (straight / (r * cn) - 1.0).abs() < 0.03,
+        "{straight} vs {}",
+        r * cn
+    );
+    let turn = mean(window(&out, 7.8, 9.8).iter().map(|o| torque(o, false)))
+        - mean(window(&ideal, 7.8, 9.8).iter().map(|o| torque(o, false)));
+    let want = 2.0 * r * cn * caster.x_m.abs() / w;
+    assert!((turn / want - 1.0).abs() < 0.03, "{turn} vs {want}");
+    // Its force opposes the caster point's velocity.
+    for o in window(&out, 2.5, 9.8) {
+        let (v, om) = (o.detail.v_m_s, o.detail.omega_rad_s);
+        let u = (v - om * caster.y_m, om * caster.x_m);
+        let f = o.detail.caster_force_n;
+        if u.0.hypot(u.1) > 0.05 {
+            // The last substep's force (from the twist 50 µs before the sample's).
+            let want = cn * (u.0.hypot(u.1) / caster.smoothing_m_s).tanh();
+            assert!(
+                (f.0.hypot(f.1) / want - 1.0).abs() < 1e-4,
+                "{f:?} of {want}"
+            );
+            assert!((f.0 * u.0 + f.1 * u.1) / (f.0.hypot(f.1) * u.0.hypot(u.1)) < -0.9999);
+        }
+    }
+}
+
+/// RMS (mA) of the left current reading against the first-order current loop's value `age_s`
+/// before each sample: i(t_k − δ) = i_ref + (i(t_{k−1}) − i_ref)·exp(−(Δ_k − δ)/τ).
+fn current_read_rms_ma(out: &[SimOutput], age_s: f64, lag_s: f64) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0.0;
+    for p in out.windows(2) {
+        let (a, b) = (&p[0], &p[1]);
+        let dt_s = f64::from(b.detail.formed.t_us.wrapping_sub(a.detail.formed.t_us)) * 1e-6;
+        let iref = f64::from(a.detail.formed.iref_l_ma) * 1e-3;
+        let pred = iref + (a.detail.current_a.0 - iref) * (-(dt_s - age_s) / lag_s).exp();
+        let e = f64::from(b.detail.formed.i_l_ma) - 1000.0 * pred;
+        sum += e * e;
+        n += 1.0;
+    }
+    (sum / n).sqrt()
+}
+
+#[test]
+fn the_current_is_read_before_the_encoders() {
+    // With no sensor noise, the reading is the true current 0.6 ms before the sample (where the
+    // encoders are read), in whole mA: of the ages 0, 0.1, …, 1 ms, 0.6 ms explains the
+    // readings best, to the rounding (0.29 mA RMS); 0 ms is far worse. The same fit on a drive
+    // without the delay picks 0.
+    let age_s = 0.0006;
+    let free = Scenario::by_name("free_motion")
+        .expect("free_motion")
+        .profile;
+    let mut delayed = scenario::Realism::ideal();
+    delayed.current_read_age_s = age_s;
+    let mut runs = Vec::new();
+    for (realism, want_s) in [(delayed, age_s), (scenario::Realism::ideal(), 0.0)] {
+        let mut s = custom(15.0, free.clone(), vec![], realism);
+        s.stream.current_noise_ma = 0.0;
+        let lag_s = s.truth.current_lag_s;
+        let out = run_custom(s);
+        let fits: Vec<(f64, f64)> = (0..=10)
+            .map(|k| {
+                let a = f64::from(k) * 1e-4;
+                (a, current_read_rms_ma(&out, a, lag_s))
+            })
+            .collect();
+        let best = fits
+            .iter()
+            .copied()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("fits");
+        assert!(
+            (best.0 - want_s).abs() < 1e-9,
+            "best age {best:?} of {fits:?}"
+        );
+        assert!(best.1 < 0.35, "to the rounding: {best:?}");
+        runs.push(fits);
+    }
+    let at_zero = runs[0][0].1;
+    assert!(
+        at_zero > 3.0 * runs[0][6].1,
+        "a reading 0.6 ms old: {:?}",
+        runs[0]
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Calibration runs: what they excite.
+
+/// Solve the symmetric positive definite `a·x = b` by Cholesky; `None` if it is not.
+fn cholesky_solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
+    let n = b.len();
+    let mut l = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..=i {
+            let s: f64 = (0..j).map(|k| l[i][k] * l[j][k]).sum();
+            if i == j {
+                let d = a[i][i] - s;
+                if d <= 0.0 {
+                    return None;
+                }
+                l[i][i] = d.sqrt();
+            } else {
+                l[i][j] = (a[i][j] - s) / l[j][j];
+            }
+        }
+    }
+    let mut y = vec![0.0; n];
+    for i in 0..n {
+        y[i] = (b[i] - (0..i).map(|k| l[i][k] * y[k]).sum::<f64>()) / l[i][i];
+    }
+    let mut x = vec![0.0; n];
+    for i in (0..n).rev() {
+        x[i] = (y[i] - (i + 1..n).map(|k| l[k][i] * x[k]).sum::<f64>()) / l[i][i];
+    }
+    Some(x)
+}
+
+/// Eigenvalues of a symmetric matrix (cyclic Jacobi rotations).
+fn sym_eigenvalues(a: &[Vec<f64>]) -> Vec<f64> {
+    let n = a.len();
+    let mut m = a.to_vec();
+    for _ in 0..100 {
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| m[i][j] * m[i][j])
+            .sum();
+        if off < 1e-22 {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                if m[p][q].abs() < 1e-300 {
+                    continue;
+                }
+                let theta = (m[q][q] - m[p][p]) / (2.0 * m[p][q]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..n {
+                    let (mkp, mkq) = (m[k][p], m[k][q]);
+                    m[k][p] = c * mkp - s * mkq;
+                    m[k][q] = s * mkp + c * mkq;
+                }
+                for k in 0..n {
+                    let (mpk, mqk) = (m[p][k], m[q][k]);
+                    m[p][k] = c * mpk - s * mqk;
+                    m[q][k] = s * mpk + c * mqk;
+                }
+            }
+        }
+    }
+    (0..n).map(|i| m[i][i]).collect()
+}
+
+/// The wheel-space dynamics of docs/physics.md §2, integrated over windows of `n` samples, as a
+/// linear regression on [κ_L, c_L, J_L, F_L, B_L, η_L, κ_R, c_R, J_R, F_R, B_R, η_R, J] given the
+/// mass: per window and wheel,
+/// `r²M/4·(Δω_L + Δω_R) = κ·K_n·∫i − c·T − J_w·Δω − J·(r/W)²·(Δω − Δω_other) − F_c·∫s − B·∫ω
+/// − η·K_n·∫|i|·s`, with `i` the *measured* current and `s = tanh(ω/ω_ε)`. With
+/// `from_encoders`, the wheel angles are the unwrapped encoder counts and the speeds their
+/// central difference over ±10 samples (what a calibration sees); otherwise the true wheel
+/// angles and speeds (what the motion excites, free of quantization).
+fn calibration_regression(
+    out: &[SimOutput],
+    p: &plant::RobotParams,
+    n: usize,
+    from_encoders: bool,
+) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let (r, w) = (p.wheel_radius_m, p.track_width_m);
+    let half = 0.5 * w;
+    let kn = [
+        p.left.torque_constant_nm_per_a,
+        p.right.torque_constant_nm_per_a,
+    ];
+    let eps = [
+        p.left.coulomb_smoothing_rad_s,
+        p.right.coulomb_smoothing_rad_s,
+    ];
+    let cpr = [p.left.counts_per_rev, p.right.counts_per_rev];
+    let h = 10;
+    let f0 = out[0].detail.formed;
+    let mut theta = vec![[0.0; 2]; out.len()];
+    let mut t = vec![0.0; out.len()];
+    let mut last = [f0.enc_l, f0.enc_r];
+    let mut acc = [0i64; 2];
+    for (k, o) in out.iter().enumerate() {
+        let f = o.detail.formed;
+        if from_encoders {
+            for (j, c) in [f.enc_l, f.enc_r].into_iter().enumerate() {
+                acc[j] += i64::from(c.wrapping_sub(last[j]));
+                last[j] = c;
+                theta[k][j] = acc[j] as f64 * std::f64::consts::TAU / f64::from(cpr[j]);
+            }
+            t[k] = f64::from(f.t_us.wrapping_sub(f0.t_us)) * 1e-6;
+        } else {
+            theta[k] = [o.detail.wheel_angle_rad.0, o.detail.wheel_angle_rad.1];
+            t[k] = o.truth.t_s;
+        }
+    }
+    let speeds: Vec<[f64; 2]> = (0..out.len())
+        .map(|k| {
+            if from_encoders {
+                if k < h || k + h >= out.len() {
+                    return [0.0; 2];
+                }
+                let dt = t[k + h] - t[k - h];
+                [
+                    (theta[k + h][0] - theta[k - h][0]) / dt,
+                    (theta[k + h][1] - theta[k - h][1]) / dt,
+                ]
+            } else {
+                let (v, om) = (out[k].detail.v_m_s, out[k].detail.omega_rad_s);
+                [(v - om * half) / r, (v + om * half) / r]
+            }
+        })
+        .collect();
+    let amps = |k: usize| {
+        let f = out[k].detail.formed;
+        [f64::from(f.i_l_ma) * 1e-3, f64::from(f.i_r_ma) * 1e-3]
+    };
+    let (mut rows, mut y) = (Vec::new(), Vec::new());
+    let mut k0 = h;
+    while k0 + n + h < out.len() {
+        let k1 = k0 + n;
+        let dw = [speeds[k1][0] - speeds[k0][0], speeds[k1][1] - speeds[k0][1]];
+        let mut int = [[0.0; 3]; 2]; // ∫i, ∫s, ∫|i|·s
+        for k in k0..k1 {
+            let dt = t[k + 1] - t[k];
+            let (ia, ib) = (amps(k), amps(k + 1));
+            for j in 0..2 {
+                let (sa, sb) = (
+                    (speeds[k][j] / eps[j]).tanh(),
+                    (speeds[k + 1][j] / eps[j]).tanh(),
+                );
+                int[j][0] += 0.5 * (ia[j] + ib[j]) * dt;
+                int[j][1] += 0.5 * (sa + sb) * dt;
+                int[j][2] += 0.5 * (ia[j].abs() * sa + ib[j].abs() * sb) * dt;
+            }
+        }
+        let target = r * r * p.mass_kg / 4.0 * (dw[0] + dw[1]);
+        for j in 0..2 {
+            let mut row = vec![0.0; 13];
+            let o = 6 * j;
+            row[o] = kn[j] * int[j][0];
+            row[o + 1] = -(t[k1] - t[k0]);
+            row[o + 2] = -dw[j];
+            row[o + 3] = -int[j][1];
+            row[o + 4] = -(theta[k1][j] - theta[k0][j]);
+            row[o + 5] = -kn[j] * int[j][2];
+            row[12] = -(r / w) * (r / w) * (dw[j] - dw[1 - j]);
+            rows.push(row);
+            y.push(target);
+        }
+        k0 = k1;
+    }
+    (rows, y)
+}
+
+/// A least-squares fit: estimates, their standard errors, the condition number of the
+/// column-normalized regressor, and each column's norm after projecting out all the others
+/// (how much of it nothing else explains: its own excitation).
+struct Fit {
+    theta: Vec<f64>,
+    std: Vec<f64>,
+    cond: f64,
+    own: Vec<f64>,
+}
+
+fn fit(rows: &[Vec<f64>], y: &[f64]) -> Fit {
+    let p = rows[0].len();
+    let mut g = vec![vec![0.0; p]; p];
+    let mut aty = vec![0.0; p];
+    for (row, &yi) in rows.iter().zip(y) {
+        for i in 0..p {
+            aty[i] += row[i] * yi;
+            for j in 0..p {
+                g[i][j] += row[i] * row[j];
+            }
+        }
+    }
+    let d: Vec<f64> = (0..p).map(|i| g[i][i].sqrt()).collect();
+    let gn: Vec<Vec<f64>> = (0..p)
+        .map(|i| (0..p).map(|j| g[i][j] / (d[i] * d[j])).collect())
+        .collect();
+    let ev = sym_eigenvalues(&gn);
+    let (lo, hi) = ev
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    let cond = (hi / lo.max(1e-300)).sqrt();
+    let bn: Vec<f64> = (0..p).map(|i| aty[i] / d[i]).collect();
+    let xn = cholesky_solve(&gn, &bn).expect("regular");
+    let theta: Vec<f64> = (0..p).map(|i| xn[i] / d[i]).collect();
+    let rss: f64 = rows
+        .iter()
+        .zip(y)
+        .map(|(row, &yi)| {
+            let e = yi - row.iter().zip(&theta).map(|(a, b)| a * b).sum::<f64>();
+            e * e
+        })
+        .sum();
+    let sigma2 = rss / (rows.len() - p) as f64;
+    // diag((AᵀA)⁻¹) and the own excitation 1/√((AᵀA)⁻¹_ii) from the normalized inverse.
+    let (mut std, mut own) = (vec![0.0; p], vec![0.0; p]);
+    for i in 0..p {
+        let mut e = vec![0.0; p];
+        e[i] = 1.0;
+        let col = cholesky_solve(&gn, &e).expect("regular");
+        let inv_ii = col[i] / (d[i] * d[i]);
+        std[i] = (sigma2 * inv_ii).sqrt();
+        own[i] = 1.0 / inv_ii.sqrt();
+    }
+    Fit {
+        theta,
+        std,
+        cond,
+        own,
+    }
+}
+
+/// The 13-column regression with the mean torque-constant scale fixed at `mean`: κ_L = mean + e,
+/// κ_R = mean − e, and the columns become [e, c_L, J_L, F_L, B_L, η_L, c_R, J_R, F_R, B_R, η_R, J].
+fn with_mean_kt(rows: &[Vec<f64>], y: &[f64], mean: f64) -> (Vec<Vec<f64>>, Vec<f64>) {
+    rows.iter()
+        .zip(y)
+        .map(|(row, &yi)| {
+            let left = row[0] != 0.0 || row[6] == 0.0;
+            let ki = if left { row[0] } else { row[6] };
+            let mut out = vec![if left { ki } else { -ki }];
+            out.extend_from_slice(&row[1..6]);
+            out.extend_from_slice(&row[7..13]);
+            (out, yi - mean * ki)
+        })
+        .unzip()
+}
+
+const CAL_PARAMS_12: [&str; 12] = [
+    "kt_half_difference",
+    "offset_nm_l",
+    "wheel_inertia_l",
+    "coulomb_l",
+    "viscous_l",
+    "gear_loss_l",
+    "offset_nm_r",
+    "wheel_inertia_r",
+    "coulomb_r",
+    "viscous_r",
+    "gear_loss_r",
+    "yaw_inertia",
+];
+
+#[test]
+fn free_motion_cannot_tell_a_common_torque_scale_from_the_wheel_inertias() {
+    // docs/physics.md §2: M_w·θ̈ = K_t·i − τ_f. Scale K_t, the friction and M_w by λ and the
+    // motion is the same. With the mass fixed, M_w = λ·M_w still has a solution: the yaw
+    // inertia and the wheel inertias absorb it (J' = (W/r)²·(r²M/4 − λ·M_w,LR),
+    // J_w' = λ·M_w,kk − r²M/4 − (r/W)²·J'). So a robot with 10 % stronger motors, 10 % more
+    // friction and those inertias sends the same bytes as the worn robot on its calibration
+    // run: no free-motion run, however rich, can find the common scale of the torque constants
+    // given only the mass (their ratio, the offsets, the friction in amperes and J it can).
+    let lambda = 1.1;
+    let base = Scenario::by_name("calibration").expect("calibration");
+    let mut scaled = base.clone();
+    let t = &mut scaled.truth;
+    let (r, w, m) = (t.wheel_radius_m, t.track_width_m, t.mass_kg);
+    let (q, rm) = ((r / w) * (r / w), r * r * m / 4.0);
+    let lr = rm - q * t.yaw_inertia_kg_m2;
+    let (ll, rr) = (
+        rm + q * t.yaw_inertia_kg_m2 + t.left.inertia_kg_m2,
+        rm + q * t.yaw_inertia_kg_m2 + t.right.inertia_kg_m2,
+    );
+    t.yaw_inertia_kg_m2 = (rm - lambda * lr) / q;
+    t.left.inertia_kg_m2 = lambda * ll - rm - q * t.yaw_inertia_kg_m2;
+    t.right.inertia_kg_m2 = lambda * rr - rm - q * t.yaw_inertia_kg_m2;
+    for wheel in [&mut t.left, &mut t.right] {
+        wheel.torque_constant_nm_per_a *= lambda;
+        wheel.coulomb_nm *= lambda;
+        wheel.viscous_nm_s *= lambda;
+    }
+    assert!(t.left.inertia_kg_m2 > 0.0 && t.right.inertia_kg_m2 > 0.0 && t.yaw_inertia_kg_m2 > 0.0);
+    // The current offset is a reading error (amperes), so it needs no scaling.
+    let collect = |s: Scenario| {
+        let mut sim = Simulator::from_scenario(s, SEED);
+        let mut v = Vec::new();
+        while let Some(o) = sim.next_sample() {
+            v.push(o.detail.formed);
+        }
+        v
+    };
+    let (a, b) = (collect(base.clone()), collect(scaled.clone()));
+    assert_eq!(a.len(), b.len());
+    // Identical but for rare ±1 flips where a count or a mA sits on a rounding edge.
+    let differ = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| {
+            [
+                x.enc_l.wrapping_sub(y.enc_l).abs(),
+                x.enc_r.wrapping_sub(y.enc_r).abs(),
+                (x.i_l_ma - y.i_l_ma).abs(),
+                (x.i_r_ma - y.i_r_ma).abs(),
+            ]
+            .into_iter()
+            .max()
+            .unwrap_or(0)
+        })
+        .max()
+        .unwrap_or(0);
+    assert!(
+        differ * 100 < a.len() && worst <= 1,
+        "{differ} of {} samples differ, by at most {worst}",
+        a.len()
+    );
+    // A robot that really differs (its yaw inertia 10 % up, nothing else) is told apart.
+    let mut other = base.clone();
+    other.truth.yaw_inertia_kg_m2 *= 1.1;
+    let c = collect(other);
+    let differ = a.iter().zip(&c).filter(|(x, y)| x != y).count();
+    assert!(differ * 4 > a.len(), "{differ} of {} differ", a.len());
+}
+
+#[test]
+fn the_calibration_run_identifies_the_worn_robot_given_its_mass_and_mean_torque_constant() {
+    // With the scale fixed (the mean torque constant as configured, which the worn robot has
+    // right), least squares on the calibration run recovers the rest: the torque constants'
+    // difference, the current offsets, Coulomb and viscous friction, the wheel inertias, the yaw
+    // inertia and a gear loss of zero, each within a tolerance well above its standard error and
+    // well below the 15–30 % mismatch it has to find.
+    let (out, sim) = run("calibration", SEED);
+    let sc = sim.scenario();
+    let (rows, y) = calibration_regression(&out, &sc.nominal, 20, false);
+    let (rows, y) = with_mean_kt(&rows, &y, 1.0);
+    let f = fit(&rows, &y);
+    let t = &sc.truth;
+    let k = &sc.realism;
+    let kt = |d: &scenario::DriveKnobs| d.torque_constant_scale * d.sensor.gain;
+    let truth = [
+        0.5 * (kt(&k.left) - kt(&k.right)),
+        t.left.torque_constant_nm_per_a * k.left.sensor.offset_ma * 1e-3,
+        t.left.inertia_kg_m2,
+        t.left.coulomb_nm,
+        t.left.viscous_nm_s,
+        0.0,
+        t.right.torque_constant_nm_per_a * k.right.sensor.offset_ma * 1e-3,
+        t.right.inertia_kg_m2,
+        t.right.coulomb_nm,
+        t.right.viscous_nm_s,
+        0.0,
+        t.yaw_inertia_kg_m2,
+    ];
+    // (tolerance, relative?) per parameter.
+    let tol = [
+        // The difference is determined through the wheels' small coupling only (the reference
+        // robot's M/4 ≈ J/W²): ± 0.002; 0.005 of half difference shifts a contact ≤ 0.9 mm.
+        (0.005, false),
+        (0.0006, false),
+        (0.03, true),
+        (0.05, true),
+        (0.10, true),
+        (0.01, false),
+        (0.0006, false),
+        (0.03, true),
+        (0.05, true),
+        (0.10, true),
+        (0.01, false),
+        (0.02, true),
+    ];
+    for i in 0..12 {
+        let err = f.theta[i] - truth[i];
+        let bound = if tol[i].1 {
+            tol[i].0 * truth[i].abs()
+        } else {
+            tol[i].0
+        };
+        assert!(
+            err.abs() < bound,
+            "{}: {} ± {} vs true {}",
+            CAL_PARAMS_12[i],
+            f.theta[i],
+            f.std[i],
+            truth[i]
+        );
+        assert!(
+            f.std[i] < 0.5 * bound,
+            "{}: std {} of {bound}",
+            CAL_PARAMS_12[i],
+            f.std[i]
+        );
+    }
+    assert!(f.cond < 100.0, "condition number {}", f.cond);
+    // The config's values are off by more than the tolerance: calibrating matters.
+    let n = &sc.nominal;
+    assert!((n.yaw_inertia_kg_m2 / truth[11] - 1.0).abs() > 5.0 * tol[11].0);
+    assert!((n.left.coulomb_nm / truth[3] - 1.0).abs() > 3.0 * tol[3].0);
+    // The torque-constant robot's difference between its wheels (what shifts a contact by
+    // x(W − x)/W·Δε) is found too, within 0.5 % (≤ 0.9 mm of contact), whatever its common
+    // scale.
+    let (out, sim) = run("kt_calibration", SEED);
+    let (rows, y) = calibration_regression(&out, &sim.scenario().nominal, 20, false);
+    let (rows, y) = with_mean_kt(&rows, &y, 1.0);
+    let f = fit(&rows, &y);
+    let k = &sim.scenario().realism;
+    let want = 0.5 * (kt(&k.left) - kt(&k.right));
+    assert!(
+        (f.theta[0] - want).abs() < 5e-3,
+        "half difference {} ± {} vs {want}",
+        f.theta[0],
+        f.std[0]
+    );
+}
+
+#[test]
+fn every_calibration_run_excites_every_parameter_and_the_straight_one_not_the_yaw_inertia() {
+    // Excitation is a property of the motion: each regressor column's part that no other
+    // column explains (`own`), on the true wheel speeds. Every robot's calibration run excites
+    // every parameter about as well as the worn robot's, with a condition number below 100.
+    let cal = |name: &str, from_encoders: bool| {
+        let (out, sim) = run(name, SEED);
+        let (rows, y) = calibration_regression(&out, &sim.scenario().nominal, 20, from_encoders);
+        let (rows, y) = with_mean_kt(&rows, &y, 1.0);
+        fit(&rows, &y)
+    };
+    let full = cal("calibration", false);
+    assert!(
+        full.cond < 100.0,
+        "calibration: condition number {}",
+        full.cond
+    );
+    for name in [
+        "field_calibration",
+        "kt_calibration",
+        "ideal_calibration",
+        "coarse_calibration",
+    ] {
+        let f = cal(name, false);
+        assert!(f.cond < 100.0, "{name}: condition number {}", f.cond);
+        for i in 0..12 {
+            assert!(
+                f.own[i] > 0.5 * full.own[i],
+                "{name}: {} excited {} vs {}",
+                CAL_PARAMS_12[i],
+                f.own[i],
+                full.own[i]
+            );
+        }
+    }
+    // Straight only: the yaw inertia's column is nothing but what the speed loop leaves of the
+    // wheels' differences, and so is the torque constants' difference (it needs the wheels'
+    // coupling). Each wheel's scale then stays ± 2 %, and with it its friction and inertia; the
+    // rest is determined within that.
+    let straight = cal("calibration_straight", false);
+    assert!(
+        straight.own[11] < 0.05 * full.own[11],
+        "yaw inertia excitation {} vs {}",
+        straight.own[11],
+        full.own[11]
+    );
+    assert!(
+        straight.std[11] > 20.0 * full.std[11],
+        "yaw inertia ± {} on the straight run, ± {} on the full one",
+        straight.std[11],
+        full.std[11]
+    );
+    for i in 1..11 {
+        let scale = if matches!(i, 5 | 10) {
+            0.05
+        } else {
+            straight.theta[i].abs()
+        };
+        assert!(
+            straight.std[i] < 0.1 * scale,
+            "{}: {} ± {}",
+            CAL_PARAMS_12[i],
+            straight.theta[i],
+            straight.std[i]
+        );
+    }
+    // From the encoders (quantized, differentiated) the straight run's yaw inertia drowns in
+    // the quantization and the model's small errors: several times the full run's uncertainty,
+    // and an estimate far from the truth.
+    let (enc_full, enc_straight) = (cal("calibration", true), cal("calibration_straight", true));
+    let j = Scenario::by_name("calibration")
+        .expect("calibration")
+        .truth
+        .yaw_inertia_kg_m2;
+    assert!(
+        (enc_full.theta[11] / j - 1.0).abs() < 0.02,
+        "the full run finds J from the encoders: {} ± {}",
+        enc_full.theta[11],
+        enc_full.std[11]
+    );
+    assert!(
+        enc_straight.std[11] > 3.0 * enc_full.std[11]
+            && (enc_straight.theta[11] / j - 1.0).abs() > 0.2,
+        "straight: J {} ± {}; full: ± {}",
+        enc_straight.theta[11],
+        enc_straight.std[11],
+        enc_full.std[11]
+    );
+}
+
+#[test]
+fn new_scenarios_are_deterministic_per_seed() {
+    for name in [
+        "field_straight",
+        "slide_1m2",
+        "calibration",
+        "arc_3m_box20_wrap",
+    ] {
+        let (w1, t1, s1) = capture(name, 11);
+        let (w2, t2, s2) = capture(name, 11);
+        assert!(w1 == w2 && t1 == t2 && s1 == s2, "{name}: deterministic");
+        let (w3, _, _) = capture(name, 12);
+        assert_ne!(w1, w3, "{name}: the seed matters");
+        // Truth lines carry the box's depth while in contact.
+        let text = std::str::from_utf8(&t1).expect("utf8");
+        for line in text.lines() {
+            let t: TruthMsg = serde_json::from_str(line).expect("truth json");
+            assert_eq!(t.in_contact, t.object_depth_m.is_some(), "{name}");
+        }
+    }
 }
