@@ -206,6 +206,19 @@ pub struct SimSummary {
     pub contacts: Vec<ContactInterval>,
 }
 
+/// What [`Simulator::track_contact`] needs of one period beyond the contact.
+#[derive(Debug, Clone, Copy)]
+struct PeriodTruth {
+    force_n: f64,
+    /// The contact slides along the bumper.
+    sliding: bool,
+    /// The robot moves (≥ 0.05 m/s): the box centre's position along the bumper (from the left
+    /// wheel), m.
+    pushing: Option<f64>,
+    t_s: f64,
+    seq: u32,
+}
+
 #[derive(Debug, Clone)]
 struct OpenContact {
     interval: ContactInterval,
@@ -559,7 +572,17 @@ impl Simulator {
         let pushing = (st.v_m_s.abs() >= 0.05)
             .then(|| pose.map(|(c, _)| half_w - c[1]))
             .flatten();
-        self.track_contact(contact, force_n, sliding, pushing, t_s, seq, 2.0 * half_w);
+        self.track_contact(
+            contact,
+            PeriodTruth {
+                force_n,
+                sliding,
+                pushing,
+                t_s,
+                seq,
+            },
+            2.0 * half_w,
+        );
         let detail = SimDetail {
             fate,
             formed: sample,
@@ -620,13 +643,16 @@ impl Simulator {
     fn track_contact(
         &mut self,
         contact: Option<(usize, f64)>,
-        force_n: f64,
-        sliding: bool,
-        pushing: Option<f64>,
-        t_s: f64,
-        seq: u32,
+        now: PeriodTruth,
         track_width_m: f64,
     ) {
+        let PeriodTruth {
+            force_n,
+            sliding,
+            pushing,
+            t_s,
+            seq,
+        } = now;
         let same =
             matches!((&self.open, contact), (Some(o), Some((i, _))) if o.interval.object == i);
         if !same {

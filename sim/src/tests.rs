@@ -649,7 +649,7 @@ proptest::proptest! {
 ///
 /// Columns: name, samples, dropped, corrupted, final x (m), final y (m), final heading (rad),
 /// then per contact (from_left m, mean force N).
-const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
+const FIGURES: &[FigureRow] = &[
     (
         "straight_center",
         15974,
@@ -1034,6 +1034,18 @@ const FIGURES: &[(&str, u64, u64, u64, f64, f64, f64, &[(f64, f64)])] = &[
         &[],
     ),
 ];
+
+/// One [`FIGURES`] row.
+type FigureRow = (
+    &'static str,
+    u64,
+    u64,
+    u64,
+    f64,
+    f64,
+    f64,
+    &'static [(f64, f64)],
+);
 
 /// One scenario's recorded figures (a [`FIGURES`] row without its name).
 type Figures = (u64, u64, u64, f64, f64, f64, &'static [(f64, f64)]);
@@ -1627,7 +1639,7 @@ fn a_box_touched_at_a_corner_turns_flush_and_slides_on_the_way() {
     // Mason's pushing: a box turned by 20° meets the bumper with its rear-left corner; the push
     // at that corner turns it flush, and the corner slides along the bumper meanwhile (its
     // tangential force at μ_bumper·N). Once flush, both corners press and the contact point
-    // jumps to the centre of pressure under the box's centre.
+    // is the centre of pressure, under the box's centre.
     let mut sim = Simulator::new("tilted_box", SEED).expect("tilted_box");
     let half = 0.5 * sim.scenario().truth.track_width_m;
     let mu_b = sim.scenario().contact.bumper_friction;
@@ -1635,26 +1647,36 @@ fn a_box_touched_at_a_corner_turns_flush_and_slides_on_the_way() {
     let (mut first, mut flush_t, mut slid) = (None, None, 0);
     let mut yaw_at_touch = None;
     let mut corner_track = Vec::new();
+    let mut settled_offsets = Vec::new();
     while let Some(o) = sim.next_sample() {
         let d = &o.detail;
-        let Some(yaw) = d.object_yaw_rel_rad else {
+        let (Some(yaw), Some(centre)) = (d.object_yaw_rel_rad, d.object_centre_body_m) else {
             continue;
         };
         yaw_at_touch.get_or_insert(yaw);
-        let obj = &sim.plant().objects[0];
-        let pressing = obj.corners.iter().filter(|c| c.active).count();
+        let pressing = sim.plant().objects[0]
+            .corners
+            .iter()
+            .filter(|c| c.active)
+            .count();
         if first.is_none() && pressing > 0 {
             first = o.truth.from_left_m;
         }
-        if flush_t.is_none() && pressing == 1 && o.truth.force_n > 2.0 {
-            if d.sliding {
-                slid += 1;
-                assert!(((d.force_y_n / d.force_x_n).abs() / mu_b - 1.0).abs() < 0.01);
+        let x = o.truth.from_left_m.expect("in contact");
+        match flush_t {
+            None if pressing == 1 && o.truth.force_n > 2.0 => {
+                if d.sliding {
+                    slid += 1;
+                    let ratio = (d.force_y_n / d.force_x_n).abs();
+                    assert!((ratio / mu_b - 1.0).abs() < 0.01, "{ratio}");
+                }
+                corner_track.push(x);
             }
-            corner_track.push((o.truth.t_s, o.truth.from_left_m.expect("in contact")));
-        }
-        if flush_t.is_none() && pressing == 2 && yaw.abs() < 1e-3 {
-            flush_t = Some(o.truth.t_s);
+            None if pressing == 2 && yaw.abs() < 1e-3 => flush_t = Some(o.truth.t_s),
+            Some(t) if o.truth.t_s > t + 1.0 && d.v_m_s > 0.2 => {
+                settled_offsets.push(x - (half - centre.1));
+            }
+            _ => {}
         }
     }
     let yaw0 = yaw_at_touch.expect("it touched");
@@ -1662,7 +1684,7 @@ fn a_box_touched_at_a_corner_turns_flush_and_slides_on_the_way() {
         (yaw0 - plan.yaw_offset_rad).abs() < 0.03,
         "turned {yaw0} at the touch"
     );
-    // The first touch is the rear-left corner: a·sin ψ − b·cos ψ to the left of the centre line.
+    // The first touch is the rear-left corner: b·cos ψ − a·sin ψ to the left of the centre line.
     let (a, b, psi) = (plan.depth_m, 0.5 * plan.width_m, plan.yaw_offset_rad);
     let corner = plan.from_left_m - (b * psi.cos() - a * psi.sin());
     let x0 = first.expect("a first touch");
@@ -1677,27 +1699,16 @@ fn a_box_touched_at_a_corner_turns_flush_and_slides_on_the_way() {
         flush_t - plan.contact_t_s
     );
     assert!(slid > 100, "the corner slid for {slid} ms");
-    let (t0, x_start) = corner_track[0];
-    let (t1, x_end) = corner_track[corner_track.len() - 1];
+    let moved = corner_track[corner_track.len() - 1] - corner_track[0];
     assert!(
-        (x_end - x_start).abs() > 0.01,
-        "the corner moved along the bumper: {x_start} → {x_end} in {} s",
-        t1 - t0
+        moved.abs() > 0.01,
+        "the corner moved {moved} m along the bumper"
     );
-    // Flush and pushed straight: the contact is the centre of pressure, under the centre.
-    let c = &sim.contacts()[0];
-    let (lo, hi) = (
-        c.from_left_min_m.expect("pushed"),
-        c.from_left_max_m.expect("pushed"),
+    let offset = mean(settled_offsets.iter().copied());
+    assert!(
+        settled_offsets.len() > 5000 && offset.abs() < 1e-3,
+        "{offset}"
     );
-    let centre = sim
-        .plant()
-        .objects
-        .first()
-        .map(|o| o.pos_m)
-        .expect("the box");
-    assert!(hi - lo < 0.02, "steady once flush: {lo}..{hi}");
-    assert!(centre[0].is_finite() && (0.0..2.0 * half).contains(&lo));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -2036,16 +2047,14 @@ fn sym_eigenvalues(a: &[Vec<f64>]) -> Vec<f64> {
                 let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for k in 0..n {
-                    let (mkp, mkq) = (m[k][p], m[k][q]);
-                    m[k][p] = c * mkp - s * mkq;
-                    m[k][q] = s * mkp + c * mkq;
+                for row in m.iter_mut() {
+                    let (mkp, mkq) = (row[p], row[q]);
+                    row[p] = c * mkp - s * mkq;
+                    row[q] = s * mkp + c * mkq;
                 }
-                for k in 0..n {
-                    let (mpk, mqk) = (m[p][k], m[q][k]);
-                    m[p][k] = c * mpk - s * mqk;
-                    m[q][k] = s * mpk + c * mqk;
-                }
+                let (rp, rq) = (m[p].clone(), m[q].clone());
+                m[p] = rp.iter().zip(&rq).map(|(a, b)| c * a - s * b).collect();
+                m[q] = rp.iter().zip(&rq).map(|(a, b)| s * a + c * b).collect();
             }
         }
     }
@@ -2434,11 +2443,11 @@ fn every_calibration_run_excites_every_parameter_and_the_straight_one_not_the_ya
     ] {
         let f = cal(name, false);
         assert!(f.cond < 100.0, "{name}: condition number {}", f.cond);
-        for i in 0..12 {
+        for (i, param) in CAL_PARAMS_12.iter().enumerate() {
             assert!(
                 f.own[i] > 0.5 * full.own[i],
                 "{name}: {} excited {} vs {}",
-                CAL_PARAMS_12[i],
+                param,
                 f.own[i],
                 full.own[i]
             );
@@ -2461,7 +2470,7 @@ fn every_calibration_run_excites_every_parameter_and_the_straight_one_not_the_ya
         straight.std[11],
         full.std[11]
     );
-    for i in 1..11 {
+    for (i, param) in CAL_PARAMS_12.iter().enumerate().take(11).skip(1) {
         let scale = if matches!(i, 5 | 10) {
             0.05
         } else {
@@ -2470,7 +2479,7 @@ fn every_calibration_run_excites_every_parameter_and_the_straight_one_not_the_ya
         assert!(
             straight.std[i] < 0.1 * scale,
             "{}: {} ± {}",
-            CAL_PARAMS_12[i],
+            param,
             straight.theta[i],
             straight.std[i]
         );

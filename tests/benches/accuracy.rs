@@ -62,6 +62,15 @@ fn main() -> anyhow::Result<()> {
                         contacts_true: p.contacts_true + s.contacts_true,
                         contacts_detected: p.contacts_detected + s.contacts_detected,
                         free_periods: p.free_periods + s.free_periods,
+                        within_1std: worse(p.within_1std.map(|c| -c), s.within_1std.map(|c| -c))
+                            .map(|c| -c),
+                        within_2std: worse(p.within_2std.map(|c| -c), s.within_2std.map(|c| -c))
+                            .map(|c| -c),
+                        force_err_pct: worse(p.force_err_pct, s.force_err_pct),
+                        force_err_p95_pct: worse(p.force_err_p95_pct, s.force_err_p95_pct),
+                        depth_median_mm: worse(p.depth_median_mm, s.depth_median_mm),
+                        depth_p95_mm: worse(p.depth_p95_mm, s.depth_p95_mm),
+                        depth_periods: p.depth_periods + s.depth_periods,
                         contacts: [p.contacts, s.contacts].concat(),
                     },
                 });

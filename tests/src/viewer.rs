@@ -104,6 +104,7 @@ pub fn synthetic_robot(robot: &str, samples: u64, contact: SyntheticContact) -> 
             x_m: v_m_s * t_s,
             y_m: 0.0,
             heading_rad: 0.0,
+            object_depth_m: in_contact.then_some(0.1),
         };
         let json = |v: &dyn erased::Ser| v.to_vec();
         out.push((k_torque.clone(), json(&torque)));
