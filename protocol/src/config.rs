@@ -162,9 +162,18 @@ pub struct EstimatorConfig {
     /// coupled). It removes the high-frequency encoder-quantization noise that g·M_w·ω carries.
     #[serde(default = "default_output_filter")]
     pub output_filter_rad_s: f64,
-    /// Memory (time constant of the forgetting factor) of the contact-position least squares, s.
-    #[serde(default = "default_wls_memory")]
-    pub wls_memory_s: f64,
+    /// Prior mean of the pushed object's depth `a`: how far ahead of the contact point its
+    /// floor friction acts (a box's half-depth), m. It matters only on curves.
+    #[serde(default = "default_object_depth")]
+    pub object_depth_m: f64,
+    /// Prior standard deviation of `object_depth_m`, m. On a constant arc the depth is not
+    /// observable, and this spread is carried into `std_m` (about d·σ_a·|κ|).
+    #[serde(default = "default_object_depth_std")]
+    pub object_depth_std_m: f64,
+    /// How fast a contact may slide along the bumper: the random-walk intensity of its position
+    /// in the tracking filter, m²/s (0 holds a contact still).
+    #[serde(default = "default_slide_rw")]
+    pub contact_slide_rw_m2_s: f64,
     /// Time after the contact gate closes during which samples weigh little in the position
     /// estimate (the onset transient), s.
     #[serde(default = "default_onset_holdoff")]
@@ -196,8 +205,14 @@ fn default_true() -> bool {
 fn default_output_filter() -> f64 {
     50.0
 }
-fn default_wls_memory() -> f64 {
-    3.0
+fn default_object_depth() -> f64 {
+    0.15
+}
+fn default_object_depth_std() -> f64 {
+    0.10
+}
+fn default_slide_rw() -> f64 {
+    1e-5
 }
 fn default_onset_holdoff() -> f64 {
     0.15
@@ -214,7 +229,9 @@ impl Default for EstimatorConfig {
             min_contact_force_n: 3.0,
             current_noise_ma: 10.0,
             output_filter_rad_s: default_output_filter(),
-            wls_memory_s: default_wls_memory(),
+            object_depth_m: default_object_depth(),
+            object_depth_std_m: default_object_depth_std(),
+            contact_slide_rw_m2_s: default_slide_rw(),
             onset_holdoff_s: default_onset_holdoff(),
             kalman_torque_rw_nm2_s: default_kalman_rw(),
             paper_observer_gain_rad_s: default_paper_gain(),
@@ -338,7 +355,9 @@ impl RobotConfig {
         non_negative("estimator.min_contact_force_n", e.min_contact_force_n)?;
         non_negative("estimator.current_noise_ma", e.current_noise_ma)?;
         positive("estimator.output_filter_rad_s", e.output_filter_rad_s)?;
-        positive("estimator.wls_memory_s", e.wls_memory_s)?;
+        non_negative("estimator.object_depth_m", e.object_depth_m)?;
+        positive("estimator.object_depth_std_m", e.object_depth_std_m)?;
+        non_negative("estimator.contact_slide_rw_m2_s", e.contact_slide_rw_m2_s)?;
         non_negative("estimator.onset_holdoff_s", e.onset_holdoff_s)?;
         positive("estimator.kalman_torque_rw_nm2_s", e.kalman_torque_rw_nm2_s)?;
         positive(

@@ -1,119 +1,120 @@
-//! Accuracy benchmark: every simulator scenario through every pipeline, scored against truth.
+//! Accuracy benchmark: the simulator's scenarios through every pipeline, scored against truth.
 //!
-//! `cargo bench -p cpe-tests --bench accuracy`. Prints a table (median / p95 error of
-//! `from_left_m` past settling, settling time, detection latency, false-alarm fraction; the
-//! definitions are on `cpe_sim::score::Score`) and ends with one JSON line holding the same
-//! figures and a pass/fail per target. Seeds: `CPE_BENCH_SEEDS` (comma-separated, default `1`);
-//! with several seeds the figures are pooled as the worst per scenario.
+//! `cargo bench -p cpe-tests --bench accuracy`. By default it scores the **held-out** scenarios
+//! (`ScenarioSet::HeldOut`, which nobody tunes on) on the held-out seeds (`HELD_OUT_SEEDS`,
+//! 101–103), pooled over the seeds. `CPE_BENCH_SET=tuning` scores the tuning set on seed 1
+//! instead (what a developer tunes on), `CPE_BENCH_SET=all` both; `CPE_BENCH_SCENARIO=<name>`
+//! keeps one scenario; `CPE_BENCH_SEEDS=a,b` overrides the seeds.
+//!
+//! Prints a table (median / p95 error of `from_left_m` past settling, the fraction of errors
+//! within ±1 / ±2 `std_m`, the median force error, detection latency, false-alarm fraction; the
+//! definitions are on `cpe_sim::score::Score`), the targets of the default pipeline, and ends
+//! with one JSON line holding the same figures and a pass/fail per target.
 
 use cpe_estimator::core::PipelineKind;
-use cpe_sim::score::Score;
-use cpe_tests::offline::{run_pipelines, score};
+use cpe_sim::scenario::{ScenarioKind, ScenarioSet, HELD_OUT_SEEDS, REGISTRY};
+use cpe_sim::score::{score_runs, Row, Score};
+use cpe_tests::offline::run_pipelines;
 use serde_json::json;
-
-fn group(name: &str) -> &'static str {
-    match name {
-        "arc_1m" | "arc_2m" | "s_curve" | "demo" | "realistic" => "curve",
-        "coarse_encoder" => "coarse",
-        "free_motion" => "free",
-        _ => "straight",
-    }
-}
 
 fn fmt_opt(v: Option<f64>, scale: f64, prec: usize, none: &str) -> String {
     v.map_or_else(|| none.to_owned(), |x| format!("{:.*}", prec, x * scale))
 }
 
-fn worse(a: Option<f64>, b: Option<f64>) -> Option<f64> {
-    match (a, b) {
-        (Some(x), Some(y)) => Some(x.max(y)),
-        _ => None,
-    }
+struct Scored {
+    name: &'static str,
+    set: ScenarioSet,
+    kind: ScenarioKind,
+    pipeline: PipelineKind,
+    score: Score,
+    rows: Vec<Vec<Row>>,
 }
 
 fn main() -> anyhow::Result<()> {
-    let seeds: Vec<u64> = std::env::var("CPE_BENCH_SEEDS")
-        .ok()
-        .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
-        .filter(|v: &Vec<u64>| !v.is_empty())
-        .unwrap_or_else(|| vec![1]);
+    let set = std::env::var("CPE_BENCH_SET").unwrap_or_else(|_| "held_out".into());
+    let sets: &[ScenarioSet] = match set.as_str() {
+        "held_out" => &[ScenarioSet::HeldOut],
+        "tuning" => &[ScenarioSet::Tuning],
+        "all" => &[ScenarioSet::HeldOut, ScenarioSet::Tuning],
+        other => anyhow::bail!("CPE_BENCH_SET: held_out, tuning or all, not {other:?}"),
+    };
+    let seeds_for = |s: ScenarioSet| -> Vec<u64> {
+        std::env::var("CPE_BENCH_SEEDS")
+            .ok()
+            .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+            .filter(|v: &Vec<u64>| !v.is_empty())
+            .unwrap_or_else(|| match s {
+                ScenarioSet::HeldOut => HELD_OUT_SEEDS.to_vec(),
+                _ => vec![1],
+            })
+    };
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     let started = std::time::Instant::now();
-    let mut results: Vec<(String, PipelineKind, Score)> = Vec::new();
-    for name in cpe_sim::scenario_names() {
-        if only.as_deref().is_some_and(|o| o != name) {
+    let mut results: Vec<Scored> = Vec::new();
+    for e in REGISTRY.iter().filter(|e| sets.contains(&e.set)) {
+        if only.as_deref().is_some_and(|o| o != e.name) {
             continue;
         }
-        let mut per: Vec<Option<Score>> = vec![None; PipelineKind::ALL.len()];
-        for &seed in &seeds {
-            let runs = run_pipelines(name, seed, &PipelineKind::ALL, |_| {})?;
-            for (i, run) in runs.iter().enumerate() {
-                let s = score(run);
-                per[i] = Some(match per[i].take() {
-                    None => s,
-                    Some(p) => Score {
-                        median_mm: worse(p.median_mm, s.median_mm),
-                        p95_mm: worse(p.p95_mm, s.p95_mm),
-                        coverage: worse(p.coverage.map(|c| -c), s.coverage.map(|c| -c)).map(|c| -c),
-                        settling_s: worse(p.settling_s, s.settling_s),
-                        all_settled: p.all_settled && s.all_settled,
-                        latency_s: worse(p.latency_s, s.latency_s),
-                        false_frac: p.false_frac.max(s.false_frac),
-                        contacts_true: p.contacts_true + s.contacts_true,
-                        contacts_detected: p.contacts_detected + s.contacts_detected,
-                        free_periods: p.free_periods + s.free_periods,
-                        within_1std: worse(p.within_1std.map(|c| -c), s.within_1std.map(|c| -c))
-                            .map(|c| -c),
-                        within_2std: worse(p.within_2std.map(|c| -c), s.within_2std.map(|c| -c))
-                            .map(|c| -c),
-                        force_err_pct: worse(p.force_err_pct, s.force_err_pct),
-                        force_err_p95_pct: worse(p.force_err_p95_pct, s.force_err_p95_pct),
-                        depth_median_mm: worse(p.depth_median_mm, s.depth_median_mm),
-                        depth_p95_mm: worse(p.depth_p95_mm, s.depth_p95_mm),
-                        depth_periods: p.depth_periods + s.depth_periods,
-                        contacts: [p.contacts, s.contacts].concat(),
-                    },
-                });
+        let mut per: Vec<Vec<Vec<Row>>> = vec![Vec::new(); PipelineKind::ALL.len()];
+        for seed in seeds_for(e.set) {
+            let runs = run_pipelines(e.name, seed, &PipelineKind::ALL, |_| {})?;
+            for (i, run) in runs.into_iter().enumerate() {
+                per[i].push(run.rows);
             }
         }
-        for (i, s) in per.into_iter().enumerate() {
-            if let Some(s) = s {
-                results.push((name.to_owned(), PipelineKind::ALL[i], s));
-            }
+        for (i, rows) in per.into_iter().enumerate() {
+            let refs: Vec<&[Row]> = rows.iter().map(Vec::as_slice).collect();
+            results.push(Scored {
+                name: e.name,
+                set: e.set,
+                kind: e.kind,
+                pipeline: PipelineKind::ALL[i],
+                score: score_runs(&refs),
+                rows,
+            });
         }
+        eprintln!(
+            "accuracy: {} done ({:.0} s)",
+            e.name,
+            started.elapsed().as_secs_f64()
+        );
     }
 
     println!(
-        "{:<16} {:<8} {:>9} {:>9} {:>9} {:>10} {:>11} {:>9} {:>8}",
+        "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8}",
         "scenario",
+        "set",
         "pipeline",
         "median_mm",
         "p95_mm",
-        "coverage",
-        "settling_s",
-        "latency_ms",
+        "±1σ_%",
+        "±2σ_%",
+        "force_%",
+        "lat_ms",
         "false_%",
         "contacts"
     );
-    for (name, p, s) in &results {
-        let settle = if s.contacts_true == 0 {
-            "-".to_owned()
-        } else {
-            fmt_opt(s.settling_s, 1.0, 2, "never")
-        };
+    for r in &results {
+        let s = &r.score;
         let latency = if s.contacts_true == 0 {
             "-".to_owned()
         } else {
             fmt_opt(s.latency_s, 1e3, 0, "missed")
         };
         println!(
-            "{:<16} {:<8} {:>9} {:>9} {:>9} {:>10} {:>11} {:>9.3} {:>4}/{:<3}",
-            name,
-            p.name(),
+            "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8.3} {:>4}/{:<3}",
+            r.name,
+            match r.set {
+                ScenarioSet::HeldOut => "held-out",
+                ScenarioSet::Tuning => "tuning",
+                ScenarioSet::Calibration => "calib",
+            },
+            r.pipeline.name(),
             fmt_opt(s.median_mm, 1.0, 1, "-"),
             fmt_opt(s.p95_mm, 1.0, 1, "-"),
-            fmt_opt(s.coverage, 100.0, 1, "-"),
-            settle,
+            fmt_opt(s.within_1std, 100.0, 0, "-"),
+            fmt_opt(s.within_2std, 100.0, 0, "-"),
+            fmt_opt(s.force_err_pct, 1.0, 1, "-"),
             latency,
             s.false_frac * 100.0,
             s.contacts_detected,
@@ -121,54 +122,68 @@ fn main() -> anyhow::Result<()> {
         );
     }
 
-    // Targets, for the default pipeline.
+    // Targets, for the default pipeline, on the scored set(s).
     let def = PipelineKind::DEFAULT;
-    let of = |p: PipelineKind| results.iter().filter(move |(_, q, _)| *q == p);
-    let max_median = |g: &str| {
-        of(def)
-            .filter(|(n, _, s)| group(n) == g && s.contacts_true > 0)
-            .map(|(_, _, s)| s.median_mm.unwrap_or(f64::INFINITY))
+    let of = |kinds: &[ScenarioKind]| -> Vec<&Scored> {
+        results
+            .iter()
+            .filter(|r| r.pipeline == def && kinds.contains(&r.kind))
+            .collect()
+    };
+    let worst = |rs: &[&Scored], f: fn(&Score) -> Option<f64>| -> Option<f64> {
+        rs.iter()
+            .filter(|r| r.score.contacts_true > 0)
+            .map(|r| f(&r.score).unwrap_or(f64::INFINITY))
             .fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x))))
     };
-    let straight = max_median("straight");
-    let curve = max_median("curve");
-    let coarse = max_median("coarse");
-    let latency = of(def)
-        .filter(|(_, _, s)| s.contacts_true > 0)
-        .map(|(_, _, s)| s.latency_s.unwrap_or(f64::INFINITY))
+    let straight = of(&[ScenarioKind::Straight]);
+    let curves = of(&[ScenarioKind::Arc, ScenarioKind::SCurve]);
+    let slide = of(&[ScenarioKind::Slide]);
+    let kt = of(&[ScenarioKind::TorqueConstant]);
+    let field_s = of(&[ScenarioKind::FieldStraight]);
+    let field_c = of(&[ScenarioKind::FieldCurve]);
+    let all_def: Vec<&Scored> = results.iter().filter(|r| r.pipeline == def).collect();
+    let pooled = {
+        let refs: Vec<&[Row]> = all_def
+            .iter()
+            .flat_map(|r| r.rows.iter().map(Vec::as_slice))
+            .collect();
+        score_runs(&refs)
+    };
+    let latency = worst(&all_def, |s| s.latency_s);
+    let false_frac = all_def
+        .iter()
+        .map(|r| r.score.false_frac)
         .fold(0.0f64, f64::max);
-    let false_frac = of(def).map(|(_, _, s)| s.false_frac).fold(0.0f64, f64::max);
-    let beats_paper: Vec<(String, bool)> = of(def)
-        .filter(|(_, _, s)| s.contacts_true > 0)
-        .map(|(n, _, s)| {
-            let paper = results
-                .iter()
-                .find(|(m, q, _)| m == n && *q == PipelineKind::Paper)
-                .and_then(|(_, _, p)| p.median_mm)
-                .unwrap_or(f64::INFINITY);
-            (n.clone(), s.median_mm.unwrap_or(f64::INFINITY) < paper)
-        })
-        .collect();
-    let pass = |v: Option<f64>, t: f64| v.is_some_and(|x| x <= t);
+    let median = |s: &Score| s.median_mm;
+    let p95 = |s: &Score| s.p95_mm;
+    let le = |v: Option<f64>, t: f64| json!({"value": v, "target": t, "pass": v.is_some_and(|x| x <= t)});
+    let (c1, c2) = (pooled.within_1std, pooled.within_2std);
     let targets = json!({
-        "straight_median_le_5mm": {"value_mm": straight, "pass": pass(straight, 5.0)},
-        "curve_median_le_15mm": {"value_mm": curve, "pass": pass(curve, 15.0)},
-        "coarse_median_le_15mm": {"value_mm": coarse, "pass": pass(coarse, 15.0)},
-        "latency_le_60ms": {"value_ms": latency * 1e3, "pass": latency <= 0.060},
+        "straight_median_le_2mm": le(worst(&straight, median), 2.0),
+        "curves_median_le_10mm": le(worst(&curves, median), 10.0),
+        "curves_p95_le_20mm": le(worst(&curves, p95), 20.0),
+        "slide_median_le_10mm": le(worst(&slide, median), 10.0),
+        "kt_nominal_median_le_2mm": le(worst(&kt, median), 2.0),
+        "field_straight_nominal_median_le_2mm": le(worst(&field_s, median), 2.0),
+        "field_curve_nominal_median_le_12mm": le(worst(&field_c, median), 12.0),
+        "coverage_1std_55_to_80pct": {"value": c1, "pass": c1.is_some_and(|c| (0.55..=0.80).contains(&c))},
+        "coverage_2std_ge_90pct": {"value": c2, "pass": c2.is_some_and(|c| c >= 0.90)},
+        "latency_le_60ms": {"value_ms": latency.map(|l| l * 1e3), "pass": latency.is_some_and(|l| l <= 0.060)},
         "false_alarms_zero": {"value_frac": false_frac, "pass": false_frac == 0.0},
-        "beats_paper_everywhere": {
-            "pass": beats_paper.iter().all(|(_, b)| *b),
-            "failed": beats_paper.iter().filter(|(_, b)| !*b).map(|(n, _)| n.clone()).collect::<Vec<_>>(),
-        },
     });
     println!();
     println!(
-        "default pipeline: {def}; seeds {seeds:?}; {:.1} s",
-        started.elapsed().as_secs_f64()
+        "default pipeline: {def}; set {set}; {:.1} s; pooled: median {} mm, p95 {} mm, ±1σ {} %, ±2σ {} %",
+        started.elapsed().as_secs_f64(),
+        fmt_opt(pooled.median_mm, 1.0, 1, "-"),
+        fmt_opt(pooled.p95_mm, 1.0, 1, "-"),
+        fmt_opt(c1, 100.0, 0, "-"),
+        fmt_opt(c2, 100.0, 0, "-"),
     );
     for (k, v) in targets.as_object().into_iter().flatten() {
         println!(
-            "  {k:<24} {}",
+            "  {k:<38} {}",
             if v["pass"].as_bool() == Some(true) {
                 "PASS"
             } else {
@@ -178,10 +193,14 @@ fn main() -> anyhow::Result<()> {
     }
     let table: Vec<_> = results
         .iter()
-        .map(|(n, p, s)| {
+        .map(|r| {
+            let s = &r.score;
             json!({
-                "scenario": n, "pipeline": p.name(), "median_mm": s.median_mm, "p95_mm": s.p95_mm,
-                "coverage": s.coverage, "settling_s": s.settling_s, "all_settled": s.all_settled,
+                "scenario": r.name, "set": r.set, "kind": r.kind, "pipeline": r.pipeline.name(),
+                "median_mm": s.median_mm, "p95_mm": s.p95_mm, "coverage": s.coverage,
+                "within_1std": s.within_1std, "within_2std": s.within_2std,
+                "force_err_pct": s.force_err_pct, "depth_median_mm": s.depth_median_mm,
+                "settling_s": s.settling_s, "all_settled": s.all_settled,
                 "latency_ms": s.latency_s.map(|l| l * 1e3), "false_frac": s.false_frac,
                 "contacts_true": s.contacts_true, "contacts_detected": s.contacts_detected,
             })
@@ -189,7 +208,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     println!(
         "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "seeds": seeds, "results": table, "targets": targets})
+        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "results": table, "targets": targets})
     );
     Ok(())
 }

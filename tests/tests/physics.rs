@@ -119,7 +119,12 @@ fn the_default_pipeline_beats_the_paper_on_an_arc() {
     .expect("run");
     let (p, d) = (score(&runs[0]), score(&runs[1]));
     let (pm, dm) = (p.median_mm.expect("paper"), d.median_mm.expect("default"));
-    assert!(dm < 15.0 && dm < pm, "default {dm} mm vs paper {pm} mm");
+    // arc_1m's box is 0.05 m deep and the contact starts on the arc, where the depth is not
+    // observable: the default prior (0.15 ± 0.1 m) leaves about d·Δa·κ = 20 mm, which the
+    // paper's 55 mm still exceeds by far — and std_m must say so.
+    assert!(dm < pm / 2.0, "default {dm} mm vs paper {pm} mm");
+    let w2 = d.within_2std.expect("a coverage");
+    assert!(w2 >= 0.9, "only {w2} of the errors within 2 std_m");
 }
 
 #[test]
@@ -273,4 +278,92 @@ fn the_per_sample_path_does_not_allocate() {
             );
         }
     }
+}
+
+/// Signed errors (estimate − truth) of the contact positions past `from_s` after the onset.
+fn signed_errors(run: &Run, from_s: f64) -> Vec<f64> {
+    contact_rows(run, from_s)
+        .filter_map(|r| Some(r.from_left_m? - r.truth_from_left_m?))
+        .collect()
+}
+
+#[test]
+fn on_a_straight_push_the_depth_prior_changes_nothing() {
+    let runs: Vec<Run> = [0.05, 0.3]
+        .iter()
+        .map(|&a| {
+            run_pipelines("straight_left", 1, &[PipelineKind::DEFAULT], |c| {
+                c.estimator.object_depth_m = a;
+                c.estimator.object_depth_std_m = a / 2.0;
+            })
+            .expect("run")
+            .remove(0)
+        })
+        .collect();
+    let (a, b) = (&runs[0].rows, &runs[1].rows);
+    assert_eq!(a.len(), b.len());
+    let positions = a.iter().filter(|r| r.from_left_m.is_some()).count();
+    assert!(positions > 1000, "only {positions} positions");
+    // The two priors differ by 0.25 m: on a 1 m arc that would move the estimate by ~50 mm.
+    // On a straight push only the small yaw corrections of an off-centre push let it in.
+    let mut diffs: Vec<f64> = a
+        .iter()
+        .zip(b)
+        .filter_map(|(x, y)| Some((x.from_left_m? - y.from_left_m?).abs()))
+        .collect();
+    assert!(diffs.len() > 1000, "only {} positions", diffs.len());
+    let median = cpe_sim::score::median(&mut diffs).expect("a median");
+    assert!(
+        median < 5e-4,
+        "the depth prior moved a straight push by {median} m (median)"
+    );
+}
+
+#[test]
+fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
+    // arc_1m5_box15: a box of half-depth 0.15 m on a 1.5 m arc. Told the depth, the curve
+    // correction leaves no bias; told a wrong one (0.05 m, held tight), a bias of about
+    // d·Δa·κ = 0.2·0.1/1.5 = 13 mm appears — so the test can tell.
+    let mean_err = |depth: f64| {
+        let run = run_pipelines("arc_1m5_box15", 1, &[PipelineKind::DEFAULT], |c| {
+            c.estimator.object_depth_m = depth;
+            c.estimator.object_depth_std_m = 0.005;
+        })
+        .expect("run")
+        .remove(0);
+        let e = signed_errors(&run, 3.0);
+        assert!(e.len() > 3000, "only {} positions", e.len());
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let known = mean_err(0.15);
+    let wrong = mean_err(0.05);
+    assert!(known.abs() < 0.004, "bias with the true depth: {known} m");
+    assert!(
+        (wrong - known).abs() > 0.008,
+        "a wrong depth should bias: {wrong} vs {known} m"
+    );
+}
+
+#[test]
+fn on_a_constant_arc_the_std_grows_with_the_depth_spread() {
+    // Late in a constant arc only x_c + k·a is measured; std_m must carry d·σ_a·|κ|.
+    let late_std = |sigma_a: f64| {
+        let run = run_pipelines("arc_2m5_box30", 1, &[PipelineKind::DEFAULT], |c| {
+            c.estimator.object_depth_std_m = sigma_a;
+        })
+        .expect("run")
+        .remove(0);
+        let mut s: Vec<f64> = run
+            .rows
+            .iter()
+            .filter(|r| r.truth_in_contact && r.t_s > 8.0 && r.t_s < 11.5)
+            .filter_map(|r| r.std_m)
+            .collect();
+        assert!(s.len() > 1000, "only {} stds", s.len());
+        cpe_sim::score::median(&mut s).expect("a median")
+    };
+    let (narrow, wide) = (late_std(0.02), late_std(0.2));
+    // d·σ_a·|κ| = 0.2·0.2/2.5 = 16 mm for the wide prior.
+    assert!(wide > 0.006, "wide prior: std {wide} m");
+    assert!(wide > 2.0 * narrow, "std {wide} vs {narrow} m");
 }

@@ -8,28 +8,32 @@
 //!   free-motion noise of F̂ (never below `min_contact_force_n`) for ≥ 10 ms, or, for the Kalman
 //!   pipeline, when a one-sided CUSUM jump test on F̂ alarms while F̂ is above the threshold;
 //!   leave below half the threshold for ≥ 20 ms.
-//! * **Position** by weighted least squares with forgetting on y = W·τ_R = x_c·S (S = τ_L + τ_R),
-//!   restarted at each contact, with a standard error. Samples in the first `onset_holdoff_s`
+//! * **Position** by a small Kalman filter that tracks the contact (see [`Tracker`]), restarted
+//!   at each contact. Its state is the position x_c (a random walk: a contact may slide) and the
+//!   object's depth a; its standard error is `std_m`. Samples in the first `onset_holdoff_s`
 //!   after the gate closes weigh 1/50: the onset transient (the object being accelerated from
 //!   rest) cannot dominate, yet a position exists from the first sample in contact.
-//! * **Curve correction.** The object's floor friction opposes the velocity of its own centre,
-//!   whose lateral component at the bumper point (d, y_c) is ω·d; so f_y/F ≈ −ω·d/(v − ω·y_c) and
-//!   x_c = x̂ + d·f_y/F.
+//! * **Curve correction.** The object's floor friction acts at its centre, a depth a ahead of the
+//!   bumper point (d, y_c), and opposes that centre's velocity, whose lateral component is
+//!   ω·(d + a); so f_y/F ≈ −ω·(d + a)/(v − ω·y_c) and the torques' moment reads the position
+//!   x_c − d·f_y/F. On a constant arc only x_c + k·a is measured (k = ω·d/(v − ω·y_c)): the depth
+//!   comes from its prior (`object_depth_m` ± `object_depth_std_m`) and is learnt where the
+//!   curvature changes, and its spread is carried into `std_m`.
 //! * The paper's method ([`PositionMethod::Instant`]) instead applies eq. (7) to each sample, with
 //!   a fixed threshold and no re-zeroing or curve correction.
 
 use nalgebra::Vector2;
 
 use super::dynamics::{L, R};
-use super::observer::DecayCache;
 
 /// How the position is computed in contact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PositionMethod {
     /// Eq. (7) on each sample (the paper).
     Instant,
-    /// Weighted least squares with forgetting, onset hold-off and curve correction.
-    Wls,
+    /// The tracking filter over (position, sliding speed, depth), with onset hold-off and curve
+    /// correction.
+    Tracking,
 }
 
 /// How the gate enters contact.
@@ -66,8 +70,12 @@ pub struct ContactParams {
     pub entry: EntryTest,
     /// Position method.
     pub method: PositionMethod,
-    /// Forgetting time constant of the least squares, s.
-    pub wls_memory_s: f64,
+    /// Prior mean of the object's depth a, m.
+    pub object_depth_m: f64,
+    /// Prior standard deviation of the depth, m.
+    pub object_depth_std_m: f64,
+    /// Random-walk intensity of the contact position (how fast it may slide), m²/s.
+    pub slide_rw_m2_s: f64,
     /// Onset hold-off, s.
     pub onset_holdoff_s: f64,
     /// Correlation time of the torque noise, s (for the standard error).
@@ -95,6 +103,10 @@ pub struct ContactState {
     pub from_left_m: Option<f64>,
     /// Standard error, m (in contact only).
     pub std_m: Option<f64>,
+    /// Object depth, m (in contact, once a curve made it matter).
+    pub object_depth_m: Option<f64>,
+    /// Its standard error, m.
+    pub object_depth_std_m: Option<f64>,
     /// Reaction torques after re-zeroing, [R, L], N·m.
     pub reaction_nm: Vector2<f64>,
 }
@@ -111,14 +123,16 @@ pub struct ContactEstimator {
     below_s: f64,
     cusum: f64,
     since_entry_s: f64,
-    // Least-squares sums (with forgetting).
-    sum_ss: f64,
-    sum_ys: f64,
-    sum_yy: f64,
-    sum_w: f64,
+    /// The position filter (tracking method).
+    track: Tracker,
+    /// Running mean and mean square of eq. (7) (instant method's spread).
+    inst_mean_m: f64,
+    inst_var_m2: f64,
+    inst_started: bool,
     estimate_m: Option<f64>,
-    /// Forgetting factor λ = exp(−Δt / memory).
-    forget: DecayCache,
+    /// Smoothed forward speed and yaw rate for the curve factor.
+    v_smooth: f64,
+    w_smooth: f64,
     /// 1 / wheel radius, 1 / re-zero time constant, 1 / noise time constant (no division per
     /// sample).
     inv_radius_m: f64,
@@ -138,12 +152,13 @@ impl ContactEstimator {
             below_s: 0.0,
             cusum: 0.0,
             since_entry_s: 0.0,
-            sum_ss: 0.0,
-            sum_ys: 0.0,
-            sum_yy: 0.0,
-            sum_w: 0.0,
+            track: Tracker::new(&p),
+            inst_mean_m: 0.0,
+            inst_var_m2: 0.0,
+            inst_started: false,
             estimate_m: None,
-            forget: DecayCache::new(1.0 / p.wls_memory_s),
+            v_smooth: 0.0,
+            w_smooth: 0.0,
             inv_radius_m: 1.0 / p.wheel_radius_m,
             inv_rezero_tc_s: 1.0 / p.rezero_tc_s,
             inv_noise_tc_s: 1.0 / p.noise_tc_s,
@@ -220,10 +235,8 @@ impl ContactEstimator {
                 entered = true;
                 self.since_entry_s = 0.0;
                 self.below_s = 0.0;
-                self.sum_ss = 0.0;
-                self.sum_ys = 0.0;
-                self.sum_yy = 0.0;
-                self.sum_w = 0.0;
+                self.inst_started = false;
+                self.track.start(&p, sigma_n * p.wheel_radius_m);
                 self.estimate_m = None;
             } else if force_n.abs() < 0.5 * enter_n && self.above_s == 0.0 {
                 // Clearly free motion: learn the offsets and the noise level.
@@ -236,12 +249,21 @@ impl ContactEstimator {
             }
         }
 
+        // v and ω for the curve factor are smoothed (`CURVE_TC_S`): their sample noise comes
+        // from the same encoders as the torques', and a noisy regressor would teach the filter
+        // a depth from noise.
+        let beta_k = (dt_s / CURVE_TC_S).min(1.0);
+        self.v_smooth += (v_m_s - self.v_smooth) * beta_k;
+        self.w_smooth += (yaw_rate_rad_s - self.w_smooth) * beta_k;
+
         let mut out = ContactState {
             in_contact: self.in_contact,
             entered,
             force_n,
             from_left_m: None,
             std_m: None,
+            object_depth_m: None,
+            object_depth_std_m: None,
             reaction_nm: tau,
         };
         if !self.in_contact {
@@ -255,26 +277,34 @@ impl ContactEstimator {
                     out.from_left_m = Some(x);
                     // Spread of the per-sample eq. (7) values over the last ~0.2 s.
                     let beta = (dt_s / 0.2).min(1.0);
-                    if self.sum_w == 0.0 {
-                        self.sum_ys = x;
-                        self.sum_yy = 0.0;
-                        self.sum_w = 1.0;
+                    if !self.inst_started {
+                        self.inst_mean_m = x;
+                        self.inst_var_m2 = 0.0;
+                        self.inst_started = true;
                     }
-                    let d = x - self.sum_ys;
-                    self.sum_ys += beta * d;
-                    self.sum_yy = (1.0 - beta) * (self.sum_yy + beta * d * d);
-                    out.std_m = Some(self.sum_yy.sqrt());
+                    let d = x - self.inst_mean_m;
+                    self.inst_mean_m += beta * d;
+                    self.inst_var_m2 = (1.0 - beta) * (self.inst_var_m2 + beta * d * d);
+                    out.std_m = Some(self.inst_var_m2.sqrt());
                 }
             }
-            PositionMethod::Wls => {
-                let mut y = w_m * tau[R];
+            PositionMethod::Tracking => {
+                // Moment arm per unit depth: k = ω·d/(v − ω·y_c), with y_c = W/2 − x_c at the
+                // last estimate, and its slope dk/dx_c = −k·ω/(v − ω·y_c) (the filter is an EKF:
+                // without the slope, moving along the unobservable direction x_c + k·a would
+                // feed itself). Without curve correction, or at a standstill, k = 0 and the
+                // depth neither matters nor is learnt.
+                let (mut k, mut dk_dx) = (0.0, 0.0);
                 if p.curve_correction {
-                    let x_prev = self.estimate_m.unwrap_or(w_m / 2.0);
-                    let y_c = w_m / 2.0 - x_prev;
-                    let denom = v_m_s - yaw_rate_rad_s * y_c;
-                    if denom.abs() > 0.02 {
-                        let d = p.bumper_offset_m;
-                        y -= sum_nm * yaw_rate_rad_s * d * d / denom;
+                    let y_c = w_m / 2.0 - self.estimate_m.unwrap_or(w_m / 2.0);
+                    let denom = self.v_smooth - self.w_smooth * y_c;
+                    // A dead band on the curvature |ω/v| (radius > 1/CURVE_DEADBAND): on a
+                    // straight push the yaw-rate noise must not let the depth in.
+                    if denom.abs() > 0.02
+                        && self.w_smooth.abs() > CURVE_DEADBAND_PER_M * self.v_smooth.abs()
+                    {
+                        k = self.w_smooth * p.bumper_offset_m / denom;
+                        dk_dx = -k * self.w_smooth / denom;
                     }
                 }
                 let weight = if self.since_entry_s < p.onset_holdoff_s {
@@ -282,24 +312,169 @@ impl ContactEstimator {
                 } else {
                     1.0
                 };
-                let lambda = self.forget.decay(dt_s);
-                self.sum_ss = lambda * self.sum_ss + weight * sum_nm * sum_nm;
-                self.sum_ys = lambda * self.sum_ys + weight * y * sum_nm;
-                self.sum_yy = lambda * self.sum_yy + weight * y * y;
-                self.sum_w = lambda * self.sum_w + weight;
-                if self.sum_ss > 1e-12 {
-                    let x = self.sum_ys / self.sum_ss;
-                    let resid =
-                        (self.sum_yy - 2.0 * x * self.sum_ys + x * x * self.sum_ss).max(0.0);
-                    let var_e = resid / self.sum_w.max(1e-12);
-                    let n_corr = (2.0 * p.noise_corr_s / dt_s.max(1e-6)).max(1.0);
-                    out.from_left_m = Some(x);
-                    out.std_m = Some((var_e * n_corr / self.sum_ss).sqrt());
-                    self.estimate_m = Some(x);
+                if let Some(f) =
+                    self.track
+                        .update(&p, dt_s, w_m * tau[R], sum_nm, k, dk_dx, weight)
+                {
+                    out.from_left_m = Some(f.x_m);
+                    out.std_m = Some(f.std_m);
+                    if k != 0.0 || self.track.depth_learnt() {
+                        out.object_depth_m = Some(f.depth_m);
+                        out.object_depth_std_m = Some(f.depth_std_m);
+                    }
+                    self.estimate_m = Some(f.x_m);
                 }
             }
         }
         self.since_entry_s += dt_s;
         out
+    }
+}
+
+/// What the [`Tracker`] says after one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackOutput {
+    /// Contact position from the left wheel, m.
+    pub x_m: f64,
+    /// Its standard error, m.
+    pub std_m: f64,
+    /// Object depth, m.
+    pub depth_m: f64,
+    /// Its standard error, m.
+    pub depth_std_m: f64,
+}
+
+/// The contact-position filter: a Kalman filter over θ = (x_c, a).
+///
+/// * **Process.** The contact may slide along the bumper: x_c is a random walk of intensity
+///   `slide_rw_m2_s`; the depth a drifts very slowly (the box turning on the bumper changes the
+///   lever arm).
+/// * **Measurement.** W·τ_R/S = x_c + k·(d + a) + e, with S = τ_L + τ_R and the curve
+///   factor k(x_c) (see the module docs), linearised at the estimate (an extended filter). The noise e of one sample is correlated over the torque
+///   estimate's own bandwidth, so each sample counts as Δt/(2·τ_corr) of an independent one,
+///   and its variance is learnt from the residuals while in contact (model error — a box
+///   rocking, a caster — is thereby carried into `std_m`).
+/// * **Prior** at each contact: x_c anywhere on the bumper, a ~ N(`object_depth_m`,
+///   `object_depth_std_m`²).
+///
+/// P is kept as its three upper-triangle terms; a sample costs about 40 flops and no
+/// allocation.
+#[derive(Debug, Clone, Copy)]
+struct Tracker {
+    x: f64,
+    a: f64,
+    pxx: f64,
+    pxa: f64,
+    paa: f64,
+    /// Running variance of the unnormalised residual W·τ_R − S·(x + k·(d + a)), (N·m·m)².
+    var_z: f64,
+    /// Depth information gathered (Σ k²·weight): the depth is published once a curve made it
+    /// matter.
+    depth_info: f64,
+    started: bool,
+}
+
+/// Depth random walk, m²/s: a box turning on the bumper changes its lever arm slowly.
+const DEPTH_RW_M2_S: f64 = 1e-6;
+/// Time constant of the smoothing of v and ω in the curve factor, s.
+const CURVE_TC_S: f64 = 0.2;
+/// Curvatures below this are straight, 1/m (a radius of 20 m).
+const CURVE_DEADBAND_PER_M: f64 = 0.05;
+/// Time constant of the residual-variance estimate, s.
+const RESIDUAL_TC_S: f64 = 0.5;
+
+impl Tracker {
+    fn new(p: &ContactParams) -> Self {
+        let mut t = Self {
+            x: 0.0,
+            a: 0.0,
+            pxx: 0.0,
+            pxa: 0.0,
+            paa: 0.0,
+            var_z: 0.0,
+            depth_info: 0.0,
+            started: false,
+        };
+        t.start(p, 0.0);
+        t.started = false;
+        t
+    }
+
+    /// A new contact: the prior. `sigma_sum_nm` is the free-motion noise of S = τ_L + τ_R.
+    fn start(&mut self, p: &ContactParams, sigma_sum_nm: f64) {
+        let w = p.track_width_m;
+        self.x = w / 2.0;
+        self.a = p.object_depth_m;
+        // Anywhere on (and a little beyond) the bumper: the data, not the prior, place it.
+        self.pxx = w * w;
+        self.pxa = 0.0;
+        self.paa = p.object_depth_std_m * p.object_depth_std_m;
+        // Until the residuals speak: the free-motion noise of W·τ_R (≈ W·σ_S/√2).
+        self.var_z = 0.5 * (w * sigma_sum_nm).powi(2);
+        self.depth_info = 0.0;
+        self.started = true;
+    }
+
+    fn depth_learnt(&self) -> bool {
+        self.depth_info > 0.0
+    }
+
+    /// One sample: `y` = W·τ_R, `s` = S, curve factor `k` and its slope, sample weight.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn update(
+        &mut self,
+        p: &ContactParams,
+        dt_s: f64,
+        y: f64,
+        s: f64,
+        k: f64,
+        dk_dx: f64,
+        weight: f64,
+    ) -> Option<TrackOutput> {
+        if !self.started {
+            return None;
+        }
+        // Predict.
+        self.pxx += p.slide_rw_m2_s * dt_s;
+        self.paa += DEPTH_RW_M2_S * dt_s;
+        if s.abs() < 1e-9 {
+            return Some(self.output());
+        }
+        // Update with y/S = h(x, a) = x + k(x)·(d + a): H = [1 + k'·(d + a), k].
+        let lever_m = p.bumper_offset_m + self.a;
+        let resid_z = y - s * (self.x + k * lever_m);
+        let beta = (dt_s / RESIDUAL_TC_S).min(1.0) * weight;
+        self.var_z += (resid_z * resid_z - self.var_z) * beta;
+        let n_corr = (2.0 * p.noise_corr_s / dt_s.max(1e-6)).max(1.0);
+        let mut r = self.var_z * n_corr / (weight * s * s);
+        if weight < 1.0 {
+            // The onset transient (the object accelerated from rest) carries large torques,
+            // so an S²-weighted sample would dominate for good: in the hold-off a sample is
+            // worth no more than a guess within the track width.
+            let w = p.track_width_m;
+            r = r.max(w * w * n_corr);
+        }
+        let innov = resid_z / s;
+        let hx = 1.0 + dk_dx * lever_m;
+        let ph_x = self.pxx * hx + self.pxa * k;
+        let ph_a = self.pxa * hx + self.paa * k;
+        let inv_s = 1.0 / (hx * ph_x + k * ph_a + r);
+        self.x += ph_x * inv_s * innov;
+        self.a += ph_a * inv_s * innov;
+        self.pxx -= ph_x * ph_x * inv_s;
+        self.pxa -= ph_x * ph_a * inv_s;
+        self.paa -= ph_a * ph_a * inv_s;
+        self.depth_info += k * k * weight;
+        Some(self.output())
+    }
+
+    fn output(&self) -> TrackOutput {
+        TrackOutput {
+            x_m: self.x,
+            std_m: self.pxx.max(0.0).sqrt(),
+            depth_m: self.a,
+            depth_std_m: self.paa.max(0.0).sqrt(),
+        }
     }
 }

@@ -149,9 +149,11 @@ impl Estimator {
             method: if paper {
                 PositionMethod::Instant
             } else {
-                PositionMethod::Wls
+                PositionMethod::Tracking
             },
-            wls_memory_s: e.wls_memory_s,
+            object_depth_m: e.object_depth_m,
+            object_depth_std_m: e.object_depth_std_m,
+            slide_rw_m2_s: e.contact_slide_rw_m2_s,
             onset_holdoff_s: e.onset_holdoff_s,
             noise_corr_s: 1.0 / out_rad_s,
             noise_tc_s: 0.3,
@@ -285,8 +287,8 @@ impl Estimator {
                 from_left_m: c.from_left_m,
                 from_right_m: c.from_left_m.map(|x| self.model.track_width_m - x),
                 std_m: c.std_m,
-                object_depth_m: None,
-                object_depth_std_m: None,
+                object_depth_m: c.object_depth_m,
+                object_depth_std_m: c.object_depth_std_m,
             },
             lost_before: tick.lost_before,
         }

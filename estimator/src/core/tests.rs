@@ -124,8 +124,17 @@ fn simulate(script: &Script) -> Vec<Sample> {
     out
 }
 
+/// The reference robot, told what this file's simulator pushes: a point object whose friction
+/// acts at the contact point (depth 0), not a box with a depth.
+fn point_object_config() -> RobotConfig {
+    let mut cfg = RobotConfig::reference();
+    cfg.estimator.object_depth_m = 0.0;
+    cfg.estimator.object_depth_std_m = 0.005;
+    cfg
+}
+
 fn run(samples: &[Sample], pipeline: PipelineKind) -> Vec<Output> {
-    let mut e = Estimator::new(&RobotConfig::reference(), pipeline);
+    let mut e = Estimator::new(&point_object_config(), pipeline);
     samples.iter().map(|s| e.step(s)).collect()
 }
 

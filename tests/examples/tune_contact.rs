@@ -1,0 +1,98 @@
+//! The tuning loop of the contact tracker: every **tuning** scenario (never a held-out one) on
+//! tuning seeds, the default pipeline, with the `[estimator]` keys given as `key=value`
+//! arguments. Prints median / p95 error, ±1σ / ±2σ coverage and the depth error per scenario,
+//! and the pooled figures.
+//!
+//! `cargo run --release -p cpe-tests --example tune_contact -- contact_slide_rw_m2_s=1e-4`
+//! (`CPE_TUNE_SEEDS=1,2,3` picks the seeds, default `1,2`; they must lie in `TUNING_SEEDS`).
+
+use cpe_estimator::core::PipelineKind;
+use cpe_protocol::config::RobotConfig;
+use cpe_sim::scenario::{ScenarioSet, REGISTRY, TUNING_SEEDS};
+use cpe_sim::score::{score_runs, Row};
+use cpe_tests::offline::run_pipelines;
+
+fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
+    for (k, v) in settings {
+        let e = &mut cfg.estimator;
+        match k.as_str() {
+            "object_depth_m" => e.object_depth_m = *v,
+            "object_depth_std_m" => e.object_depth_std_m = *v,
+            "contact_slide_rw_m2_s" => e.contact_slide_rw_m2_s = *v,
+            "onset_holdoff_s" => e.onset_holdoff_s = *v,
+            "output_filter_rad_s" => e.output_filter_rad_s = *v,
+            "kalman_torque_rw_nm2_s" => e.kalman_torque_rw_nm2_s = *v,
+            other => panic!("unknown key {other}"),
+        }
+    }
+}
+
+fn main() {
+    let settings: Vec<(String, f64)> = std::env::args()
+        .skip(1)
+        .map(|a| {
+            let (k, v) = a.split_once('=').expect("key=value");
+            (k.to_owned(), v.parse().expect("a number"))
+        })
+        .collect();
+    let seeds: Vec<u64> = std::env::var("CPE_TUNE_SEEDS")
+        .unwrap_or_else(|_| "1,2".into())
+        .split(',')
+        .map(|s| s.trim().parse().expect("seed"))
+        .collect();
+    assert!(
+        seeds.iter().all(|s| TUNING_SEEDS.contains(s)),
+        "tune only on TUNING_SEEDS"
+    );
+    let mut all: Vec<Vec<Row>> = Vec::new();
+    for e in REGISTRY.iter().filter(|e| e.set == ScenarioSet::Tuning) {
+        let mut runs = Vec::new();
+        for &seed in &seeds {
+            let run = run_pipelines(e.name, seed, &[PipelineKind::DEFAULT], |c| {
+                apply(c, &settings)
+            })
+            .expect("run");
+            if std::env::var("CPE_TRACE").ok().as_deref() == Some(e.name) && seed == seeds[0] {
+                for r in run[0].rows.iter().step_by(250) {
+                    println!(
+                        "  t {:5.2} truth {:?} est {:?} std {:?} depth {:?}±{:?} (true {:?}) F {:.1}",
+                        r.t_s,
+                        r.truth_from_left_m.map(|x| (x * 1e3).round()),
+                        r.from_left_m.map(|x| (x * 1e3).round()),
+                        r.std_m.map(|x| (x * 1e3).round()),
+                        r.object_depth_m.map(|x| (x * 1e3).round()),
+                        r.object_depth_std_m.map(|x| (x * 1e3).round()),
+                        r.truth_object_depth_m,
+                        r.truth_force_n,
+                    );
+                }
+            }
+            runs.extend(run.into_iter().map(|r| r.rows));
+        }
+        let refs: Vec<&[Row]> = runs.iter().map(Vec::as_slice).collect();
+        let s = score_runs(&refs);
+        let f = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.1}"));
+        let pct = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.0}", x * 100.0));
+        println!(
+            "{:<24} {:?}: median {} p95 {} mm, ±1σ {} % ±2σ {} %, depth {} mm, force {} %",
+            e.name,
+            e.kind,
+            f(s.median_mm),
+            f(s.p95_mm),
+            pct(s.within_1std),
+            pct(s.within_2std),
+            f(s.depth_median_mm),
+            f(s.force_err_pct),
+        );
+        all.extend(runs);
+    }
+    let refs: Vec<&[Row]> = all.iter().map(Vec::as_slice).collect();
+    let s = score_runs(&refs);
+    println!(
+        "ALL: median {:.2} p95 {:.2} mm, ±1σ {:.0} % ±2σ {:.0} %",
+        s.median_mm.unwrap_or(f64::NAN),
+        s.p95_mm.unwrap_or(f64::NAN),
+        s.within_1std.unwrap_or(f64::NAN) * 100.0,
+        s.within_2std.unwrap_or(f64::NAN) * 100.0
+    );
+}
