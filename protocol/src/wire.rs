@@ -218,9 +218,10 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
     let mut i = 0usize;
     let n = fields.len();
     loop {
-        // One field: optional sign (signed fields only), 1..=10 digits.
+        // One field, as `str::parse` of its type reads it: an optional `+` (or `-` on the
+        // signed fields), then one or more digits, leading zeros allowed.
         let neg = idx >= 2 && i < n && fields[i] == b'-';
-        if idx >= 2 && i < n && (fields[i] == b'-' || fields[i] == b'+') {
+        if i < n && (neg || fields[i] == b'+') {
             i += 1;
         }
         let digits_start = i;
@@ -228,7 +229,8 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
         while i < n && fields[i].is_ascii_digit() {
             v = v * 10 + i64::from(fields[i] - b'0');
             i += 1;
-            if i - digits_start > 10 {
+            // Past every field's range (and far from overflowing i64): stop here.
+            if v > 1 << 32 {
                 return Err(LineError::BadNumber(idx as u8));
             }
         }
@@ -572,6 +574,22 @@ mod tests {
                 LineError::BadNumber(0),
             ),
             (
+                with_cs("CPE1,1,2,3,4,5,6,7,-").into(),
+                LineError::BadNumber(7),
+            ),
+            (
+                with_cs("CPE1,1,+,3,4,5,6,7,8").into(),
+                LineError::BadNumber(1),
+            ),
+            (
+                with_cs("CPE1,1,2,3,4,5,6,7,-2147483649").into(),
+                LineError::BadNumber(7),
+            ),
+            (
+                with_cs("CPE1,1,2,3,4,5,6,7,99999999999999999999").into(),
+                LineError::BadNumber(7),
+            ),
+            (
                 with_cs("GPGGA,1,2,3,4,5,6,7,8").into(),
                 LineError::UnknownTag,
             ),
@@ -614,6 +632,19 @@ mod tests {
                 String::from_utf8_lossy(&input)
             );
         }
+    }
+
+    /// Found by the `wire` fuzz target against its reference decoder: a field is a number as
+    /// `str::parse` of its type reads it. A `+` on an unsigned field and leading zeros past ten
+    /// digits were refused as `bad_number`.
+    #[test]
+    fn numbers_read_as_str_parse_reads_them() {
+        let with_cs = |payload: &str| format!("${payload}*{:02X}", checksum(payload.as_bytes()));
+        let line =
+            with_cs("CPE1,+7,000000000004294967000,-0002147483648,+2147483647,-250,300,0,-1");
+        assert_eq!(parse_line(line.as_bytes()), Ok(Line::Sample(sample())));
+        let line = with_cs("CPE1,-0,2,3,4,5,6,7,8");
+        assert_eq!(parse_line(line.as_bytes()), Err(LineError::BadNumber(0)));
     }
 
     #[test]
