@@ -119,7 +119,8 @@ pub struct ContactMsg {
     pub seq: u64,
     /// Whether the contact gate is closed.
     pub in_contact: bool,
-    /// Push force magnitude estimate, N (reported in and out of contact).
+    /// Push force estimate F̂ = (τ_L + τ_R)/r, N, reported in and out of contact; signed (out of
+    /// contact it is noise around 0 and may be negative).
     pub force_n: f64,
     /// Contact point along the axle line from the left wheel, m.
     pub from_left_m: Option<f64>,
