@@ -17,6 +17,9 @@ use std::sync::OnceLock;
 /// At most this many samples per input, to keep each run short.
 const MAX_SAMPLES: usize = 5_000;
 
+/// Makes the next sample from the previous one.
+type NextSample = Box<dyn Fn(&Sample) -> Sample>;
+
 #[derive(Debug, Arbitrary)]
 enum Step {
     /// One arbitrary sample.
@@ -61,7 +64,7 @@ fuzz_target!(|input: Input| {
     let mut last: Option<(u64, f64)> = None;
     let mut n = 0usize;
     for step in &input.steps {
-        let (count, next): (usize, Box<dyn Fn(&Sample) -> Sample>) = match *step {
+        let (count, next): (usize, NextSample) = match *step {
             Step::Raw {
                 seq,
                 t_us,
