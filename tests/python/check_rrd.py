@@ -9,13 +9,15 @@ Prints one JSON line with what it found; exits 0 when every check passes, 1 when
 2 when rerun-sdk is missing (install: pip install -r tests/python/requirements.txt).
 The checks:
   * every required entity path exists in the recording store;
-  * (--require-truth) the last estimated contact position (/R/contact/from_left_m, first
-    value) is within --truth-tol-m of the last true position (/R/truth/from_left_m);
+  * (--require-truth) over the last second of the estimated contact series
+    (/R/contact/from_left_m, first value), its median is within --truth-tol-m of the median
+    true position (/R/truth/from_left_m) over the same second;
   * (--require-blueprint) the file holds a blueprint store with views in it;
   * (--min-t-s) the newest mbed_time in the file is at least T seconds.
 """
 import argparse
 import json
+import statistics
 import sys
 
 try:
@@ -161,11 +163,16 @@ def check_contact(a, r, series, result, failures):
         elif not truth:
             failures.append(f"{r}: no truth rows")
         else:
-            # Compare the last estimate with the truth at (or just before) the same time.
+            # Compare the estimate with the truth over the last second of the estimated series,
+            # by their medians: at the instant a box separates, the simulator's true centre of
+            # pressure jumps to the box's corner, which no estimate can (or should) follow.
             t_last, v_last = est[-1]
-            before = [v for t, v in truth if t <= t_last + 1e-9]
-            true_x = (before[-1] if before else truth[0][1])[0]
-            est_x = v_last[0]
+            window = [v[0] for t, v in est if t_last - 1.0 < t <= t_last + 1e-9]
+            before = [v[0] for t, v in truth if t_last - 1.0 < t <= t_last + 1e-9]
+            if not before:
+                before = [v[0] for t, v in truth if t <= t_last + 1e-9][-1:] or [truth[0][1][0]]
+            true_x = statistics.median(before)
+            est_x = statistics.median(window)
             mine.update({"last_est_m": est_x, "truth_m": true_x, "error_m": est_x - true_x})
             if abs(est_x - true_x) > a.truth_tol_m:
                 failures.append(f"{r}: contact series ends at {est_x:.4f} m, truth {true_x:.4f} m (> {a.truth_tol_m} m)")

@@ -380,6 +380,8 @@ const DEPTH_RW_M2_S: f64 = 1e-6;
 const CURVE_TC_S: f64 = 0.2;
 /// Curvatures below this are straight, 1/m (a radius of 20 m).
 const CURVE_DEADBAND_PER_M: f64 = 0.05;
+/// Innovations beyond this many σ² are down-weighted (a robust update).
+const GATE_SIGMAS2: f64 = 9.0;
 /// Time constant of the residual-variance estimate, s.
 const RESIDUAL_TC_S: f64 = 0.5;
 
@@ -459,7 +461,15 @@ impl Tracker {
         let hx = 1.0 + dk_dx * lever_m;
         let ph_x = self.pxx * hx + self.pxa * k;
         let ph_a = self.pxa * hx + self.paa * k;
-        let inv_s = 1.0 / (hx * ph_x + k * ph_a + r);
+        let mut s_innov = hx * ph_x + k * ph_a + r;
+        // A robust update: a sample whose innovation is beyond 3σ of what the filter expects
+        // (a release, a bump, the robot braking) is down-weighted so that its pull is bounded,
+        // instead of moving the estimate by centimetres at once.
+        let nis = innov * innov / s_innov;
+        if nis > GATE_SIGMAS2 {
+            s_innov += r * (nis / GATE_SIGMAS2 - 1.0);
+        }
+        let inv_s = 1.0 / s_innov;
         self.x += ph_x * inv_s * innov;
         self.a += ph_a * inv_s * innov;
         self.pxx -= ph_x * ph_x * inv_s;
