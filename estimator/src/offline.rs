@@ -3,7 +3,8 @@
 //! The capture is read exactly as it came off the serial port (or from stdin with `-`), in
 //! 64 KiB chunks through [`cpe_protocol::wire::LineDecoder`], so memory stays constant however long
 //! the file is. Every decoded sample goes through the same [`Estimator::step`] as the live
-//! service, and one JSON line `{"torque": …, "pose": …, "contact": …}` (docs/interface.md §2 fields) is
+//! service, in [`estimate`] (which `cpe-viewer offline` shares to write a Rerun recording
+//! instead), and one JSON line `{"torque": …, "pose": …, "contact": …}` (docs/interface.md §2 fields) is
 //! written per sample to `--output` or stdout, buffered. A progress bar (by bytes read) is shown
 //! on stderr only when stderr is a terminal and the input is a large file; a summary (samples,
 //! lost, bad lines by kind, text lines, contacts) goes to stderr at the end. An input in which
@@ -15,7 +16,7 @@
 
 use std::fs::File;
 use std::io::{self, BufWriter, IsTerminal, Read, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use cpe_protocol::config::RobotConfig;
@@ -23,7 +24,7 @@ use cpe_protocol::msg::LatestMsg;
 use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder};
 
 use crate::contact_log::ContactLog;
-use crate::core::{Estimator, PipelineKind, Stats};
+use crate::core::{Estimator, Output, PipelineKind, Stats};
 
 /// Inputs larger than this get a progress bar (when stderr is a terminal).
 const PROGRESS_MIN_BYTES: u64 = 8 << 20;
@@ -83,13 +84,24 @@ impl Summary {
     }
 }
 
-/// Estimate over `input`, writing one JSON line per sample to `output`. `on_progress` gets the
-/// bytes read so far after each chunk.
-pub fn process(
+/// What [`estimate`] hands its caller, in input order.
+#[derive(Debug, Clone, Copy)]
+pub enum Step<'a> {
+    /// The estimator's output for one decoded sample.
+    Output(&'a Output),
+    /// A firmware text line (boot and debug prints), without its line ending.
+    Text(&'a str),
+}
+
+/// The one offline loop: decode `input` in chunks, step the estimator on every sample and hand
+/// each output (and each firmware text line) to `on_step`. `on_progress` gets the bytes read so
+/// far after each chunk. `cpe-estimator offline` writes JSON lines from it ([`process`]);
+/// `cpe-viewer offline` writes a Rerun recording.
+pub fn estimate(
     cfg: &RobotConfig,
     pipeline: PipelineKind,
     input: &mut dyn Read,
-    output: &mut dyn Write,
+    mut on_step: impl FnMut(Step<'_>) -> anyhow::Result<()>,
     mut on_progress: impl FnMut(u64),
 ) -> anyhow::Result<Summary> {
     let mut est = Estimator::new(cfg, pipeline);
@@ -111,16 +123,12 @@ pub fn process(
                 Frame::Sample(s) => {
                     let o = est.step(&s);
                     contacts.observe(&o.contact);
-                    let line = LatestMsg {
-                        robot: None,
-                        torque: o.torque,
-                        pose: o.pose,
-                        contact: o.contact,
-                    };
-                    serde_json::to_writer(&mut *output, &line).context("writing the output")?;
-                    output.write_all(b"\n").context("writing the output")?;
+                    on_step(Step::Output(&o))?;
                 }
-                Frame::Text(t) => tracing::trace!(text = %t, "firmware text line"),
+                Frame::Text(t) => {
+                    tracing::trace!(text = %t, "firmware text line");
+                    on_step(Step::Text(&t))?;
+                }
                 Frame::Blank => {}
                 Frame::Bad(e) => tracing::debug!(cause = %e, "bad line dropped"),
             }
@@ -133,7 +141,6 @@ pub fn process(
             "input ends inside a line; partial line ignored"
         );
     }
-    output.flush().context("writing the output")?;
     Ok(Summary {
         bytes,
         decode: dec.stats,
@@ -141,27 +148,88 @@ pub fn process(
     })
 }
 
+/// Estimate over `input`, writing one JSON line per sample to `output`. `on_progress` gets the
+/// bytes read so far after each chunk.
+pub fn process(
+    cfg: &RobotConfig,
+    pipeline: PipelineKind,
+    input: &mut dyn Read,
+    output: &mut dyn Write,
+    on_progress: impl FnMut(u64),
+) -> anyhow::Result<Summary> {
+    let summary = estimate(
+        cfg,
+        pipeline,
+        input,
+        |step| {
+            if let Step::Output(o) = step {
+                let line = LatestMsg {
+                    robot: None,
+                    torque: o.torque,
+                    pose: o.pose,
+                    contact: o.contact,
+                };
+                serde_json::to_writer(&mut *output, &line).context("writing the output")?;
+                output.write_all(b"\n").context("writing the output")?;
+            }
+            Ok(())
+        },
+        on_progress,
+    )?;
+    output.flush().context("writing the output")?;
+    Ok(summary)
+}
+
+/// Open a capture file (`-`: stdin). Returns the reader and the file's size (`None` for stdin).
+/// A missing file or a directory is an error that names the path.
+pub fn open_input(path: &Path) -> anyhow::Result<(Box<dyn Read>, Option<u64>)> {
+    if path.as_os_str() == "-" {
+        return Ok((Box::new(io::stdin().lock()), None));
+    }
+    let f = File::open(path).with_context(|| format!("cannot open input {}", path.display()))?;
+    let meta = f
+        .metadata()
+        .with_context(|| format!("cannot read input {}", path.display()))?;
+    if meta.is_dir() {
+        bail!(
+            "input {} is a directory, not a capture file",
+            path.display()
+        );
+    }
+    Ok((Box::new(f), Some(meta.len())))
+}
+
+/// A progress bar by bytes read, on stderr, when the input has a known size of at least
+/// `min_bytes` and stderr is a terminal (never in pipes, logs or tests).
+pub fn progress_bar(size: Option<u64>, min_bytes: u64) -> Option<indicatif::ProgressBar> {
+    let n = size.filter(|&n| n >= min_bytes && io::stderr().is_terminal())?;
+    let bar = indicatif::ProgressBar::new(n);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{bar:40} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
+    ) {
+        bar.set_style(style);
+    }
+    Some(bar)
+}
+
+/// The error for a capture in which no sample decoded (an empty file, random bytes, a truth
+/// file given as the capture), so that scripts can tell.
+pub fn ensure_samples(summary: &Summary, input: &Path) -> anyhow::Result<()> {
+    if summary.estimator.samples == 0 {
+        bail!(
+            "no sample decoded from {}: it is not a capture of the MBED stream \
+             (`$CPE1,…*CS` lines, as `cpe-bridge serial --record` writes them)",
+            input.display()
+        );
+    }
+    Ok(())
+}
+
 /// Run offline estimation (the `offline` subcommand).
 pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
     let cfg = RobotConfig::load(&args.config)?;
     let pipeline = cfg.pipeline(args.pipeline);
-    let stdin = args.input.as_os_str() == "-";
-    let (mut input, size): (Box<dyn Read>, Option<u64>) = if stdin {
-        (Box::new(io::stdin().lock()), None)
-    } else {
-        let f = File::open(&args.input)
-            .with_context(|| format!("cannot open input {}", args.input.display()))?;
-        let meta = f
-            .metadata()
-            .with_context(|| format!("cannot read input {}", args.input.display()))?;
-        if meta.is_dir() {
-            bail!(
-                "input {} is a directory, not a capture file",
-                args.input.display()
-            );
-        }
-        (Box::new(f), Some(meta.len()))
-    };
+    let (mut input, size) = open_input(&args.input)?;
     let mut output: Box<dyn Write> = match &args.output {
         Some(p) => Box::new(BufWriter::with_capacity(
             1 << 16,
@@ -169,18 +237,7 @@ pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
         )),
         None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
     };
-    let bar = match size {
-        Some(n) if n >= PROGRESS_MIN_BYTES && io::stderr().is_terminal() => {
-            let bar = indicatif::ProgressBar::new(n);
-            if let Ok(style) = indicatif::ProgressStyle::with_template(
-                "{bar:40} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
-            ) {
-                bar.set_style(style);
-            }
-            Some(bar)
-        }
-        _ => None,
-    };
+    let bar = progress_bar(size, PROGRESS_MIN_BYTES);
     let summary = process(&cfg, pipeline, &mut input, &mut output, |b| {
         if let Some(bar) = &bar {
             bar.set_position(b);
@@ -191,14 +248,7 @@ pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
         bar.finish_and_clear();
     }
     eprintln!("{}", summary.describe(pipeline));
-    if summary.estimator.samples == 0 {
-        bail!(
-            "no sample decoded from {}: it is not a capture of the MBED stream \
-             (`$CPE1,…*CS` lines, as `cpe-bridge serial --record` writes them)",
-            args.input.display()
-        );
-    }
-    Ok(())
+    ensure_samples(&summary, &args.input)
 }
 
 #[cfg(test)]

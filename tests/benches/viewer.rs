@@ -16,7 +16,14 @@
 //! Zenoh does not drop and a logger that cannot keep up shows as a publisher that falls
 //! behind); it reports messages
 //! published/received, rows dropped by the queues, and whether the publisher kept pace.
-//! Env: `CPE_BENCH_SAMPLES` (per robot, default 3000), `CPE_BENCH_ROBOTS` (default 20).
+//!
+//! Then a capture to a recording (`cpe-viewer offline`) against the same capture to JSON lines
+//! (`cpe-estimator offline --output`), both in-process on one simulated capture, each run
+//! `CPE_BENCH_OFFLINE_REPS` times (default 3, interleaved; the best run counts), beside the
+//! bare core (decode + `Estimator::step`, no output) that bounds them both. Capture rows
+//! (samples) per second, and the ratio to the JSON path.
+//! Env: `CPE_BENCH_SAMPLES` (per robot, default 3000), `CPE_BENCH_ROBOTS` (default 20),
+//! `CPE_BENCH_OFFLINE_SCENARIO` (default `demo`).
 
 use std::time::Instant;
 
@@ -146,6 +153,82 @@ fn zenoh_end_to_end(
     })
 }
 
+struct OfflineCase {
+    name: &'static str,
+    samples: u64,
+    seconds: f64,
+    writer_rows: u64,
+    bytes: u64,
+}
+
+/// A capture to JSON lines, to a recording (with and without truth), and the bare core.
+fn offline_cases(dir: &std::path::Path, reps: usize) -> (String, Vec<OfflineCase>) {
+    use cpe_estimator::offline as est;
+    let scenario = std::env::var("CPE_BENCH_OFFLINE_SCENARIO").unwrap_or_else(|_| "demo".into());
+    let files = cpe_tests::offline::write_capture_files(dir, &scenario, 1).expect("capture");
+    let cfg = cpe_protocol::config::RobotConfig::load(&files.config).expect("config");
+    let pipeline = cfg.pipeline(None);
+    let open = || std::fs::File::open(&files.wire).expect("capture");
+    let mut best: Vec<OfflineCase> = Vec::new();
+    let mut keep = |case: OfflineCase| match best.iter_mut().find(|b| b.name == case.name) {
+        Some(b) if case.seconds < b.seconds => *b = case,
+        Some(_) => {}
+        None => best.push(case),
+    };
+    for _ in 0..reps.max(1) {
+        // The bare core: decode and step, nothing written.
+        let t0 = Instant::now();
+        let s = est::estimate(&cfg, pipeline, &mut open(), |_| Ok(()), |_| {}).expect("core");
+        keep(OfflineCase {
+            name: "core only (decode + step)",
+            samples: s.estimator.samples,
+            seconds: t0.elapsed().as_secs_f64(),
+            writer_rows: 0,
+            bytes: 0,
+        });
+        // `cpe-estimator offline --output FILE`.
+        let json = dir.join("offline.jsonl");
+        let t0 = Instant::now();
+        let mut out = std::io::BufWriter::with_capacity(
+            1 << 16,
+            std::fs::File::create(&json).expect("json out"),
+        );
+        let s = est::process(&cfg, pipeline, &mut open(), &mut out, |_| {}).expect("json");
+        drop(out);
+        keep(OfflineCase {
+            name: "capture → JSON (estimator)",
+            samples: s.estimator.samples,
+            seconds: t0.elapsed().as_secs_f64(),
+            writer_rows: 0,
+            bytes: std::fs::metadata(&json).map(|m| m.len()).unwrap_or(0),
+        });
+        // `cpe-viewer offline`, without and with the truth.
+        for (name, truth) in [
+            ("capture → .rrd (viewer)", None),
+            ("capture + truth → .rrd", Some(files.truth.clone())),
+        ] {
+            let save = dir.join("offline.rrd");
+            let report = cpe_viewer::offline::run(&cpe_viewer::offline::OfflineArgs {
+                config: files.config.clone(),
+                input: files.wire.clone(),
+                truth,
+                save: save.clone(),
+                pipeline: None,
+            })
+            .expect("viewer offline");
+            assert_eq!(report.writer.errors, 0, "{name}: rerun errors");
+            keep(OfflineCase {
+                name,
+                samples: report.estimation.estimator.samples,
+                seconds: report.wall_s,
+                writer_rows: report.writer.rows,
+                bytes: std::fs::metadata(&save).map(|m| m.len()).unwrap_or(0),
+            });
+        }
+    }
+    (scenario, best)
+}
+
 fn main() {
     let samples: u64 = std::env::var("CPE_BENCH_SAMPLES")
         .ok()
@@ -202,6 +285,11 @@ fn main() {
     let e2e_msgs = synthetic_fleet(robots, e2e_samples);
     let per_ms = e2e_msgs.len().div_ceil(e2e_samples as usize);
     let e2e = zenoh_end_to_end(&e2e_msgs, e2e_samples as f64 / 1000.0, per_ms, &dir);
+    let reps: usize = std::env::var("CPE_BENCH_OFFLINE_REPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let (offline_scenario, offline) = offline_cases(&dir, reps);
     let _ = std::fs::remove_dir_all(&dir);
 
     println!(
@@ -247,6 +335,57 @@ fn main() {
     let speedup = (main.rows as f64 / main.seconds) / (base.rows as f64 / base.seconds);
     let robots_1khz_full_rate = (events_per_s / 4000.0).floor() as u64;
     println!("columns vs per-row: {speedup:.1}× rows/s; full rate for {robots_1khz_full_rate} robots at 1 kHz (target ≥ 20)");
+    let per_s = |c: &OfflineCase| c.samples as f64 / c.seconds;
+    let core = &offline[0];
+    let json = &offline[1];
+    println!(
+        "offline, scenario {offline_scenario} ({} samples), best of {reps}:",
+        core.samples
+    );
+    println!(
+        "{:<28} {:>8} {:>12} {:>9} {:>9} {:>12} {:>9}",
+        "case", "s", "samples/s", "vs JSON", "vs core", "rrd rows/s", "MB"
+    );
+    for c in &offline {
+        println!(
+            "{:<28} {:>8.3} {:>12.0} {:>8.2}× {:>8.2}× {:>12} {:>9.1}",
+            c.name,
+            c.seconds,
+            per_s(c),
+            per_s(c) / per_s(json),
+            per_s(c) / per_s(core),
+            if c.writer_rows > 0 {
+                format!("{:.0}", c.writer_rows as f64 / c.seconds)
+            } else {
+                "-".into()
+            },
+            c.bytes as f64 / 1e6
+        );
+    }
+    let offline_json: serde_json::Map<String, serde_json::Value> = offline
+        .iter()
+        .map(|c| {
+            (
+                c.name.to_owned(),
+                serde_json::json!({
+                    "samples_per_s": per_s(c).round(),
+                    "ratio_vs_json": (per_s(c) / per_s(json) * 1000.0).round() / 1000.0,
+                    "ratio_vs_core": (per_s(c) / per_s(core) * 1000.0).round() / 1000.0,
+                    "rrd_rows_per_s": (c.writer_rows as f64 / c.seconds).round(),
+                }),
+            )
+        })
+        .collect();
+    println!(
+        "{}",
+        serde_json::json!({
+            "bench": "viewer_offline",
+            "scenario": offline_scenario,
+            "samples": core.samples,
+            "reps": reps,
+            "cases": offline_json,
+        })
+    );
     println!(
         "{}",
         serde_json::json!({

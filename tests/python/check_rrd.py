@@ -5,7 +5,8 @@ Usage:
   check_rrd.py FILE.rrd --robot r1 [--truth-tol-m 0.03] [--min-contact-rows N]
                [--require-blueprint] [--min-t-s T] [--require-truth] [--entities a,b,...]
 
-Prints one JSON line with what it found; exits 0 when every check passes, 1 when one fails,
+Prints one JSON line with what it found (`entity_paths`: every entity path of the recording;
+`timelines`, `entity_timelines`: the timelines of the recording and of each entity); exits 0 when every check passes, 1 when one fails,
 2 when rerun-sdk is missing (install: pip install -r tests/python/requirements.txt).
 The checks:
   * every required entity path exists in the recording store;
@@ -50,6 +51,16 @@ def chunk_rows(chunk, timeline="mbed_time"):
     return out
 
 
+def chunk_timelines(chunk):
+    """Names of the timelines a chunk has (its index columns; row ids and components excluded)."""
+    out = []
+    for field in chunk.to_record_batch().schema:
+        meta = {k.decode(): v.decode() for k, v in (field.metadata or {}).items()}
+        if meta.get("rerun:kind") == "index":
+            out.append(field.name)
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("rrd")
@@ -77,11 +88,13 @@ def main():
         return 1
 
     entities = set()
+    entity_timelines = {}
     series = {}
     max_t = None
     for chunk in reader.stream(store=recordings[0]):
         path = chunk.entity_path
         entities.add(path)
+        entity_timelines.setdefault(path, set()).update(chunk_timelines(chunk))
         rows = chunk_rows(chunk)
         if rows:
             series.setdefault(path, []).extend(rows)
@@ -109,6 +122,9 @@ def main():
 
     result = {
         "entities": len(entities),
+        "entity_paths": sorted(entities),
+        "timelines": sorted(set().union(*entity_timelines.values()) if entity_timelines else []),
+        "entity_timelines": {p: sorted(t) for p, t in sorted(entity_timelines.items())},
         "recordings": len(recordings),
         "blueprints": len(blueprints),
         "max_mbed_time_s": max_t,

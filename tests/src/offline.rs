@@ -103,3 +103,46 @@ pub fn scenario_samples(name: &str, seed: u64) -> Result<(RobotConfig, Vec<Sampl
 pub fn score(run: &Run) -> Score {
     score::score(&run.rows)
 }
+
+/// The files of a simulated capture, as `cpe-bridge sim --output --truth --config-out` writes
+/// them.
+#[derive(Debug, Clone)]
+pub struct CaptureFiles {
+    /// The wire bytes (`$CPE1` lines and firmware text), as off the serial port.
+    pub wire: std::path::PathBuf,
+    /// One truth JSON object per delivered sample.
+    pub truth: std::path::PathBuf,
+    /// The scenario's nominal config for robot `r1`, TOML.
+    pub config: std::path::PathBuf,
+    /// Samples written.
+    pub samples: u64,
+}
+
+/// Write scenario `name`'s capture, truth and nominal config into `dir`.
+pub fn write_capture_files(
+    dir: &std::path::Path,
+    name: &str,
+    seed: u64,
+) -> anyhow::Result<CaptureFiles> {
+    use anyhow::Context;
+    let files = CaptureFiles {
+        wire: dir.join(format!("{name}.raw")),
+        truth: dir.join(format!("{name}.truth.jsonl")),
+        config: dir.join(format!("{name}.toml")),
+        samples: 0,
+    };
+    let create = |p: &std::path::Path| {
+        std::fs::File::create(p)
+            .map(std::io::BufWriter::new)
+            .with_context(|| format!("cannot create {}", p.display()))
+    };
+    let (mut wire, mut truth) = (create(&files.wire)?, create(&files.truth)?);
+    let summary = cpe_sim::write_capture(name, seed, &mut wire, &mut truth)?;
+    let cfg = nominal_config(&Simulator::new(name, seed)?);
+    std::fs::write(&files.config, cfg.to_toml_string()?)
+        .with_context(|| format!("cannot write {}", files.config.display()))?;
+    Ok(CaptureFiles {
+        samples: summary.samples,
+        ..files
+    })
+}

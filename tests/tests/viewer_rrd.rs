@@ -156,6 +156,196 @@ async fn logger_takes_every_robot_under_its_own_root() {
     );
 }
 
+/// The bridge's receive time of sample `i` in [`live_messages`] (1 ms apart).
+const BRIDGE_T0_NS: u64 = 1_700_000_000_000_000_000;
+
+/// The live logger's messages for a capture: what the bridge publishes for each sample (raw,
+/// received 1 ms apart from [`BRIDGE_T0_NS`]), what `cpe-estimator run` publishes for it
+/// (torque, contact, pose), the firmware text, and the truth merged in by MBED time.
+fn live_messages(files: &cpe_tests::offline::CaptureFiles) -> Vec<(String, Vec<u8>)> {
+    use cpe_estimator::offline::{estimate, Step};
+    use cpe_protocol::keys;
+    use cpe_protocol::msg::{LogMsg, RawMsg, TruthMsg};
+    use cpe_protocol::wire::{Frame, LineDecoder};
+    let cfg = cpe_protocol::config::RobotConfig::load(&files.config).expect("config");
+    let r = cfg.robot.id.clone();
+    let truth_text = std::fs::read_to_string(&files.truth).expect("truth");
+    let mut truth = truth_text
+        .lines()
+        .map(|l| serde_json::from_str::<TruthMsg>(l).expect("truth line"))
+        .peekable();
+    fn json<T: serde::Serialize>(v: &T) -> Vec<u8> {
+        serde_json::to_vec(v).expect("json")
+    }
+    let mut dec = LineDecoder::new();
+    dec.extend(&std::fs::read(&files.wire).expect("capture"));
+    let mut samples = std::iter::from_fn(|| dec.next_frame()).filter_map(|f| match f {
+        Frame::Sample(s) => Some(s),
+        _ => None,
+    });
+    let mut out = Vec::new();
+    let mut i = 0u64;
+    let mut input = std::fs::File::open(&files.wire).expect("capture");
+    estimate(
+        &cfg,
+        cfg.pipeline(None),
+        &mut input,
+        |step| {
+            match step {
+                Step::Output(o) => {
+                    let sample = samples.next().expect("one sample per output");
+                    let rx = BRIDGE_T0_NS + i * 1_000_000;
+                    i += 1;
+                    out.push((keys::raw(&r), json(&RawMsg::new(&sample, rx))));
+                    while let Some(t) = truth.next_if(|t| t.t_s <= o.torque.t_s + 1e-9) {
+                        out.push((keys::truth(&r), json(&t)));
+                    }
+                    out.push((keys::torque(&r), json(&o.torque)));
+                    out.push((keys::contact(&r), json(&o.contact)));
+                    out.push((keys::pose(&r), json(&o.pose)));
+                }
+                Step::Text(text) => out.push((
+                    keys::log(&r),
+                    json(&LogMsg {
+                        rx_unix_ns: BRIDGE_T0_NS + i * 1_000_000,
+                        text: text.to_owned(),
+                    }),
+                )),
+            }
+            Ok(())
+        },
+        |_| {},
+    )
+    .expect("estimate");
+    out
+}
+
+/// Entity paths of a recording, without the status counters (the live services publish theirs,
+/// a capture has none).
+fn drawn_entities(v: &serde_json::Value) -> Vec<String> {
+    v["entity_paths"]
+        .as_array()
+        .expect("entity_paths")
+        .iter()
+        .filter_map(|p| p.as_str())
+        .filter(|p| !p.contains("/status/"))
+        .map(str::to_owned)
+        .collect()
+}
+
+/// `cpe-viewer offline` on a simulated capture writes what the live logger writes for it: the
+/// same entity paths (read back with rerun-sdk), the blueprint, a complete file; the truth
+/// beside the estimate with `--truth`, and no truth entity without it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn offline_recording_has_the_live_loggers_entities() {
+    let _serial = SERIAL.lock().await;
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let files = cpe_tests::offline::write_capture_files(dir, "straight_paper", 3).expect("capture");
+    let (with_truth, without_truth, live) = (
+        dir.join("offline-truth.rrd"),
+        dir.join("offline.rrd"),
+        dir.join("live.rrd"),
+    );
+    let args = |truth: bool, save: &std::path::Path| cpe_viewer::offline::OfflineArgs {
+        config: files.config.clone(),
+        input: files.wire.clone(),
+        truth: truth.then(|| files.truth.clone()),
+        save: save.to_owned(),
+        pipeline: None,
+    };
+    let report = cpe_viewer::offline::run(&args(true, &with_truth)).expect("offline with truth");
+    eprintln!("{}", report.describe(&with_truth));
+    assert_eq!(report.estimation.estimator.samples, files.samples);
+    assert_eq!(report.truth_rows, files.samples, "one truth row per sample");
+    assert!(report.estimation.estimator.contacts >= 1, "{report:?}");
+    assert_eq!(report.writer.errors, 0);
+    let bare = cpe_viewer::offline::run(&args(false, &without_truth)).expect("offline");
+    assert_eq!(bare.truth_rows, 0);
+
+    // The live logger, over Zenoh, fed the same estimates.
+    let msgs = live_messages(&files);
+    let opts = LogOptions {
+        robot: robot("r1").into(),
+        save: Some(live.clone()),
+        ..LogOptions::default()
+    };
+    let live_report = run_logger_with(opts, msgs, 24).await;
+    assert_eq!(live_report.dropped(), 0);
+
+    let required = [
+        "--robot",
+        "r1",
+        "--require-blueprint",
+        "--require-footer",
+        "--require-truth",
+        "--truth-tol-m",
+        "0.03",
+    ];
+    let v_truth = check_rrd(&with_truth, &required).expect("offline recording with truth");
+    let v_live = check_rrd(&live, &required).expect("live recording");
+    assert_eq!(
+        drawn_entities(&v_truth),
+        drawn_entities(&v_live),
+        "offline and live recordings differ in entities"
+    );
+    assert_eq!(
+        v_truth["robots"]["r1"]["contact_rows"], v_live["robots"]["r1"]["contact_rows"],
+        "the same contact series"
+    );
+    // The live recording has the bridge's clock on every per-sample entity; a capture has no
+    // wall clock: the offline recording is on the MBED clock alone.
+    for e in [
+        "/r1/torque/left",
+        "/r1/contact/from_left_m",
+        "/r1/world/robot",
+        "/r1/truth/force_n",
+    ] {
+        let live_t = &v_live["entity_timelines"][e];
+        assert_eq!(
+            *live_t,
+            serde_json::json!(["bridge_time", "mbed_time", "rx_time"]),
+            "live {e}"
+        );
+        let off_t = &v_truth["entity_timelines"][e];
+        assert_eq!(*off_t, serde_json::json!(["mbed_time"]), "offline {e}");
+    }
+    assert_eq!(
+        v_truth["timelines"],
+        serde_json::json!(["mbed_time"]),
+        "{v_truth}"
+    );
+    let max_t = v_truth["max_mbed_time_s"].as_f64().unwrap_or(0.0);
+    assert!(
+        (max_t - (files.samples - 1) as f64 * 0.001).abs() < 0.01,
+        "the recording covers the capture on the MBED clock: {max_t} s"
+    );
+    let v_bare = check_rrd(
+        &without_truth,
+        &["--robot", "r1", "--require-blueprint", "--require-footer"],
+    )
+    .expect("offline recording without truth");
+    let bare_entities = drawn_entities(&v_bare);
+    assert!(
+        bare_entities.iter().all(|p| !p.contains("truth")),
+        "no truth entity without --truth: {bare_entities:?}"
+    );
+    let truth_entities: Vec<String> = drawn_entities(&v_truth)
+        .into_iter()
+        .filter(|p| p.contains("truth"))
+        .collect();
+    for p in [
+        "/r1/truth/from_left_m",
+        "/r1/truth/force_n",
+        "/r1/world/truth_trajectory",
+    ] {
+        assert!(
+            truth_entities.iter().any(|e| e == p),
+            "{p} missing with --truth: {truth_entities:?}"
+        );
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn rotation_writes_complete_numbered_files() {
     let _serial = SERIAL.lock().await;

@@ -31,6 +31,8 @@ pub enum Command {
     Blueprint(BlueprintArgs),
     /// The whole pipeline on a simulated robot, in one process; saves cpe-demo.rrd.
     Demo(DemoArgs),
+    /// A recorded capture (and its truth) straight to a .rrd: the estimator in-process, no Zenoh.
+    Offline(crate::offline::OfflineArgs),
 }
 
 /// `cpe-viewer log`.

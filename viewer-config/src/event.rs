@@ -2,8 +2,9 @@
 //!
 //! The decoding itself is [`cpe_protocol::decode`], check-first: the key must have the
 //! `cpe/<robot>/<topic>` shape and the payload must parse as that topic's struct, or a
-//! [`DecodeError`] says why. Topics the logger does not draw (`raw`, `latest`, `alive/…`) give
-//! `Ok(None)` without being parsed.
+//! [`DecodeError`] says why. `raw` is decoded for its bridge receive time (the `bridge_time`
+//! timeline); topics the logger does not use (`latest`, `alive/…`) give `Ok(None)` without
+//! being parsed.
 
 use std::sync::Arc;
 
@@ -27,7 +28,7 @@ impl Event {
         let Some((robot, topic)) = cpe_protocol::decode::split_key(key)? else {
             return Ok(None);
         };
-        if matches!(topic, Topic::Raw | Topic::Latest) {
+        if matches!(topic, Topic::Latest) {
             return Ok(None);
         }
         let payload = Payload::decode(topic, bytes)?;
@@ -45,7 +46,7 @@ mod tests {
     use cpe_protocol::msg::ContactMsg;
 
     #[test]
-    fn decodes_contact_with_nulls_and_ignores_raw() {
+    fn decodes_contact_with_nulls_and_raw_and_ignores_latest() {
         let c = ContactMsg {
             t_s: 1.5,
             seq: 3,
@@ -61,7 +62,15 @@ mod tests {
             Payload::Contact(m) => assert_eq!(m, c),
             other => panic!("wrong payload {other:?}"),
         }
-        assert!(Event::decode("cpe/r9/raw", b"{}", 0).expect("ok").is_none());
+        assert!(Event::decode("cpe/r9/latest", b"{}", 0)
+            .expect("ok")
+            .is_none());
+        let raw = cpe_protocol::msg::RawMsg::new(&cpe_protocol::wire::Sample::default(), 77);
+        let bytes = serde_json::to_vec(&raw).expect("json");
+        let ev = Event::decode("cpe/r9/raw", &bytes, 0)
+            .expect("ok")
+            .expect("raw is kept for its receive time");
+        assert!(matches!(ev.payload, Payload::Raw(r) if r.rx_unix_ns == 77));
     }
 
     #[test]

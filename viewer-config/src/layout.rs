@@ -1,20 +1,63 @@
 //! The viewer layout (blueprint) and the entity paths it shows.
 //!
 //! [`paths`] names every entity the logger writes, under one root per robot (`/r1/…`).
-//! [`robot_views`] describes the views of one robot as plain data ([`ViewSpec`]), so the layout
-//! can be tested without a viewer; [`blueprint`] turns it into a rerun [`Blueprint`]:
-//! torque plots per wheel, the contact plot with its ±1σ band and the truth, force and
-//! in-contact state, the 2D world view, the firmware text log and the status counters.
+//! [`robot_views`] describes the views of one robot as plain data ([`RobotLayout`],
+//! [`ViewSpec`]), so the layout can be tested without a viewer; [`blueprint`] turns it into a
+//! rerun [`Blueprint`]: torque plots per wheel, the contact plot with its ±1σ band and the
+//! truth, force and in-contact state, the 2D world view (the contact as a point on the bumper
+//! with its ±1σ segment and a force arrow), the firmware text log, and the status: one tab per
+//! service, its rates in one plot and its counters in another. Many robots: one tab each.
+//!
+//! Three timelines: [`TIMELINE_MBED`] (the MBED clock as the estimator unwrapped it),
+//! [`TIMELINE_BRIDGE`] (the bridge's wall clock when the sample came off the serial port) and
+//! [`TIMELINE_RX`] (the logger's wall clock when the message arrived).
 
 use rerun::blueprint::{
     Blueprint, ContainerLike, Horizontal, Spatial2DView, Tabs, TextLogView, TimePanel,
     TimeSeriesView, Vertical,
 };
 
-/// The MBED clock timeline (`t_s`, seconds since the first sample).
+/// The MBED clock timeline (`t_s`, seconds since the first sample the estimator saw: it
+/// starts again at 0 when an estimator restarts or joins late).
 pub const TIMELINE_MBED: &str = "mbed_time";
+/// The bridge's wall clock: `rx_unix_ns` of the `raw` sample each row was estimated from (or
+/// of the firmware text line). It survives restarts and lines up several robots. Not in a
+/// recording made from a capture file (`cpe-viewer offline`), which has no wall clock.
+pub const TIMELINE_BRIDGE: &str = "bridge_time";
 /// The host receive-time timeline (wall clock at the logger).
 pub const TIMELINE_RX: &str = "rx_time";
+
+/// The services whose status gets a tab of its own (any other service shares one).
+pub const STATUS_SERVICES: [&str; 4] = ["bridge", "sim", "estimator", "viewer"];
+
+/// Which status plot a status number goes to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StatusGroup {
+    /// Per-second rates (`…_hz`, `…_per_s`, `rates/…`).
+    Rates,
+    /// Everything else: counters that only grow, flags, uptime.
+    Counters,
+}
+
+impl StatusGroup {
+    /// The group of a flattened status field name (`rates/samples_hz`, `lost`, …).
+    pub fn of(name: &str) -> Self {
+        let last = name.rsplit('/').next().unwrap_or(name);
+        if name.starts_with("rates/") || last.ends_with("_hz") || last.ends_with("_per_s") {
+            Self::Rates
+        } else {
+            Self::Counters
+        }
+    }
+
+    /// Path segment.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Rates => "rates",
+            Self::Counters => "counters",
+        }
+    }
+}
 /// Rerun application id of every cpe recording.
 pub const APPLICATION_ID: &str = "cpe";
 
@@ -80,6 +123,10 @@ pub mod paths {
     pub fn contact_point(robot: &str) -> String {
         format!("/{robot}/world/robot/contact")
     }
+    /// The ±1σ of the estimated contact along the bumper, LineStrips2D in the body frame.
+    pub fn contact_sigma(robot: &str) -> String {
+        format!("/{robot}/world/robot/contact_sigma")
+    }
     /// The estimated force, Arrows2D in the body frame.
     pub fn force_arrow(robot: &str) -> String {
         format!("/{robot}/world/robot/force")
@@ -88,9 +135,17 @@ pub mod paths {
     pub fn truth_point(robot: &str) -> String {
         format!("/{robot}/world/robot/truth_contact")
     }
-    /// Status counters of one service: `/<robot>/status/<service>/<counter>`.
-    pub fn status(robot: &str, service: &str, counter: &str) -> String {
-        format!("/{robot}/status/{service}/{counter}")
+    /// One status number of a service: `/<robot>/status/<rates|counters>/<service>/<name>`.
+    pub fn status(robot: &str, service: &str, group: super::StatusGroup, name: &str) -> String {
+        format!("/{robot}/status/{}/{service}/{name}", group.as_str())
+    }
+    /// The rates or the counters of one service.
+    pub fn status_service(robot: &str, group: super::StatusGroup, service: &str) -> String {
+        format!("/{robot}/status/{}/{service}", group.as_str())
+    }
+    /// The rates or the counters of every service.
+    pub fn status_group(robot: &str, group: super::StatusGroup) -> String {
+        format!("/{robot}/status/{}", group.as_str())
     }
     /// Status root.
     pub fn status_root(robot: &str) -> String {
@@ -137,8 +192,38 @@ impl ViewSpec {
     }
 }
 
-/// The views of one robot, left column first then right column.
-pub fn robot_views(robot: &str) -> (Vec<ViewSpec>, Vec<ViewSpec>) {
+/// One robot's status tab: a service and its views (rates, counters).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StatusPanel {
+    /// Tab title.
+    pub name: String,
+    /// Its views.
+    pub views: Vec<ViewSpec>,
+}
+
+/// The views of one robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotLayout {
+    /// Left column: torques, contact position, force.
+    pub left: Vec<ViewSpec>,
+    /// Right column, above the status: the world and the firmware log.
+    pub right: Vec<ViewSpec>,
+    /// Bottom right: one tab per service.
+    pub status: Vec<StatusPanel>,
+}
+
+impl RobotLayout {
+    /// Every view, in order.
+    pub fn views(&self) -> impl Iterator<Item = &ViewSpec> {
+        self.left
+            .iter()
+            .chain(&self.right)
+            .chain(self.status.iter().flat_map(|p| &p.views))
+    }
+}
+
+/// The views of one robot.
+pub fn robot_views(robot: &str) -> RobotLayout {
     use ViewKind::*;
     let left = vec![
         ViewSpec::new(
@@ -186,14 +271,48 @@ pub fn robot_views(robot: &str) -> (Vec<ViewSpec>, Vec<ViewSpec>) {
             paths::log(robot),
             vec!["$origin/**".into()],
         ),
+    ];
+    let mut status: Vec<StatusPanel> = STATUS_SERVICES
+        .iter()
+        .map(|service| StatusPanel {
+            name: (*service).to_owned(),
+            views: [StatusGroup::Rates, StatusGroup::Counters]
+                .iter()
+                .map(|g| {
+                    ViewSpec::new(
+                        TimeSeries,
+                        format!("{robot}: {service} {}", g.as_str()),
+                        paths::status_service(robot, *g, service),
+                        vec!["$origin/**".into()],
+                    )
+                })
+                .collect(),
+        })
+        .collect();
+    // Any other service, rates and counters apart too.
+    let others = |g: StatusGroup| {
+        let mut c = vec!["$origin/**".to_owned()];
+        c.extend(
+            STATUS_SERVICES
+                .iter()
+                .map(|s| format!("- {}/**", paths::status_service(robot, g, s))),
+        );
         ViewSpec::new(
             TimeSeries,
-            format!("{robot}: status counters"),
-            paths::status_root(robot),
-            vec!["$origin/**".into()],
-        ),
-    ];
-    (left, right)
+            format!("{robot}: other services' {}", g.as_str()),
+            paths::status_group(robot, g),
+            c,
+        )
+    };
+    status.push(StatusPanel {
+        name: "other".to_owned(),
+        views: vec![others(StatusGroup::Rates), others(StatusGroup::Counters)],
+    });
+    RobotLayout {
+        left,
+        right,
+        status,
+    }
 }
 
 fn to_container(v: &ViewSpec) -> ContainerLike {
@@ -215,17 +334,40 @@ fn to_container(v: &ViewSpec) -> ContainerLike {
 }
 
 fn robot_container(robot: &str) -> ContainerLike {
-    let (left, right) = robot_views(robot);
-    let left = Vertical::new(left.iter().map(to_container));
-    let right = Vertical::new(right.iter().map(to_container)).with_row_shares([3.0, 1.0, 1.0]);
+    let layout = robot_views(robot);
+    let left = Vertical::new(layout.left.iter().map(to_container));
+    let status = Tabs::new(layout.status.iter().map(|p| {
+        Vertical::new(p.views.iter().map(to_container))
+            .with_name(p.name.clone())
+            .into()
+    }))
+    .with_name(format!("{robot}: status"));
+    let right = Vertical::new(
+        layout
+            .right
+            .iter()
+            .map(to_container)
+            .chain(std::iter::once(status.into())),
+    )
+    .with_row_shares([3.0, 1.0, 1.5]);
     Horizontal::new([left.into(), right.into()])
         .with_name(robot.to_owned())
         .with_column_shares([1.2, 1.0])
         .into()
 }
 
-/// The blueprint for these robots: one tab per robot (a single robot gets no tab bar), with the
-/// MBED timeline selected. With no robot yet, rerun's automatic layout.
+/// The timeline the time panel starts on: the MBED clock for one robot (exact sample spacing),
+/// the bridge's wall clock for several (their MBED clocks start at different moments).
+pub fn default_timeline(robots: usize) -> &'static str {
+    if robots > 1 {
+        TIMELINE_BRIDGE
+    } else {
+        TIMELINE_MBED
+    }
+}
+
+/// The blueprint for these robots: one tab per robot (a single robot gets no tab bar), with
+/// [`default_timeline`] selected. With no robot yet, rerun's automatic layout.
 pub fn blueprint(robots: &[String]) -> Blueprint {
     let bp = match robots {
         [] => return Blueprint::auto(),
@@ -233,17 +375,33 @@ pub fn blueprint(robots: &[String]) -> Blueprint {
         many => Blueprint::new(Tabs::new(many.iter().map(|r| robot_container(r)))),
     };
     bp.with_auto_views(false)
-        .with_time_panel(TimePanel::new().with_timeline(TIMELINE_MBED))
+        .with_time_panel(TimePanel::new().with_timeline(default_timeline(robots.len())))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Whether view `v` shows entity `path` (its `$origin/**` or an explicit path, minus its
+    /// `- …/**` exclusions).
+    fn view_shows(v: &ViewSpec, path: &str) -> bool {
+        let under = |root: &str| path == root || path.starts_with(&format!("{root}/"));
+        let excluded = v.contents.iter().any(|c| {
+            c.strip_prefix("- ")
+                .and_then(|c| c.strip_suffix("/**"))
+                .is_some_and(under)
+        });
+        let included = v
+            .contents
+            .iter()
+            .any(|c| c == path || (c == "$origin/**" && under(&v.origin)));
+        included && !excluded
+    }
+
     #[test]
     fn robot_layout_has_the_required_views() {
-        let (left, right) = robot_views("r1");
-        let all: Vec<&ViewSpec> = left.iter().chain(&right).collect();
+        let layout = robot_views("r1");
+        let all: Vec<&ViewSpec> = layout.views().collect();
         let count = |k: ViewKind| all.iter().filter(|v| v.kind == k).count();
         assert_eq!(count(ViewKind::Spatial2D), 1, "one world view");
         assert_eq!(count(ViewKind::TextLog), 1, "one firmware log");
@@ -251,14 +409,7 @@ mod tests {
             count(ViewKind::TimeSeries) >= 4,
             "torque L/R, contact, force"
         );
-
-        let shows = |path: &str| {
-            all.iter().any(|v| {
-                v.contents
-                    .iter()
-                    .any(|c| c == path || (c == "$origin/**" && path.starts_with(&v.origin)))
-            })
-        };
+        let shows = |path: &str| all.iter().any(|v| view_shows(v, path));
         for p in [
             paths::torque("r1", "left"),
             paths::torque("r1", "right"),
@@ -269,9 +420,11 @@ mod tests {
             paths::trajectory("r1"),
             paths::body("r1"),
             paths::contact_point("r1"),
+            paths::contact_sigma("r1"),
             paths::force_arrow("r1"),
             paths::log("r1"),
-            paths::status("r1", "viewer", "dropped"),
+            paths::status("r1", "viewer", StatusGroup::Counters, "dropped"),
+            paths::status("r1", "someone", StatusGroup::Rates, "x_hz"),
         ] {
             assert!(shows(&p), "no view shows {p}");
         }
@@ -284,10 +437,49 @@ mod tests {
         assert!(contact.contents.contains(&paths::truth_from_left("r1")));
         // Every view of a robot stays inside its root: no cross-robot leakage.
         assert!(all.iter().all(|v| v.origin.starts_with("/r1")));
-        assert!(all.iter().all(|v| v
-            .contents
+        assert!(all
             .iter()
-            .all(|c| c.starts_with("$origin") || c.starts_with("/r1/"))));
+            .all(|v| v.contents.iter().all(|c| c.starts_with("$origin")
+                || c.starts_with("/r1/")
+                || c.starts_with("- /r1/"))));
+    }
+
+    #[test]
+    fn status_has_a_tab_per_service_with_rates_apart_from_counters() {
+        let layout = robot_views("r1");
+        let names: Vec<&str> = layout.status.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(names, ["bridge", "sim", "estimator", "viewer", "other"]);
+        let status_views: Vec<&ViewSpec> = layout.status.iter().flat_map(|p| &p.views).collect();
+        // Each status number is in exactly one plot: its service's plot of its group.
+        for (service, name) in [
+            ("bridge", "rate_hz"),
+            ("bridge", "bytes_per_s"),
+            ("bridge", "stats/samples"),
+            ("estimator", "rates/samples_hz"),
+            ("estimator", "samples"),
+            ("viewer", "received"),
+            ("newcomer", "lost"),
+            ("newcomer", "speed_hz"),
+        ] {
+            let group = StatusGroup::of(name);
+            let path = paths::status("r1", service, group, name);
+            let showing: Vec<&str> = status_views
+                .iter()
+                .filter(|v| view_shows(v, &path))
+                .map(|v| v.name.as_str())
+                .collect();
+            assert_eq!(showing.len(), 1, "{path} is shown by {showing:?}");
+            assert!(
+                showing[0].ends_with(group.as_str()),
+                "{path} in {}",
+                showing[0]
+            );
+        }
+        assert_eq!(StatusGroup::of("rate_hz"), StatusGroup::Rates);
+        assert_eq!(StatusGroup::of("rates/pose_hz"), StatusGroup::Rates);
+        assert_eq!(StatusGroup::of("bytes_per_s"), StatusGroup::Rates);
+        assert_eq!(StatusGroup::of("samples"), StatusGroup::Counters);
+        assert_eq!(StatusGroup::of("uptime_s"), StatusGroup::Counters);
     }
 
     #[test]
@@ -296,8 +488,9 @@ mod tests {
         let _ = blueprint(&[]);
         let one = format!("{:?}", blueprint(&["r1".into()]));
         let two = format!("{:?}", blueprint(&["r1".into(), "r2".into()]));
-        assert!(one.contains("r1: world"));
-        assert!(!one.contains("Tabs"));
-        assert!(two.contains("r2: world") && two.contains("Tabs"));
+        assert!(one.contains("r1: world") && one.contains("r1: bridge rates"));
+        assert!(two.contains("r2: world") && two.contains("r2: estimator counters"));
+        assert_eq!(default_timeline(1), TIMELINE_MBED);
+        assert_eq!(default_timeline(3), TIMELINE_BRIDGE);
     }
 }

@@ -13,6 +13,7 @@
 //! * [`sinks`]: one worker thread per destination, file flushing and rotation.
 //! * [`layout`]: entity paths and the blueprint (torque, contact, world, text log, status).
 //! * [`logger`]: `cpe-viewer log`, [`logger::run`].
+//! * [`offline`]: `cpe-viewer offline`, [`offline::run`]: a capture → estimator core → `.rrd`.
 //! * [`demo`]: `cpe-viewer demo`, [`demo::run`]: sim → pty → bridge → estimator → logger.
 //! * [`blueprint_file`]: `cpe-viewer blueprint --out FILE.rbl`.
 //! * [`cli`]: the command line.
@@ -22,6 +23,7 @@ pub mod demo;
 pub mod event;
 pub mod layout;
 pub mod logger;
+pub mod offline;
 pub mod queue;
 pub mod sinks;
 pub mod writer;

@@ -46,6 +46,11 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
             let n = cpe_viewer::blueprint_file::write(&args.out, &args.robots)?;
             println!("wrote {} ({n} blueprint messages)", args.out.display());
         }
+        Command::Offline(args) => {
+            tokio::task::spawn_blocking(move || cpe_viewer::offline::run_cli(&args))
+                .await
+                .context("the offline run panicked")??;
+        }
         Command::Demo(args) => {
             cpe_runtime::app::cancel_on_signals(cancel.clone());
             let opts = cpe_viewer::demo::DemoOptions {

@@ -226,7 +226,8 @@ fn builder(recording_id: &str) -> RecordingStreamBuilder {
         .recording_name("cpe")
 }
 
-fn open_file(
+/// Create the recording file `path` (and its folder) and send the layout for `robots`.
+pub(crate) fn open_file(
     path: &Path,
     recording_id: &str,
     robots: &[String],

@@ -13,14 +13,14 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use cpe_protocol::config::RobotConfig;
-use cpe_protocol::msg::{ContactMsg, PoseMsg, TorqueMsg, TruthMsg};
+use cpe_protocol::msg::{ContactMsg, LogMsg, PoseMsg, TorqueMsg, TruthMsg};
 use rerun::{
     Arrows2D, Boxes2D, LineStrips2D, Points2D, RecordingStream, RecordingStreamError, Scalars,
     SeriesLines, TextLog, TimeColumn, Transform3D,
 };
 
 use crate::event::{Event, Payload};
-use crate::layout::{paths, TIMELINE_MBED, TIMELINE_RX};
+use crate::layout::{paths, StatusGroup, TIMELINE_BRIDGE, TIMELINE_MBED, TIMELINE_RX};
 
 /// Robot geometry used to draw the body, the bumper and the contact point.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,6 +81,8 @@ pub struct WriterOptions {
     pub arrow_m_per_n: f64,
     /// Batching mode.
     pub batching: Batching,
+    /// Log the receive-time timeline (`rx_time`). Off for a capture, which has no wall clock.
+    pub rx_timeline: bool,
 }
 
 impl Default for WriterOptions {
@@ -92,17 +94,20 @@ impl Default for WriterOptions {
             max_buffered_rows: 4096,
             arrow_m_per_n: 0.01,
             batching: Batching::Columns,
+            rx_timeline: true,
         }
     }
 }
 
-/// Column buffer of one Scalars entity with `width` values per row.
+/// Column buffer of one Scalars entity with `width` values per row. `rx_ns` and `bridge_ns`
+/// are either as long as `t_s` or empty (rows without that clock).
 #[derive(Debug)]
 struct Series {
     entity: String,
     width: usize,
     t_s: Vec<f64>,
     rx_ns: Vec<i64>,
+    bridge_ns: Vec<i64>,
     values: Vec<f64>,
 }
 
@@ -113,6 +118,7 @@ impl Series {
             width,
             t_s: Vec::new(),
             rx_ns: Vec::new(),
+            bridge_ns: Vec::new(),
             values: Vec::new(),
         }
     }
@@ -126,10 +132,25 @@ impl Series {
         if n == 0 {
             return Ok(0);
         }
-        let times = [
-            TimeColumn::new_duration_secs(TIMELINE_MBED, self.t_s.drain(..)),
-            TimeColumn::new_timestamp_nanos_since_epoch(TIMELINE_RX, self.rx_ns.drain(..)),
-        ];
+        let mut times = vec![TimeColumn::new_duration_secs(
+            TIMELINE_MBED,
+            self.t_s.drain(..),
+        )];
+        // Rows without a receive time (a capture) leave `rx_ns` empty.
+        if self.rx_ns.len() == n {
+            times.push(TimeColumn::new_timestamp_nanos_since_epoch(
+                TIMELINE_RX,
+                self.rx_ns.drain(..),
+            ));
+        }
+        if self.bridge_ns.len() == n {
+            times.push(TimeColumn::new_timestamp_nanos_since_epoch(
+                TIMELINE_BRIDGE,
+                self.bridge_ns.drain(..),
+            ));
+        }
+        self.rx_ns.clear();
+        self.bridge_ns.clear();
         let cols =
             Scalars::new(self.values.drain(..)).columns(std::iter::repeat_n(self.width, n))?;
         rec.send_columns(self.entity.as_str(), times, cols)?;
@@ -165,6 +186,63 @@ impl Strip {
     }
 }
 
+/// The bridge's receive times of one robot's recent `raw` samples, by wire seq, to place the
+/// estimates (whose unwrapped seq keeps the raw seq in its low 32 bits) and the truth (which
+/// carries the raw seq) on [`TIMELINE_BRIDGE`].
+#[derive(Debug)]
+struct BridgeClock {
+    /// `(seq, rx_unix_ns)` at `seq % RING`.
+    ring: Vec<Option<(u32, i64)>>,
+    /// The newest exact match of each stream (estimates, truth): `(t_s, rx_unix_ns)`.
+    last: [Option<(f64, i64)>; 2],
+}
+
+/// Which stream asks [`BridgeClock::at`] (each has its own MBED-time origin).
+#[derive(Debug, Clone, Copy)]
+enum Stream {
+    Estimate = 0,
+    Truth = 1,
+}
+
+impl BridgeClock {
+    /// Raw samples remembered: 8 s at 1 kHz.
+    const RING: usize = 8192;
+
+    fn new() -> Self {
+        Self {
+            ring: Vec::new(),
+            last: [None; 2],
+        }
+    }
+
+    fn on_raw(&mut self, seq: u32, rx_unix_ns: u64) {
+        if self.ring.is_empty() {
+            self.ring = vec![None; Self::RING];
+        }
+        self.ring[seq as usize % Self::RING] = Some((seq, rx_unix_ns.min(i64::MAX as u64) as i64));
+    }
+
+    /// The bridge time of the row with this seq: the raw sample's receive time, or (raw not
+    /// seen, as after an MBED reset, where the unwrapped seq no longer follows the wire seq)
+    /// the last match moved on by the MBED time since. `None` before any raw sample matched.
+    fn at(&mut self, seq: u64, t_s: f64, stream: Stream) -> Option<i64> {
+        let wire_seq = seq as u32; // the low 32 bits: the wire seq
+        let slot = self
+            .ring
+            .get(wire_seq as usize % Self::RING)
+            .copied()
+            .flatten();
+        let last = &mut self.last[stream as usize];
+        match slot {
+            Some((s, rx)) if s == wire_seq => {
+                *last = Some((t_s, rx));
+                Some(rx)
+            }
+            _ => last.map(|(t0, rx0)| rx0.saturating_add(((t_s - t0) * 1e9) as i64)),
+        }
+    }
+}
+
 #[derive(Debug)]
 struct RobotState {
     torque_l: Series,
@@ -189,6 +267,9 @@ struct RobotState {
     /// The last contact/truth position row was a value (not a gap).
     contact_open: bool,
     truth_open: bool,
+    bridge: BridgeClock,
+    /// The ±1σ segment is on screen (cleared when the contact or its σ goes away).
+    sigma_drawn: bool,
 }
 
 impl RobotState {
@@ -213,6 +294,8 @@ impl RobotState {
             latest_t_s: None,
             contact_open: false,
             truth_open: false,
+            bridge: BridgeClock::new(),
+            sigma_drawn: false,
         }
     }
 
@@ -239,6 +322,14 @@ pub struct WriterStats {
     pub rows: u64,
     /// Rerun calls that failed (serialization errors).
     pub errors: u64,
+}
+
+/// Where one row sits on the three timelines.
+#[derive(Debug, Clone, Copy)]
+struct Times {
+    t_s: f64,
+    rx_ns: i64,
+    bridge_ns: Option<i64>,
 }
 
 /// Writes events into one recording stream.
@@ -410,11 +501,15 @@ impl RerunWriter {
             Payload::Contact(m) => self.on_contact(&ev.robot, rx_ns, m),
             Payload::Truth(m) => self.on_truth(&ev.robot, rx_ns, m),
             Payload::Status(m) => self.on_status(&ev.robot, rx_ns, m),
-            Payload::Log(m) => {
-                self.on_log(&ev.robot, m.rx_unix_ns.min(i64::MAX as u64) as i64, &m.text)
+            Payload::Log(m) => self.on_log(&ev.robot, rx_ns, m),
+            // Not drawn: the raw samples only give the bridge's clock.
+            Payload::Raw(m) => {
+                self.robot_state(&ev.robot)
+                    .bridge
+                    .on_raw(m.seq, m.rx_unix_ns);
+                Ok(0)
             }
-            // Not drawn (the logger does not even decode them).
-            Payload::Raw(_) | Payload::Latest(_) => Ok(0),
+            Payload::Latest(_) => Ok(0),
         };
         self.count(res);
         let max = self.opts.max_buffered_rows;
@@ -432,37 +527,64 @@ impl RerunWriter {
         &mut self,
         robot: &Arc<str>,
         which: fn(&mut RobotState) -> &mut Series,
-        t_s: f64,
-        rx_ns: i64,
+        t: Times,
         vals: &[f64],
     ) -> Result<usize, RecordingStreamError> {
-        let batching = self.opts.batching;
+        let (batching, rx_timeline) = (self.opts.batching, self.opts.rx_timeline);
         let st = self.robot_state(robot);
         let s = which(st);
         debug_assert_eq!(vals.len(), s.width);
         match batching {
             Batching::Columns => {
-                s.t_s.push(t_s);
-                s.rx_ns.push(rx_ns);
+                let mut sent = 0;
+                // A column is all rows or none: send what is buffered when the bridge clock
+                // appears or goes away.
+                if !s.t_s.is_empty() && (s.bridge_ns.len() == s.t_s.len()) != t.bridge_ns.is_some()
+                {
+                    sent = s.flush(&self.rec)?;
+                }
+                s.t_s.push(t.t_s);
+                if rx_timeline {
+                    s.rx_ns.push(t.rx_ns);
+                }
+                if let Some(b) = t.bridge_ns {
+                    s.bridge_ns.push(b);
+                }
                 s.values.extend_from_slice(vals);
-                Ok(0) // counted when flushed
+                Ok(sent) // this row is counted when flushed
             }
             Batching::PerRow => {
                 let entity = s.entity.clone();
-                self.rec.set_duration_secs(TIMELINE_MBED, t_s);
-                self.rec.set_timestamp_nanos_since_epoch(TIMELINE_RX, rx_ns);
+                self.set_times(Some(t.t_s), t.rx_ns, t.bridge_ns);
                 self.rec.log(entity, &Scalars::new(vals.iter().copied()))?;
                 Ok(1)
             }
         }
     }
 
-    fn set_times(&self, t_s: Option<f64>, rx_ns: i64) {
+    fn set_times(&self, t_s: Option<f64>, rx_ns: i64, bridge_ns: Option<i64>) {
         match t_s {
             Some(t) => self.rec.set_duration_secs(TIMELINE_MBED, t),
+            // Without a receive time, a row before the first sample (boot text) sits at 0.
+            None if !self.opts.rx_timeline => self.rec.set_duration_secs(TIMELINE_MBED, 0.0),
             None => self.rec.disable_timeline(TIMELINE_MBED),
         }
-        self.rec.set_timestamp_nanos_since_epoch(TIMELINE_RX, rx_ns);
+        if self.opts.rx_timeline {
+            self.rec.set_timestamp_nanos_since_epoch(TIMELINE_RX, rx_ns);
+        }
+        match bridge_ns {
+            Some(b) => self.rec.set_timestamp_nanos_since_epoch(TIMELINE_BRIDGE, b),
+            None => self.rec.disable_timeline(TIMELINE_BRIDGE),
+        }
+    }
+
+    fn times(&mut self, robot: &Arc<str>, seq: u64, t_s: f64, rx_ns: i64, stream: Stream) -> Times {
+        let bridge_ns = self.robot_state(robot).bridge.at(seq, t_s, stream);
+        Times {
+            t_s,
+            rx_ns,
+            bridge_ns,
+        }
     }
 
     fn on_torque(
@@ -471,14 +593,15 @@ impl RerunWriter {
         rx_ns: i64,
         m: &TorqueMsg,
     ) -> Result<usize, RecordingStreamError> {
+        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Estimate);
         let l = [m.left.command_nm, m.left.disturbance_nm, m.left.reaction_nm];
         let r = [
             m.right.command_nm,
             m.right.disturbance_nm,
             m.right.reaction_nm,
         ];
-        let a = self.push_row(robot, |s| &mut s.torque_l, m.t_s, rx_ns, &l)?;
-        let b = self.push_row(robot, |s| &mut s.torque_r, m.t_s, rx_ns, &r)?;
+        let a = self.push_row(robot, |s| &mut s.torque_l, t, &l)?;
+        let b = self.push_row(robot, |s| &mut s.torque_r, t, &r)?;
         Ok(a + b)
     }
 
@@ -488,29 +611,23 @@ impl RerunWriter {
         rx_ns: i64,
         m: &ContactMsg,
     ) -> Result<usize, RecordingStreamError> {
+        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Estimate);
         let mut n = 0;
         let open = self.robot_state(robot).contact_open;
         if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
             let s = m.std_m.unwrap_or(0.0);
-            n += self.push_row(
-                robot,
-                |s| &mut s.contact_pos,
-                m.t_s,
-                rx_ns,
-                &[x, x + s, x - s],
-            )?;
+            n += self.push_row(robot, |s| &mut s.contact_pos, t, &[x, x + s, x - s])?;
             self.robot_state(robot).contact_open = true;
         } else if open {
             // A NaN row ends the line: separate contacts are not joined across the gap.
-            n += self.push_row(robot, |s| &mut s.contact_pos, m.t_s, rx_ns, &[f64::NAN; 3])?;
+            n += self.push_row(robot, |s| &mut s.contact_pos, t, &[f64::NAN; 3])?;
             self.robot_state(robot).contact_open = false;
         }
-        n += self.push_row(robot, |s| &mut s.contact_force, m.t_s, rx_ns, &[m.force_n])?;
+        n += self.push_row(robot, |s| &mut s.contact_force, t, &[m.force_n])?;
         n += self.push_row(
             robot,
             |s| &mut s.contact_state,
-            m.t_s,
-            rx_ns,
+            t,
             &[f64::from(u8::from(m.in_contact))],
         )?;
         self.robot_state(robot).last_contact = Some(*m);
@@ -523,16 +640,17 @@ impl RerunWriter {
         rx_ns: i64,
         m: &TruthMsg,
     ) -> Result<usize, RecordingStreamError> {
+        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Truth);
         let mut n = 0;
         let open = self.robot_state(robot).truth_open;
         if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
-            n += self.push_row(robot, |s| &mut s.truth_pos, m.t_s, rx_ns, &[x])?;
+            n += self.push_row(robot, |s| &mut s.truth_pos, t, &[x])?;
             self.robot_state(robot).truth_open = true;
         } else if open {
-            n += self.push_row(robot, |s| &mut s.truth_pos, m.t_s, rx_ns, &[f64::NAN])?;
+            n += self.push_row(robot, |s| &mut s.truth_pos, t, &[f64::NAN])?;
             self.robot_state(robot).truth_open = false;
         }
-        n += self.push_row(robot, |s| &mut s.truth_force, m.t_s, rx_ns, &[m.force_n])?;
+        n += self.push_row(robot, |s| &mut s.truth_force, t, &[m.force_n])?;
         let st = self.robot_state(robot);
         st.last_truth = Some(*m);
         st.truth_traj.push([m.x_m as f32, m.y_m as f32]);
@@ -545,13 +663,8 @@ impl RerunWriter {
         rx_ns: i64,
         m: &PoseMsg,
     ) -> Result<usize, RecordingStreamError> {
-        let mut n = self.push_row(
-            robot,
-            |s| &mut s.speed,
-            m.t_s,
-            rx_ns,
-            &[m.v_m_s, m.omega_rad_s],
-        )?;
+        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Estimate);
+        let mut n = self.push_row(robot, |s| &mut s.speed, t, &[m.v_m_s, m.omega_rad_s])?;
         let (world_period, traj_period, g, k) = (
             self.opts.world_period_s,
             self.opts.trajectory_period_s,
@@ -568,25 +681,27 @@ impl RerunWriter {
         let contact = st
             .last_contact
             .filter(|c| c.in_contact)
-            .and_then(|c| c.from_left_m.map(|x| (x, c.force_n)));
+            .and_then(|c| c.from_left_m.map(|x| (x, c.force_n, c.std_m)));
         let truth = st
             .last_truth
             .filter(|t| t.in_contact)
             .and_then(|t| t.from_left_m);
-        let (was_contact, was_truth) = (st.contact_drawn, st.truth_drawn);
+        let (was_contact, was_truth, was_sigma) =
+            (st.contact_drawn, st.truth_drawn, st.sigma_drawn);
         let traj = (draw_traj && st.traj.dirty).then(|| st.traj.points.clone());
         let truth_traj = (draw_traj && st.truth_traj.dirty).then(|| st.truth_traj.points.clone());
         if draw_world {
             st.last_world_t_s = m.t_s;
             st.contact_drawn = contact.is_some();
             st.truth_drawn = truth.is_some();
+            st.sigma_drawn = contact.is_some_and(|c| c.2.is_some());
         }
         if draw_traj {
             st.last_traj_t_s = m.t_s;
             st.traj.dirty = false;
             st.truth_traj.dirty = false;
         }
-        self.set_times(Some(m.t_s), rx_ns);
+        self.set_times(Some(m.t_s), rx_ns, t.bridge_ns);
         let rec = &self.rec;
         if draw_world {
             rec.log(
@@ -601,7 +716,7 @@ impl RerunWriter {
             )?;
             n += 1;
             match contact {
-                Some((x, force_n)) => {
+                Some((x, force_n, std_m)) => {
                     let p = g.bumper_point(x);
                     let len = (force_n.max(0.0) * k) as f32;
                     rec.log(
@@ -619,6 +734,17 @@ impl RerunWriter {
                             .with_labels([format!("{force_n:.1} N")]),
                     )?;
                     n += 2;
+                    if let Some(sd) = std_m {
+                        // ±1σ along the bumper line, centred on the estimate.
+                        rec.log(
+                            paths::contact_sigma(robot),
+                            &LineStrips2D::new([[g.bumper_point(x - sd), g.bumper_point(x + sd)]])
+                                .with_colors([[150, 190, 240]])
+                                .with_radii([0.012])
+                                .with_labels([format!("±{:.1} mm", sd * 1e3)]),
+                        )?;
+                        n += 1;
+                    }
                 }
                 None if was_contact => {
                     rec.log(paths::contact_point(robot), &Points2D::clear_fields())?;
@@ -626,6 +752,10 @@ impl RerunWriter {
                     n += 2;
                 }
                 None => {}
+            }
+            if was_sigma && !contact.is_some_and(|c| c.2.is_some()) {
+                rec.log(paths::contact_sigma(robot), &LineStrips2D::clear_fields())?;
+                n += 1;
             }
             match truth {
                 Some(x) => {
@@ -680,10 +810,14 @@ impl RerunWriter {
         let mut counters = Vec::new();
         flatten_numbers("", m, &mut counters);
         let t = self.robot_state(robot).latest_t_s;
-        self.set_times(t, rx_ns);
+        // A status is about the service, not about one sample: no bridge time.
+        self.set_times(t, rx_ns, None);
         for (name, v) in &counters {
-            self.rec
-                .log(paths::status(robot, &service, name), &Scalars::new([*v]))?;
+            let group = StatusGroup::of(name);
+            self.rec.log(
+                paths::status(robot, &service, group, name),
+                &Scalars::new([*v]),
+            )?;
         }
         Ok(counters.len())
     }
@@ -692,13 +826,15 @@ impl RerunWriter {
         &mut self,
         robot: &Arc<str>,
         rx_ns: i64,
-        text: &str,
+        m: &LogMsg,
     ) -> Result<usize, RecordingStreamError> {
         let t = self.robot_state(robot).latest_t_s;
-        self.set_times(t, rx_ns);
+        // The bridge stamped the line when it came off the serial port (0: no clock, a capture).
+        let bridge = (m.rx_unix_ns > 0).then(|| m.rx_unix_ns.min(i64::MAX as u64) as i64);
+        self.set_times(t, rx_ns, bridge);
         self.rec.log(
             paths::log(robot),
-            &TextLog::new(text).with_level(rerun::TextLogLevel::INFO),
+            &TextLog::new(m.text.as_str()).with_level(rerun::TextLogLevel::INFO),
         )?;
         Ok(1)
     }
@@ -799,6 +935,35 @@ mod tests {
             ["inner/bad_lines", "lost", "ok", "rate_hz", "samples"]
         );
         assert_eq!(out[3].1, 999.5);
+    }
+
+    #[test]
+    fn bridge_clock_survives_an_estimator_restart_and_bridges_an_mbed_reset() {
+        let t0 = 1_700_000_000_000_000_000u64;
+        let mut c = BridgeClock::new();
+        assert_eq!(c.at(5, 0.0, Stream::Estimate), None, "no raw seen yet");
+        // The bridge stamps raw seq 4_000_000_000.. (about to wrap) 1 ms apart.
+        let first = 4_294_966_000u32;
+        for k in 0..3000u32 {
+            c.on_raw(first.wrapping_add(k), t0 + u64::from(k) * 1_000_000);
+        }
+        // A late-joining (or restarted) estimator unwraps from the raw seq it first saw, with
+        // t_s from 0: its rows still land at the bridge's times, across the seq wrap.
+        let joined = u64::from(first) + 1500;
+        for k in 0..1000u64 {
+            let got = c.at(joined + k, k as f64 * 1e-3, Stream::Estimate);
+            assert_eq!(got, Some((t0 + (1500 + k) * 1_000_000) as i64), "row {k}");
+        }
+        // Truth carries the wire seq.
+        assert_eq!(
+            c.at(u64::from(first.wrapping_add(2999)), 9.0, Stream::Truth),
+            Some((t0 + 2999 * 1_000_000) as i64)
+        );
+        // After an MBED reset the unwrapped seq no longer follows the wire seq: the rows move
+        // on from the last match by MBED time.
+        let last_t = 0.999;
+        let after = c.at((1 << 33) + 100_000, last_t + 0.5, Stream::Estimate);
+        assert_eq!(after, Some((t0 + 2499 * 1_000_000 + 500_000_000) as i64));
     }
 
     #[test]
