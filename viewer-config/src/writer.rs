@@ -531,7 +531,9 @@ impl RerunWriter {
         vals: &[f64],
     ) -> Result<usize, RecordingStreamError> {
         let (batching, rx_timeline) = (self.opts.batching, self.opts.rx_timeline);
-        let st = self.robot_state(robot);
+        self.robot_state(robot); // creates it (and logs its statics) on first sight
+        let rec = &self.rec;
+        let st = self.robots.get_mut(robot).expect("created above");
         let s = which(st);
         debug_assert_eq!(vals.len(), s.width);
         match batching {
@@ -541,7 +543,7 @@ impl RerunWriter {
                 // appears or goes away.
                 if !s.t_s.is_empty() && (s.bridge_ns.len() == s.t_s.len()) != t.bridge_ns.is_some()
                 {
-                    sent = s.flush(&self.rec)?;
+                    sent = s.flush(rec)?;
                 }
                 s.t_s.push(t.t_s);
                 if rx_timeline {
