@@ -316,9 +316,14 @@ async fn offline_recording_has_the_live_loggers_entities() {
         "{v_truth}"
     );
     let max_t = v_truth["max_mbed_time_s"].as_f64().unwrap_or(0.0);
+    // The last delivered sample's time (the stream may lose samples, so not samples × 1 ms).
+    let truth_text = std::fs::read_to_string(&files.truth).expect("truth file");
+    let last_truth: serde_json::Value =
+        serde_json::from_str(truth_text.lines().last().expect("a truth line")).expect("json");
+    let last_t = last_truth["t_s"].as_f64().expect("t_s");
     assert!(
-        (max_t - (files.samples - 1) as f64 * 0.001).abs() < 0.01,
-        "the recording covers the capture on the MBED clock: {max_t} s"
+        (max_t - last_t).abs() < 0.01,
+        "the recording covers the capture on the MBED clock: {max_t} s vs {last_t} s"
     );
     let v_bare = check_rrd(
         &without_truth,

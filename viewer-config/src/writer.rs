@@ -267,6 +267,8 @@ struct RobotState {
     /// The last contact/truth position row was a value (not a gap).
     contact_open: bool,
     truth_open: bool,
+    /// A truth message arrived (its series' styling is logged).
+    truth_seen: bool,
     bridge: BridgeClock,
     /// The ±1σ segment is on screen (cleared when the contact or its σ goes away).
     sigma_drawn: bool,
@@ -294,6 +296,7 @@ impl RobotState {
             latest_t_s: None,
             contact_open: false,
             truth_open: false,
+            truth_seen: false,
             bridge: BridgeClock::new(),
             sigma_drawn: false,
         }
@@ -423,23 +426,10 @@ impl RerunWriter {
                 .with_widths([2.0, 1.0, 1.0]),
         )?;
         rec.log_static(
-            paths::truth_from_left(robot),
-            &SeriesLines::new()
-                .with_names(["truth"])
-                .with_colors([[40, 180, 80]])
-                .with_widths([2.0]),
-        )?;
-        rec.log_static(
             paths::contact_force(robot),
             &SeriesLines::new()
                 .with_names(["force estimate (N)"])
                 .with_colors([[40, 120, 230]]),
-        )?;
-        rec.log_static(
-            paths::truth_force(robot),
-            &SeriesLines::new()
-                .with_names(["force truth (N)"])
-                .with_colors([[40, 180, 80]]),
         )?;
         rec.log_static(
             paths::contact_state(robot),
@@ -636,6 +626,26 @@ impl RerunWriter {
         Ok(n)
     }
 
+    /// The truth series' styling, logged when a robot's first truth arrives (a real robot has
+    /// none, and its recording gets no truth entity).
+    fn log_truth_statics(&self, robot: &str) -> Result<usize, RecordingStreamError> {
+        let rec = &self.rec;
+        rec.log_static(
+            paths::truth_from_left(robot),
+            &SeriesLines::new()
+                .with_names(["truth"])
+                .with_colors([[40, 180, 80]])
+                .with_widths([2.0]),
+        )?;
+        rec.log_static(
+            paths::truth_force(robot),
+            &SeriesLines::new()
+                .with_names(["force truth (N)"])
+                .with_colors([[40, 180, 80]]),
+        )?;
+        Ok(2)
+    }
+
     fn on_truth(
         &mut self,
         robot: &Arc<str>,
@@ -644,6 +654,10 @@ impl RerunWriter {
     ) -> Result<usize, RecordingStreamError> {
         let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Truth);
         let mut n = 0;
+        if !self.robot_state(robot).truth_seen {
+            self.robot_state(robot).truth_seen = true;
+            n += self.log_truth_statics(robot)?;
+        }
         let open = self.robot_state(robot).truth_open;
         if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
             n += self.push_row(robot, |s| &mut s.truth_pos, t, &[x])?;
