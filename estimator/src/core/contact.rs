@@ -312,9 +312,9 @@ impl ContactEstimator {
                 } else {
                     1.0
                 };
-                if let Some(f) =
-                    self.track
-                        .update(&p, dt_s, w_m * tau[R], sum_nm, k, dk_dx, weight)
+                if let Some(f) = self
+                    .track
+                    .update(&p, dt_s, w_m * tau[R], sum_nm, k, dk_dx, weight)
                 {
                     out.from_left_m = Some(f.x_m);
                     out.std_m = Some(f.std_m);
