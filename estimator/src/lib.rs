@@ -10,6 +10,8 @@
 //! * `offline`: over a recorded capture, one JSON line per sample (`cpe-estimator offline`).
 //! * `service`: as a Zenoh service for many robots (`cpe-estimator run`).
 //! * `query`: ask a running service for `cpe/<robot>/latest` (`cpe-estimator query`).
+//! * `calibrate`: identify a robot's drive parameters from a free-motion capture
+//!   (`cpe-estimator calibrate`).
 //! * `contact_log`: one INFO line when a contact starts and when it ends.
 //!
 //! Data flows: `Sample` → counter unwrapping → observer pipeline (paper, coupled or kalman) →
@@ -18,6 +20,8 @@
 
 pub mod core;
 
+#[cfg(feature = "app")]
+pub mod calibrate;
 #[cfg(feature = "app")]
 pub mod contact_log;
 #[cfg(feature = "app")]

@@ -1,6 +1,6 @@
 //! `cpe-estimator`: contact position estimation, online (Zenoh) or offline (files).
 //!
-//! Thin: set up tracing, parse the arguments, hand over to the library (`offline::run`,
+//! Thin: set up tracing, parse the arguments, hand over to the library (`offline::run`, `calibrate::run`,
 //! `service::run_cli`, `query::run`). Ctrl-C and SIGTERM cancel the service, which drains.
 
 use clap::{Parser, Subcommand};
@@ -21,6 +21,8 @@ struct Cli {
 enum Command {
     /// Run the estimation over a recorded capture, one JSON line per sample.
     Offline(cpe_estimator::offline::OfflineArgs),
+    /// Identify a robot's drive parameters from a free-motion capture; write a calibrated config.
+    Calibrate(cpe_estimator::calibrate::CalibrateArgs),
     /// Serve robots over Zenoh: raw → torque, pose, contact, status, and the `latest` queryable.
     Run(cpe_estimator::service::RunArgs),
     /// Ask the running estimators for `cpe/<robot>/latest` and print the JSON.
@@ -35,6 +37,7 @@ fn main() -> std::process::ExitCode {
 fn real_main(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Offline(args) => cpe_estimator::offline::run(args),
+        Command::Calibrate(args) => cpe_estimator::calibrate::run(args),
         Command::Run(args) => runtime()?.block_on(async {
             let cancel = CancellationToken::new();
             cpe_runtime::app::cancel_on_signals(cancel.clone());

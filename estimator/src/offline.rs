@@ -15,12 +15,12 @@
 
 use std::fs::File;
 use std::io::{self, BufWriter, IsTerminal, Read, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::msg::LatestMsg;
-use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder};
+use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample};
 
 use crate::contact_log::ContactLog;
 use crate::core::{Estimator, PipelineKind, Stats};
@@ -83,17 +83,24 @@ impl Summary {
     }
 }
 
-/// Estimate over `input`, writing one JSON line per sample to `output`. `on_progress` gets the
-/// bytes read so far after each chunk.
-pub fn process(
-    cfg: &RobotConfig,
-    pipeline: PipelineKind,
+/// What [`read_samples`] read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ReadSummary {
+    /// Bytes read.
+    pub bytes: u64,
+    /// Decoder counters (samples, text lines, bad lines).
+    pub decode: DecodeStats,
+}
+
+/// Read a capture (the raw MBED stream, as `cpe-bridge serial --record` writes it) in 64 KiB
+/// chunks and hand every decoded sample to `on_sample`, in order. Firmware text, blank and bad
+/// lines are counted and skipped. `on_progress` gets the bytes read so far after each chunk.
+/// This is the one capture reader of `offline` and `calibrate`.
+pub fn read_samples(
     input: &mut dyn Read,
-    output: &mut dyn Write,
     mut on_progress: impl FnMut(u64),
-) -> anyhow::Result<Summary> {
-    let mut est = Estimator::new(cfg, pipeline);
-    let mut contacts = ContactLog::new(cfg.robot.id.clone());
+    mut on_sample: impl FnMut(&Sample) -> anyhow::Result<()>,
+) -> anyhow::Result<ReadSummary> {
     let mut dec = LineDecoder::new();
     let mut buf = vec![0u8; CHUNK_BYTES];
     let mut bytes = 0u64;
@@ -108,18 +115,7 @@ pub fn process(
         dec.extend(&buf[..n]);
         while let Some(frame) = dec.next_frame() {
             match frame {
-                Frame::Sample(s) => {
-                    let o = est.step(&s);
-                    contacts.observe(&o.contact);
-                    let line = LatestMsg {
-                        robot: None,
-                        torque: o.torque,
-                        pose: o.pose,
-                        contact: o.contact,
-                    };
-                    serde_json::to_writer(&mut *output, &line).context("writing the output")?;
-                    output.write_all(b"\n").context("writing the output")?;
-                }
+                Frame::Sample(s) => on_sample(&s)?,
                 Frame::Text(t) => tracing::trace!(text = %t, "firmware text line"),
                 Frame::Blank => {}
                 Frame::Bad(e) => tracing::debug!(cause = %e, "bad line dropped"),
@@ -133,43 +129,66 @@ pub fn process(
             "input ends inside a line; partial line ignored"
         );
     }
-    output.flush().context("writing the output")?;
-    Ok(Summary {
+    Ok(ReadSummary {
         bytes,
         decode: dec.stats,
+    })
+}
+
+/// Estimate over `input`, writing one JSON line per sample to `output`. `on_progress` gets the
+/// bytes read so far after each chunk.
+pub fn process(
+    cfg: &RobotConfig,
+    pipeline: PipelineKind,
+    input: &mut dyn Read,
+    output: &mut dyn Write,
+    on_progress: impl FnMut(u64),
+) -> anyhow::Result<Summary> {
+    let mut est = Estimator::new(cfg, pipeline);
+    let mut contacts = ContactLog::new(cfg.robot.id.clone());
+    let read = read_samples(input, on_progress, |s| {
+        let o = est.step(s);
+        contacts.observe(&o.contact);
+        let line = LatestMsg {
+            robot: None,
+            torque: o.torque,
+            pose: o.pose,
+            contact: o.contact,
+        };
+        serde_json::to_writer(&mut *output, &line).context("writing the output")?;
+        output.write_all(b"\n").context("writing the output")?;
+        Ok(())
+    })?;
+    output.flush().context("writing the output")?;
+    Ok(Summary {
+        bytes: read.bytes,
+        decode: read.decode,
         estimator: est.stats(),
     })
 }
 
-/// Run offline estimation (the `offline` subcommand).
-pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
-    let cfg = RobotConfig::load(&args.config)?;
-    let pipeline = cfg.pipeline(args.pipeline);
-    let stdin = args.input.as_os_str() == "-";
-    let (mut input, size): (Box<dyn Read>, Option<u64>) = if stdin {
-        (Box::new(io::stdin().lock()), None)
-    } else {
-        let f = File::open(&args.input)
-            .with_context(|| format!("cannot open input {}", args.input.display()))?;
-        let meta = f
-            .metadata()
-            .with_context(|| format!("cannot read input {}", args.input.display()))?;
-        if meta.is_dir() {
-            bail!(
-                "input {} is a directory, not a capture file",
-                args.input.display()
-            );
-        }
-        (Box::new(f), Some(meta.len()))
-    };
-    let mut output: Box<dyn Write> = match &args.output {
-        Some(p) => Box::new(BufWriter::with_capacity(
-            1 << 16,
-            File::create(p).with_context(|| format!("cannot create output {}", p.display()))?,
-        )),
-        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
-    };
-    let bar = match size {
+/// Open a capture file (`-`: stdin) for reading; its size when it is a file.
+pub fn open_input(path: &Path) -> anyhow::Result<(Box<dyn Read>, Option<u64>)> {
+    if path.as_os_str() == "-" {
+        return Ok((Box::new(io::stdin().lock()), None));
+    }
+    let f = File::open(path).with_context(|| format!("cannot open input {}", path.display()))?;
+    let meta = f
+        .metadata()
+        .with_context(|| format!("cannot read input {}", path.display()))?;
+    if meta.is_dir() {
+        bail!(
+            "input {} is a directory, not a capture file",
+            path.display()
+        );
+    }
+    Ok((Box::new(f), Some(meta.len())))
+}
+
+/// A progress bar by bytes for an input of `size` bytes, when it is large and stderr is a
+/// terminal.
+pub fn progress_bar(size: Option<u64>) -> Option<indicatif::ProgressBar> {
+    match size {
         Some(n) if n >= PROGRESS_MIN_BYTES && io::stderr().is_terminal() => {
             let bar = indicatif::ProgressBar::new(n);
             if let Ok(style) = indicatif::ProgressStyle::with_template(
@@ -180,7 +199,22 @@ pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
             Some(bar)
         }
         _ => None,
+    }
+}
+
+/// Run offline estimation (the `offline` subcommand).
+pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
+    let cfg = RobotConfig::load(&args.config)?;
+    let pipeline = cfg.pipeline(args.pipeline);
+    let (mut input, size) = open_input(&args.input)?;
+    let mut output: Box<dyn Write> = match &args.output {
+        Some(p) => Box::new(BufWriter::with_capacity(
+            1 << 16,
+            File::create(p).with_context(|| format!("cannot create output {}", p.display()))?,
+        )),
+        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
     };
+    let bar = progress_bar(size);
     let summary = process(&cfg, pipeline, &mut input, &mut output, |b| {
         if let Some(bar) = &bar {
             bar.set_position(b);

@@ -140,6 +140,14 @@ pub struct WheelConfig {
     /// Speed scale of the smooth Coulomb term tanh(ω/ω_ε), rad/s.
     #[serde(default = "default_coulomb_smoothing")]
     pub coulomb_smoothing_rad_s: f64,
+    /// Current-sensor offset, mA: the reading at zero current. The motor torque is
+    /// K_t·(i − offset). Optional (0); `cpe-estimator calibrate` identifies it.
+    #[serde(default)]
+    pub current_offset_ma: f64,
+    /// Load-dependent gear loss: a friction torque of this fraction of the motor torque |K_t·i|,
+    /// against the motion (0.05 = 5 %). Optional (0); `cpe-estimator calibrate` identifies it.
+    #[serde(default)]
+    pub gear_loss_fraction: f64,
 }
 
 fn default_coulomb_smoothing() -> f64 {
@@ -332,6 +340,18 @@ impl RobotConfig {
                 &format!("{side}.coulomb_smoothing_rad_s"),
                 w.coulomb_smoothing_rad_s,
             )?;
+            if !w.current_offset_ma.is_finite() {
+                return Err((
+                    format!("{side}.current_offset_ma"),
+                    format!("must be a finite number, got {}", w.current_offset_ma),
+                ));
+            }
+            if !(w.gear_loss_fraction.is_finite() && (0.0..1.0).contains(&w.gear_loss_fraction)) {
+                return Err((
+                    format!("{side}.gear_loss_fraction"),
+                    format!("must be in [0, 1), got {}", w.gear_loss_fraction),
+                ));
+            }
         }
         let e = &self.estimator;
         positive("estimator.observer_gain_rad_s", e.observer_gain_rad_s)?;
@@ -395,6 +415,10 @@ viscous_nm_s = 0.002
         assert_eq!(c.robot.id.as_str(), "r1");
         assert_eq!(c.left.counts_per_rev, 4096);
         assert_eq!(c.estimator, EstimatorConfig::default());
+        // A file without the calibration keys: no current offset, no gear loss.
+        for w in [&c.left, &c.right] {
+            assert_eq!((w.current_offset_ma, w.gear_loss_fraction), (0.0, 0.0));
+        }
     }
 
     #[test]
@@ -402,6 +426,8 @@ viscous_nm_s = 0.002
         let mut c = RobotConfig::reference();
         c.estimator.pipeline = Some(PipelineKind::Coupled);
         c.left.coulomb_nm = 0.061;
+        c.right.current_offset_ma = -3.25;
+        c.left.gear_loss_fraction = 0.04;
         let text = c.to_toml_string().expect("toml");
         assert_eq!(RobotConfig::from_toml_str(&text).expect("parse"), c);
     }
@@ -449,6 +475,11 @@ viscous_nm_s = 0.002
                 "robot.track_width_m",
             ),
             ("id = \"r1\"", "id = \"r 1/x\"", "robot.id"),
+            (
+                "viscous_nm_s = 0.002\n\n[right]",
+                "viscous_nm_s = 0.002\ngear_loss_fraction = 1.5\n\n[right]",
+                "left.gear_loss_fraction",
+            ),
         ];
         for (from, to, key) in cases {
             let text = BASE.replacen(from, to, 1);

@@ -89,6 +89,10 @@ impl WheelParams {
             coulomb_nm: self.coulomb_nm,
             viscous_nm_s: self.viscous_nm_s,
             coulomb_smoothing_rad_s: self.coulomb_smoothing_rad_s,
+            // The simulated drives' offsets and gear losses are knobs of the true robot
+            // (`scenario::Realism`), never part of what a config describes.
+            current_offset_ma: 0.0,
+            gear_loss_fraction: 0.0,
         }
     }
 

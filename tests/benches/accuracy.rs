@@ -5,10 +5,15 @@
 //! definitions are on `cpe_sim::score::Score`) and ends with one JSON line holding the same
 //! figures and a pass/fail per target. Seeds: `CPE_BENCH_SEEDS` (comma-separated, default `1`);
 //! with several seeds the figures are pooled as the worst per scenario.
+//!
+//! Every scenario whose robot has a calibration run (`ScenarioEntry::calibration`) is scored a
+//! second time through the default pipeline, with the config that `cpe-estimator calibrate`
+//! finds on that run (same seed); both figures are printed side by side (`calibrated` in the
+//! JSON).
 
 use cpe_estimator::core::PipelineKind;
 use cpe_sim::score::Score;
-use cpe_tests::offline::{run_pipelines, score};
+use cpe_tests::offline::{calibrated_config, run_pipelines, score};
 use serde_json::json;
 
 fn group(name: &str) -> &'static str {
@@ -40,6 +45,12 @@ fn main() -> anyhow::Result<()> {
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     let started = std::time::Instant::now();
     let mut results: Vec<(String, PipelineKind, Score)> = Vec::new();
+    // (scenario, seed, nominal, calibrated) for the default pipeline.
+    let mut calibrated: Vec<(String, u64, Score, Score)> = Vec::new();
+    let mut cal_cache: std::collections::HashMap<
+        (&'static str, u64),
+        cpe_protocol::config::RobotConfig,
+    > = std::collections::HashMap::new();
     for name in cpe_sim::scenario_names() {
         if only.as_deref().is_some_and(|o| o != name) {
             continue;
@@ -47,6 +58,24 @@ fn main() -> anyhow::Result<()> {
         let mut per: Vec<Option<Score>> = vec![None; PipelineKind::ALL.len()];
         for &seed in &seeds {
             let runs = run_pipelines(name, seed, &PipelineKind::ALL, |_| {})?;
+            if let Some(cal) = cpe_sim::scenario::Scenario::entry(name).and_then(|e| e.calibration)
+            {
+                let cfg = match cal_cache.get(&(cal, seed)) {
+                    Some(c) => c.clone(),
+                    None => {
+                        let c = calibrated_config(name, seed)?
+                            .unwrap_or_else(|| unreachable!("the entry has a calibration run"));
+                        cal_cache.insert((cal, seed), c.clone());
+                        c
+                    }
+                };
+                let def = PipelineKind::ALL
+                    .iter()
+                    .position(|&p| p == PipelineKind::DEFAULT)
+                    .unwrap_or_default();
+                let c = run_pipelines(name, seed, &[PipelineKind::DEFAULT], |c| *c = cfg.clone())?;
+                calibrated.push((name.to_owned(), seed, score(&runs[def]), score(&c[0])));
+            }
             for (i, run) in runs.iter().enumerate() {
                 let s = score(run);
                 per[i] = Some(match per[i].take() {
@@ -121,6 +150,42 @@ fn main() -> anyhow::Result<()> {
         );
     }
 
+    println!();
+    println!(
+        "{:<22} {:>5} {:>13} {:>13} {:>13} {:>13} {:>12} {:>12}",
+        "nominal vs calibrated",
+        "seed",
+        "median_mm",
+        "cal_median_mm",
+        "p95_mm",
+        "cal_p95_mm",
+        "force_err_%",
+        "cal_force_%"
+    );
+    for (name, seed, n, c) in &calibrated {
+        println!(
+            "{:<22} {:>5} {:>13} {:>13} {:>13} {:>13} {:>12} {:>12}",
+            name,
+            seed,
+            fmt_opt(n.median_mm, 1.0, 2, "-"),
+            fmt_opt(c.median_mm, 1.0, 2, "-"),
+            fmt_opt(n.p95_mm, 1.0, 2, "-"),
+            fmt_opt(c.p95_mm, 1.0, 2, "-"),
+            fmt_opt(n.force_err_pct, 1.0, 2, "-"),
+            fmt_opt(c.force_err_pct, 1.0, 2, "-"),
+        );
+    }
+    let calibrated_json: Vec<_> = calibrated
+        .iter()
+        .map(|(name, seed, n, c)| {
+            json!({
+                "scenario": name, "seed": seed, "pipeline": PipelineKind::DEFAULT.name(),
+                "nominal": {"median_mm": n.median_mm, "p95_mm": n.p95_mm, "force_err_pct": n.force_err_pct},
+                "calibrated": {"median_mm": c.median_mm, "p95_mm": c.p95_mm, "force_err_pct": c.force_err_pct},
+            })
+        })
+        .collect();
+
     // Targets, for the default pipeline.
     let def = PipelineKind::DEFAULT;
     let of = |p: PipelineKind| results.iter().filter(move |(_, q, _)| *q == p);
@@ -189,7 +254,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     println!(
         "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "seeds": seeds, "results": table, "targets": targets})
+        json!({"bench": "accuracy", "default_pipeline": def.name(), "seeds": seeds, "results": table, "calibrated": calibrated_json, "targets": targets})
     );
     Ok(())
 }

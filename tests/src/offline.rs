@@ -7,6 +7,7 @@
 //! period, the truth beside the newest estimate. [`score`] turns a [`Run`] into the benchmark
 //! figures with [`cpe_sim::score`]; the definitions are on [`Score`].
 
+use cpe_estimator::calibrate::{calibrate_reader, Calibration};
 use cpe_estimator::core::{Estimator, Output, PipelineKind, Stats};
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample};
@@ -97,6 +98,31 @@ pub fn scenario_samples(name: &str, seed: u64) -> Result<(RobotConfig, Vec<Sampl
         v.extend(out.sample);
     }
     Ok((cfg, v))
+}
+
+/// The wire bytes of scenario `name` with `seed`, as `cpe-bridge sim --output` writes them, and
+/// its nominal config.
+pub fn capture(name: &str, seed: u64) -> Result<(RobotConfig, Vec<u8>), SimError> {
+    let cfg = nominal_config(&Simulator::new(name, seed)?);
+    let mut wire = Vec::new();
+    cpe_sim::write_capture(name, seed, &mut wire, &mut std::io::sink())?;
+    Ok((cfg, wire))
+}
+
+/// `cpe-estimator calibrate` (the library call) on the capture of calibration run `name` with
+/// `seed`, starting from its nominal config.
+pub fn calibrate(name: &str, seed: u64) -> anyhow::Result<Calibration> {
+    let (cfg, wire) = capture(name, seed)?;
+    calibrate_reader(&cfg, &mut wire.as_slice(), |_| {})
+}
+
+/// The calibrated config for scenario `name`: its robot's calibration run (the registry's
+/// `calibration`) through `calibrate`, with `seed`; `None` if the scenario has no calibration run.
+pub fn calibrated_config(name: &str, seed: u64) -> anyhow::Result<Option<RobotConfig>> {
+    let Some(cal) = cpe_sim::scenario::Scenario::entry(name).and_then(|e| e.calibration) else {
+        return Ok(None);
+    };
+    Ok(Some(calibrate(cal, seed)?.config))
 }
 
 /// Score a run with the one scorer the demo and the tests share ([`cpe_sim::score`]).

@@ -1,12 +1,14 @@
 //! Wheel-space dynamics of the differential-drive platform (docs/physics.md §2), order [R, L]:
 //!
 //! ```text
-//! M_w θ̈ = K_t·i − τ_f(ω) − τ_ext
+//! M_w θ̈ = K_t·(i − i₀) − τ_f(ω, τ_m) − τ_ext
 //! ```
 //!
 //! [`Model`] holds the corrected inertia matrix M_w (eq. 40 × r², with J_L in place of the
-//! paper's "I/r²" typo), its inverse, the wheel torque constants and the identified friction
-//! `F_c·tanh(ω/ω_ε) + B·ω`, all from the nominal [`RobotConfig`].
+//! paper's "I/r²" typo), its inverse, the wheel torque constants and current-sensor offsets i₀,
+//! and the identified friction `(F_c + η·|τ_m|)·tanh(ω/ω_ε) + B·ω` (η the load-dependent gear
+//! loss, τ_m = K_t·(i − i₀) the motor torque), all from the [`RobotConfig`] (nominal, or as
+//! `cpe-estimator calibrate` identified it).
 
 use nalgebra::{Matrix2, Vector2};
 
@@ -42,6 +44,8 @@ pub struct Friction {
     pub viscous_nm_s: f64,
     /// Reciprocal of the tanh smoothing speed, s/rad.
     pub inv_smoothing_s_rad: f64,
+    /// Load-dependent gear loss η: extra Coulomb-like torque η·|τ_m|.
+    pub gear_loss_fraction: f64,
 }
 
 impl Friction {
@@ -50,13 +54,15 @@ impl Friction {
             coulomb_nm: w.coulomb_nm,
             viscous_nm_s: w.viscous_nm_s,
             inv_smoothing_s_rad: 1.0 / w.coulomb_smoothing_rad_s,
+            gear_loss_fraction: w.gear_loss_fraction,
         }
     }
-    /// Friction torque at wheel speed `omega_rad_s`, N·m.
+    /// Friction torque at wheel speed `omega_rad_s` with motor torque `motor_nm`, N·m.
     #[inline]
-    pub fn torque_nm(&self, omega_rad_s: f64) -> f64 {
+    pub fn torque_nm(&self, omega_rad_s: f64, motor_nm: f64) -> f64 {
         let x = omega_rad_s * self.inv_smoothing_s_rad;
-        self.coulomb_nm * fast_tanh(x) + self.viscous_nm_s * omega_rad_s
+        (self.coulomb_nm + self.gear_loss_fraction * motor_nm.abs()) * fast_tanh(x)
+            + self.viscous_nm_s * omega_rad_s
     }
 }
 
@@ -77,6 +83,8 @@ pub struct Model {
     pub j_wheel: Vector2<f64>,
     /// Torque constants referred to the wheel, N·m/A, [R, L].
     pub kt_nm_per_a: Vector2<f64>,
+    /// Current-sensor offsets i₀, mA, [R, L]: the motor torque is K_t·(i − i₀).
+    pub current_offset_ma: Vector2<f64>,
     /// Friction, [R, L].
     pub friction: [Friction; 2],
     /// Encoder resolution, rad per count, [R, L].
@@ -132,6 +140,10 @@ impl Model {
                 cfg.right.torque_constant_nm_per_a,
                 cfg.left.torque_constant_nm_per_a,
             ),
+            current_offset_ma: Vector2::new(
+                cfg.right.current_offset_ma,
+                cfg.left.current_offset_ma,
+            ),
             friction: [
                 Friction::from_wheel(&cfg.right),
                 Friction::from_wheel(&cfg.left),
@@ -143,21 +155,31 @@ impl Model {
         }
     }
 
-    /// Friction torques at wheel speeds ω, [R, L], N·m.
+    /// Friction torques at wheel speeds ω with motor torques τ_m, [R, L], N·m.
     #[inline]
-    pub fn friction_nm(&self, omega_rad_s: &Vector2<f64>) -> Vector2<f64> {
+    pub fn friction_nm(&self, omega_rad_s: &Vector2<f64>, motor_nm: &Vector2<f64>) -> Vector2<f64> {
         Vector2::new(
-            self.friction[R].torque_nm(omega_rad_s[R]),
-            self.friction[L].torque_nm(omega_rad_s[L]),
+            self.friction[R].torque_nm(omega_rad_s[R], motor_nm[R]),
+            self.friction[L].torque_nm(omega_rad_s[L], motor_nm[L]),
         )
     }
 
-    /// Motor torques K_t·i from currents in mA, [R, L], N·m.
+    /// Motor torques K_t·(i − i₀) from measured currents in mA, [R, L], N·m.
     #[inline]
     pub fn motor_nm(&self, i_r_ma: i32, i_l_ma: i32) -> Vector2<f64> {
         Vector2::new(
-            self.kt_nm_per_a[R] * f64::from(i_r_ma) * 1e-3,
-            self.kt_nm_per_a[L] * f64::from(i_l_ma) * 1e-3,
+            self.kt_nm_per_a[R] * (f64::from(i_r_ma) - self.current_offset_ma[R]) * 1e-3,
+            self.kt_nm_per_a[L] * (f64::from(i_l_ma) - self.current_offset_ma[L]) * 1e-3,
+        )
+    }
+
+    /// Commanded motor torques K_t·i_ref from current references in mA (a reference has no
+    /// sensor offset), [R, L], N·m.
+    #[inline]
+    pub fn command_nm(&self, iref_r_ma: i32, iref_l_ma: i32) -> Vector2<f64> {
+        Vector2::new(
+            self.kt_nm_per_a[R] * f64::from(iref_r_ma) * 1e-3,
+            self.kt_nm_per_a[L] * f64::from(iref_l_ma) * 1e-3,
         )
     }
 

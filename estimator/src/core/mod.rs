@@ -202,7 +202,7 @@ impl Estimator {
         let tick = self.unwrap.push(s);
         self.stats.lost += tick.lost_before;
         let motor_nm = self.model.motor_nm(s.i_r_ma, s.i_l_ma);
-        let command_nm = self.model.motor_nm(s.iref_r_ma, s.iref_l_ma);
+        let command_nm = self.model.command_nm(s.iref_r_ma, s.iref_l_ma);
         let t_s = tick.t_s;
         let seq = tick.seq;
 

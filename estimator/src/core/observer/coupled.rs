@@ -46,7 +46,7 @@ impl Observer for CoupledObserver {
 
     #[inline]
     fn update(&mut self, inp: &ObsInput) -> ObsOutput {
-        let friction = self.model.friction_nm(&inp.omega_rad_s);
+        let friction = self.model.friction_nm(&inp.omega_rad_s, &inp.motor_nm);
         let p = self.model.m_w * inp.omega_rad_s * self.g_rad_s;
         let drive = inp.motor_nm - friction;
         if !self.started {

@@ -243,7 +243,7 @@ impl ModalKalman {
         }
         let [a, b] = &self.modes;
         let omega_hat = Vector2::new((a.x[1] + b.x[1]) * S2, (a.x[1] - b.x[1]) * S2);
-        let u = inp.motor_nm - model.friction_nm(&omega_hat);
+        let u = inp.motor_nm - model.friction_nm(&omega_hat, &inp.motor_nm);
         let u_m = [(u[0] + u[1]) * S2, (u[0] - u[1]) * S2];
         let z_m = [(th[0] + th[1]) * S2, (th[0] - th[1]) * S2];
         for (i, m) in self.modes.iter_mut().enumerate() {
@@ -355,7 +355,7 @@ impl Observer for FullKalman {
         }
         // Predict with the measured current and the friction at the estimated speed.
         let omega_hat = Vector2::new(self.x[2], self.x[3]);
-        let u = inp.motor_nm - self.model.friction_nm(&omega_hat);
+        let u = inp.motor_nm - self.model.friction_nm(&omega_hat, &inp.motor_nm);
         self.x = self.f * self.x + self.g_in * u;
         self.p = self.f * self.p * self.f.transpose() + self.q;
         // Update with the encoder angles (H = [I 0 0]).

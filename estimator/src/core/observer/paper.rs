@@ -61,7 +61,7 @@ impl Observer for PaperObserver {
     fn update(&mut self, inp: &ObsInput) -> ObsOutput {
         let w = inp.omega_rad_s;
         let p = self.model.j_wheel.component_mul(&w) * self.g_rad_s;
-        let friction = self.model.friction_nm(&w);
+        let friction = self.model.friction_nm(&w, &inp.motor_nm);
         if !self.started {
             self.z = inp.motor_nm + p;
             self.prev_omega = w;

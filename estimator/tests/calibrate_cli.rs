@@ -1,0 +1,118 @@
+//! The `cpe-estimator calibrate` command line, run as a real process on simulated captures:
+//! what it writes, and what it refuses to write.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use cpe_protocol::config::RobotConfig;
+
+const BIN: &str = env!("CARGO_BIN_EXE_cpe-estimator");
+
+/// Write the capture of `scenario` and its nominal config into `dir`.
+fn capture(dir: &Path, scenario: &str) -> (PathBuf, PathBuf) {
+    let wire = dir.join(format!("{scenario}.raw"));
+    let config = dir.join("nominal.toml");
+    let mut w = std::fs::File::create(&wire).expect("wire");
+    cpe_sim::write_capture(scenario, 5, &mut w, &mut std::io::sink()).expect("capture");
+    let sim = cpe_sim::Simulator::new(scenario, 5).expect("sim");
+    let text = sim
+        .nominal_config(cpe_protocol::RobotId::new("r1").expect("robot id"))
+        .to_toml_string()
+        .expect("toml");
+    std::fs::write(&config, text).expect("config");
+    (wire, config)
+}
+
+fn calibrate(config: &Path, input: &Path, output: &Path) -> Output {
+    Command::new(BIN)
+        .arg("calibrate")
+        .arg("--config")
+        .arg(config)
+        .arg("--input")
+        .arg(input)
+        .arg("--output")
+        .arg(output)
+        .output()
+        .expect("run cpe-estimator")
+}
+
+fn files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .expect("dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn calibrate_writes_a_config_that_loads_and_prints_each_value_with_its_std() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let (wire, config) = capture(tmp.path(), "calibration");
+    let out = tmp.path().join("calibrated.toml");
+    let o = calibrate(&config, &wire, &out);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for key in [
+        "left.torque_constant_nm_per_a",
+        "right.current_offset_ma",
+        "left.gear_loss_fraction",
+        "robot.yaw_inertia_kg_m2",
+        "fit residual",
+    ] {
+        assert!(stdout.contains(key), "{key} in {stdout}");
+    }
+    let nominal = RobotConfig::load(&config).expect("nominal");
+    let cal = RobotConfig::load(&out).expect("the calibrated config loads");
+    assert_eq!(cal.robot.mass_kg, nominal.robot.mass_kg, "the mass is kept");
+    assert_eq!(cal.robot.id, nominal.robot.id);
+    assert_ne!(
+        cal.left.coulomb_nm, nominal.left.coulomb_nm,
+        "values identified"
+    );
+    // No temporary file is left behind.
+    assert_eq!(
+        files(tmp.path()),
+        ["calibrated.toml", "calibration.raw", "nominal.toml"]
+    );
+    // The calibrated config drives the offline estimator.
+    let o = Command::new(BIN)
+        .args(["offline", "--config"])
+        .arg(&out)
+        .arg("--input")
+        .arg(&wire)
+        .arg("--output")
+        .arg(tmp.path().join("est.jsonl"))
+        .output()
+        .expect("offline");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn calibrate_refuses_to_overwrite_its_inputs_and_writes_nothing_when_refused() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let (wire, config) = capture(tmp.path(), "calibration_straight");
+    let wire_before = std::fs::read(&wire).expect("wire");
+    let config_before = std::fs::read(&config).expect("config");
+    for target in [&wire, &config] {
+        let o = calibrate(&config, &wire, target);
+        assert!(!o.status.success());
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains("refusing to overwrite"), "{stderr}");
+    }
+    // The same file through another path is still the same file.
+    let sneaky = tmp.path().join(".").join(wire.file_name().expect("name"));
+    assert!(!calibrate(&config, &wire, &sneaky).status.success());
+    assert_eq!(std::fs::read(&wire).expect("wire"), wire_before);
+    assert_eq!(std::fs::read(&config).expect("config"), config_before);
+    // A straight-only run is refused, naming the yaw inertia, and no output appears.
+    let out = tmp.path().join("calibrated.toml");
+    let o = calibrate(&config, &wire, &out);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("robot.yaw_inertia_kg_m2"), "{stderr}");
+    assert_eq!(
+        files(tmp.path()),
+        ["calibration_straight.raw", "nominal.toml"]
+    );
+}

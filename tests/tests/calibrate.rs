@@ -1,0 +1,204 @@
+//! `cpe-estimator calibrate` against the simulator's calibration runs: it recovers a simulated
+//! robot's true parameters (read from the simulator's own `Robot` types, never from the
+//! estimator) within the standard errors it reports, refuses runs that do not excite a
+//! parameter, and its config improves the contact estimate on a held-out push of that robot.
+
+use cpe_estimator::calibrate::{calibrate_reader, CalibrateError, Calibration};
+use cpe_estimator::core::PipelineKind;
+use cpe_sim::scenario::{calibration_profile, Robot, Scenario, HELD_OUT_SEEDS};
+use cpe_sim::Simulator;
+use cpe_tests::offline::{calibrate, nominal_config, run_pipelines, score};
+
+/// Every check allows this many reported standard errors (a 3 σ band: each of the 13 values
+/// misses it with probability 0.3 % if the std is honest).
+const SIGMAS: f64 = 3.0;
+
+fn value(cal: &Calibration, key: &str) -> (f64, f64) {
+    let e = cal
+        .get(key)
+        .unwrap_or_else(|| panic!("no estimate for {key}"));
+    (e.value, e.std)
+}
+
+#[test]
+fn calibrate_recovers_the_worn_robots_true_parameters_within_their_std() {
+    // The worn robot: friction and inertias 15–30 % off, current offsets +5 / −3 mA, mass and
+    // mean torque constant as configured (the one scale free motion cannot see; calibrate keeps
+    // it as configured).
+    let robot = Robot::worn();
+    let truth = robot.truth();
+    let k = &robot.realism;
+    assert_eq!(k.mass_scale, 1.0, "calibrate is given the true mass");
+    let eff = |t: f64, g: f64| t / g; // what the torque per measured ampere is
+    let want = [
+        (
+            "left.torque_constant_nm_per_a",
+            eff(truth.left.torque_constant_nm_per_a, k.left.sensor.gain),
+        ),
+        (
+            "right.torque_constant_nm_per_a",
+            eff(truth.right.torque_constant_nm_per_a, k.right.sensor.gain),
+        ),
+        ("left.current_offset_ma", k.left.sensor.offset_ma),
+        ("right.current_offset_ma", k.right.sensor.offset_ma),
+        ("left.inertia_kg_m2", truth.left.inertia_kg_m2),
+        ("right.inertia_kg_m2", truth.right.inertia_kg_m2),
+        ("left.coulomb_nm", truth.left.coulomb_nm),
+        ("right.coulomb_nm", truth.right.coulomb_nm),
+        ("left.viscous_nm_s", truth.left.viscous_nm_s),
+        ("right.viscous_nm_s", truth.right.viscous_nm_s),
+        ("left.gear_loss_fraction", k.left.drive.gear_loss_fraction),
+        ("right.gear_loss_fraction", k.right.drive.gear_loss_fraction),
+        ("robot.yaw_inertia_kg_m2", truth.yaw_inertia_kg_m2),
+    ];
+    let mean_kt = 0.5 * (want[0].1 + want[1].1);
+    let nominal_mean = 0.5
+        * (robot.nominal.left.torque_constant_nm_per_a
+            + robot.nominal.right.torque_constant_nm_per_a);
+    assert!(
+        (mean_kt / nominal_mean - 1.0).abs() < 1e-12,
+        "the worn robot's mean torque constant is as configured"
+    );
+    for seed in [1, 2] {
+        let cal = calibrate("calibration", seed).expect("the calibration run calibrates");
+        eprintln!("seed {seed}:\n{}", cal.describe());
+        for (key, t) in want {
+            let (v, std) = value(&cal, key);
+            assert!(std > 0.0, "{key}: a fitted value has a std");
+            assert!(
+                (v - t).abs() <= SIGMAS * std,
+                "seed {seed}: {key} = {v} ± {std}, true {t} ({:.1} σ)",
+                (v - t) / std
+            );
+        }
+        // The fit explains the data far better than the config, and the std is small enough
+        // to matter: each mismatched value of the config is many std from the calibrated one.
+        assert!(
+            cal.residual_nm < 0.5 * cal.nominal_residual_nm,
+            "{} vs {}",
+            cal.residual_nm,
+            cal.nominal_residual_nm
+        );
+        for key in [
+            "left.inertia_kg_m2",
+            "right.coulomb_nm",
+            "left.current_offset_ma",
+            "robot.yaw_inertia_kg_m2",
+        ] {
+            let e = cal.get(key).expect(key);
+            assert!(
+                (e.nominal - e.value).abs() > 5.0 * e.std,
+                "{key}: the config's {} is within 5 σ of {} ± {}",
+                e.nominal,
+                e.value,
+                e.std
+            );
+        }
+        // The calibrated config loads back through the config's own parser.
+        let text = cal.config.to_toml_string().expect("toml");
+        let back = cpe_protocol::config::RobotConfig::from_toml_str(&text).expect("valid config");
+        assert_eq!(back, cal.config);
+    }
+}
+
+#[test]
+fn calibrate_finds_the_torque_constant_ratio_of_the_kt_robot() {
+    // K_t +4.5 % / −3.5 %: the ratio is what moves a contact; the common scale is invisible, so
+    // the calibrated mean stays the config's.
+    let robot = Robot::kt();
+    let k = &robot.realism;
+    let true_ratio = k.left.torque_constant_scale / k.right.torque_constant_scale;
+    let cal = calibrate("kt_calibration", 3).expect("kt calibration");
+    let (l, l_std) = value(&cal, "left.torque_constant_nm_per_a");
+    let (r, _) = value(&cal, "right.torque_constant_nm_per_a");
+    let n = &robot.nominal;
+    assert!(
+        ((l + r) - (n.left.torque_constant_nm_per_a + n.right.torque_constant_nm_per_a)).abs()
+            < 1e-5,
+        "the mean torque constant stays as configured: {l} + {r}"
+    );
+    // ratio = (1 + e)/(1 − e): its std is about 2·std(e) = 2·l_std/K_n.
+    let ratio_std = 2.0 * l_std / n.left.torque_constant_nm_per_a;
+    assert!(
+        (l / r - true_ratio).abs() <= SIGMAS * ratio_std,
+        "ratio {} ± {ratio_std}, true {true_ratio}",
+        l / r
+    );
+    assert!(ratio_std < 0.01, "ratio std {ratio_std}");
+}
+
+fn refusal(cal: anyhow::Result<Calibration>) -> String {
+    let err = cal.expect_err("must be refused");
+    assert!(
+        err.downcast_ref::<CalibrateError>().is_some(),
+        "refused by the calibration, not by I/O: {err:#}"
+    );
+    format!("{err:#}")
+}
+
+#[test]
+fn calibrate_refuses_a_straight_only_run_naming_the_yaw_inertia() {
+    let msg = refusal(calibrate("calibration_straight", 1));
+    assert!(msg.contains("robot.yaw_inertia_kg_m2"), "{msg}");
+    assert!(msg.contains("turn in place"), "says what to do: {msg}");
+}
+
+#[test]
+fn calibrate_refuses_a_run_in_one_direction_only_naming_friction_and_offset() {
+    // The straight manoeuvre driven forwards only (|v|): no wheel ever turns backwards.
+    let base = Scenario::by_name("calibration_straight").expect("scenario");
+    let straight = calibration_profile(false);
+    let mut s = base.clone();
+    let keys: Vec<(f64, f64, f64)> = (0..=180)
+        .map(|i| {
+            let t = f64::from(i) * 0.1;
+            let (v, _, _, _) = straight.at(t);
+            (t, v.abs(), 0.0)
+        })
+        .collect();
+    s.profile = cpe_sim::scenario::Profile::new(&keys);
+    let mut sim = Simulator::from_scenario(s, 1);
+    let cfg = nominal_config(&sim);
+    let mut wire = Vec::new();
+    while let Some(o) = sim.next_sample() {
+        wire.extend_from_slice(&o.wire);
+    }
+    let msg = refusal(calibrate_reader(&cfg, &mut wire.as_slice(), |_| {}));
+    for key in [
+        "left.coulomb_nm",
+        "left.current_offset_ma",
+        "right.coulomb_nm",
+        "backward 0.0 s",
+    ] {
+        assert!(msg.contains(key), "{key} in {msg}");
+    }
+}
+
+#[test]
+fn a_calibrated_config_improves_the_held_out_kt_push() {
+    // The held-out push of the torque-constant robot, scored with the nominal config and with
+    // the config `calibrate` finds on that robot's calibration run (another seed).
+    let cal = calibrate("kt_calibration", 7)
+        .expect("kt calibration")
+        .config;
+    let mut nominal = Vec::new();
+    let mut calibrated = Vec::new();
+    for seed in HELD_OUT_SEEDS {
+        let n = run_pipelines("kt_push", seed, &[PipelineKind::DEFAULT], |_| {}).expect("run");
+        let c = run_pipelines("kt_push", seed, &[PipelineKind::DEFAULT], |c| {
+            *c = cal.clone();
+        })
+        .expect("run");
+        nominal.push(score(&n[0]).median_mm.expect("scored"));
+        calibrated.push(score(&c[0]).median_mm.expect("scored"));
+    }
+    eprintln!("kt_push median error, nominal {nominal:?} mm, calibrated {calibrated:?} mm");
+    for (n, c) in nominal.iter().zip(&calibrated) {
+        assert!(c < n, "calibrated {c} mm vs nominal {n} mm");
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(
+        mean(&calibrated) < 0.5 * mean(&nominal),
+        "calibrated {calibrated:?} vs nominal {nominal:?}"
+    );
+}
