@@ -21,13 +21,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context};
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::msg::LatestMsg;
-use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder};
+use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample};
 
 use crate::contact_log::ContactLog;
 use crate::core::{Estimator, Output, PipelineKind, Stats};
 
 /// Inputs larger than this get a progress bar (when stderr is a terminal).
-const PROGRESS_MIN_BYTES: u64 = 8 << 20;
+pub(crate) const PROGRESS_MIN_BYTES: u64 = 8 << 20;
 /// Read chunk size.
 const CHUNK_BYTES: usize = 64 << 10;
 
@@ -93,19 +93,30 @@ pub enum Step<'a> {
     Text(&'a str),
 }
 
-/// The one offline loop: decode `input` in chunks, step the estimator on every sample and hand
-/// each output (and each firmware text line) to `on_step`. `on_progress` gets the bytes read so
-/// far after each chunk. `cpe-estimator offline` writes JSON lines from it ([`process`]);
-/// `cpe-viewer offline` writes a Rerun recording.
-pub fn estimate(
-    cfg: &RobotConfig,
-    pipeline: PipelineKind,
+/// What [`read_samples`] read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ReadSummary {
+    /// Bytes read.
+    pub bytes: u64,
+    /// Decoder counters (samples, text lines, bad lines).
+    pub decode: DecodeStats,
+}
+
+/// A decoded item that [`read_frames`] hands on: a sample, or a firmware text line.
+enum Item<'a> {
+    Sample(&'a Sample),
+    Text(&'a str),
+}
+
+/// The one capture reader: read `input` (the raw MBED stream, as `cpe-bridge serial --record`
+/// writes it) in chunks and hand every sample and firmware text line to `on_item`, in order.
+/// Blank and bad lines are counted and skipped. `on_progress` gets the bytes read so far after
+/// each chunk.
+fn read_frames(
     input: &mut dyn Read,
-    mut on_step: impl FnMut(Step<'_>) -> anyhow::Result<()>,
     mut on_progress: impl FnMut(u64),
-) -> anyhow::Result<Summary> {
-    let mut est = Estimator::new(cfg, pipeline);
-    let mut contacts = ContactLog::new(cfg.robot.id.clone());
+    mut on_item: impl FnMut(Item<'_>) -> anyhow::Result<()>,
+) -> anyhow::Result<ReadSummary> {
     let mut dec = LineDecoder::new();
     let mut buf = vec![0u8; CHUNK_BYTES];
     let mut bytes = 0u64;
@@ -120,14 +131,10 @@ pub fn estimate(
         dec.extend(&buf[..n]);
         while let Some(frame) = dec.next_frame() {
             match frame {
-                Frame::Sample(s) => {
-                    let o = est.step(&s);
-                    contacts.observe(&o.contact);
-                    on_step(Step::Output(&o))?;
-                }
+                Frame::Sample(s) => on_item(Item::Sample(&s))?,
                 Frame::Text(t) => {
                     tracing::trace!(text = %t, "firmware text line");
-                    on_step(Step::Text(&t))?;
+                    on_item(Item::Text(&t))?;
                 }
                 Frame::Blank => {}
                 Frame::Bad(e) => tracing::debug!(cause = %e, "bad line dropped"),
@@ -141,9 +148,49 @@ pub fn estimate(
             "input ends inside a line; partial line ignored"
         );
     }
-    Ok(Summary {
+    Ok(ReadSummary {
         bytes,
         decode: dec.stats,
+    })
+}
+
+/// Read a capture and hand every decoded sample to `on_sample`, in order; firmware text is
+/// skipped. The capture reader of `calibrate`.
+pub fn read_samples(
+    input: &mut dyn Read,
+    on_progress: impl FnMut(u64),
+    mut on_sample: impl FnMut(&Sample) -> anyhow::Result<()>,
+) -> anyhow::Result<ReadSummary> {
+    read_frames(input, on_progress, |item| match item {
+        Item::Sample(s) => on_sample(s),
+        Item::Text(_) => Ok(()),
+    })
+}
+
+/// The one offline loop: decode `input` in chunks, step the estimator on every sample and hand
+/// each output (and each firmware text line) to `on_step`. `on_progress` gets the bytes read so
+/// far after each chunk. `cpe-estimator offline` writes JSON lines from it ([`process`]);
+/// `cpe-viewer offline` writes a Rerun recording.
+pub fn estimate(
+    cfg: &RobotConfig,
+    pipeline: PipelineKind,
+    input: &mut dyn Read,
+    mut on_step: impl FnMut(Step<'_>) -> anyhow::Result<()>,
+    on_progress: impl FnMut(u64),
+) -> anyhow::Result<Summary> {
+    let mut est = Estimator::new(cfg, pipeline);
+    let mut contacts = ContactLog::new(cfg.robot.id.clone());
+    let read = read_frames(input, on_progress, |item| match item {
+        Item::Sample(s) => {
+            let o = est.step(s);
+            contacts.observe(&o.contact);
+            on_step(Step::Output(&o))
+        }
+        Item::Text(t) => on_step(Step::Text(t)),
+    })?;
+    Ok(Summary {
+        bytes: read.bytes,
+        decode: read.decode,
         estimator: est.stats(),
     })
 }

@@ -513,8 +513,11 @@ pub enum ScenarioKind {
     FreeMotion,
     /// Several contacts and manoeuvres in one run.
     Mixed,
-    /// A calibration run.
+    /// A calibration run (free motion).
     Calibration,
+    /// A calibration push: a box placed at the bumper's centre, pushed straight (the run that
+    /// shows the torque-constant ratio, which free motion barely sees).
+    CentredPush,
 }
 
 /// The usual box: 3 kg on μ = 0.4, half-depth 0.1 m, 0.2 m wide, square to the bumper.
@@ -1055,6 +1058,57 @@ pub const REGISTRY: &[ScenarioEntry] = &[
             s
         },
     },
+    // ---- Centred pushes: each calibration run's robot pushing a box placed at the bumper's
+    // centre, straight (`<calibration run>_push`, see `Scenario::centred_push_of`).
+    ScenarioEntry {
+        name: "calibration_push",
+        about: "the worn robot pushes a 5 kg box placed at the bumper's centre straight, at two speeds",
+        set: Calibration,
+        kind: K::CentredPush,
+        robot: "worn",
+        calibration: None,
+        build: |n| centred_push(n, Robot::worn()),
+    },
+    ScenarioEntry {
+        name: "field_calibration_push",
+        about: "the field robot pushes a 5 kg box placed at the bumper's centre straight, at two speeds",
+        set: Calibration,
+        kind: K::CentredPush,
+        robot: "field",
+        calibration: None,
+        build: |n| centred_push(n, Robot::field()),
+    },
+    ScenarioEntry {
+        name: "kt_calibration_push",
+        about: "the torque-constant robot pushes a 5 kg box placed at the bumper's centre straight, at two speeds",
+        set: Calibration,
+        kind: K::CentredPush,
+        robot: "kt",
+        calibration: None,
+        build: |n| centred_push(n, Robot::kt()),
+    },
+    ScenarioEntry {
+        name: "ideal_calibration_push",
+        about: "the ideal robot pushes a 5 kg box placed at the bumper's centre straight, at two speeds",
+        set: Calibration,
+        kind: K::CentredPush,
+        robot: "ideal",
+        calibration: None,
+        build: |n| centred_push(n, Robot::ideal()),
+    },
+    ScenarioEntry {
+        name: "coarse_calibration_push",
+        about: "the coarse-encoder robot pushes a 5 kg box placed at the bumper's centre straight, at two speeds",
+        set: Calibration,
+        kind: K::CentredPush,
+        robot: "coarse",
+        calibration: None,
+        build: |n| {
+            let mut s = centred_push(n, Robot::coarse());
+            s.stream.current_noise_ma = 30.0;
+            s
+        },
+    },
 ];
 
 /// Start, ramp to 0.3 m/s, push the box from 4 s, stop at 12 s, back off: 16 s (ideal robot).
@@ -1398,6 +1452,35 @@ pub fn calibration_profile(turns: bool) -> Profile {
     Profile::new(&keys)
 }
 
+/// A 5 kg box placed at the bumper's centre, pushed straight at 0.15, 0.25 and 0.35 m/s, stop,
+/// back off: 20 s. The contact sits at the centre, so the two wheels' external torques are equal
+/// (the `calibrate --centred-push` assumption).
+fn centred_push(name: &'static str, robot: Robot) -> Scenario {
+    let centre = 0.5 * robot.nominal.track_width_m;
+    let profile = Profile::new(&[
+        (0.0, 0.0, 0.0),
+        (0.5, 0.0, 0.0),
+        (2.0, 0.15, 0.0),
+        (7.0, 0.15, 0.0),
+        (7.5, 0.25, 0.0),
+        (11.5, 0.25, 0.0),
+        (12.0, 0.35, 0.0),
+        (16.0, 0.35, 0.0),
+        (17.0, 0.0, 0.0),
+        (17.3, 0.0, 0.0),
+        (18.0, -0.1, 0.0),
+        (18.8, 0.0, 0.0),
+    ]);
+    Scenario::base(
+        name,
+        20.0,
+        profile,
+        vec![boxed(centre, 4.0, 5.0, 0.4, 0.12, 0.25)],
+    )
+    .with_robot(robot)
+    .lossy()
+}
+
 fn calibration_run(name: &'static str, robot: Robot, turns: bool) -> Scenario {
     let duration_s = if turns { 50.0 } else { 18.0 };
     Scenario::base(name, duration_s, calibration_profile(turns), vec![])
@@ -1442,6 +1525,15 @@ impl Scenario {
     fn lossy(mut self) -> Self {
         self.stream.corrupt_prob = 0.0005;
         self
+    }
+
+    /// The centred push of the robot of calibration run `calibration` (`<calibration>_push`), if
+    /// it has one.
+    pub fn centred_push_of(calibration: &str) -> Option<&'static ScenarioEntry> {
+        let name = format!("{calibration}_push");
+        REGISTRY
+            .iter()
+            .find(|e| e.name == name && e.kind == ScenarioKind::CentredPush)
     }
 
     /// The scenario called `name`, if there is one (see [`REGISTRY`]).
@@ -1532,6 +1624,20 @@ mod tests {
         for entry in REGISTRY {
             let s = Scenario::by_name(entry.name).expect("builds");
             match entry.set {
+                ScenarioSet::Calibration if entry.kind == ScenarioKind::CentredPush => {
+                    assert_eq!(s.objects.len(), 1, "{}: one box", entry.name);
+                    let centre = 0.5 * s.truth.track_width_m;
+                    assert!((s.objects[0].from_left_m - centre).abs() < 1e-12);
+                    assert!(entry.calibration.is_none());
+                    let free = entry.name.strip_suffix("_push").expect("named <run>_push");
+                    let c = Scenario::by_name(free).expect("its free-motion run");
+                    assert_eq!(
+                        Scenario::centred_push_of(free).map(|e| e.name),
+                        Some(entry.name)
+                    );
+                    assert_eq!(c.truth, s.truth, "{}: same true robot", entry.name);
+                    assert_eq!(c.realism, s.realism, "{}: same knobs", entry.name);
+                }
                 ScenarioSet::Calibration => {
                     assert!(s.objects.is_empty(), "{}: free motion", entry.name);
                     assert!(entry.calibration.is_none());

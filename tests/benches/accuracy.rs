@@ -10,12 +10,19 @@
 //! within ±1 / ±2 `std_m`, the median force error, detection latency, false-alarm fraction; the
 //! definitions are on `cpe_sim::score::Score`), the targets of the default pipeline, and ends
 //! with one JSON line holding the same figures and a pass/fail per target.
+//!
+//! Every scenario whose robot has a calibration run (`ScenarioEntry::calibration`) is scored a
+//! second time through the default pipeline with the config that `cpe-estimator calibrate` finds
+//! on that robot's calibration run (same seed): the `cal_*` columns, `calibrated` in the JSON,
+//! and the targets that the issue sets "after calibrate".
 
 use cpe_estimator::core::PipelineKind;
+use cpe_protocol::config::RobotConfig;
 use cpe_sim::scenario::{ScenarioKind, ScenarioSet, HELD_OUT_SEEDS, REGISTRY};
 use cpe_sim::score::{score_runs, Row, Score};
-use cpe_tests::offline::run_pipelines;
+use cpe_tests::offline::{calibrated_config, run_pipelines};
 use serde_json::json;
+use std::collections::HashMap;
 
 fn fmt_opt(v: Option<f64>, scale: f64, prec: usize, none: &str) -> String {
     v.map_or_else(|| none.to_owned(), |x| format!("{:.*}", prec, x * scale))
@@ -28,6 +35,8 @@ struct Scored {
     pipeline: PipelineKind,
     score: Score,
     rows: Vec<Vec<Row>>,
+    /// The default pipeline with the calibrated config (default pipeline only).
+    calibrated: Option<Score>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -51,26 +60,51 @@ fn main() -> anyhow::Result<()> {
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     let started = std::time::Instant::now();
     let mut results: Vec<Scored> = Vec::new();
+    let mut cal_cache: HashMap<(&'static str, u64), RobotConfig> = HashMap::new();
     for e in REGISTRY.iter().filter(|e| sets.contains(&e.set)) {
         if only.as_deref().is_some_and(|o| o != e.name) {
             continue;
         }
         let mut per: Vec<Vec<Vec<Row>>> = vec![Vec::new(); PipelineKind::ALL.len()];
+        let mut cal_rows: Vec<Vec<Row>> = Vec::new();
         for seed in seeds_for(e.set) {
             let runs = run_pipelines(e.name, seed, &PipelineKind::ALL, |_| {})?;
             for (i, run) in runs.into_iter().enumerate() {
                 per[i].push(run.rows);
             }
+            if let Some(cal) = e.calibration {
+                let cfg = match cal_cache.get(&(cal, seed)) {
+                    Some(c) => c.clone(),
+                    None => {
+                        let c = calibrated_config(e.name, seed)?.ok_or_else(|| {
+                            anyhow::anyhow!("{} names a calibration run but has none", e.name)
+                        })?;
+                        cal_cache.insert((cal, seed), c.clone());
+                        c
+                    }
+                };
+                let mut c =
+                    run_pipelines(e.name, seed, &[PipelineKind::DEFAULT], |c| *c = cfg.clone())?;
+                cal_rows.push(c.remove(0).rows);
+            }
         }
+        let cal_score = (!cal_rows.is_empty()).then(|| {
+            let refs: Vec<&[Row]> = cal_rows.iter().map(Vec::as_slice).collect();
+            score_runs(&refs)
+        });
         for (i, rows) in per.into_iter().enumerate() {
             let refs: Vec<&[Row]> = rows.iter().map(Vec::as_slice).collect();
+            let pipeline = PipelineKind::ALL[i];
             results.push(Scored {
                 name: e.name,
                 set: e.set,
                 kind: e.kind,
-                pipeline: PipelineKind::ALL[i],
+                pipeline,
                 score: score_runs(&refs),
                 rows,
+                calibrated: cal_score
+                    .clone()
+                    .filter(|_| pipeline == PipelineKind::DEFAULT),
             });
         }
         eprintln!(
@@ -81,7 +115,7 @@ fn main() -> anyhow::Result<()> {
     }
 
     println!(
-        "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8}",
+        "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>6}",
         "scenario",
         "set",
         "pipeline",
@@ -92,7 +126,10 @@ fn main() -> anyhow::Result<()> {
         "force_%",
         "lat_ms",
         "false_%",
-        "contacts"
+        "contacts",
+        "cal_med",
+        "cal_p95",
+        "cal_f%"
     );
     for r in &results {
         let s = &r.score;
@@ -102,7 +139,7 @@ fn main() -> anyhow::Result<()> {
             fmt_opt(s.latency_s, 1e3, 0, "missed")
         };
         println!(
-            "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8.3} {:>4}/{:<3}",
+            "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8.3} {:>4}/{:<3} {:>7} {:>7} {:>6}",
             r.name,
             match r.set {
                 ScenarioSet::HeldOut => "held-out",
@@ -119,6 +156,9 @@ fn main() -> anyhow::Result<()> {
             s.false_frac * 100.0,
             s.contacts_detected,
             s.contacts_true,
+            fmt_opt(r.calibrated.as_ref().and_then(|c| c.median_mm), 1.0, 1, "-"),
+            fmt_opt(r.calibrated.as_ref().and_then(|c| c.p95_mm), 1.0, 1, "-"),
+            fmt_opt(r.calibrated.as_ref().and_then(|c| c.force_err_pct), 1.0, 1, "-"),
         );
     }
 
@@ -155,6 +195,14 @@ fn main() -> anyhow::Result<()> {
         .iter()
         .map(|r| r.score.false_frac)
         .fold(0.0f64, f64::max);
+    // The same worst-case over the calibrated scores; a scenario without one counts as missing.
+    let worst_cal = |rs: &[&Scored], f: fn(&Score) -> Option<f64>| -> Option<f64> {
+        rs.iter()
+            .filter(|r| r.score.contacts_true > 0)
+            .map(|r| r.calibrated.as_ref().and_then(f).unwrap_or(f64::INFINITY))
+            .fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x))))
+    };
+    let field = of(&[ScenarioKind::FieldStraight, ScenarioKind::FieldCurve]);
     let median = |s: &Score| s.median_mm;
     let p95 = |s: &Score| s.p95_mm;
     let le = |v: Option<f64>, t: f64| json!({"value": v, "target": t, "pass": v.is_some_and(|x| x <= t)});
@@ -167,6 +215,10 @@ fn main() -> anyhow::Result<()> {
         "kt_nominal_median_le_2mm": le(worst(&kt, median), 2.0),
         "field_straight_nominal_median_le_2mm": le(worst(&field_s, median), 2.0),
         "field_curve_nominal_median_le_12mm": le(worst(&field_c, median), 12.0),
+        "kt_calibrated_median_le_2mm": le(worst_cal(&kt, median), 2.0),
+        "field_straight_calibrated_median_le_2mm": le(worst_cal(&field_s, median), 2.0),
+        "field_curve_calibrated_median_le_12mm": le(worst_cal(&field_c, median), 12.0),
+        "field_calibrated_force_err_le_3pct": le(worst_cal(&field, |s| s.force_err_pct), 3.0),
         "coverage_1std_55_to_80pct": {"value": c1, "pass": c1.is_some_and(|c| (0.55..=0.80).contains(&c))},
         "coverage_2std_ge_90pct": {"value": c2, "pass": c2.is_some_and(|c| c >= 0.90)},
         "latency_le_60ms": {"value_ms": latency.map(|l| l * 1e3), "pass": latency.is_some_and(|l| l <= 0.060)},
@@ -203,6 +255,10 @@ fn main() -> anyhow::Result<()> {
                 "settling_s": s.settling_s, "all_settled": s.all_settled,
                 "latency_ms": s.latency_s.map(|l| l * 1e3), "false_frac": s.false_frac,
                 "contacts_true": s.contacts_true, "contacts_detected": s.contacts_detected,
+                "calibrated": r.calibrated.as_ref().map(|c| json!({
+                    "median_mm": c.median_mm, "p95_mm": c.p95_mm, "force_err_pct": c.force_err_pct,
+                    "within_1std": c.within_1std, "within_2std": c.within_2std,
+                })),
             })
         })
         .collect();
