@@ -182,6 +182,13 @@ pub struct EstimatorConfig {
     /// in the tracking filter, m²/s (0 holds a contact still).
     #[serde(default = "default_slide_rw")]
     pub contact_slide_rw_m2_s: f64,
+    /// Uncertainty of the yaw inertia that the wheel torques carry while turning: the robot's
+    /// own (after `calibrate`, small) plus the pushed object's about the robot (never known),
+    /// kg·m². Where the yaw rate changes, the unmodelled moment σ·|ω̇| is carried into the
+    /// position filter's measurement noise, so that it neither moves the estimate nor teaches
+    /// it a depth. 0 turns it off.
+    #[serde(default = "default_yaw_inertia_std")]
+    pub yaw_inertia_std_kg_m2: f64,
     /// Time after the contact gate closes during which samples weigh little in the position
     /// estimate (the onset transient), s.
     #[serde(default = "default_onset_holdoff")]
@@ -222,6 +229,9 @@ fn default_object_depth_std() -> f64 {
 fn default_slide_rw() -> f64 {
     1e-5
 }
+fn default_yaw_inertia_std() -> f64 {
+    0.1
+}
 fn default_onset_holdoff() -> f64 {
     0.15
 }
@@ -240,6 +250,7 @@ impl Default for EstimatorConfig {
             object_depth_m: default_object_depth(),
             object_depth_std_m: default_object_depth_std(),
             contact_slide_rw_m2_s: default_slide_rw(),
+            yaw_inertia_std_kg_m2: default_yaw_inertia_std(),
             onset_holdoff_s: default_onset_holdoff(),
             kalman_torque_rw_nm2_s: default_kalman_rw(),
             paper_observer_gain_rad_s: default_paper_gain(),
@@ -378,6 +389,7 @@ impl RobotConfig {
         non_negative("estimator.object_depth_m", e.object_depth_m)?;
         positive("estimator.object_depth_std_m", e.object_depth_std_m)?;
         non_negative("estimator.contact_slide_rw_m2_s", e.contact_slide_rw_m2_s)?;
+        non_negative("estimator.yaw_inertia_std_kg_m2", e.yaw_inertia_std_kg_m2)?;
         non_negative("estimator.onset_holdoff_s", e.onset_holdoff_s)?;
         positive("estimator.kalman_torque_rw_nm2_s", e.kalman_torque_rw_nm2_s)?;
         positive(

@@ -322,8 +322,12 @@ fn on_a_straight_push_the_depth_prior_changes_nothing() {
 #[test]
 fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
     // arc_1m5_box15: a box of half-depth 0.15 m on a 1.5 m arc. Told the depth, the curve
-    // correction leaves no bias; told a wrong one (0.05 m, held tight), a bias of about
-    // d·Δa·κ = 0.2·0.1/1.5 = 13 mm appears — so the test can tell.
+    // correction leaves only what it does not model: the box's centripetal force m·v²·κ,
+    // which against its floor friction μ·m·g shifts the estimate by d·v²κ/(μg) =
+    // 0.2·0.25²/1.5/(0.3·9.81) = 2.8 mm (the box's mass cancels, its μ is unknown to the
+    // estimator), plus 2 mm for the worn robot's own model error. Told a wrong depth (0.05 m,
+    // held tight), a bias of about d·Δa·κ = 0.2·0.1/1.5 = 13 mm more appears — so the test can
+    // tell.
     let mean_err = |depth: f64| {
         let run = run_pipelines("arc_1m5_box15", 1, &[PipelineKind::DEFAULT], |c| {
             c.estimator.object_depth_m = depth;
@@ -337,7 +341,12 @@ fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
     };
     let known = mean_err(0.15);
     let wrong = mean_err(0.05);
-    assert!(known.abs() < 0.004, "bias with the true depth: {known} m");
+    eprintln!("mean signed error: true depth {known} m, wrong depth {wrong} m");
+    let centripetal_m = 0.2 * 0.25f64.powi(2) / 1.5 / (0.3 * 9.81);
+    assert!(
+        known.abs() < centripetal_m + 0.002,
+        "bias with the true depth: {known} m"
+    );
     assert!(
         (wrong - known).abs() > 0.008,
         "a wrong depth should bias: {wrong} vs {known} m"
@@ -366,4 +375,48 @@ fn on_a_constant_arc_the_std_grows_with_the_depth_spread() {
     // d·σ_a·|κ| = 0.2·0.2/2.5 = 16 mm for the wide prior.
     assert!(wide > 0.006, "wide prior: std {wide} m");
     assert!(wide > 2.0 * narrow, "std {wide} vs {narrow} m");
+}
+
+#[test]
+fn a_sliding_contact_is_tracked_within_its_stated_std() {
+    // slide_1m (tuning set): the box slides outwards along a plastic bumper on a 1 m arc, by
+    // several centimetres. A filter that holds the contact still (no slide detection) lags by
+    // centimetres; the default one follows it, and its std covers the error it has.
+    let run = run_pipelines("slide_1m", 1, &[PipelineKind::DEFAULT], |_| {})
+        .expect("run")
+        .remove(0);
+    let rows: Vec<_> = contact_rows(&run, 3.0)
+        .filter(|r| r.from_left_m.is_some() && r.truth_from_left_m.is_some())
+        .collect();
+    assert!(rows.len() > 3000, "only {} positions", rows.len());
+    let truth: Vec<f64> = rows.iter().filter_map(|r| r.truth_from_left_m).collect();
+    let travel = truth.iter().cloned().fold(f64::MIN, f64::max)
+        - truth.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(travel > 0.03, "the contact slides: {travel} m");
+    let mut errs: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| Some((r.from_left_m? - r.truth_from_left_m?).abs()))
+        .collect();
+    let within_2std = rows
+        .iter()
+        .filter(|r| {
+            let (x, t, s) = (
+                r.from_left_m.unwrap_or(0.0),
+                r.truth_from_left_m.unwrap_or(0.0),
+                r.std_m.unwrap_or(0.0),
+            );
+            (x - t).abs() <= 2.0 * s
+        })
+        .count() as f64
+        / rows.len() as f64;
+    let median = cpe_sim::score::median(&mut errs).expect("a median");
+    eprintln!("slide travel {travel} m, median error {median} m, within ±2σ {within_2std}");
+    assert!(
+        median < 0.015,
+        "median error {median} m while sliding {travel} m"
+    );
+    assert!(
+        within_2std > 0.9,
+        "only {within_2std} of the errors within ±2 std"
+    );
 }

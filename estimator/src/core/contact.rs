@@ -76,6 +76,9 @@ pub struct ContactParams {
     pub object_depth_std_m: f64,
     /// Random-walk intensity of the contact position (how fast it may slide), m²/s.
     pub slide_rw_m2_s: f64,
+    /// Uncertainty of the yaw inertia the torques carry while turning, kg·m² (see
+    /// `[estimator] yaw_inertia_std_kg_m2`).
+    pub yaw_inertia_std_kg_m2: f64,
     /// Onset hold-off, s.
     pub onset_holdoff_s: f64,
     /// Correlation time of the torque noise, s (for the standard error).
@@ -133,6 +136,12 @@ pub struct ContactEstimator {
     /// Smoothed forward speed and yaw rate for the curve factor.
     v_smooth: f64,
     w_smooth: f64,
+    /// ω̇ from the smoothed ω, smoothed again (`YAW_ACC_TC_S`), rad/s².
+    w_dot: f64,
+    /// |ω̇| with a decaying hold (`YAW_ACC_HOLD_S`), rad/s².
+    w_dot_env: f64,
+    /// v̇ from the smoothed v, smoothed again (`YAW_ACC_TC_S`), m/s².
+    v_dot: f64,
     /// 1 / wheel radius, 1 / re-zero time constant, 1 / noise time constant (no division per
     /// sample).
     inv_radius_m: f64,
@@ -159,6 +168,9 @@ impl ContactEstimator {
             estimate_m: None,
             v_smooth: 0.0,
             w_smooth: 0.0,
+            w_dot: 0.0,
+            w_dot_env: 0.0,
+            v_dot: 0.0,
             inv_radius_m: 1.0 / p.wheel_radius_m,
             inv_rezero_tc_s: 1.0 / p.rezero_tc_s,
             inv_noise_tc_s: 1.0 / p.noise_tc_s,
@@ -253,8 +265,18 @@ impl ContactEstimator {
         // from the same encoders as the torques', and a noisy regressor would teach the filter
         // a depth from noise.
         let beta_k = (dt_s / CURVE_TC_S).min(1.0);
+        let v_prev = self.v_smooth;
         self.v_smooth += (v_m_s - self.v_smooth) * beta_k;
+        let w_prev = self.w_smooth;
         self.w_smooth += (yaw_rate_rad_s - self.w_smooth) * beta_k;
+        // The yaw acceleration, for the unmodelled moment σ_J·ω̇ (see `yaw_moment_var`).
+        let beta_a = (dt_s / YAW_ACC_TC_S).min(1.0);
+        let w_dot_now = (self.w_smooth - w_prev) / dt_s.max(1e-6);
+        self.w_dot += (w_dot_now - self.w_dot) * beta_a;
+        let v_dot_now = (self.v_smooth - v_prev) / dt_s.max(1e-6);
+        self.v_dot += (v_dot_now - self.v_dot) * beta_a;
+        let hold = (-dt_s / YAW_ACC_HOLD_S).exp();
+        self.w_dot_env = self.w_dot.abs().max(self.w_dot_env * hold);
 
         let mut out = ContactState {
             in_contact: self.in_contact,
@@ -312,10 +334,27 @@ impl ContactEstimator {
                 } else {
                     1.0
                 };
-                if let Some(f) = self
-                    .track
-                    .update(&p, dt_s, w_m * tau[R], sum_nm, k, dk_dx, weight)
-                {
+                // The unmodelled moment σ_J·|ω̇| moves W·τ_R by r·σ_J·|ω̇| (the sum is unchanged).
+                // It is one error over a whole change of the yaw rate, not white noise: each
+                // sample counts as Δt/`YAW_MODEL_CORR_S` of an independent one.
+                let sigma_y = p.wheel_radius_m * p.yaw_inertia_std_kg_m2 * self.w_dot_env;
+                let model_var = sigma_y * sigma_y * (YAW_MODEL_CORR_S / dt_s.max(1e-6));
+                // Slides are looked for at a steady speed only: speeding up and braking move the
+                // torques' split for a while (the object's inertia), and so does the object
+                // settling at a standstill; neither is a slide.
+                let steady = self.v_dot.abs() < SLIDE_MAX_ACCEL_M_S2
+                    && self.v_smooth.abs() > SLIDE_MIN_SPEED_M_S;
+                if let Some(f) = self.track.update(
+                    &p,
+                    dt_s,
+                    w_m * tau[R],
+                    sum_nm,
+                    k,
+                    dk_dx,
+                    weight,
+                    model_var,
+                    steady,
+                ) {
                     out.from_left_m = Some(f.x_m);
                     out.std_m = Some(f.std_m);
                     if k != 0.0 || self.track.depth_learnt() {
@@ -371,6 +410,13 @@ struct Tracker {
     /// Depth information gathered (Σ k²·weight): the depth is published once a curve made it
     /// matter.
     depth_info: f64,
+    /// Running mean of the innovation, m (`SLIDE_TC_S`): a contact that slides shows as a
+    /// persistent one.
+    innov_mean_m: f64,
+    /// Running mean of the innovation variance the filter expects, m².
+    innov_var_m2: f64,
+    /// Upper bound of the depth, m.
+    depth_max_m: f64,
     started: bool,
 }
 
@@ -384,6 +430,31 @@ const CURVE_DEADBAND_PER_M: f64 = 0.05;
 const GATE_SIGMAS2: f64 = 9.0;
 /// Time constant of the residual-variance estimate, s.
 const RESIDUAL_TC_S: f64 = 0.5;
+/// The depth estimate is bounded to the prior mean + this many prior σ, and at least
+/// `DEPTH_BOUND_MIN_M`. The bound is there to stop the depth from absorbing a slide (which
+/// drove it to 0.6–0.7 m on the S-curves), not to enforce the prior: the prior does that.
+const DEPTH_BOUND_SIGMAS: f64 = 2.0;
+/// See `DEPTH_BOUND_SIGMAS`, m.
+const DEPTH_BOUND_MIN_M: f64 = 0.1;
+/// Time constant of the slide detector's innovation mean, s.
+const SLIDE_TC_S: f64 = 0.2;
+/// While a slide is detected, the position's process noise is the innovation mean's excess
+/// per this time, s (tuned on the tuning set: 0.2 s, 0.05 s and 0.01 s gave pooled p95 17.7,
+/// 17.0 and 16.9 mm).
+const SLIDE_Q_TC_S: f64 = 0.05;
+/// The innovation mean must stand out of its expected spread by this many σ² to be a slide.
+const SLIDE_SIGMAS2: f64 = 9.0;
+/// Below this speed the slide detector rests, m/s.
+const SLIDE_MIN_SPEED_M_S: f64 = 0.05;
+/// Above this |v̇| the slide detector rests, m/s².
+const SLIDE_MAX_ACCEL_M_S2: f64 = 0.1;
+/// Smoothing of the yaw acceleration, s.
+const YAW_ACC_TC_S: f64 = 0.1;
+/// How long a yaw acceleration keeps the measurement noise up after it ends, s (the torque
+/// estimate and the object's response lag it).
+const YAW_ACC_HOLD_S: f64 = 0.3;
+/// Correlation time of the unmodelled yaw moment, s: about one change of the yaw rate.
+const YAW_MODEL_CORR_S: f64 = 0.5;
 
 impl Tracker {
     fn new(p: &ContactParams) -> Self {
@@ -395,6 +466,9 @@ impl Tracker {
             paa: 0.0,
             var_z: 0.0,
             depth_info: 0.0,
+            innov_mean_m: 0.0,
+            innov_var_m2: 0.0,
+            depth_max_m: 0.0,
             started: false,
         };
         t.start(p, 0.0);
@@ -414,6 +488,10 @@ impl Tracker {
         // Until the residuals speak: the free-motion noise of W·τ_R (≈ W·σ_S/√2).
         self.var_z = 0.5 * (w * sigma_sum_nm).powi(2);
         self.depth_info = 0.0;
+        self.innov_mean_m = 0.0;
+        self.innov_var_m2 = 0.0;
+        self.depth_max_m =
+            p.object_depth_m + (DEPTH_BOUND_SIGMAS * p.object_depth_std_m).max(DEPTH_BOUND_MIN_M);
         self.started = true;
     }
 
@@ -421,7 +499,9 @@ impl Tracker {
         self.depth_info > 0.0
     }
 
-    /// One sample: `y` = W·τ_R, `s` = S, curve factor `k` and its slope, sample weight.
+    /// One sample: `y` = W·τ_R, `s` = S, curve factor `k` and its slope, sample weight, and
+    /// the variance of y's model error (N·m·m)², already scaled for its correlation, and whether
+    /// the robot moves at a steady speed (slides are looked for only then).
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn update(
@@ -433,6 +513,8 @@ impl Tracker {
         k: f64,
         dk_dx: f64,
         weight: f64,
+        model_var: f64,
+        steady: bool,
     ) -> Option<TrackOutput> {
         if !self.started {
             return None;
@@ -449,7 +531,7 @@ impl Tracker {
         let beta = (dt_s / RESIDUAL_TC_S).min(1.0) * weight;
         self.var_z += (resid_z * resid_z - self.var_z) * beta;
         let n_corr = (2.0 * p.noise_corr_s / dt_s.max(1e-6)).max(1.0);
-        let mut r = self.var_z * n_corr / (weight * s * s);
+        let mut r = (self.var_z * n_corr + model_var) / (weight * s * s);
         if weight < 1.0 {
             // The onset transient (the object accelerated from rest) carries large torques,
             // so an S²-weighted sample would dominate for good: in the hold-off a sample is
@@ -469,6 +551,37 @@ impl Tracker {
         if nis > GATE_SIGMAS2 {
             s_innov += r * (nis / GATE_SIGMAS2 - 1.0);
         }
+        // A sliding contact: the innovation's running mean stands out of what the filter
+        // expects of it. Then the position gets
+        // process noise at the rate of the slide (innovation² per `SLIDE_TC_S`), so the
+        // position follows it instead of the depth absorbing it.
+        let beta_s = (dt_s / SLIDE_TC_S).min(1.0) * weight;
+        self.innov_mean_m += (innov - self.innov_mean_m) * beta_s;
+        self.innov_var_m2 += (s_innov - self.innov_var_m2) * beta_s;
+        // (s_innov already counts the samples' correlation: r carries n_corr.)
+        let mean_var = self.innov_var_m2 * (dt_s / SLIDE_TC_S).min(1.0) * 0.5;
+        let excess = self.innov_mean_m * self.innov_mean_m - SLIDE_SIGMAS2 * mean_var;
+        if excess > 0.0 && weight >= 1.0 && steady {
+            let q = excess * dt_s / SLIDE_Q_TC_S;
+            self.pxx += q;
+            let ph_x_add = q * hx;
+            s_innov += hx * ph_x_add;
+            return Some(self.finish_update(innov, ph_x + ph_x_add, ph_a, s_innov, k, weight));
+        }
+        Some(self.finish_update(innov, ph_x, ph_a, s_innov, k, weight))
+    }
+
+    /// The Kalman update with the innovation `innov`, P·Hᵀ = (`ph_x`, `ph_a`) and its variance.
+    #[inline]
+    fn finish_update(
+        &mut self,
+        innov: f64,
+        ph_x: f64,
+        ph_a: f64,
+        s_innov: f64,
+        k: f64,
+        weight: f64,
+    ) -> TrackOutput {
         let inv_s = 1.0 / s_innov;
         self.x += ph_x * inv_s * innov;
         self.a += ph_a * inv_s * innov;
@@ -476,7 +589,11 @@ impl Tracker {
         self.pxa -= ph_x * ph_a * inv_s;
         self.paa -= ph_a * ph_a * inv_s;
         self.depth_info += k * k * weight;
-        Some(self.output())
+        // The depth stays where boxes are: 0 … prior + DEPTH_BOUND_SIGMAS·σ (a projection of the
+        // estimate; what the bound holds back stays in the innovation, where the slide
+        // detector sees it).
+        self.a = self.a.clamp(0.0, self.depth_max_m);
+        self.output()
     }
 
     fn output(&self) -> TrackOutput {
