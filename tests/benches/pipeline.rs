@@ -15,8 +15,14 @@
 //!   200, 300, 400, 500, 600, 800 and stops at the first failure ("publishing fell behind" means
 //!   the bench's own publishers, on the same two cores, became the limit). The child's VmRSS is read at 100 robots.
 //!
+//! * **(d) TLS vs TCP**: the deployment of `deploy/` (a router; the estimator and the bridge as
+//!   its clients; a lab client receiving contact), raw → contact as in (b), once over plain TCP
+//!   and once over TLS with mTLS and the ACL (the shipped config files, certificates from
+//!   `deploy/make-certs.sh`; skipped without openssl), interleaved in 500-sample chunks.
+//!
 //! Prints a table, then one JSON line with `bare_hop_p50_us`, `bare_hop_p99_us`,
-//! `pipeline_p50_us`, `pipeline_p99_us`, `max_robots_1khz`, `rss_mb_100_robots` and the ratios.
+//! `pipeline_p50_us`, `pipeline_p99_us`, `max_robots_1khz`, `rss_mb_100_robots`, `deployment`
+//! (TCP and TLS p50/p95/p99) and the ratios (`ratio_tls_tcp_p50`, `ratio_tls_tcp_p95`).
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -32,9 +38,10 @@ use cpe_protocol::keys;
 use cpe_protocol::msg::{ContactMsg, RawMsg, ENCODING_JSON};
 use cpe_protocol::status::{EstimatorStatus, StatusMsg};
 use cpe_protocol::RobotId;
-use cpe_runtime::ZenohContext;
+use cpe_runtime::{Mode, ZenohArgs, ZenohContext};
 use cpe_sim::Simulator;
 use cpe_tests::net::{endpoint, free_port, open_peer, robot, workspace_root};
+use cpe_tests::secure::{self, Deployment, Role};
 use tokio_util::sync::CancellationToken;
 use zenoh::qos::CongestionControl;
 
@@ -201,54 +208,144 @@ async fn latencies(
     // (b) pipeline: bridge session → estimator session (service::run) → client session.
     let port = free_port();
     let est = open_peer(Some(port), &[]).await;
-    let mut cfg = RobotConfig::reference();
-    cfg.robot.id = robot("bench");
-    let cancel = CancellationToken::new();
-    let task = tokio::spawn(service::run(
-        est.clone(),
-        vec![cfg],
-        ServiceOptions::default(),
-        cancel.clone(),
-    ));
     let client = open_peer(None, &[port]).await;
     let bridge = open_peer(None, &[port]).await;
-    let pipe_clocks = Clocks::new(max_seq + 1);
-    let c = Arc::clone(&pipe_clocks);
-    let _pipe_sub = client
-        .declare_subscriber(keys::contact(&robot("bench")))
-        .callback(move |sample| {
-            if let Ok(contact) = serde_json::from_slice::<ContactMsg>(&sample.payload().to_bytes())
-            {
-                c.mark_received(contact.seq as u32 as usize);
-            }
-        })
-        .await
-        .zenoh_context(|| "subscriber")?;
-    let pipe_pub = raw_publisher(&bridge, keys::raw(&robot("bench"))).await?;
+    let pipe = ContactPath::start(vec![est, client, bridge], "bench", max_seq).await?;
     wait_matched(&bare_pub).await?;
-    wait_matched(&pipe_pub).await?;
-    // Let the contact subscription reach the estimator.
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    pipe.ready().await?;
 
     for chunk in samples.chunks(500) {
         paced_puts(&bare_pub, chunk, &bare_clocks).await?;
-        paced_puts(&pipe_pub, chunk, &pipe_clocks).await?;
+        paced_puts(&pipe.publisher, chunk, &pipe.clocks).await?;
     }
     tokio::time::sleep(Duration::from_millis(300)).await;
     let (bare_lat, bare_missing) = bare_clocks.latencies(&seqs);
-    let (pipe_lat, pipe_missing) = pipe_clocks.latencies(&seqs);
-
-    cancel.cancel();
-    task.await.context("service task")??;
+    let pipe_result = pipe.finish(&seqs).await?;
     drop(bare_pub);
-    drop(pipe_pub);
-    for s in [bare_tx, bare_rx, bridge, client, est] {
+    for s in [bare_tx, bare_rx] {
         s.close().await.zenoh_context(|| "zenoh")?;
     }
-    Ok((
-        (percentiles(bare_lat), bare_missing),
-        (percentiles(pipe_lat), pipe_missing),
-    ))
+    Ok(((percentiles(bare_lat), bare_missing), pipe_result))
+}
+
+/// raw → `service::run` → `contact`, timed by seq: `sessions` are the estimator's, the
+/// contact subscriber's and the bridge's (the raw publisher), in that order, connected to each
+/// other directly or through a router (then the router's session comes fourth, closed last).
+struct ContactPath {
+    clocks: Arc<Clocks>,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    sessions: Vec<zenoh::Session>,
+    cancel: CancellationToken,
+    task: tokio::task::JoinHandle<anyhow::Result<()>>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+impl ContactPath {
+    async fn start(
+        sessions: Vec<zenoh::Session>,
+        id: &str,
+        max_seq: usize,
+    ) -> anyhow::Result<Self> {
+        anyhow::ensure!(sessions.len() >= 3, "estimator, client and bridge sessions");
+        let id = robot(id);
+        let mut cfg = RobotConfig::reference();
+        cfg.robot.id = id.clone();
+        let cancel = CancellationToken::new();
+        let task = tokio::spawn(service::run(
+            sessions[0].clone(),
+            vec![cfg],
+            ServiceOptions::default(),
+            cancel.clone(),
+        ));
+        let clocks = Clocks::new(max_seq + 1);
+        let c = Arc::clone(&clocks);
+        let sub = sessions[1]
+            .declare_subscriber(keys::contact(&id))
+            .callback(move |sample| {
+                if let Ok(contact) =
+                    serde_json::from_slice::<ContactMsg>(&sample.payload().to_bytes())
+                {
+                    c.mark_received(contact.seq as u32 as usize);
+                }
+            })
+            .await
+            .zenoh_context(|| "subscriber")?;
+        let publisher = raw_publisher(&sessions[2], keys::raw(&id)).await?;
+        Ok(Self {
+            clocks,
+            publisher,
+            sessions,
+            cancel,
+            task,
+            _sub: sub,
+        })
+    }
+
+    /// Wait until the estimator subscribes to raw, and the contact subscription reaches it.
+    async fn ready(&self) -> anyhow::Result<()> {
+        wait_matched(&self.publisher).await?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        Ok(())
+    }
+
+    /// Stop the estimator, close the sessions, and return the latencies of `seqs`.
+    async fn finish(self, seqs: &[usize]) -> anyhow::Result<(Percentiles, usize)> {
+        let (lat, missing) = self.clocks.latencies(seqs);
+        self.cancel.cancel();
+        self.task.await.context("service task")??;
+        drop(self.publisher);
+        for s in self.sessions {
+            s.close().await.zenoh_context(|| "zenoh")?;
+        }
+        Ok((percentiles(lat), missing))
+    }
+}
+
+/// (d) The deployment of `deploy/`: a router, the estimator and the bridge as its clients, a
+/// lab client receiving contact; once over plain TCP, once over TLS with mTLS and the ACL
+/// (the shipped config files, certificates from `deploy/make-certs.sh`). Interleaved in
+/// 500-sample chunks like (a) and (b). `None` when openssl is missing (not root).
+async fn tls_vs_tcp(
+    samples: &[RawMsg],
+) -> anyhow::Result<Option<((Percentiles, usize), (Percentiles, usize))>> {
+    let Some(deployment) = Deployment::make() else {
+        return Ok(None);
+    };
+    let max_seq = samples.iter().map(|s| s.seq as usize).max().unwrap_or(0);
+    let seqs: Vec<usize> = samples.iter().map(|s| s.seq as usize).collect();
+    let tcp_port = free_port();
+    let tcp_router = ZenohArgs::loopback(&[&endpoint(tcp_port)], &[])
+        .with_mode(Mode::Router)
+        .open()
+        .await?;
+    let tcp_client = ZenohArgs::loopback(&[], &[&endpoint(tcp_port)]).with_mode(Mode::Client);
+    let tcp_sessions = vec![
+        tcp_client.open().await?,
+        tcp_client.open().await?,
+        tcp_client.open().await?,
+        tcp_router,
+    ];
+    let tcp = ContactPath::start(tcp_sessions, secure::ROBOT, max_seq).await?;
+
+    let tls_port = free_port();
+    let tls_router = deployment.open_router(tls_port, true).await;
+    let tls_sessions = vec![
+        deployment.open_client(Role::RobotService, tls_port).await,
+        deployment.open_client(Role::Lab, tls_port).await,
+        deployment.open_client(Role::RobotService, tls_port).await,
+        tls_router,
+    ];
+    // Another robot id would need other certificates: both paths estimate r1, on two routers.
+    let tls = ContactPath::start(tls_sessions, secure::ROBOT, max_seq).await?;
+    tcp.ready().await?;
+    tls.ready().await?;
+
+    for chunk in samples.chunks(500) {
+        paced_puts(&tcp.publisher, chunk, &tcp.clocks).await?;
+        paced_puts(&tls.publisher, chunk, &tls.clocks).await?;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    Ok(Some((tcp.finish(&seqs).await?, tls.finish(&seqs).await?)))
 }
 
 /// Fields of /proc/<pid>/status, kB.
@@ -482,6 +579,7 @@ async fn async_main() -> anyhow::Result<()> {
     let load_start = loadavg_1m();
     let samples = sim_samples(LATENCY_SAMPLES + WARMUP)?;
     let ((bare, bare_missing), (pipe, pipe_missing)) = latencies(&samples).await?;
+    let deployment = tls_vs_tcp(&samples).await?;
 
     let bin = workspace_root().join("target/release/cpe-estimator");
     let mut steps = Vec::new();
@@ -572,6 +670,43 @@ async fn async_main() -> anyhow::Result<()> {
             .unwrap_or(0)
     );
     println!("ratio pipeline/bare: p50 {ratio_p50:.2}x (target <= 2.5x), p99 {ratio_p99:.2}x (target <= 3x)");
+    let (tls_json, tls_ratio_p50, tls_ratio_p95) = match deployment {
+        Some(((tcp, tcp_missing), (tls, tls_missing))) => {
+            println!(
+                "(d) deployment: router + estimator, bridge and lab as its clients, raw → contact"
+            );
+            for (name, p, missing) in [
+                ("    plain TCP, no ACL", tcp, tcp_missing),
+                ("    TLS + mTLS + ACL (deploy/)", tls, tls_missing),
+            ] {
+                println!(
+                    "{:<34} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+                    name, p.p50_us, p.p90_us, p.p95_us, p.p99_us, p.max_us, missing
+                );
+            }
+            let r50 = tls.p50_us / tcp.p50_us;
+            let r95 = tls.p95_us / tcp.p95_us;
+            println!("ratio TLS/TCP: p50 {r50:.2}x (expected <= 1.3x), p95 {r95:.2}x");
+            (
+                serde_json::json!({
+                    "tcp_p50_us": tcp.p50_us,
+                    "tcp_p95_us": tcp.p95_us,
+                    "tcp_p99_us": tcp.p99_us,
+                    "tls_p50_us": tls.p50_us,
+                    "tls_p95_us": tls.p95_us,
+                    "tls_p99_us": tls.p99_us,
+                    "tcp_missing": tcp_missing,
+                    "tls_missing": tls_missing,
+                }),
+                Some(r50),
+                Some(r95),
+            )
+        }
+        None => {
+            println!("(d) TLS vs TCP skipped: openssl missing (deploy/make-certs.sh needs it)");
+            (serde_json::Value::Null, None, None)
+        }
+    };
     println!("(c) capacity, child {bin_note}");
     println!(
         "{:>7} {:>10} {:>10} {:>8} {:>8} {:>10} {:>8} {:>8} {:>7}  note",
@@ -618,6 +753,9 @@ async fn async_main() -> anyhow::Result<()> {
         "hwm_mb_100_robots": at_100.map(|s| s.hwm_mb),
         "estimator_cores_100_robots": at_100.map(|s| s.cpu_cores),
         "steps_tried": steps.iter().map(|s| s.robots).collect::<Vec<_>>(),
+        "deployment": tls_json,
+        "ratio_tls_tcp_p50": tls_ratio_p50,
+        "ratio_tls_tcp_p95": tls_ratio_p95,
     });
     println!("{json}");
     Ok(())

@@ -6,9 +6,11 @@
 //! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
 //! * [`service`]: the estimator service in-process, fed by the simulator and observed.
 //! * [`viewer`]: helpers for the Rerun logger tests.
+//! * [`secure`]: the TLS + ACL deployment of `deploy/`: test certificates, the shipped configs.
 
 pub mod env;
 pub mod net;
 pub mod offline;
+pub mod secure;
 pub mod service;
 pub mod viewer;

@@ -180,16 +180,10 @@ impl Observer {
         .expect("no status from the estimator within 10 s");
     }
 
-    /// Wait until status reports `samples` estimated, and return it.
+    /// Wait until status reports `samples` estimated (and as many contacts have arrived), and
+    /// return it.
     pub async fn wait_samples(&self, samples: u64) -> EstimatorStatus {
-        let seen = Arc::clone(&self.seen);
-        let got = wait_for(Duration::from_secs(15), || {
-            let s = seen.lock().expect("lock");
-            s.status
-                .clone()
-                .filter(|st| st.samples >= samples && s.contacts.len() as u64 >= samples)
-        })
-        .await;
+        let got = self.samples_within(samples, Duration::from_secs(15)).await;
         let s = self.seen.lock().expect("lock");
         got.unwrap_or_else(|| {
             panic!(
@@ -198,6 +192,19 @@ impl Observer {
                 s.contacts.len()
             )
         })
+    }
+
+    /// The status once it reports `samples` estimated and as many contacts have arrived, or
+    /// `None` if that does not happen within `timeout`.
+    pub async fn samples_within(&self, samples: u64, timeout: Duration) -> Option<EstimatorStatus> {
+        let seen = Arc::clone(&self.seen);
+        wait_for(timeout, || {
+            let s = seen.lock().expect("lock");
+            s.status
+                .clone()
+                .filter(|st| st.samples >= samples && s.contacts.len() as u64 >= samples)
+        })
+        .await
     }
 
     /// A copy of every contact message seen so far.
@@ -279,7 +286,12 @@ pub async fn start_service(
     connect: &[u16],
     robots: Vec<RobotConfig>,
 ) -> Service {
-    let session = open_peer(listen, connect).await;
+    start_service_on(open_peer(listen, connect).await, robots)
+}
+
+/// Start the estimator for `robots`, with default options, on `session` (any mode, any
+/// transport: the secure deployment's tests give it a TLS client session).
+pub fn start_service_on(session: zenoh::Session, robots: Vec<RobotConfig>) -> Service {
     let cancel = CancellationToken::new();
     let task = tokio::spawn(service::run(
         session.clone(),

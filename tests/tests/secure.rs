@@ -1,0 +1,319 @@
+//! The secure deployment (`deploy/`), with real Zenoh sessions over TLS on loopback.
+//!
+//! `deploy/make-certs.sh` makes a test CA and the robot's (CN `r1`), a lab's (CN `lab-pc`) and a
+//! stranger's certificate (another CA) in a temporary folder. The router is opened from the
+//! shipped `deploy/zenoh/robot-router.json5`, the robot's services from `robot-service.json5`,
+//! the lab's clients from `lab-client.json5` (only their certificate paths rewritten, and the
+//! endpoints given as flags): the same files and flags a user runs the services with.
+//!
+//! * Without a certificate, with a certificate of another CA, or over plain TCP, a client never
+//!   opens a session; the lab's own certificate does (the control).
+//! * A lab client's `put` on `cpe/r1/raw` never reaches the estimator, its fake `contact` never
+//!   reaches another lab client, its `latest` queryable never answers and its liveliness token
+//!   is never seen. Control, in the same test: the same router file with the ACL disabled lets
+//!   each of them through.
+//! * The robot's publisher → estimator → lab client works end to end over TLS with the ACL on:
+//!   contact converges to the truth, `latest` answers.
+//!
+//! Skipped (with a message) when `openssl` is missing and this is not root; fails as root.
+
+use std::time::Duration;
+
+use cpe_protocol::keys;
+use cpe_protocol::msg::{ContactMsg, RawMsg};
+use cpe_runtime::publish::{json_publisher, liveliness_token};
+use cpe_runtime::{Mode, ZenohArgs};
+use cpe_tests::net::{free_port, robot, wait_for};
+use cpe_tests::secure::{tls_endpoint, try_open, Deployment, Role, ROBOT};
+use cpe_tests::service::{assert_converges, config, simulate, start_service_on, Feeder, Observer};
+use zenoh::qos::CongestionControl;
+
+const SEED: u64 = 3;
+/// Allowed median error of `from_left_m` once the contact has settled, m.
+const TOLERANCE_M: f64 = 0.015;
+/// How long a client that must be refused is given to connect.
+const REFUSED_WITHIN: Duration = Duration::from_secs(3);
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_without_a_certificate_of_the_ca_cannot_connect() {
+    let Some(d) = Deployment::make() else { return };
+    let port = free_port();
+    let router = d.open_router(port, true).await;
+
+    // Control: the shipped lab config, with its certificate, connects.
+    let lab = try_open(&d.client_args(d.config(Role::Lab), port), REFUSED_WITHIN)
+        .await
+        .expect("the lab's certificate is accepted");
+
+    let refused = [
+        (
+            "no client certificate",
+            d.client_args(
+                d.config_with(
+                    Role::Lab,
+                    "no-cert",
+                    &[("enable_mtls: true", "enable_mtls: false")],
+                ),
+                port,
+            ),
+        ),
+        (
+            "a certificate of another CA",
+            d.client_args(
+                d.config_with(
+                    Role::Lab,
+                    "stranger",
+                    &[
+                        ("lab-pc.pem", "stranger.pem"),
+                        ("lab-pc.key", "stranger.key"),
+                    ],
+                ),
+                port,
+            ),
+        ),
+        (
+            "plain TCP to the TLS port",
+            ZenohArgs::loopback(&[], &[&format!("tcp/127.0.0.1:{port}")]).with_mode(Mode::Client),
+        ),
+    ];
+    for (what, args) in refused {
+        match try_open(&args, REFUSED_WITHIN).await {
+            Ok(session) => {
+                let _ = session.close().await;
+                panic!("a client with {what} opened a session with the router");
+            }
+            Err(e) => eprintln!("refused as it should be ({what}): {e:#}"),
+        }
+    }
+    lab.close().await.expect("close lab");
+    router.close().await.expect("close router");
+}
+
+/// What one lab intruder attempt got through to the others.
+#[derive(Debug)]
+struct Leaks {
+    /// The estimator's sample count, after the robot's `robot_samples`.
+    estimated: u64,
+    robot_samples: u64,
+    fake_contact_seen: bool,
+    fake_latest_answers: usize,
+    latest_answers: usize,
+    fake_token_seen: bool,
+}
+
+/// A router from the shipped file (ACL on or off), the estimator and the robot's publisher as
+/// robot clients, an observer lab client, and an intruder lab client that puts raw samples and a
+/// fake contact, serves a fake `latest` and declares a liveliness token.
+async fn intrude(d: &Deployment, acl: bool) -> Leaks {
+    const FAKE: usize = 40;
+    const FAKE_SEQ: u64 = 4_000_000_000;
+    let port = free_port();
+    let router = d.open_router(port, acl).await;
+    let r1 = robot(ROBOT);
+    let svc = start_service_on(
+        d.open_client(Role::RobotService, port).await,
+        vec![config("straight_paper", ROBOT, SEED)],
+    );
+    let lab = d.open_client(Role::Lab, port).await;
+    let observer = Observer::new(&lab, ROBOT).await;
+    observer.wait_ready().await;
+
+    let intruder = d.open_client(Role::Lab, port).await;
+    let raw = json_publisher(&intruder, keys::raw(&r1), CongestionControl::Block)
+        .await
+        .expect("declare raw");
+    let contact = json_publisher(&intruder, keys::contact(&r1), CongestionControl::Block)
+        .await
+        .expect("declare contact");
+    // The intruder knows there are subscribers (the ACL lets the lab see declarations), so its
+    // puts really leave it: what stops them must be the router.
+    for p in [&raw, &contact] {
+        let matched = wait_for(Duration::from_secs(5), || {
+            zenoh::Wait::wait(p.matching_status())
+                .ok()
+                .filter(|m| m.matching())
+        })
+        .await;
+        assert!(
+            matched.is_some(),
+            "acl {acl}: the intruder's {} publisher never matched the subscriber",
+            p.key_expr()
+        );
+    }
+    let _queryable = intruder
+        .declare_queryable(keys::latest(&r1))
+        .callback(|query| {
+            let _ = zenoh::Wait::wait(query.reply(query.key_expr().clone(), r#"{"fake":true}"#));
+        })
+        .await
+        .expect("declare queryable");
+    let _token = liveliness_token(&intruder, keys::alive(&r1, "fake"))
+        .await
+        .expect("declare token");
+
+    let run = simulate("straight_paper", SEED);
+    for (i, (sample, _)) in run.delivered.iter().take(FAKE).enumerate() {
+        let fake = RawMsg {
+            seq: 1_000_000 + i as u32,
+            ..*sample
+        };
+        raw.put(serde_json::to_vec(&fake).expect("json"))
+            .await
+            .expect("put raw");
+    }
+    let fake_contact = ContactMsg {
+        seq: FAKE_SEQ,
+        in_contact: true,
+        force_n: 99.0,
+        from_left_m: Some(0.0),
+        ..ContactMsg::default()
+    };
+    contact
+        .put(serde_json::to_vec(&fake_contact).expect("json"))
+        .await
+        .expect("put contact");
+    // Give the intruder's samples time to arrive (or be refused) before the robot's.
+    let seen = observer
+        .samples_within(FAKE as u64, Duration::from_secs(2))
+        .await;
+    assert_eq!(
+        seen.is_some(),
+        !acl,
+        "acl {acl}: the intruder's raw samples reached the estimator: {seen:?}"
+    );
+
+    let publisher = d.open_client(Role::RobotService, port).await;
+    let feeder = Feeder::new(&publisher, ROBOT).await;
+    feeder.wait_matched().await;
+    let robot_samples = 300;
+    feeder.publish(&run.delivered[..robot_samples], 20.0).await;
+    let expected = robot_samples as u64 + if acl { 0 } else { FAKE as u64 };
+    observer.wait_samples(expected).await;
+    // Three more status periods: nothing else arrives.
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let estimated = observer
+        .seen
+        .lock()
+        .expect("lock")
+        .status
+        .as_ref()
+        .map(|s| s.samples)
+        .unwrap_or(0);
+    let fake_contact_seen = observer.contacts().iter().any(|c| c.seq == FAKE_SEQ);
+
+    let answers =
+        cpe_estimator::query::query_latest(&lab, &r1.clone().into(), Duration::from_secs(3))
+            .await
+            .expect("query latest");
+    let fake_latest_answers = answers
+        .ok
+        .iter()
+        .filter(|a| a.json.get("fake").is_some())
+        .count();
+    let tokens = lab
+        .liveliness()
+        .get(keys::alive_pattern(&r1.clone().into()))
+        .timeout(Duration::from_secs(2))
+        .await
+        .expect("liveliness get");
+    let mut fake_token_seen = false;
+    while let Ok(reply) = tokens.recv_async().await {
+        if let Ok(s) = reply.result() {
+            fake_token_seen |= s.key_expr().as_str() == keys::alive(&r1, "fake");
+        }
+    }
+
+    svc.stop().await;
+    for s in [intruder, publisher, lab, router] {
+        s.close().await.expect("close");
+    }
+    Leaks {
+        estimated,
+        robot_samples: robot_samples as u64,
+        fake_contact_seen,
+        fake_latest_answers,
+        latest_answers: answers.ok.len(),
+        fake_token_seen,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lab_client_publishes_nothing_under_cpe() {
+    let Some(d) = Deployment::make() else { return };
+    // Control: the same router file with `access_control.enabled: false` lets everything in.
+    let open = intrude(&d, false).await;
+    eprintln!("ACL off: {open:?}");
+    assert_eq!(open.estimated, open.robot_samples + 40, "{open:?}");
+    assert!(open.fake_contact_seen, "{open:?}");
+    assert_eq!(open.fake_latest_answers, 1, "{open:?}");
+    assert!(open.fake_token_seen, "{open:?}");
+
+    let closed = intrude(&d, true).await;
+    eprintln!("ACL on: {closed:?}");
+    assert_eq!(
+        closed.estimated, closed.robot_samples,
+        "only the robot's samples are estimated: {closed:?}"
+    );
+    assert!(!closed.fake_contact_seen, "{closed:?}");
+    assert_eq!(closed.fake_latest_answers, 0, "{closed:?}");
+    assert_eq!(
+        closed.latest_answers, 1,
+        "the estimator answers: {closed:?}"
+    );
+    assert!(!closed.fake_token_seen, "{closed:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_robot_pipeline_works_end_to_end_over_tls() {
+    let Some(d) = Deployment::make() else { return };
+    let port = free_port();
+    let router = d.open_router(port, true).await;
+    let r1 = robot(ROBOT);
+    let svc = start_service_on(
+        d.open_client(Role::RobotService, port).await,
+        vec![config("straight_paper", ROBOT, SEED)],
+    );
+    let lab = d.open_client(Role::Lab, port).await;
+    let observer = Observer::new(&lab, ROBOT).await;
+    observer.wait_ready().await;
+    let publisher = d.open_client(Role::RobotService, port).await;
+    let feeder = Feeder::new(&publisher, ROBOT).await;
+    feeder.wait_matched().await;
+
+    let run = simulate("straight_paper", SEED);
+    feeder.publish(&run.delivered, 20.0).await;
+    let status = observer.wait_samples(run.delivered.len() as u64).await;
+    assert_eq!(status.samples, run.delivered.len() as u64);
+    assert_eq!(status.lost, run.gaps);
+    assert_eq!(status.dropped.bad_payload + status.dropped.publish_error, 0);
+    assert_converges(
+        &run,
+        &observer.contacts(),
+        "straight_paper over TLS",
+        TOLERANCE_M,
+    );
+
+    let answers =
+        cpe_estimator::query::query_latest(&lab, &r1.clone().into(), Duration::from_secs(3))
+            .await
+            .expect("query latest");
+    assert_eq!(answers.ok.len(), 1, "{answers:?}");
+    let latest = &answers.ok[0].json;
+    assert_eq!(latest["robot"], ROBOT, "{latest}");
+    assert_eq!(
+        latest["contact"]["seq"],
+        run.delivered.last().expect("samples").0.seq,
+        "latest is the last sample: {latest}"
+    );
+    eprintln!(
+        "over {}: {} samples estimated, {} contacts detected",
+        tls_endpoint(port),
+        status.samples,
+        status.contacts
+    );
+
+    svc.stop().await;
+    for s in [publisher, lab, router] {
+        s.close().await.expect("close");
+    }
+}
