@@ -180,6 +180,9 @@ async fn wait_matched(publisher: &zenoh::pubsub::Publisher<'static>) -> anyhow::
     anyhow::bail!("nobody subscribed to {} within 10 s", publisher.key_expr())
 }
 
+/// Latency percentiles, and how many samples never arrived.
+type Latency = (Percentiles, usize);
+
 /// (a) and (b), interleaved in chunks so that machine load (other builds on the same two cores)
 /// hits both alike: one hop publisher → subscriber, and bridge → estimator service → contact.
 async fn latencies(
@@ -305,20 +308,19 @@ impl ContactPath {
 /// lab client receiving contact; once over plain TCP, once over TLS with mTLS and the ACL
 /// (the shipped config files, certificates from `deploy/make-certs.sh`). Interleaved in
 /// 500-sample chunks like (a) and (b). `None` when openssl is missing (not root).
-async fn tls_vs_tcp(
-    samples: &[RawMsg],
-) -> anyhow::Result<Option<((Percentiles, usize), (Percentiles, usize))>> {
+async fn tls_vs_tcp(samples: &[RawMsg]) -> anyhow::Result<Option<(Latency, Latency)>> {
     let Some(deployment) = Deployment::make() else {
         return Ok(None);
     };
     let max_seq = samples.iter().map(|s| s.seq as usize).max().unwrap_or(0);
     let seqs: Vec<usize> = samples.iter().map(|s| s.seq as usize).collect();
     let tcp_port = free_port();
-    let tcp_router = ZenohArgs::loopback(&[&endpoint(tcp_port)], &[])
+    let tcp_router = ZenohArgs::loopback(&[endpoint(tcp_port).as_str()], &[])
         .with_mode(Mode::Router)
         .open()
         .await?;
-    let tcp_client = ZenohArgs::loopback(&[], &[&endpoint(tcp_port)]).with_mode(Mode::Client);
+    let tcp_client =
+        ZenohArgs::loopback(&[], &[endpoint(tcp_port).as_str()]).with_mode(Mode::Client);
     let tcp_sessions = vec![
         tcp_client.open().await?,
         tcp_client.open().await?,

@@ -73,7 +73,8 @@ async fn a_client_without_a_certificate_of_the_ca_cannot_connect() {
         ),
         (
             "plain TCP to the TLS port",
-            ZenohArgs::loopback(&[], &[&format!("tcp/127.0.0.1:{port}")]).with_mode(Mode::Client),
+            ZenohArgs::loopback(&[], &[format!("tcp/127.0.0.1:{port}").as_str()])
+                .with_mode(Mode::Client),
         ),
     ];
     for (what, args) in refused {
