@@ -27,6 +27,7 @@ use cpe_tests::net::{free_port, robot, wait_for};
 use cpe_tests::secure::{tls_endpoint, try_open, Deployment, Role, ROBOT};
 use cpe_tests::service::{assert_converges, config, simulate, start_service_on, Feeder, Observer};
 use zenoh::qos::CongestionControl;
+use zenoh::query::ConsolidationMode;
 
 const SEED: u64 = 3;
 /// Allowed median error of `from_left_m` once the contact has settled, m.
@@ -97,8 +98,10 @@ struct Leaks {
     estimated: u64,
     robot_samples: u64,
     fake_contact_seen: bool,
+    /// Answers to one `get` on `cpe/r1/latest` (no consolidation), the intruder's and the
+    /// estimator's.
     fake_latest_answers: usize,
-    latest_answers: usize,
+    real_latest_answers: usize,
     fake_token_seen: bool,
 }
 
@@ -202,15 +205,26 @@ async fn intrude(d: &Deployment, acl: bool) -> Leaks {
         .unwrap_or(0);
     let fake_contact_seen = observer.contacts().iter().any(|c| c.seq == FAKE_SEQ);
 
-    let answers =
-        cpe_estimator::query::query_latest(&lab, &r1.clone().into(), Duration::from_secs(3))
-            .await
-            .expect("query latest");
-    let fake_latest_answers = answers
-        .ok
-        .iter()
-        .filter(|a| a.json.get("fake").is_some())
-        .count();
+    // No consolidation: both answers share the key `cpe/r1/latest`, and the default
+    // (latest per key) would keep either one of them, whichever came first.
+    let replies = lab
+        .get(keys::latest(&r1))
+        .consolidation(ConsolidationMode::None)
+        .timeout(Duration::from_secs(2))
+        .await
+        .expect("get latest");
+    let (mut fake_latest_answers, mut real_latest_answers) = (0, 0);
+    while let Ok(reply) = replies.recv_async().await {
+        let sample = reply.result().expect("latest answers without error");
+        let json: serde_json::Value =
+            serde_json::from_slice(&sample.payload().to_bytes()).expect("latest is JSON");
+        if json.get("fake").is_some() {
+            fake_latest_answers += 1;
+        } else {
+            assert_eq!(json["robot"], ROBOT, "acl {acl}: {json}");
+            real_latest_answers += 1;
+        }
+    }
     let tokens = lab
         .liveliness()
         .get(keys::alive_pattern(&r1.clone().into()))
@@ -233,7 +247,7 @@ async fn intrude(d: &Deployment, acl: bool) -> Leaks {
         robot_samples: robot_samples as u64,
         fake_contact_seen,
         fake_latest_answers,
-        latest_answers: answers.ok.len(),
+        real_latest_answers,
         fake_token_seen,
     }
 }
@@ -247,6 +261,7 @@ async fn a_lab_client_publishes_nothing_under_cpe() {
     assert_eq!(open.estimated, open.robot_samples + 40, "{open:?}");
     assert!(open.fake_contact_seen, "{open:?}");
     assert_eq!(open.fake_latest_answers, 1, "{open:?}");
+    assert_eq!(open.real_latest_answers, 1, "{open:?}");
     assert!(open.fake_token_seen, "{open:?}");
 
     let closed = intrude(&d, true).await;
@@ -258,7 +273,7 @@ async fn a_lab_client_publishes_nothing_under_cpe() {
     assert!(!closed.fake_contact_seen, "{closed:?}");
     assert_eq!(closed.fake_latest_answers, 0, "{closed:?}");
     assert_eq!(
-        closed.latest_answers, 1,
+        closed.real_latest_answers, 1,
         "the estimator answers: {closed:?}"
     );
     assert!(!closed.fake_token_seen, "{closed:?}");
