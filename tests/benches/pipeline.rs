@@ -69,6 +69,16 @@ fn sim_samples(n: usize) -> anyhow::Result<Vec<RawMsg>> {
     Ok(out)
 }
 
+/// Table rows: a path's name, its latency percentiles and how many samples never arrived.
+fn print_rows(rows: &[(&str, Percentiles, usize)]) {
+    for (name, p, missing) in rows {
+        println!(
+            "{:<34} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+            name, p.p50_us, p.p90_us, p.p95_us, p.p99_us, p.max_us, missing
+        );
+    }
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Percentiles {
     n: usize,
@@ -655,15 +665,10 @@ async fn async_main() -> anyhow::Result<()> {
         "{:<34} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
         "path", "p50 µs", "p90 µs", "p95 µs", "p99 µs", "max µs", "missing"
     );
-    for (name, p, missing) in [
+    print_rows(&[
         ("(a) bare hop raw → subscriber", bare, bare_missing),
         ("(b) raw → estimator → contact", pipe, pipe_missing),
-    ] {
-        println!(
-            "{:<34} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
-            name, p.p50_us, p.p90_us, p.p95_us, p.p99_us, p.max_us, missing
-        );
-    }
+    ]);
     println!(
         "machine load average (1 min): {load_start:.2} at start, {:.2} at end, on {} cores",
         loadavg_1m(),
@@ -677,15 +682,10 @@ async fn async_main() -> anyhow::Result<()> {
             println!(
                 "(d) deployment: router + estimator, bridge and lab as its clients, raw → contact"
             );
-            for (name, p, missing) in [
+            print_rows(&[
                 ("    plain TCP, no ACL", tcp, tcp_missing),
                 ("    TLS + mTLS + ACL (deploy/)", tls, tls_missing),
-            ] {
-                println!(
-                    "{:<34} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
-                    name, p.p50_us, p.p90_us, p.p95_us, p.p99_us, p.max_us, missing
-                );
-            }
+            ]);
             let r50 = tls.p50_us / tcp.p50_us;
             let r95 = tls.p95_us / tcp.p95_us;
             println!("ratio TLS/TCP: p50 {r50:.2}x (expected <= 1.3x), p95 {r95:.2}x");

@@ -25,7 +25,9 @@ use cpe_runtime::publish::{json_publisher, liveliness_token};
 use cpe_runtime::{Mode, ZenohArgs};
 use cpe_tests::net::{free_port, robot, wait_for};
 use cpe_tests::secure::{tls_endpoint, try_open, Deployment, Role, ROBOT};
-use cpe_tests::service::{assert_converges, config, simulate, start_service_on, Feeder, Observer};
+use cpe_tests::service::{
+    assert_converges, config, simulate, start_service_on, Feeder, Observer, Service,
+};
 use zenoh::qos::CongestionControl;
 use zenoh::query::ConsolidationMode;
 
@@ -91,6 +93,36 @@ async fn a_client_without_a_certificate_of_the_ca_cannot_connect() {
     router.close().await.expect("close router");
 }
 
+/// The robot side of the deployment and a lab observer.
+struct Deployed {
+    port: u16,
+    router: zenoh::Session,
+    svc: Service,
+    lab: zenoh::Session,
+    observer: Observer,
+}
+
+/// The router from the shipped file (ACL on or off) on a free port, the estimator as a robot
+/// client, and a lab client observing it (once the estimator's first status has reached it).
+async fn deploy(d: &Deployment, acl: bool) -> Deployed {
+    let port = free_port();
+    let router = d.open_router(port, acl).await;
+    let svc = start_service_on(
+        d.open_client(Role::RobotService, port).await,
+        vec![config("straight_paper", ROBOT, SEED)],
+    );
+    let lab = d.open_client(Role::Lab, port).await;
+    let observer = Observer::new(&lab, ROBOT).await;
+    observer.wait_ready().await;
+    Deployed {
+        port,
+        router,
+        svc,
+        lab,
+        observer,
+    }
+}
+
 /// What one lab intruder attempt got through to the others.
 #[derive(Debug)]
 struct Leaks {
@@ -111,16 +143,14 @@ struct Leaks {
 async fn intrude(d: &Deployment, acl: bool) -> Leaks {
     const FAKE: usize = 40;
     const FAKE_SEQ: u64 = 4_000_000_000;
-    let port = free_port();
-    let router = d.open_router(port, acl).await;
+    let Deployed {
+        port,
+        router,
+        svc,
+        lab,
+        observer,
+    } = deploy(d, acl).await;
     let r1 = robot(ROBOT);
-    let svc = start_service_on(
-        d.open_client(Role::RobotService, port).await,
-        vec![config("straight_paper", ROBOT, SEED)],
-    );
-    let lab = d.open_client(Role::Lab, port).await;
-    let observer = Observer::new(&lab, ROBOT).await;
-    observer.wait_ready().await;
 
     let intruder = d.open_client(Role::Lab, port).await;
     let raw = json_publisher(&intruder, keys::raw(&r1), CongestionControl::Block)
@@ -282,16 +312,14 @@ async fn a_lab_client_publishes_nothing_under_cpe() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_robot_pipeline_works_end_to_end_over_tls() {
     let Some(d) = Deployment::make() else { return };
-    let port = free_port();
-    let router = d.open_router(port, true).await;
+    let Deployed {
+        port,
+        router,
+        svc,
+        lab,
+        observer,
+    } = deploy(&d, true).await;
     let r1 = robot(ROBOT);
-    let svc = start_service_on(
-        d.open_client(Role::RobotService, port).await,
-        vec![config("straight_paper", ROBOT, SEED)],
-    );
-    let lab = d.open_client(Role::Lab, port).await;
-    let observer = Observer::new(&lab, ROBOT).await;
-    observer.wait_ready().await;
     let publisher = d.open_client(Role::RobotService, port).await;
     let feeder = Feeder::new(&publisher, ROBOT).await;
     feeder.wait_matched().await;
