@@ -11,6 +11,7 @@ use cpe_runtime::{Mode, StatusArgs, ZenohArgs};
 
 use crate::logger::LogOptions;
 use crate::sinks::{Rotation, ServeSpec};
+use crate::web::{WebOptions, DEFAULT_WEB_PORT};
 use crate::writer::{Geometry, WriterOptions};
 
 /// Rerun logger, viewer layout and one-command demo for cpe.
@@ -49,15 +50,21 @@ pub struct LogArgs {
     /// Serve a gRPC server that viewers connect to (`rerun --connect`).
     #[arg(long)]
     pub serve: bool,
-    /// Address of the --serve server.
-    #[arg(long, default_value = "127.0.0.1")]
+    /// Address of the --serve server (with --web, use --web-bind).
+    #[arg(long, default_value = "127.0.0.1", conflicts_with = "web")]
     pub serve_bind: String,
-    /// Port of the --serve server.
+    /// Port of the --serve server (and of the gRPC server the --web page reads).
     #[arg(long, default_value_t = 9876)]
     pub serve_port: u16,
-    /// Memory the --serve server keeps for late viewers, MB.
+    /// Memory the --serve (or --web) server keeps for late viewers, MB.
     #[arg(long, default_value_t = 1024)]
     pub serve_memory_mb: u64,
+    /// Serve the Rerun web viewer: a browser that opens http://HOST:WEB_PORT sees the live
+    /// layout, with nothing installed. Implies --serve (the page reads that gRPC server).
+    #[arg(long)]
+    pub web: bool,
+    #[command(flatten)]
+    pub web_flags: WebFlags,
     /// Keep 1 in N per-sample messages (torque, pose, contact, truth).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub decimate: u32,
@@ -91,6 +98,30 @@ pub struct LogArgs {
     pub status: StatusArgs,
 }
 
+/// `--web-port` and `--web-bind`, shared by `log` and `demo`.
+#[derive(Debug, Args)]
+pub struct WebFlags {
+    /// Port of the --web page.
+    #[arg(long, default_value_t = DEFAULT_WEB_PORT, requires = "web")]
+    pub web_port: u16,
+    /// Address of the --web page and of the gRPC server it reads. The default keeps both on
+    /// this machine; 0.0.0.0 opens them to the lab.
+    #[arg(long, default_value = "127.0.0.1", value_name = "ADDR", requires = "web")]
+    pub web_bind: String,
+}
+
+impl WebFlags {
+    /// The web viewer's options, its gRPC server on `grpc_port`.
+    pub fn options(&self, grpc_port: u16, memory_limit_bytes: u64) -> WebOptions {
+        WebOptions {
+            bind_ip: self.web_bind.clone(),
+            web_port: self.web_port,
+            grpc_port,
+            memory_limit_bytes,
+        }
+    }
+}
+
 /// Whether a `--connect` value is a Rerun viewer URL (else a Zenoh endpoint).
 pub fn is_viewer_url(s: &str) -> bool {
     let lower = s.to_ascii_lowercase();
@@ -98,6 +129,15 @@ pub fn is_viewer_url(s: &str) -> bool {
 }
 
 impl LogArgs {
+    /// The `--web` viewer's options (`None` without `--web`). The logger writes to its gRPC
+    /// server, which takes the place of `--serve`'s.
+    pub fn web_options(&self) -> Option<WebOptions> {
+        self.web.then(|| {
+            self.web_flags
+                .options(self.serve_port, self.serve_memory_mb.saturating_mul(1_000_000))
+        })
+    }
+
     /// The Zenoh flags (the Zenoh half of `--connect`).
     pub fn zenoh(&self) -> ZenohArgs {
         ZenohArgs {
@@ -153,7 +193,8 @@ impl LogArgs {
                 .filter(|c| is_viewer_url(c))
                 .cloned()
                 .collect(),
-            serve: self.serve.then(|| ServeSpec {
+            // With --web, the web viewer's gRPC server is the one viewers connect to.
+            serve: (self.serve && !self.web).then(|| ServeSpec {
                 bind_ip: self.serve_bind.clone(),
                 port: self.serve_port,
                 memory_limit_bytes: self.serve_memory_mb.saturating_mul(1_000_000),
@@ -199,6 +240,23 @@ pub struct DemoArgs {
     /// Simulator seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Serve the Rerun web viewer: open http://127.0.0.1:9090 in a browser to watch the robot,
+    /// with nothing installed. After the scenario the page stays up until Ctrl-C.
+    #[arg(long)]
+    pub web: bool,
+    #[command(flatten)]
+    pub web_flags: WebFlags,
+    /// Port of the gRPC server the --web page reads.
+    #[arg(long, default_value_t = 9876, requires = "web")]
+    pub serve_port: u16,
+}
+
+impl DemoArgs {
+    /// The `--web` viewer's options (`None` without `--web`).
+    pub fn web_options(&self) -> Option<WebOptions> {
+        self.web
+            .then(|| self.web_flags.options(self.serve_port, 1024 * 1_000_000))
+    }
 }
 
 #[cfg(test)]
@@ -258,6 +316,40 @@ mod tests {
         assert!(
             Cli::try_parse_from(["cpe-viewer", "log", "--robot", "r1", "--decimate", "0"]).is_err()
         );
+    }
+
+    #[test]
+    fn web_serves_grpc_in_place_of_serve_and_binds_to_loopback_unless_told() {
+        let cli = Cli::try_parse_from([
+            "cpe-viewer", "log", "--robot", "r1", "--web", "--serve", "--serve-port", "9000",
+        ])
+        .expect("parse");
+        let Command::Log(args) = cli.command else {
+            panic!("not log")
+        };
+        let web = args.web_options().expect("--web");
+        assert_eq!(web.bind_ip, "127.0.0.1");
+        assert_eq!((web.web_port, web.grpc_port), (DEFAULT_WEB_PORT, 9000));
+        assert!(args.options().expect("options").serve.is_none(), "one gRPC server");
+
+        let cli = Cli::try_parse_from([
+            "cpe-viewer", "demo", "--web", "--web-bind", "0.0.0.0", "--web-port", "8080",
+        ])
+        .expect("parse");
+        let Command::Demo(args) = cli.command else {
+            panic!("not demo")
+        };
+        let web = args.web_options().expect("--web");
+        assert_eq!((web.bind_ip.as_str(), web.web_port), ("0.0.0.0", 8080));
+
+        for bad in [
+            vec!["log", "--robot", "r1", "--web-port", "8080"],
+            vec!["log", "--robot", "r1", "--web", "--serve-bind", "0.0.0.0"],
+            vec!["demo", "--serve-port", "9000"],
+        ] {
+            let argv = std::iter::once("cpe-viewer").chain(bad.iter().copied());
+            assert!(Cli::try_parse_from(argv).is_err(), "{bad:?} accepted");
+        }
     }
 
     #[test]

@@ -58,6 +58,8 @@ pub struct DemoOptions {
     pub speed: f64,
     /// Print progress once a second and the summary table.
     pub print: bool,
+    /// Serve the web viewer too (`--web`); it stays up after the scenario until `cancel`.
+    pub web: Option<crate::web::WebOptions>,
 }
 
 impl Default for DemoOptions {
@@ -71,6 +73,7 @@ impl Default for DemoOptions {
             robot: RobotId::new("r1").unwrap_or_else(|_| unreachable!("a valid id")),
             speed: 1.0,
             print: true,
+            web: None,
         }
     }
 }
@@ -176,6 +179,10 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
     let scenario = opts.scenario.clone().unwrap_or_else(default_scenario);
     let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
     crate::sinks::check_writable(&opts.save)?;
+    let web = match &opts.web {
+        Some(w) => Some(crate::web::WebViewer::start(w).await.context("--web")?),
+        None => None,
+    };
 
     // Two pseudo-terminals and a relay: the sim writes to A's slave, the bridge reads B's slave.
     let (master_a, slave_a) =
@@ -211,7 +218,12 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
     let log_opts = LogOptions {
         robot: RobotPattern::One(opts.robot.clone()),
         save: Some(opts.save.clone()),
-        connect: opts.connect.clone().into_iter().collect(),
+        connect: opts
+            .connect
+            .clone()
+            .into_iter()
+            .chain(web.as_ref().map(crate::web::WebViewer::grpc_url))
+            .collect(),
         writer: WriterOptions {
             geometry: Geometry::from_config(&config),
             ..WriterOptions::default()
@@ -293,6 +305,9 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
             opts.robot,
             opts.save.display()
         );
+        if let Some(w) = &web {
+            println!("{}", w.invitation());
+        }
     }
 
     let started = Instant::now();
@@ -400,6 +415,18 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
     };
     if opts.print {
         print_summary(&report);
+    }
+    if let Some(w) = web {
+        if !cancel.is_cancelled() {
+            if opts.print {
+                println!(
+                    "the scenario is over; the web viewer stays at {} until Ctrl-C",
+                    w.page_url()
+                );
+            }
+            cancel.cancelled().await;
+        }
+        w.stop().await;
     }
     Ok(report)
 }

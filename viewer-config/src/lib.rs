@@ -14,6 +14,7 @@
 //! * [`layout`]: entity paths and the blueprint (torque, contact, world, text log, status).
 //! * [`logger`]: `cpe-viewer log`, [`logger::run`].
 //! * [`demo`]: `cpe-viewer demo`, [`demo::run`]: sim → pty → bridge → estimator → logger.
+//! * [`web`]: `--web`, the Rerun web viewer served with a `Content-Security-Policy`.
 //! * [`blueprint_file`]: `cpe-viewer blueprint --out FILE.rbl`.
 //! * [`cli`]: the command line.
 
@@ -24,6 +25,7 @@ pub mod layout;
 pub mod logger;
 pub mod queue;
 pub mod sinks;
+pub mod web;
 pub mod writer;
 
 /// The rerun crate this logger is built on (for benches and tests that build streams).

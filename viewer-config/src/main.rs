@@ -27,8 +27,20 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
     let cancel = CancellationToken::new();
     match cli.command {
         Command::Log(args) => {
-            let opts = args.options()?;
+            let mut opts = args.options()?;
             cpe_runtime::app::cancel_on_signals(cancel.clone());
+            // The web viewer first: a busy port is an error before anything else starts.
+            let web = match args.web_options() {
+                Some(w) => {
+                    let viewer = cpe_viewer::web::WebViewer::start(&w)
+                        .await
+                        .context("--web")?;
+                    opts.connect.push(viewer.grpc_url());
+                    tracing::info!(grpc = %viewer.grpc_url(), "{}", viewer.invitation());
+                    Some(viewer)
+                }
+                None => None,
+            };
             // A client waits here for its router; Ctrl-C/SIGTERM still ends it.
             let Some(session) = args.zenoh().open_until_cancelled(&cancel).await? else {
                 return Ok(());
@@ -41,6 +53,9 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
                 files = ?report.files(),
                 "logger stopped"
             );
+            if let Some(web) = web {
+                web.stop().await;
+            }
         }
         Command::Blueprint(args) => {
             let n = cpe_viewer::blueprint_file::write(&args.out, &args.robots)?;
@@ -54,6 +69,7 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
                 save: args.save,
                 connect: args.connect,
                 seed: args.seed,
+                web: args.web_options(),
                 ..cpe_viewer::demo::DemoOptions::default()
             };
             cpe_viewer::demo::run(opts, cancel)

@@ -1,0 +1,182 @@
+//! The web viewer (`cpe-viewer demo --web`) in a real browser: Debian's chromium, headless,
+//! driven by playwright-core (`tests/browser/check.mjs`; `npm ci --prefix tests/browser`).
+//!
+//! The demo runs in-process (`cpe_viewer::demo::run`, the code behind `cpe-viewer demo --web`:
+//! sim → pty → bridge → estimator → logger → gRPC server, and the page beside it) on free
+//! loopback ports. The browser has its background networking off, resolves only loopback
+//! names, and aborts every request that is not to loopback; the script records them, and the
+//! requests the page's Content-Security-Policy refused before they left. The test asserts:
+//!
+//! * the bare page redirects to our gRPC stream and the viewer starts;
+//! * live data arrives: the viewer's own state (its `mbed_time` range) grows;
+//! * the contact plot is drawn: colored pixels of at least two series in its region of the
+//!   screenshot, and the region changes as the data comes in;
+//! * not one request left the page for another host: none to `tel.rerun.io` (the telemetry
+//!   compiled into rerun's Wasm), none to any other host (fonts, `app.rerun.io`).
+//!
+//! The screenshot is written to `$CPE_WEB_SCREENSHOT` if set (the README's
+//! `viewer-config/docs/web.png` is one), else into the test's temp dir.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use cpe_runtime::io::free_loopback_port;
+use cpe_tests::env::{is_root, require};
+use cpe_tests::net::workspace_root;
+use cpe_viewer::web::WebOptions;
+use tokio_util::sync::CancellationToken;
+
+/// How long the browser may take to load and start the 40 MB Wasm viewer and see live data
+/// (software rendering on a loaded 2-core machine).
+const BROWSER_TIMEOUT_S: u64 = 240;
+
+fn playwright_installed(dir: &std::path::Path) -> bool {
+    if dir.join("node_modules/playwright-core/package.json").exists() {
+        return true;
+    }
+    assert!(
+        !is_root(),
+        "playwright-core is not installed: run `PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci \
+         --prefix tests/browser` (.ci/run does)"
+    );
+    eprintln!("SKIPPED: tests/browser/node_modules is missing (npm ci --prefix tests/browser)");
+    false
+}
+
+fn hosts(report: &serde_json::Value, key: &str) -> Vec<String> {
+    report[key]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|h| h.as_str().map(str::to_owned))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
+    if !require(&["chromium", "node"], "chromium nodejs") {
+        return;
+    }
+    let browser_dir = workspace_root().join("tests/browser");
+    if !playwright_installed(&browser_dir) {
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let screenshot = std::env::var_os("CPE_WEB_SCREENSHOT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| tmp.path().join("web.png"));
+    let web = WebOptions {
+        web_port: free_loopback_port().expect("port"),
+        grpc_port: free_loopback_port().expect("port"),
+        ..WebOptions::default()
+    };
+    assert_eq!(web.bind_ip, "127.0.0.1", "loopback by default");
+    let opts = cpe_viewer::demo::DemoOptions {
+        scenario: Some("demo".into()),
+        save: tmp.path().join("demo.rrd"),
+        print: false,
+        // Half speed: the robot is still moving while the browser compiles the Wasm.
+        speed: 0.5,
+        web: Some(web.clone()),
+        ..cpe_viewer::demo::DemoOptions::default()
+    };
+    let cancel = CancellationToken::new();
+    let demo = tokio::spawn(cpe_viewer::demo::run(opts, cancel.clone()));
+
+    // The page is served before the pipeline starts.
+    let page = format!("http://127.0.0.1:{}/", web.web_port);
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while tokio::net::TcpStream::connect(("127.0.0.1", web.web_port))
+        .await
+        .is_err()
+    {
+        assert!(!demo.is_finished(), "the demo stopped: {:?}", demo.await);
+        assert!(
+            std::time::Instant::now() < deadline,
+            "nothing listens at {page}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+
+    let script = browser_dir.join("check.mjs");
+    let shot = screenshot.clone();
+    let output = tokio::task::spawn_blocking(move || {
+        std::process::Command::new("node")
+            .arg(&script)
+            .args(["--url", &page, "--timeout-s", &BROWSER_TIMEOUT_S.to_string()])
+            .arg("--screenshot")
+            .arg(&shot)
+            .output()
+    })
+    .await
+    .expect("join")
+    .expect("run node");
+    cancel.cancel();
+    let demo_report = tokio::time::timeout(Duration::from_secs(120), demo)
+        .await
+        .expect("the demo stops")
+        .expect("join")
+        .expect("the demo ran");
+
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    eprintln!("{stdout}");
+    eprintln!("{}", String::from_utf8_lossy(&output.stderr));
+    let report: serde_json::Value = serde_json::from_str(&stdout)
+        .unwrap_or_else(|e| panic!("check.mjs printed no report ({e}): {stdout}"));
+    assert!(
+        report["error"].is_null(),
+        "the browser check failed: {}",
+        report["error"]
+    );
+    assert!(output.status.success(), "check.mjs: {}", output.status);
+
+    // Nothing left the page for another host: the CSP refused it first.
+    let external = hosts(&report, "external_hosts");
+    assert!(
+        !external.iter().any(|h| h.ends_with("rerun.io")),
+        "requests to rerun's servers reached the network layer: {external:?}"
+    );
+    assert!(
+        external.is_empty(),
+        "requests to other hosts reached the network layer: {:#}",
+        report["external"]
+    );
+    eprintln!(
+        "refused by the page's CSP before they left: {:?}",
+        hosts(&report, "csp_blocked_hosts")
+    );
+
+    // The page opened our gRPC stream, and live data came in.
+    let final_url = report["final_url"].as_str().unwrap_or_default();
+    assert!(
+        final_url.contains(&format!(
+            "url=rerun%2Bhttp://127.0.0.1:{}/proxy",
+            web.grpc_port
+        )),
+        "{final_url}"
+    );
+    let first = report["live"]["first"]["max"].as_f64().expect("first range");
+    let later = report["live"]["later"]["max"].as_f64().expect("later range");
+    assert!(later > first, "mbed_time did not grow: {first} → {later}");
+
+    // The contact plot has series drawn in it (estimate, ±1σ, truth), and they move.
+    let contact = &report["contact"];
+    let colored = contact["colored_fraction"].as_f64().expect("colored");
+    let hue_bins = contact["hue_bins"].as_u64().expect("hues");
+    assert!(
+        colored > 0.002 && hue_bins >= 2,
+        "the contact plot's region shows no series: {contact}"
+    );
+    let change = report["contact_change"].as_f64().expect("change");
+    assert!(change > 0.0005, "the contact plot did not move: {change}");
+    let png = std::fs::read(&screenshot).expect("screenshot");
+    assert!(png.starts_with(b"\x89PNG"), "screenshot is a PNG");
+
+    assert!(
+        demo_report.samples > 1000,
+        "the estimator published {} samples",
+        demo_report.samples
+    );
+}
