@@ -31,7 +31,10 @@ use tokio_util::sync::CancellationToken;
 const BROWSER_TIMEOUT_S: u64 = 240;
 
 fn playwright_installed(dir: &std::path::Path) -> bool {
-    if dir.join("node_modules/playwright-core/package.json").exists() {
+    if dir
+        .join("node_modules/playwright-core/package.json")
+        .exists()
+    {
         return true;
     }
     assert!(
@@ -92,7 +95,10 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
         .await
         .is_err()
     {
-        assert!(!demo.is_finished(), "the demo stopped: {:?}", demo.await);
+        if demo.is_finished() {
+            let result = demo.await;
+            panic!("the demo stopped: {result:?}");
+        }
         assert!(
             std::time::Instant::now() < deadline,
             "nothing listens at {page}"
@@ -105,7 +111,12 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
     let output = tokio::task::spawn_blocking(move || {
         std::process::Command::new("node")
             .arg(&script)
-            .args(["--url", &page, "--timeout-s", &BROWSER_TIMEOUT_S.to_string()])
+            .args([
+                "--url",
+                &page,
+                "--timeout-s",
+                &BROWSER_TIMEOUT_S.to_string(),
+            ])
             .arg("--screenshot")
             .arg(&shot)
             .output()
@@ -157,8 +168,12 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
         )),
         "{final_url}"
     );
-    let first = report["live"]["first"]["max"].as_f64().expect("first range");
-    let later = report["live"]["later"]["max"].as_f64().expect("later range");
+    let first = report["live"]["first"]["max"]
+        .as_f64()
+        .expect("first range");
+    let later = report["live"]["later"]["max"]
+        .as_f64()
+        .expect("later range");
     assert!(later > first, "mbed_time did not grow: {first} → {later}");
 
     // The contact plot has series drawn in it (estimate, ±1σ, truth), and they move.

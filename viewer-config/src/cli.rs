@@ -63,6 +63,7 @@ pub struct LogArgs {
     /// layout, with nothing installed. Implies --serve (the page reads that gRPC server).
     #[arg(long)]
     pub web: bool,
+    /// Where the --web page listens.
     #[command(flatten)]
     pub web_flags: WebFlags,
     /// Keep 1 in N per-sample messages (torque, pose, contact, truth).
@@ -106,7 +107,12 @@ pub struct WebFlags {
     pub web_port: u16,
     /// Address of the --web page and of the gRPC server it reads. The default keeps both on
     /// this machine; 0.0.0.0 opens them to the lab.
-    #[arg(long, default_value = "127.0.0.1", value_name = "ADDR", requires = "web")]
+    #[arg(
+        long,
+        default_value = "127.0.0.1",
+        value_name = "ADDR",
+        requires = "web"
+    )]
     pub web_bind: String,
 }
 
@@ -133,8 +139,10 @@ impl LogArgs {
     /// server, which takes the place of `--serve`'s.
     pub fn web_options(&self) -> Option<WebOptions> {
         self.web.then(|| {
-            self.web_flags
-                .options(self.serve_port, self.serve_memory_mb.saturating_mul(1_000_000))
+            self.web_flags.options(
+                self.serve_port,
+                self.serve_memory_mb.saturating_mul(1_000_000),
+            )
         })
     }
 
@@ -244,6 +252,7 @@ pub struct DemoArgs {
     /// with nothing installed. After the scenario the page stays up until Ctrl-C.
     #[arg(long)]
     pub web: bool,
+    /// Where the --web page listens.
     #[command(flatten)]
     pub web_flags: WebFlags,
     /// Port of the gRPC server the --web page reads.
@@ -321,7 +330,14 @@ mod tests {
     #[test]
     fn web_serves_grpc_in_place_of_serve_and_binds_to_loopback_unless_told() {
         let cli = Cli::try_parse_from([
-            "cpe-viewer", "log", "--robot", "r1", "--web", "--serve", "--serve-port", "9000",
+            "cpe-viewer",
+            "log",
+            "--robot",
+            "r1",
+            "--web",
+            "--serve",
+            "--serve-port",
+            "9000",
         ])
         .expect("parse");
         let Command::Log(args) = cli.command else {
@@ -330,10 +346,19 @@ mod tests {
         let web = args.web_options().expect("--web");
         assert_eq!(web.bind_ip, "127.0.0.1");
         assert_eq!((web.web_port, web.grpc_port), (DEFAULT_WEB_PORT, 9000));
-        assert!(args.options().expect("options").serve.is_none(), "one gRPC server");
+        assert!(
+            args.options().expect("options").serve.is_none(),
+            "one gRPC server"
+        );
 
         let cli = Cli::try_parse_from([
-            "cpe-viewer", "demo", "--web", "--web-bind", "0.0.0.0", "--web-port", "8080",
+            "cpe-viewer",
+            "demo",
+            "--web",
+            "--web-bind",
+            "0.0.0.0",
+            "--web-port",
+            "8080",
         ])
         .expect("parse");
         let Command::Demo(args) = cli.command else {

@@ -94,8 +94,8 @@ impl Body {
     /// The bytes.
     pub fn bytes(&self) -> &[u8] {
         match self {
-            Body::Static(b) => b,
-            Body::Owned(b) => b,
+            Body::Static(b) => *b,
+            Body::Owned(b) => b.as_slice(),
         }
     }
 }
@@ -334,7 +334,9 @@ impl WebViewer {
 
         let http = tiny_http::Server::http(web_addr)
             .map_err(anyhow::Error::from_boxed)
-            .with_context(|| format!("cannot serve the web viewer on http://{web_addr} (--web-port)"))?;
+            .with_context(|| {
+                format!("cannot serve the web viewer on http://{web_addr} (--web-port)")
+            })?;
         let http = Arc::new(http);
 
         let server_options = re_grpc_server::ServerOptions {
@@ -350,11 +352,8 @@ impl WebViewer {
             format!("cannot serve gRPC for the web viewer on {grpc_addr} (--serve-port)")
         })?;
         let (grpc_stop, shutdown) = re_grpc_server::shutdown::shutdown();
-        let mut grpc_task = tokio::spawn(re_grpc_server::serve(
-            grpc_addr,
-            server_options,
-            shutdown,
-        ));
+        let mut grpc_task =
+            tokio::spawn(re_grpc_server::serve(grpc_addr, server_options, shutdown));
         // Ready once it accepts a connection (or failed if the task ended: a busy port).
         let probe = format!("{}:{}", local_host(ip), opts.grpc_port);
         let deadline = Instant::now() + GRPC_READY_TIMEOUT;
@@ -465,8 +464,12 @@ impl WebViewer {
         if let Some(task) = self.grpc_task.take() {
             match tokio::time::timeout(Duration::from_secs(5), task).await {
                 Ok(Ok(Ok(()))) => {}
-                Ok(Ok(Err(err))) => tracing::warn!(cause = %err, "the web viewer's gRPC server failed"),
-                Ok(Err(err)) => tracing::warn!(cause = %err, "the web viewer's gRPC server panicked"),
+                Ok(Ok(Err(err))) => {
+                    tracing::warn!(cause = %err, "the web viewer's gRPC server failed")
+                }
+                Ok(Err(err)) => {
+                    tracing::warn!(cause = %err, "the web viewer's gRPC server panicked")
+                }
                 Err(_) => tracing::warn!("the web viewer's gRPC server did not stop within 5 s"),
             }
         }
@@ -539,7 +542,10 @@ mod tests {
                 .map(str::trim)
                 .find(|d| d.starts_with("connect-src"))
                 .expect("connect-src");
-            assert_eq!(connect, "connect-src 'self' http://127.0.0.1:9876", "{path}");
+            assert_eq!(
+                connect, "connect-src 'self' http://127.0.0.1:9876",
+                "{path}"
+            );
             assert!(csp.contains("default-src 'self'"), "{path}: {csp}");
             assert!(!csp.contains('*'), "{path}: no wildcard in {csp}");
         }
@@ -591,11 +597,15 @@ mod tests {
         };
         let viewer = WebViewer::start(&opts).await.expect("start");
         assert!(!viewer.is_open_to_network());
-        assert_eq!(viewer.page_url(), format!("http://127.0.0.1:{}", opts.web_port));
+        assert_eq!(
+            viewer.page_url(),
+            format!("http://127.0.0.1:{}", opts.web_port)
+        );
         // A plain HTTP/1.0 request over a socket: the redirect, with the policy.
         let reply = tokio::task::spawn_blocking(move || {
             use std::io::{Read, Write};
-            let mut s = std::net::TcpStream::connect(("127.0.0.1", opts.web_port)).expect("connect");
+            let mut s =
+                std::net::TcpStream::connect(("127.0.0.1", opts.web_port)).expect("connect");
             s.write_all(b"GET / HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
                 .expect("write");
             let mut out = String::new();
@@ -604,16 +614,28 @@ mod tests {
         })
         .await
         .expect("join");
-        assert!(reply.starts_with("HTTP/1.0 302") || reply.starts_with("HTTP/1.1 302"), "{reply}");
+        assert!(
+            reply.starts_with("HTTP/1.0 302") || reply.starts_with("HTTP/1.1 302"),
+            "{reply}"
+        );
         assert!(reply.contains("Content-Security-Policy"), "{reply}");
 
-        let again = WebViewer::start(&opts).await.err().expect("the port is taken");
-        assert!(format!("{again:#}").contains(&opts.web_port.to_string()), "{again:#}");
+        let again = WebViewer::start(&opts)
+            .await
+            .err()
+            .expect("the port is taken");
+        assert!(
+            format!("{again:#}").contains(&opts.web_port.to_string()),
+            "{again:#}"
+        );
         let grpc_busy = WebOptions {
             web_port: port(2),
             ..opts.clone()
         };
-        let err = WebViewer::start(&grpc_busy).await.err().expect("the gRPC port is taken");
+        let err = WebViewer::start(&grpc_busy)
+            .await
+            .err()
+            .expect("the gRPC port is taken");
         assert!(format!("{err:#}").contains("gRPC"), "{err:#}");
         viewer.stop().await;
     }
