@@ -5,17 +5,20 @@ Usage:
   check_rrd.py FILE.rrd --robot r1 [--truth-tol-m 0.03] [--min-contact-rows N]
                [--require-blueprint] [--min-t-s T] [--require-truth] [--entities a,b,...]
 
-Prints one JSON line with what it found; exits 0 when every check passes, 1 when one fails,
+Prints one JSON line with what it found (`entity_paths`: every entity path of the recording;
+`timelines`, `entity_timelines`: the timelines of the recording and of each entity); exits 0 when every check passes, 1 when one fails,
 2 when rerun-sdk is missing (install: pip install -r tests/python/requirements.txt).
 The checks:
   * every required entity path exists in the recording store;
-  * (--require-truth) the last estimated contact position (/R/contact/from_left_m, first
-    value) is within --truth-tol-m of the last true position (/R/truth/from_left_m);
+  * (--require-truth) over the last second of the estimated contact series
+    (/R/contact/from_left_m, first value), its median is within --truth-tol-m of the median
+    true position (/R/truth/from_left_m) over the same second;
   * (--require-blueprint) the file holds a blueprint store with views in it;
   * (--min-t-s) the newest mbed_time in the file is at least T seconds.
 """
 import argparse
 import json
+import statistics
 import sys
 
 try:
@@ -50,6 +53,16 @@ def chunk_rows(chunk, timeline="mbed_time"):
     return out
 
 
+def chunk_timelines(chunk):
+    """Names of the timelines a chunk has (its index columns; row ids and components excluded)."""
+    out = []
+    for field in chunk.to_record_batch().schema:
+        meta = {k.decode(): v.decode() for k, v in (field.metadata or {}).items()}
+        if meta.get("rerun:kind") == "index":
+            out.append(field.name)
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("rrd")
@@ -77,11 +90,13 @@ def main():
         return 1
 
     entities = set()
+    entity_timelines = {}
     series = {}
     max_t = None
     for chunk in reader.stream(store=recordings[0]):
         path = chunk.entity_path
         entities.add(path)
+        entity_timelines.setdefault(path, set()).update(chunk_timelines(chunk))
         rows = chunk_rows(chunk)
         if rows:
             series.setdefault(path, []).extend(rows)
@@ -109,6 +124,9 @@ def main():
 
     result = {
         "entities": len(entities),
+        "entity_paths": sorted(entities),
+        "timelines": sorted(set().union(*entity_timelines.values()) if entity_timelines else []),
+        "entity_timelines": {p: sorted(t) for p, t in sorted(entity_timelines.items())},
         "recordings": len(recordings),
         "blueprints": len(blueprints),
         "max_mbed_time_s": max_t,
@@ -161,11 +179,16 @@ def check_contact(a, r, series, result, failures):
         elif not truth:
             failures.append(f"{r}: no truth rows")
         else:
-            # Compare the last estimate with the truth at (or just before) the same time.
+            # Compare the estimate with the truth over the last second of the estimated series,
+            # by their medians: at the instant a box separates, the simulator's true centre of
+            # pressure jumps to the box's corner, which no estimate can (or should) follow.
             t_last, v_last = est[-1]
-            before = [v for t, v in truth if t <= t_last + 1e-9]
-            true_x = (before[-1] if before else truth[0][1])[0]
-            est_x = v_last[0]
+            window = [v[0] for t, v in est if t_last - 1.0 < t <= t_last + 1e-9]
+            before = [v[0] for t, v in truth if t_last - 1.0 < t <= t_last + 1e-9]
+            if not before:
+                before = [v[0] for t, v in truth if t <= t_last + 1e-9][-1:] or [truth[0][1][0]]
+            true_x = statistics.median(before)
+            est_x = statistics.median(window)
             mine.update({"last_est_m": est_x, "truth_m": true_x, "error_m": est_x - true_x})
             if abs(est_x - true_x) > a.truth_tol_m:
                 failures.append(f"{r}: contact series ends at {est_x:.4f} m, truth {true_x:.4f} m (> {a.truth_tol_m} m)")
