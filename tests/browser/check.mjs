@@ -4,7 +4,8 @@
 // own when the page never comes up.
 //
 //   node check.mjs --url http://127.0.0.1:9090/ --screenshot out.png [--timeout-s 240]
-//                  [--chromium /usr/bin/chromium] [--live-s 3]
+//                  [--chromium /usr/bin/chromium] [--live-s 3] [--baseline-mbed-s S]
+//                  [--until-mbed-s S] [--viewport 1600x1000] [--wait-viewport 960x600]
 //
 // What it records:
 // - every request the page makes, at the network layer (page.route): those to loopback go on,
@@ -15,15 +16,24 @@
 //   they reached the network layer, listed in `csp_blocked`;
 // - the viewer's own state (the WebHandle that rerun's index.html creates and starts):
 //   the active recording and the range of its `mbed_time` timeline, polled until it grows
-//   (live data is arriving);
-// - a screenshot, and pixel statistics of the contact plot's region in it.
+//   (live data is arriving) and then until it reaches --baseline-mbed-s and --until-mbed-s;
+// - pixel statistics of the contact plot's region (and of a torque plot's) in a screenshot at
+//   --baseline-mbed-s (before the first contact: the baseline) and in two at --until-mbed-s
+//   (in contact), the last of which is saved.
 
-import { writeFileSync } from "node:fs";
 import { inflateSync } from "node:zlib";
 import { chromium } from "playwright-core";
 
 function parseArgs(argv) {
-  const out = { timeoutS: 240, chromium: "/usr/bin/chromium", liveS: 3 };
+  const out = {
+    timeoutS: 240,
+    chromium: "/usr/bin/chromium",
+    liveS: 3,
+    baselineMbedS: 0,
+    untilMbedS: 0,
+    viewport: "1600x1000",
+    waitViewport: "960x600",
+  };
   for (let i = 2; i < argv.length; i += 2) {
     const [k, v] = [argv[i], argv[i + 1]];
     if (v === undefined) throw new Error(`${k} needs a value`);
@@ -32,6 +42,10 @@ function parseArgs(argv) {
     else if (k === "--timeout-s") out.timeoutS = Number(v);
     else if (k === "--chromium") out.chromium = v;
     else if (k === "--live-s") out.liveS = Number(v);
+    else if (k === "--until-mbed-s") out.untilMbedS = Number(v);
+    else if (k === "--baseline-mbed-s") out.baselineMbedS = Number(v);
+    else if (k === "--viewport") out.viewport = v;
+    else if (k === "--wait-viewport") out.waitViewport = v;
     else throw new Error(`unknown flag ${k}`);
   }
   if (!out.url || !out.screenshot) throw new Error("--url and --screenshot are required");
@@ -128,14 +142,15 @@ function regionDiff(a, b, [fx0, fy0, fx1, fy1]) {
   return changed / ((x1 - x0) * (y1 - y0));
 }
 
-// The contact plot in the cpe layout (viewer-config/src/layout.rs) for one robot: the third of
-// the four time series of the left column (torque L, torque R, contact, force), which takes
-// 1.2/2.2 of the width. As fractions of the viewport, inside the viewer's top bar (≈ 3–4 % of
-// the height) and its time panel at the bottom (≈ 12 %), with a margin for the view's title
-// and axes.
-const CONTACT_REGION = [0.02, 0.47, 0.52, 0.63];
-// The torque plots above it, for comparison (also live series).
-const TORQUE_REGION = [0.02, 0.08, 0.52, 0.24];
+// The regions, as fractions of the full viewport (1600×1000), in the cpe layout of one robot
+// (viewer-config/src/layout.rs) with rerun's side panels hidden and its time panel collapsed
+// (see below): the left column (1.2/2.2 of the width) holds four equal time series views
+// (torque L, torque R, contact position, force) between the top bar (≈ 3 %) and the time bar
+// (≈ 3.5 %). Each region is the right part of a view's drawing area: the legend (whose colored
+// dots would count) and the axis labels sit at the view's left and bottom.
+const CONTACT_REGION = [0.12, 0.53, 0.53, 0.7];
+// The left wheel's torque view: its series are drawn from the first sample on.
+const TORQUE_REGION = [0.12, 0.06, 0.53, 0.23];
 
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
@@ -163,6 +178,7 @@ async function main() {
     error: null,
   };
 
+  const [waitW, waitH] = args.waitViewport.split("x").map(Number);
   const browser = await chromium.launch({
     executablePath: args.chromium,
     headless: true,
@@ -194,7 +210,7 @@ async function main() {
   let page = null;
   try {
     const context = await browser.newContext({
-      viewport: { width: 1600, height: 1000 },
+      viewport: { width: waitW, height: waitH },
       colorScheme: "dark",
       serviceWorkers: "block",
     });
@@ -263,46 +279,91 @@ async function main() {
     }
     report.app_started_s = elapsed();
 
-    // Live data: the recording's mbed_time range grows between two looks `liveS` apart.
-    let first = null;
+    // rerun's own side panels hidden and its time panel collapsed: the plots then fill the page
+    // in the blueprint's proportions alone, whatever the page's size (the regions below rely on
+    // it), and the smaller UI draws faster in software.
     for (;;) {
-      const st = await page.evaluate(() => {
-        const h = window.__cpe_handle;
-        if (h.has_panicked()) return { panicked: h.panic_message() };
-        const rec = h.get_active_recording_id();
-        if (!rec) return { rec: null };
-        const range = h.get_timeline_time_range(rec, "mbed_time");
-        return { rec, range: range ? { min: Number(range.min), max: Number(range.max) } : null };
-      });
-      if (st.panicked) {
-        report.panicked = st.panicked;
-        throw new Error(`the viewer panicked: ${st.panicked}`);
-      }
-      if (st.range && Number.isFinite(st.range.max)) {
-        if (!first) first = { ...st, at_s: elapsed() };
-        else if (st.range.max > first.range.max && elapsed() - first.at_s >= args.liveS) {
-          report.live = { recording: st.rec, first: first.range, later: st.range, seconds_apart: elapsed() - first.at_s };
-          break;
+      const err = await page.evaluate(() => {
+        try {
+          const h = window.__cpe_handle;
+          h.override_panel_state("blueprint", "hidden");
+          h.override_panel_state("selection", "hidden");
+          h.override_panel_state("time", "collapsed");
+          return null;
+        } catch (e) {
+          return String(e);
         }
-      }
-      if (Date.now() > deadline) {
-        report.live = { recording: st.rec ?? null, first: first?.range ?? null, later: st.range ?? null, growing: false };
-        throw new Error(`no live data on mbed_time within ${args.timeoutS} s`);
-      }
+      });
+      if (err === null) break;
+      if (Date.now() > deadline) throw new Error(`cannot set the viewer's panels: ${err}`);
       await sleep(500);
     }
 
-    // Two screenshots a moment apart: the contact plot has series in it, and it moves.
-    await sleep(1500);
-    const shotA = decodePng(await page.screenshot());
-    await sleep(2000);
-    const png = await page.screenshot({ path: args.screenshot });
-    const shotB = decodePng(png);
+    // The viewer's `mbed_time` range, polled until it reaches `untilS` (MBED seconds). The
+    // first call also checks that the data is live: the range grows between two looks at least
+    // `liveS` apart.
+    let first = null;
+    let lastProgress = 0;
+    const waitMbed = async (untilS) => {
+      for (;;) {
+        const st = await page.evaluate(() => {
+          const h = window.__cpe_handle;
+          if (h.has_panicked()) return { panicked: h.panic_message() };
+          const rec = h.get_active_recording_id();
+          if (!rec) return { rec: null };
+          const range = h.get_timeline_time_range(rec, "mbed_time");
+          return { rec, range: range ? { min: Number(range.min), max: Number(range.max) } : null };
+        });
+        if (st.panicked) {
+          report.panicked = st.panicked;
+          throw new Error(`the viewer panicked: ${st.panicked}`);
+        }
+        if (st.range && Number.isFinite(st.range.max)) {
+          if (Date.now() - lastProgress > 10000) {
+            lastProgress = Date.now();
+            const have = (st.range.max / 1e9).toFixed(2);
+            process.stderr.write(`check.mjs: ${elapsed().toFixed(0)} s: the viewer has mbed_time up to ${have} s\n`);
+          }
+          if (!first) first = { ...st, at_s: elapsed() };
+          else if (!report.live && st.range.max > first.range.max && elapsed() - first.at_s >= args.liveS)
+            report.live = { recording: st.rec, first: first.range, later: st.range, seconds_apart: elapsed() - first.at_s };
+          if (report.live && st.range.max >= untilS * 1e9) return st.range.max / 1e9;
+        }
+        if (Date.now() > deadline) {
+          report.live ??= { recording: st.rec ?? null, first: first?.range ?? null, later: st.range ?? null, growing: false };
+          throw new Error(`the viewer's mbed_time did not grow to ${untilS} s within ${args.timeoutS} s`);
+        }
+        await sleep(500);
+      }
+    };
+    // The software-rendered viewer takes in data faster in a small window: it waits in one and
+    // is enlarged for the screenshots (the regions above are fractions of the full one).
+    const [fullW, fullH] = args.viewport.split("x").map(Number);
+    const shoot = async (path) => {
+      await page.setViewportSize({ width: fullW, height: fullH });
+      await sleep(2500); // a few frames at the new size
+      const a = decodePng(await page.screenshot());
+      await sleep(2000);
+      const b = decodePng(await page.screenshot(path ? { path } : {}));
+      await page.setViewportSize({ width: waitW, height: waitH });
+      return { a, b };
+    };
+
+    // Before the first contact: the contact plot's region is the baseline (no series yet), the
+    // torque plots already have theirs.
+    if (args.baselineMbedS > 0) {
+      report.baseline_mbed_s = await waitMbed(args.baselineMbedS);
+      const { b } = await shoot(null);
+      report.contact_baseline = regionStats(b, CONTACT_REGION);
+      report.torque_baseline = regionStats(b, TORQUE_REGION);
+    }
+    // In contact: the contact plot has series in it, and it moves between two shots.
+    report.shot_mbed_s = await waitMbed(args.untilMbedS);
+    const { a: shotA, b: shotB } = await shoot(args.screenshot);
     report.contact = regionStats(shotB, CONTACT_REGION);
     report.torque = regionStats(shotB, TORQUE_REGION);
     report.contact_change = regionDiff(shotA, shotB, CONTACT_REGION);
     report.screenshot_size = [shotB.width, shotB.height];
-
   } catch (e) {
     report.error = String(e?.stack ?? e);
     exitCode = 1;

@@ -9,8 +9,9 @@
 //!
 //! * the bare page redirects to our gRPC stream and the viewer starts;
 //! * live data arrives: the viewer's own state (its `mbed_time` range) grows;
-//! * the contact plot is drawn: colored pixels of at least two series in its region of the
-//!   screenshot, and the region changes as the data comes in;
+//! * the contact plot is drawn: in its region of the screenshot, next to no colored pixels
+//!   before the scenario's first contact (the baseline, taken in the same run) and many, of at
+//!   least two series, in contact; and the region changes as the data comes in;
 //! * not one request left the page for another host: none to `tel.rerun.io` (the telemetry
 //!   compiled into rerun's Wasm), none to any other host (fonts, `app.rerun.io`).
 //!
@@ -28,7 +29,15 @@ use tokio_util::sync::CancellationToken;
 
 /// How long the browser may take to load and start the 40 MB Wasm viewer and see live data
 /// (software rendering on a loaded 2-core machine).
-const BROWSER_TIMEOUT_S: u64 = 240;
+const BROWSER_TIMEOUT_S: u64 = 420;
+
+/// The demo's default scenario: free motion first, then a long push.
+const SCENARIO: &str = "demo";
+
+/// The baseline screenshot is taken this long before the first contact, and the checked one this
+/// long after it, MBED seconds.
+const BEFORE_S: f64 = 2.0;
+const AFTER_S: f64 = 3.0;
 
 fn playwright_installed(dir: &std::path::Path) -> bool {
     if dir
@@ -70,6 +79,17 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
     let screenshot = std::env::var_os("CPE_WEB_SCREENSHOT")
         .map(PathBuf::from)
         .unwrap_or_else(|| tmp.path().join("web.png"));
+    // The scenario's first contact, on the MBED clock: the contact plot is empty before it.
+    let scenario = cpe_sim::scenario::Scenario::by_name(SCENARIO).expect("the demo scenario");
+    let onset_s = scenario
+        .objects
+        .iter()
+        .map(|o| o.contact_t_s)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        onset_s.is_finite() && onset_s > 3.0,
+        "{SCENARIO} has a contact late enough for a baseline: {onset_s}"
+    );
     let web = WebOptions {
         web_port: free_loopback_port().expect("port"),
         grpc_port: free_loopback_port().expect("port"),
@@ -77,7 +97,7 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
     };
     assert_eq!(web.bind_ip, "127.0.0.1", "loopback by default");
     let opts = cpe_viewer::demo::DemoOptions {
-        scenario: Some("demo".into()),
+        scenario: Some(SCENARIO.into()),
         save: tmp.path().join("demo.rrd"),
         print: false,
         // Half speed: the robot is still moving while the browser compiles the Wasm.
@@ -116,6 +136,10 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
                 &page,
                 "--timeout-s",
                 &BROWSER_TIMEOUT_S.to_string(),
+                "--baseline-mbed-s",
+                &(onset_s - BEFORE_S).to_string(),
+                "--until-mbed-s",
+                &(onset_s + AFTER_S).to_string(),
             ])
             .arg("--screenshot")
             .arg(&shot)
@@ -176,13 +200,36 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
         .expect("later range");
     assert!(later > first, "mbed_time did not grow: {first} → {later}");
 
-    // The contact plot has series drawn in it (estimate, ±1σ, truth), and they move.
-    let contact = &report["contact"];
-    let colored = contact["colored_fraction"].as_f64().expect("colored");
-    let hue_bins = contact["hue_bins"].as_u64().expect("hues");
+    // The contact plot: empty before the first contact (while the torque plot above it already
+    // shows its series, so the method sees series where there are some), then series drawn in
+    // it (estimate, ±1σ, truth), and they move.
+    let fraction = |key: &str| {
+        report[key]["colored_fraction"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key}: {}", report[key]))
+    };
+    let (before, torque_before) = (fraction("contact_baseline"), fraction("torque_baseline"));
+    let (after, torque_after) = (fraction("contact"), fraction("torque"));
+    eprintln!(
+        "colored pixels: contact plot {before:.4} before the contact, {after:.4} in it; torque \
+         plot {torque_before:.4} and {torque_after:.4}"
+    );
     assert!(
-        colored > 0.002 && hue_bins >= 2,
-        "the contact plot's region shows no series: {contact}"
+        torque_before > 0.002,
+        "the torque plot shows no series before the contact: {}",
+        report["torque_baseline"]
+    );
+    assert!(
+        after > 0.002 && after > 5.0 * before,
+        "the contact plot's region shows no series in contact: {} (before: {})",
+        report["contact"],
+        report["contact_baseline"]
+    );
+    let hue_bins = report["contact"]["hue_bins"].as_u64().expect("hues");
+    assert!(
+        hue_bins >= 2,
+        "one color only in the contact plot: {}",
+        report["contact"]
     );
     let change = report["contact_change"].as_f64().expect("change");
     assert!(change > 0.0005, "the contact plot did not move: {change}");

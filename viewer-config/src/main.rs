@@ -68,13 +68,14 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Demo(args) => {
             cpe_runtime::app::cancel_on_signals(cancel.clone());
+            let web = args.web_options();
             let opts = cpe_viewer::demo::DemoOptions {
                 seconds: args.seconds,
                 scenario: args.scenario,
                 save: args.save,
                 connect: args.connect,
                 seed: args.seed,
-                web: args.web_options(),
+                web,
                 ..cpe_viewer::demo::DemoOptions::default()
             };
             cpe_viewer::demo::run(opts, cancel)

@@ -94,7 +94,7 @@ impl Body {
     /// The bytes.
     pub fn bytes(&self) -> &[u8] {
         match self {
-            Body::Static(b) => *b,
+            Body::Static(b) => b,
             Body::Owned(b) => b.as_slice(),
         }
     }

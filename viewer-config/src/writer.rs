@@ -769,7 +769,7 @@ impl RerunWriter {
                 }
                 None => {}
             }
-            if was_sigma && !contact.is_some_and(|c| c.2.is_some()) {
+            if was_sigma && contact.is_none_or(|c| c.2.is_none()) {
                 rec.log(paths::contact_sigma(robot), &LineStrips2D::clear_fields())?;
                 n += 1;
             }
