@@ -68,7 +68,7 @@ fn hosts(report: &serde_json::Value, key: &str) -> Vec<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
-    if !require(&["chromium", "node"], "chromium nodejs") {
+    if !require(&["chromium", "node"], "chromium nodejs npm") {
         return;
     }
     let browser_dir = workspace_root().join("tests/browser");
