@@ -15,6 +15,7 @@
 //! * [`logger`]: `cpe-viewer log`, [`logger::run`].
 //! * [`offline`]: `cpe-viewer offline`, [`offline::run`]: a capture → estimator core → `.rrd`.
 //! * [`demo`]: `cpe-viewer demo`, [`demo::run`]: sim → pty → bridge → estimator → logger.
+//! * [`web`]: `--web`, the Rerun web viewer served with a `Content-Security-Policy`.
 //! * [`blueprint_file`]: `cpe-viewer blueprint --out FILE.rbl`.
 //! * [`cli`]: the command line.
 
@@ -26,6 +27,7 @@ pub mod logger;
 pub mod offline;
 pub mod queue;
 pub mod sinks;
+pub mod web;
 pub mod writer;
 
 /// The rerun crate this logger is built on (for benches and tests that build streams).
