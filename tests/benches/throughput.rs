@@ -3,8 +3,12 @@
 //! `cargo bench -p cpe-tests --bench throughput`. A capture is generated in memory before any
 //! timing (simulated scenarios re-encoded back to back with continuous counters, firmware text
 //! and all), then timed through: the parser alone (the baseline), and parser + `Estimator::step`
-//! for every pipeline. Each figure is the best of several passes. The final line is JSON with
-//! `samples_per_s` (the default pipeline's) and the per-pipeline figures.
+//! for every pipeline. Each figure is the best of several passes. Where valgrind is installed,
+//! the bench then runs itself under `valgrind --tool=callgrind` on a 100 k-sample capture and
+//! counts the instructions per sample of parse + estimate (collected inside
+//! `parse_and_estimate` only), a figure that does not depend on the machine's load. The final
+//! line is JSON with `samples_per_s` (the default pipeline's), the per-pipeline figures and
+//! `instructions_per_sample`.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -18,7 +22,14 @@ const TARGET_SAMPLES: usize = 2_000_000;
 const PASSES: usize = 5;
 const CHUNK_BYTES: usize = 64 << 10;
 
-fn build_capture() -> anyhow::Result<(cpe_protocol::config::RobotConfig, Vec<u8>, usize)> {
+/// Samples of the capture that callgrind counts over.
+const COUNT_SAMPLES: usize = 100_000;
+/// The environment variable that makes the bench the counted child (its value: a pipeline).
+const COUNT_ENV: &str = "CPE_THROUGHPUT_CALLGRIND";
+
+fn build_capture(
+    target_samples: usize,
+) -> anyhow::Result<(cpe_protocol::config::RobotConfig, Vec<u8>, usize)> {
     let mut cfg = None;
     let mut base: Vec<Sample> = Vec::new();
     for name in [
@@ -33,7 +44,7 @@ fn build_capture() -> anyhow::Result<(cpe_protocol::config::RobotConfig, Vec<u8>
         base.extend(s);
     }
     let cfg = cfg.ok_or_else(|| anyhow::anyhow!("no scenario"))?;
-    let mut bytes = Vec::with_capacity(TARGET_SAMPLES * 64);
+    let mut bytes = Vec::with_capacity(target_samples * 64);
     let (mut seq, mut t_us, mut enc_l, mut enc_r) = (0u32, 0u32, 0i32, 0i32);
     let mut prev: Option<Sample> = None;
     let mut n = 0usize;
@@ -67,7 +78,7 @@ fn build_capture() -> anyhow::Result<(cpe_protocol::config::RobotConfig, Vec<u8>
             if n.is_multiple_of(5000) {
                 bytes.extend_from_slice(b"dbg: ctrl loop ok\r\n");
             }
-            if n >= TARGET_SAMPLES {
+            if n >= target_samples {
                 break 'outer;
             }
         }
@@ -88,6 +99,7 @@ fn best_rate(mut f: impl FnMut() -> u64) -> (f64, u64) {
     (best, count)
 }
 
+#[inline(never)]
 fn parse_only(bytes: &[u8]) -> u64 {
     let mut dec = LineDecoder::new();
     let mut n = 0u64;
@@ -103,6 +115,7 @@ fn parse_only(bytes: &[u8]) -> u64 {
     n
 }
 
+#[inline(never)]
 fn parse_and_estimate(bytes: &[u8], est: &mut Estimator) -> u64 {
     let mut dec = LineDecoder::new();
     let mut n = 0u64;
@@ -125,8 +138,70 @@ fn estimate_only(samples: &[Sample], est: &mut Estimator) -> u64 {
     samples.len() as u64
 }
 
+/// Under callgrind: parse + estimate once over a small capture with `pipeline`.
+fn counted_child(pipeline: &str) -> anyhow::Result<()> {
+    if pipeline == "parse-only" {
+        let (_, bytes, n) = build_capture(COUNT_SAMPLES)?;
+        anyhow::ensure!(parse_only(&bytes) as usize == n, "parser lost samples");
+        println!("{n}");
+        return Ok(());
+    }
+    let p = PipelineKind::ALL
+        .iter()
+        .copied()
+        .find(|p| p.name() == pipeline)
+        .ok_or_else(|| anyhow::anyhow!("{COUNT_ENV}: no pipeline {pipeline:?}"))?;
+    let (cfg, bytes, n) = build_capture(COUNT_SAMPLES)?;
+    let count = parse_and_estimate(&bytes, &mut Estimator::new(&cfg, p));
+    anyhow::ensure!(count as usize == n, "parser lost samples");
+    println!("{n}");
+    Ok(())
+}
+
+/// Instructions per sample of parse + estimate with `pipeline` (`parse-only`: the parser
+/// alone), by callgrind; `None` (with a message) where valgrind is not installed.
+fn instructions_per_sample(pipeline: &str) -> anyhow::Result<Option<f64>> {
+    let exe = std::env::current_exe()?;
+    let out = match std::process::Command::new("valgrind")
+        .args([
+            "--tool=callgrind",
+            "--callgrind-out-file=/dev/null",
+            if pipeline == "parse-only" {
+                "--toggle-collect=*parse_only*"
+            } else {
+                "--toggle-collect=*parse_and_estimate*"
+            },
+        ])
+        .arg(&exe)
+        .env(COUNT_ENV, pipeline)
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            println!("valgrind is not installed: no instruction count (apt-get install valgrind)");
+            return Ok(None);
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    anyhow::ensure!(out.status.success(), "callgrind run failed: {stderr}");
+    let n: f64 = String::from_utf8_lossy(&out.stdout).trim().parse()?;
+    let collected = stderr
+        .lines()
+        .find_map(|l| {
+            l.split_once("Collected :")
+                .map(|(_, v)| v.trim().to_owned())
+        })
+        .ok_or_else(|| anyhow::anyhow!("no 'Collected' line from callgrind: {stderr}"))?;
+    let instructions: f64 = collected.parse()?;
+    Ok(Some(instructions / n))
+}
+
 fn main() -> anyhow::Result<()> {
-    let (cfg, bytes, n) = build_capture()?;
+    if let Ok(p) = std::env::var(COUNT_ENV) {
+        return counted_child(&p);
+    }
+    let (cfg, bytes, n) = build_capture(TARGET_SAMPLES)?;
     let mut samples = Vec::with_capacity(n);
     let mut dec = LineDecoder::new();
     dec.extend(&bytes);
@@ -180,12 +255,23 @@ fn main() -> anyhow::Result<()> {
             "FAIL"
         }
     );
+    let mut instructions = serde_json::Map::new();
+    let names = std::iter::once("parse-only").chain(PipelineKind::ALL.iter().map(|p| p.name()));
+    for name in names {
+        if let Some(i) = instructions_per_sample(name)? {
+            println!(
+                "{name:<10} {i:.0} instructions per sample (callgrind, {COUNT_SAMPLES} samples)"
+            );
+            instructions.insert(name.into(), json!(i));
+        }
+    }
     println!(
         "{}",
         json!({
             "bench": "throughput", "samples": n, "default_pipeline": PipelineKind::DEFAULT.name(),
             "samples_per_s": default_rate, "parse_only_samples_per_s": parse_rate,
             "pipelines": per, "target_samples_per_s": target, "pass": default_rate >= target,
+            "instructions_per_sample": instructions,
         })
     );
     Ok(())
