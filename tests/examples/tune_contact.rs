@@ -4,7 +4,8 @@
 //! and the pooled figures.
 //!
 //! `cargo run --release -p cpe-tests --example tune_contact -- contact_slide_rw_m2_s=1e-4`
-//! (`CPE_TUNE_SEEDS=1,2,3` picks the seeds, default `1,2`; they must lie in `TUNING_SEEDS`).
+//! (`CPE_TUNE_SEEDS=1,2,3` picks the seeds, default `1,2`; they must lie in `TUNING_SEEDS`;
+//! `CPE_TUNE_PIPELINE=coupled` tunes another pipeline than the default).
 
 use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
@@ -29,6 +30,14 @@ fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
 }
 
 fn main() {
+    let pipeline = match std::env::var("CPE_TUNE_PIPELINE") {
+        Ok(name) => PipelineKind::ALL
+            .iter()
+            .copied()
+            .find(|p| p.name() == name)
+            .unwrap_or_else(|| panic!("CPE_TUNE_PIPELINE: no pipeline {name:?}")),
+        Err(_) => PipelineKind::DEFAULT,
+    };
     let settings: Vec<(String, f64)> = std::env::args()
         .skip(1)
         .map(|a| {
@@ -49,7 +58,7 @@ fn main() {
     for e in REGISTRY.iter().filter(|e| e.set == ScenarioSet::Tuning) {
         let mut runs = Vec::new();
         for &seed in &seeds {
-            let run = run_pipelines(e.name, seed, &[PipelineKind::DEFAULT], |c| {
+            let run = run_pipelines(e.name, seed, &[pipeline], |c| {
                 apply(c, &settings)
             })
             .expect("run");
