@@ -961,27 +961,14 @@ pub fn calibrate(
         w.torque_constant_nm_per_a =
             push(keys[0], w.torque_constant_nm_per_a, kt_j, kt_std, !free[E]);
         w.current_offset_ma = push(keys[1], w.current_offset_ma, off_ma, off_std, false);
-        w.inertia_kg_m2 = push(
-            keys[2],
-            w.inertia_kg_m2,
-            theta[wheel_param(j, JW)],
-            s.std[wheel_param(j, JW)],
-            false,
-        );
-        w.coulomb_nm = push(
-            keys[3],
-            w.coulomb_nm,
-            theta[wheel_param(j, FC)],
-            s.std[wheel_param(j, FC)],
-            false,
-        );
-        w.viscous_nm_s = push(
-            keys[4],
-            w.viscous_nm_s,
-            theta[wheel_param(j, BV)],
-            s.std[wheel_param(j, BV)],
-            false,
-        );
+        for (key, field, what) in [
+            (keys[2], &mut w.inertia_kg_m2, JW),
+            (keys[3], &mut w.coulomb_nm, FC),
+            (keys[4], &mut w.viscous_nm_s, BV),
+        ] {
+            let i = wheel_param(j, what);
+            *field = push(key, *field, theta[i], s.std[i], false);
+        }
         w.gear_loss_fraction = push(
             keys[5],
             w.gear_loss_fraction,

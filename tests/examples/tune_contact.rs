@@ -58,10 +58,8 @@ fn main() {
     for e in REGISTRY.iter().filter(|e| e.set == ScenarioSet::Tuning) {
         let mut runs = Vec::new();
         for &seed in &seeds {
-            let run = run_pipelines(e.name, seed, &[pipeline], |c| {
-                apply(c, &settings)
-            })
-            .expect("run");
+            let run =
+                run_pipelines(e.name, seed, &[pipeline], |c| apply(c, &settings)).expect("run");
             if std::env::var("CPE_TRACE").ok().as_deref() == Some(e.name) && seed == seeds[0] {
                 for r in run[0].rows.iter().step_by(250) {
                     println!(

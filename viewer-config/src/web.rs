@@ -409,25 +409,22 @@ impl WebViewer {
     /// The page's address from this machine (`http://127.0.0.1:9090` when bound to loopback or
     /// to every address).
     pub fn page_url(&self) -> String {
-        let host = self
-            .opts
+        format!("http://{}:{}", self.host(), self.opts.web_port)
+    }
+
+    /// The host this machine reaches the listeners on.
+    fn host(&self) -> String {
+        self.opts
             .bind_ip
             .parse()
             .map(local_host)
-            .unwrap_or_else(|_| self.opts.bind_ip.clone());
-        format!("http://{host}:{}", self.opts.web_port)
+            .unwrap_or_else(|_| self.opts.bind_ip.clone())
     }
 
     /// The gRPC URL the logger writes to (`rerun+http://127.0.0.1:9876/proxy`); native viewers
     /// can `rerun --connect` it too.
     pub fn grpc_url(&self) -> String {
-        let host = self
-            .opts
-            .bind_ip
-            .parse()
-            .map(local_host)
-            .unwrap_or_else(|_| self.opts.bind_ip.clone());
-        format!("rerun+http://{host}:{}/proxy", self.opts.grpc_port)
+        format!("rerun+http://{}:{}/proxy", self.host(), self.opts.grpc_port)
     }
 
     /// One line for the console: where to point a browser.
