@@ -262,9 +262,17 @@ async fn join(thread: std::thread::JoinHandle<()>) -> anyhow::Result<()> {
 struct Recorder {
     path: PathBuf,
     file: File,
+    /// Bytes in the file: everything written completely.
+    len: u64,
     partial: Vec<u8>,
-    failed: bool,
+    /// When the last write failed, while the file cannot be written.
+    failed_at: Option<Instant>,
+    /// Bytes lost to failed writes.
+    not_recorded: u64,
 }
+
+/// After a failed write, the record file is tried again this long later.
+const RECORD_RETRY: Duration = Duration::from_secs(5);
 
 /// A partial line longer than this is written out as is (garbage without newlines).
 const RECORD_PARTIAL_MAX: usize = 4096;
@@ -276,11 +284,17 @@ impl Recorder {
             .append(true)
             .open(path)
             .with_context(|| format!("cannot open record file {}", path.display()))?;
+        let len = file
+            .metadata()
+            .with_context(|| format!("cannot read the length of {}", path.display()))?
+            .len();
         Ok(Self {
             path: path.to_owned(),
             file,
+            len,
             partial: Vec::new(),
-            failed: false,
+            failed_at: None,
+            not_recorded: 0,
         })
     }
 
@@ -301,15 +315,37 @@ impl Recorder {
     }
 
     fn append(&mut self, chunk: &[u8]) {
+        if let Some(at) = self.failed_at {
+            // A full disk: retry now and then, not with every line (a disk with a few bytes
+            // free would otherwise take a line, refuse the next, and so on).
+            if at.elapsed() < RECORD_RETRY {
+                self.not_recorded += chunk.len() as u64;
+                return;
+            }
+        }
         // `File` is unbuffered: write_all hands the bytes to the kernel, so a crash of this
         // process cannot lose them.
         match self.file.write_all(chunk) {
-            Ok(()) => self.failed = false,
-            Err(e) if !self.failed => {
-                self.failed = true;
-                tracing::error!(file = %self.path.display(), cause = %e, "cannot append to the record file");
+            Ok(()) => {
+                if self.failed_at.take().is_some() {
+                    tracing::info!(file = %self.path.display(), not_recorded_bytes = self.not_recorded,
+                        "recording again");
+                }
+                self.len += chunk.len() as u64;
             }
-            Err(_) => {}
+            Err(e) => {
+                // A full disk can take part of the chunk: cut the file back to its last
+                // complete line, so what was recorded stays a clean capture.
+                let cut = self.file.set_len(self.len);
+                self.not_recorded += chunk.len() as u64;
+                if self.failed_at.is_none() {
+                    tracing::error!(file = %self.path.display(), cause = %e, kept_bytes = self.len,
+                        cut_back = cut.is_ok(),
+                        "cannot append to the record file (disk full?): its lines so far are kept; \
+                         the bridge goes on publishing, and retries the file every 5 s");
+                }
+                self.failed_at = Some(Instant::now());
+            }
         }
     }
 
