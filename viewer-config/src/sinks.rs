@@ -127,6 +127,11 @@ pub struct SinkReport {
     pub queue: QueueStats,
     /// The worker did not end in time and was left behind (an unreachable viewer).
     pub abandoned: bool,
+    /// Why the file could not be written any more (a full disk), if it could not: the file
+    /// ends at its last write and has no footer.
+    pub failed: Option<String>,
+    /// Events that arrived after the file failed (not written).
+    pub discarded: u64,
 }
 
 /// A running sink worker.
@@ -406,8 +411,19 @@ fn worker_loop(
     let mut last_sync = Instant::now();
     let mut buf: Vec<Arc<Event>> = Vec::with_capacity(DRAIN_BATCH);
     let mut known_robots = cfg.robots.clone();
+    let mut failed: Option<String> = None;
+    let mut discarded = 0u64;
     loop {
         let alive = queue.pop_batch(&mut buf, DRAIN_BATCH, FLUSH_PERIOD);
+        if failed.is_some() {
+            // The file is gone: the events are only counted.
+            discarded += buf.len() as u64;
+            buf.clear();
+            if !alive {
+                break;
+            }
+            continue;
+        }
         for ev in buf.drain(..) {
             writer.handle(&ev);
         }
@@ -422,10 +438,21 @@ fn worker_loop(
             writer.flush_series();
             last_flush = Instant::now();
         }
-        if is_file && last_sync.elapsed() >= FILE_SYNC_PERIOD {
+        if is_file && failed.is_none() && last_sync.elapsed() >= FILE_SYNC_PERIOD {
             writer.flush_series();
             if let Err(err) = writer.stream().flush_with_timeout(Duration::from_secs(5)) {
-                tracing::warn!(cause = %err, "flushing the recording file failed");
+                // Rerun's file writer stops at the first failed write (a full disk): the file
+                // keeps what was written before. Say so once and stop feeding it; the logger
+                // (its status, the other sinks) goes on.
+                let file = files
+                    .last()
+                    .map(|f| f.display().to_string())
+                    .unwrap_or_default();
+                tracing::error!(file, cause = %err, kept_bytes = files.last().map(|f| file_len(f)),
+                    "cannot write the recording any more (disk full?): it ends here and stays \
+                     readable up to its last write; the logger goes on without it");
+                failed = Some(format!("{file}: {err}"));
+                continue;
             }
             last_sync = Instant::now();
             if let (Some(base), Some(current)) = (&base, files.last()) {
@@ -455,14 +482,16 @@ fn worker_loop(
             break;
         }
     }
-    writer.flush_series();
     let timeout = if is_file {
         Duration::from_secs(30)
     } else {
         Duration::from_secs(3)
     };
-    if let Err(err) = writer.stream().flush_with_timeout(timeout) {
-        tracing::warn!(sink = if is_file { "file" } else { "remote" }, cause = %err, "final flush incomplete");
+    if failed.is_none() {
+        writer.flush_series();
+        if let Err(err) = writer.stream().flush_with_timeout(timeout) {
+            tracing::warn!(sink = if is_file { "file" } else { "remote" }, cause = %err, "final flush incomplete");
+        }
     }
     let stats = writer.stats();
     drop(writer); // closes the stream: the file gets its footer
@@ -476,6 +505,8 @@ fn worker_loop(
         files,
         writer: stats,
         queue: queue.stats(),
+        failed,
+        discarded,
     }
 }
 
