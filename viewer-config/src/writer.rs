@@ -222,6 +222,20 @@ impl BridgeClock {
         self.ring[seq as usize % Self::RING] = Some((seq, rx_unix_ns.min(i64::MAX as u64) as i64));
     }
 
+    /// The receive time of the raw sample with this wire seq (low 32 bits), if remembered.
+    fn exact(&self, seq: u64) -> Option<i64> {
+        let wire_seq = seq as u32;
+        match self
+            .ring
+            .get(wire_seq as usize % Self::RING)
+            .copied()
+            .flatten()
+        {
+            Some((s, rx)) if s == wire_seq => Some(rx),
+            _ => None,
+        }
+    }
+
     /// The bridge time of the row with this seq: the raw sample's receive time, or (raw not
     /// seen, as after an MBED reset, where the unwrapped seq no longer follows the wire seq)
     /// the last match moved on by the MBED time since. `None` before any raw sample matched.
@@ -243,6 +257,48 @@ impl BridgeClock {
     }
 }
 
+/// The MBED time of one robot's estimates across estimator restarts. A restarted estimator
+/// counts its time from 0 again (its first sample); placed as is, its rows would be drawn over
+/// the first run's. Once the time jumps back by more than [`EstimateClock::RESTART_S`], the
+/// new run is moved on to follow the old one by the time that passed between them: the
+/// bridge's receive times of both samples, or 1 ms per seq without them. The outage is then
+/// a gap on the MBED timeline.
+#[derive(Debug, Default)]
+struct EstimateClock {
+    offset_s: f64,
+    /// The newest estimate placed: `(seq, placed t_s, bridge receive time)`.
+    last: Option<(u64, f64, Option<i64>)>,
+}
+
+impl EstimateClock {
+    /// A time going back more than this is a restarted estimator (its own clock never does).
+    const RESTART_S: f64 = 0.5;
+
+    fn place(&mut self, seq: u64, t_s: f64, bridge_ns: Option<i64>) -> f64 {
+        let mut placed = t_s + self.offset_s;
+        if let Some((last_seq, last_t, last_bridge)) = self.last {
+            if placed < last_t - Self::RESTART_S {
+                let passed_s = match (bridge_ns, last_bridge) {
+                    (Some(now), Some(then)) if now > then => (now - then) as f64 * 1e-9,
+                    _ if seq > last_seq => (seq - last_seq) as f64 * 1e-3,
+                    _ => 1e-3,
+                };
+                self.offset_s = last_t + passed_s - t_s;
+                placed = t_s + self.offset_s;
+            }
+        }
+        if self.last.is_none_or(|(_, last_t, _)| placed >= last_t) {
+            self.last = Some((seq, placed, bridge_ns));
+        }
+        placed
+    }
+}
+
+/// Contact estimates further apart than this (MBED time, s) are a gap in the estimates (the
+/// estimator was down): the contact lines are broken there. Well above the spacing of a
+/// decimated stream (`--decimate-contact 100` at 1 kHz is 0.1 s).
+pub const ESTIMATE_GAP_S: f64 = 0.25;
+
 #[derive(Debug)]
 struct RobotState {
     torque_l: Series,
@@ -258,6 +314,8 @@ struct RobotState {
     last_world_t_s: f64,
     last_traj_t_s: f64,
     last_contact: Option<ContactMsg>,
+    /// Where the last contact row was placed on the MBED timeline.
+    last_contact_t_s: Option<f64>,
     last_truth: Option<TruthMsg>,
     contact_drawn: bool,
     truth_drawn: bool,
@@ -270,6 +328,7 @@ struct RobotState {
     /// A truth message arrived (its series' styling is logged).
     truth_seen: bool,
     bridge: BridgeClock,
+    estimate_clock: EstimateClock,
     /// The ±1σ segment is on screen (cleared when the contact or its σ goes away).
     sigma_drawn: bool,
 }
@@ -290,6 +349,7 @@ impl RobotState {
             last_world_t_s: f64::NEG_INFINITY,
             last_traj_t_s: f64::NEG_INFINITY,
             last_contact: None,
+            last_contact_t_s: None,
             last_truth: None,
             contact_drawn: false,
             truth_drawn: false,
@@ -298,6 +358,7 @@ impl RobotState {
             truth_open: false,
             truth_seen: false,
             bridge: BridgeClock::new(),
+            estimate_clock: EstimateClock::default(),
             sigma_drawn: false,
         }
     }
@@ -571,7 +632,12 @@ impl RerunWriter {
     }
 
     fn times(&mut self, robot: &Arc<str>, seq: u64, t_s: f64, rx_ns: i64, stream: Stream) -> Times {
-        let bridge_ns = self.robot_state(robot).bridge.at(seq, t_s, stream);
+        let st = self.robot_state(robot);
+        let t_s = match stream {
+            Stream::Estimate => st.estimate_clock.place(seq, t_s, st.bridge.exact(seq)),
+            Stream::Truth => t_s,
+        };
+        let bridge_ns = st.bridge.at(seq, t_s, stream);
         Times {
             t_s,
             rx_ns,
@@ -605,6 +671,27 @@ impl RerunWriter {
     ) -> Result<usize, RecordingStreamError> {
         let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Estimate);
         let mut n = 0;
+        let silent = self
+            .robot_state(robot)
+            .last_contact_t_s
+            .is_some_and(|last| t.t_s - last > ESTIMATE_GAP_S);
+        self.robot_state(robot).last_contact_t_s = Some(t.t_s);
+        if silent {
+            // The estimator was silent (killed, restarted, cut off): a NaN row just before this
+            // one ends every contact line, so the plots show the gap instead of a straight
+            // line across it.
+            let brk = Times {
+                t_s: t.t_s - 1e-6,
+                rx_ns: t.rx_ns.saturating_sub(1),
+                bridge_ns: t.bridge_ns.map(|b| b.saturating_sub(1)),
+            };
+            if self.robot_state(robot).contact_open {
+                n += self.push_row(robot, |s| &mut s.contact_pos, brk, &[f64::NAN; 3])?;
+                self.robot_state(robot).contact_open = false;
+            }
+            n += self.push_row(robot, |s| &mut s.contact_force, brk, &[f64::NAN])?;
+            n += self.push_row(robot, |s| &mut s.contact_state, brk, &[f64::NAN])?;
+        }
         let open = self.robot_state(robot).contact_open;
         if let (true, Some(x)) = (m.in_contact, m.from_left_m) {
             let s = m.std_m.unwrap_or(0.0);
@@ -980,6 +1067,36 @@ mod tests {
         let last_t = 0.999;
         let after = c.at((1 << 33) + 100_000, last_t + 0.5, Stream::Estimate);
         assert_eq!(after, Some((t0 + 2499 * 1_000_000 + 500_000_000) as i64));
+    }
+
+    #[test]
+    fn estimate_clock_moves_a_restarted_estimator_past_its_outage() {
+        let mut c = EstimateClock::default();
+        let ns = |s: f64| Some((1e18 + s * 1e9) as i64);
+        // The first run: seq 100.., t_s from 0, 1 ms apart.
+        for k in 0..3000u64 {
+            let t = k as f64 * 1e-3;
+            assert_eq!(
+                c.place(100 + k, t, ns(t)),
+                t,
+                "the first run is placed as is"
+            );
+        }
+        // Killed after 2.999 s; restarted 2 s later: seq 5100.., t_s from 0 again.
+        let placed = c.place(5100, 0.0, ns(5.0));
+        assert!(
+            (placed - 5.0).abs() < 1e-6,
+            "placed after the outage: {placed}"
+        );
+        let next = c.place(5101, 1e-3, ns(5.001));
+        assert!((next - 5.001).abs() < 1e-6, "{next}");
+        // Without the bridge's clock: 1 ms per seq.
+        let mut c = EstimateClock::default();
+        c.place(10, 4.0, None);
+        let placed = c.place(2010, 0.0, None);
+        assert!((placed - 6.0).abs() < 1e-9, "{placed}");
+        // Small reorderings between streams are not restarts.
+        assert!((c.place(2009, -1e-3, None) - 5.999).abs() < 1e-9);
     }
 
     #[test]
