@@ -316,10 +316,7 @@ impl Rows {
         };
         for k in 0..n {
             let (r, l) = (2 * k + R, 2 * k + L);
-            let mut a = [0.0; NP];
-            for i in 0..NP {
-                a[i] = w.a[l][i] - w.a[r][i];
-            }
+            let a: [f64; NP] = std::array::from_fn(|i| w.a[l][i] - w.a[r][i]);
             d.a.push(a);
             d.y.push(w.y[l] - w.y[r]);
         }
@@ -437,12 +434,12 @@ fn motion(rec: &Recorder, inv_eps: [f64; 2]) -> Motion {
                 d.int_i[j] = window_integral(&ci, k0, k1, j);
                 d.int_s[j] = window_integral(&cs, k0, k1, j);
             }
-            for k in k0..k1 {
+            for (k, wk) in w.iter().enumerate().take(k1).skip(k0) {
                 let dt = seg.t_s[k + 1] - seg.t_s[k];
                 for j in [R, L] {
-                    if w[k][j] > DIRECTION_SPEED_RAD_S {
+                    if wk[j] > DIRECTION_SPEED_RAD_S {
                         m.forward_s[j] += dt;
-                    } else if w[k][j] < -DIRECTION_SPEED_RAD_S {
+                    } else if wk[j] < -DIRECTION_SPEED_RAD_S {
                         m.backward_s[j] += dt;
                     }
                 }
