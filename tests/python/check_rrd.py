@@ -4,6 +4,7 @@
 Usage:
   check_rrd.py FILE.rrd --robot r1 [--truth-tol-m 0.03] [--min-contact-rows N]
                [--require-blueprint] [--min-t-s T] [--require-truth] [--entities a,b,...]
+               [--gaps-over S]
 
 Prints one JSON line with what it found (`entity_paths`: every entity path of the recording;
 `timelines`, `entity_timelines`: the timelines of the recording and of each entity); exits 0 when every check passes, 1 when one fails,
@@ -15,6 +16,8 @@ The checks:
     true position (/R/truth/from_left_m) over the same second;
   * (--require-blueprint) the file holds a blueprint store with views in it;
   * (--min-t-s) the newest mbed_time in the file is at least T seconds.
+With --gaps-over S it also reports (no check) the gaps longer than S in each robot's
+contact/force_n and truth/force_n series, each with whether a NaN row breaks the line there.
 """
 import argparse
 import json
@@ -30,6 +33,14 @@ except ImportError as e:  # pragma: no cover
     sys.exit(2)
 
 
+def time_values(col):
+    """A time column as Python values; durations as integer nanoseconds (to_pylist would make
+    timedeltas, which cannot hold a time that is not a whole microsecond)."""
+    if pa.types.is_duration(col.type):
+        return col.cast(pa.int64()).to_pylist()
+    return col.to_pylist()
+
+
 def chunk_rows(chunk, timeline="mbed_time"):
     """(times_s, values) pairs of a Scalars chunk: values = list of floats per row."""
     rb = chunk.to_record_batch()
@@ -38,7 +49,7 @@ def chunk_rows(chunk, timeline="mbed_time"):
     scol = next((n for n in names if n.endswith(":scalars")), None)
     if scol is None:
         return []
-    times = rb.column(tcol).to_pylist() if tcol else [None] * rb.num_rows
+    times = time_values(rb.column(tcol)) if tcol else [None] * rb.num_rows
     vals = rb.column(scol).to_pylist()
     out = []
     for t, v in zip(times, vals):
@@ -51,6 +62,33 @@ def chunk_rows(chunk, timeline="mbed_time"):
             t = float(t) / 1e9
         out.append((t, list(v)))
     return out
+
+
+def chunk_breaks(chunk, timeline="mbed_time"):
+    """Times of a Scalars chunk's NaN rows: the logger's line breaks."""
+    rb = chunk.to_record_batch()
+    names = rb.schema.names
+    scol = next((n for n in names if n.endswith(":scalars")), None)
+    if scol is None or timeline not in names:
+        return []
+    out = []
+    for t, v in zip(time_values(rb.column(timeline)), rb.column(scol).to_pylist()):
+        if t is None or not v or not any(x != x for x in v):
+            continue
+        out.append(t.total_seconds() if hasattr(t, "total_seconds") else float(t) / 1e9)
+    return out
+
+
+def find_gaps(rows, breaks, over_s):
+    """Gaps longer than over_s between consecutive data rows, each with whether a NaN row
+    (a line break) lies inside it."""
+    ts = sorted(t for t, _ in rows if t is not None)
+    gaps = []
+    for a, b in zip(ts, ts[1:]):
+        if b - a > over_s:
+            gaps.append({"from_s": a, "to_s": b, "s": b - a,
+                         "broken": any(a < x < b for x in breaks)})
+    return gaps
 
 
 def chunk_timelines(chunk):
@@ -75,6 +113,10 @@ def main():
     ap.add_argument("--entities", default=None, help="comma-separated entity paths to require")
     ap.add_argument("--statics-only", action="store_true",
                     help="require only the static drawing (body, bumper), e.g. an idle rotated file")
+    ap.add_argument("--gaps-over", type=float, default=None,
+                    help="report (as `gaps`) every gap longer than S s of mbed_time in each "
+                         "robot's contact/force_n and truth/force_n, and whether a NaN row "
+                         "breaks the line there")
     ap.add_argument("--require-footer", action="store_true",
                     help="the file must be complete (footer/manifest written on close)")
     a = ap.parse_args()
@@ -92,11 +134,14 @@ def main():
     entities = set()
     entity_timelines = {}
     series = {}
+    breaks = {}
     max_t = None
     for chunk in reader.stream(store=recordings[0]):
         path = chunk.entity_path
         entities.add(path)
         entity_timelines.setdefault(path, set()).update(chunk_timelines(chunk))
+        if a.gaps_over is not None:
+            breaks.setdefault(path, []).extend(chunk_breaks(chunk))
         rows = chunk_rows(chunk)
         if rows:
             series.setdefault(path, []).extend(rows)
@@ -134,6 +179,12 @@ def main():
     }
     for r in robots:
         check_contact(a, r, series, result, failures)
+        if a.gaps_over is not None:
+            result["robots"][r]["gaps"] = {
+                name: find_gaps(series.get(f"/{r}/{name}", []),
+                                breaks.get(f"/{r}/{name}", []), a.gaps_over)
+                for name in ("contact/force_n", "truth/force_n")
+            }
     if a.require_footer:
         try:
             reader.store(store=recordings[0])
