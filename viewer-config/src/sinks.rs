@@ -494,7 +494,18 @@ fn worker_loop(
         }
     }
     let stats = writer.stats();
-    drop(writer); // closes the stream: the file gets its footer
+    if failed.is_some() {
+        // Closing a stream whose file writer has died can wait on it for minutes (seen once
+        // in eight full-disk runs): close it in the background, never holding up shutdown.
+        let closing = std::thread::Builder::new()
+            .name("cpe-viewer-failed-file".into())
+            .spawn(move || drop(writer));
+        if let Err(err) = closing {
+            tracing::warn!(cause = %err, "cannot close the failed recording in the background");
+        }
+    } else {
+        drop(writer); // closes the stream: the file gets its footer
+    }
     SinkReport {
         abandoned: false,
         name: if is_file {
