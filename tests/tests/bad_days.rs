@@ -487,9 +487,9 @@ impl Drop for Tmpfs {
     }
 }
 
-/// The disk fills under `cpe-viewer log --save`: the file sink says so (an ERROR, and
-/// `failed` in its report), the logger goes on receiving and counting everything, and the
-/// file written so far reads back with the Python rerun-sdk.
+/// The disk fills under `cpe-viewer log --save` (the real binary, on a 512 KiB tmpfs): it logs
+/// one clear ERROR naming the file, goes on receiving and counting everything (its status),
+/// stops cleanly on SIGTERM, and the file written so far reads back with the Python rerun-sdk.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
     let _serial = SERIAL.lock().await;
@@ -497,21 +497,25 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
         return;
     };
     let rrd = disk.path().join("lab.rrd");
+    let tmp = tempfile::tempdir().expect("temp dir");
     let port = free_port();
-    let logger_session = open_peer(Some(port), &[]).await;
+    let listen = cpe_tests::net::endpoint(port);
+    let mut logger = Child::spawn(
+        &bin("cpe-viewer"),
+        &[
+            "log",
+            "--robot",
+            "r1",
+            "--save",
+            rrd.to_str().expect("utf-8"),
+            "--listen",
+            &listen,
+            "--status-interval-s",
+            "0.1",
+        ],
+        tmp.path().join("logger.stderr"),
+    );
     let pub_session = open_peer(None, &[port]).await;
-    let cancel = tokio_util::sync::CancellationToken::new();
-    let _stop = cancel.clone().drop_guard();
-    let task = tokio::spawn(cpe_viewer::logger::run(
-        logger_session,
-        cpe_viewer::logger::LogOptions {
-            robot: cpe_tests::net::robot("r1").into(),
-            save: Some(rrd.clone()),
-            status_interval: Some(Duration::from_millis(100)),
-            ..Default::default()
-        },
-        cancel.clone(),
-    ));
     // 60 s of a robot at 1 kHz, published ten times faster: far more than 512 KiB of .rrd.
     let msgs = cpe_tests::viewer::synthetic_robot(
         "r1",
@@ -520,7 +524,7 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
     );
     cpe_tests::viewer::wait_subscribed(&pub_session, &msgs[0].0, Duration::from_secs(15))
         .await
-        .expect("the logger subscribes");
+        .unwrap_or_else(|e| panic!("{e}: {}", logger.stderr()));
     cpe_tests::viewer::publish(&pub_session, &msgs, 40)
         .await
         .expect("publish");
@@ -531,25 +535,44 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
         Duration::from_secs(60),
     )
     .await
-    .expect("the logger receives and counts everything after the disk is full");
-    cancel.cancel();
-    let report = tokio::time::timeout(Duration::from_secs(60), task)
-        .await
-        .expect("the logger stops after cancel")
-        .expect("logger task")
-        .expect("the logger ends without an error");
-    let sink = &report.sinks[0];
-    let kept = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
-    eprintln!(
-        "full disk: {kept} bytes of .rrd kept on a 512 KiB tmpfs; {} events not written; {:?}",
-        sink.discarded, sink.failed
+    .unwrap_or_else(|e| panic!("{e}: {}", logger.stderr()));
+    assert!(logger.is_running(), "{}", logger.stderr());
+    // SIGTERM: it drains and exits 0 within 30 s, the full disk notwithstanding.
+    let term = std::process::Command::new("kill")
+        .args(["-TERM", &logger.child.id().to_string()])
+        .status()
+        .expect("kill -TERM");
+    assert!(term.success());
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(st) = logger.child.try_wait().expect("wait") {
+            break st;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the logger did not stop within 30 s of SIGTERM: {}",
+            logger.stderr()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    let stderr = logger.stderr();
+    assert!(status.success(), "the logger exits 0: {status:?}\n{stderr}");
+    let errors: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("ERROR") && l.contains("cannot write the recording"))
+        .collect();
+    assert_eq!(
+        errors.len(),
+        1,
+        "one clear ERROR for the full disk: {stderr}"
     );
-    let failed = sink
-        .failed
-        .as_deref()
-        .unwrap_or_else(|| panic!("the file sink noticed the full disk: {sink:?}"));
-    assert!(failed.contains("lab.rrd"), "{failed}");
-    assert!(sink.discarded > 0, "{sink:?}");
+    assert!(errors[0].contains("lab.rrd"), "{}", errors[0]);
+    eprintln!("{}", errors[0]);
+    for l in stderr.lines().filter(|l| l.contains("ERROR")) {
+        eprintln!("stderr: {l}");
+    }
+    let kept = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
+    eprintln!("full disk: {kept} bytes of .rrd kept on a 512 KiB tmpfs");
     assert!(
         kept > 100_000,
         "the file keeps what was written: {kept} bytes"
