@@ -5,12 +5,14 @@
 //! * [`env`]: which tools the machine has, and when a test may skip without them.
 //! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
 //! * [`service`]: the estimator service in-process, fed by the simulator and observed.
+//! * [`pty`]: feeding a bridge through a pseudo-terminal.
 //! * [`viewer`]: helpers for the Rerun logger tests.
 //! * [`secure`]: the TLS + ACL deployment of `deploy/`: test certificates, the shipped configs.
 
 pub mod env;
 pub mod net;
 pub mod offline;
+pub mod pty;
 pub mod secure;
 pub mod service;
 pub mod viewer;

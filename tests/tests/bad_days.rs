@@ -594,7 +594,7 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bridge_record_survives_a_full_disk_with_complete_lines() {
     let _serial = SERIAL.lock().await;
-    use cpe_protocol::wire::{self, Frame, LineDecoder, Sample};
+    use cpe_protocol::wire::{self, Frame, LineDecoder};
     use serialport::SerialPort;
     const SAMPLES: u32 = 20_000;
     let Some(disk) = Tmpfs::mount("256k", "bridge_record_survives_a_full_disk") else {
@@ -652,29 +652,10 @@ async fn bridge_record_survives_a_full_disk_with_complete_lines() {
 
     // 20 000 lines (about 1.4 MB) into a 256 KiB disk, at 5 lines per ms.
     let writer = std::thread::spawn(move || {
-        use std::io::Write;
         let start = Instant::now();
         for i in 0..SAMPLES {
-            let s = Sample {
-                seq: i,
-                t_us: i.wrapping_mul(1000),
-                enc_l: i as i32 * 3,
-                enc_r: -(i as i32),
-                i_l_ma: (i % 700) as i32 - 350,
-                i_r_ma: 120,
-                iref_l_ma: 100,
-                iref_r_ma: -100,
-            };
-            let mut bytes = wire::encode(&s).into_bytes();
-            let mut rest: &[u8] = &mut bytes;
-            while !rest.is_empty() {
-                match master.write(rest) {
-                    Ok(n) => rest = &rest[n..],
-                    Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => panic!("pty write: {e}"),
-                }
-            }
+            let bytes = wire::encode(&cpe_tests::pty::sample(i)).into_bytes();
+            cpe_tests::pty::write_all(&mut master, &bytes);
             if i % 5 == 4 {
                 let due = start + Duration::from_millis(u64::from(i / 5));
                 if let Some(wait) = due.checked_duration_since(Instant::now()) {

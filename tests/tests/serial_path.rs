@@ -6,7 +6,6 @@
 //! samples and line counts come from decoding the very bytes written with an independent
 //! `LineDecoder`, so "every valid sample, in order, nothing dropped" is checked exactly.
 
-use std::io::Write;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -80,18 +79,6 @@ impl Bus {
 
     fn last_status(&self) -> Option<BridgeStatus> {
         self.status.lock().expect("status").last().cloned()
-    }
-}
-
-/// Write everything, waiting while the pty is full (the master's poll times out then).
-fn write_pty(master: &mut TTYPort, mut bytes: &[u8]) {
-    while !bytes.is_empty() {
-        match master.write(bytes) {
-            Ok(n) => bytes = &bytes[n..],
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => panic!("pty write: {e}"),
-        }
     }
 }
 
@@ -199,7 +186,7 @@ impl Rig {
                 std::thread::sleep(wait);
             }
             let bytes: Vec<u8> = group.concat();
-            write_pty(&mut self.master, &bytes);
+            cpe_tests::pty::write_all(&mut self.master, &bytes);
         }
     }
 
@@ -245,16 +232,7 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
     let mut rig = rig("rpty", Some(record.clone())).await;
     let mut chunks = Vec::new();
     for i in 0..5000u32 {
-        let s = Sample {
-            seq: i,
-            t_us: i.wrapping_mul(1000),
-            enc_l: i as i32 * 3,
-            enc_r: -(i as i32),
-            i_l_ma: (i % 700) as i32 - 350,
-            i_r_ma: 120,
-            iref_l_ma: 100,
-            iref_r_ma: -100,
-        };
+        let s = cpe_tests::pty::sample(i);
         let mut chunk = wire::encode(&s).into_bytes();
         if i % 97 == 0 {
             chunk.extend_from_slice(format!("fw: tick {i}\r\n").as_bytes());
