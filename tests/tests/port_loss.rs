@@ -7,7 +7,6 @@
 //! reconnect, report the samples it never saw as lost (a seq gap), and deliver every sample
 //! written while connected, in order.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -51,17 +50,6 @@ fn point(link: &Path, target: &Path) {
     std::fs::rename(&tmp, link).expect("rename symlink");
 }
 
-fn write_pty(master: &mut TTYPort, mut bytes: &[u8]) {
-    while !bytes.is_empty() {
-        match master.write(bytes) {
-            Ok(n) => bytes = &bytes[n..],
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => panic!("pty write: {e}"),
-        }
-    }
-}
-
 /// Write samples `seqs` at about 2 kHz.
 fn stream(master: &mut TTYPort, seqs: std::ops::Range<u32>) {
     let start = Instant::now();
@@ -72,7 +60,7 @@ fn stream(master: &mut TTYPort, seqs: std::ops::Range<u32>) {
                 std::thread::sleep(wait);
             }
         }
-        write_pty(master, wire::encode(&sample(seq)).as_bytes());
+        cpe_tests::pty::write_all(master, wire::encode(&sample(seq)).as_bytes());
     }
 }
 
@@ -151,7 +139,7 @@ async fn unplug_and_replug_at_the_same_path_resumes_and_reports_the_gap() {
 
     // Unplug in the middle of sample 1000's line: its tail never comes.
     let line = wire::encode(&sample(1000));
-    write_pty(&mut master, &line.as_bytes()[..line.len() / 2]);
+    cpe_tests::pty::write_all(&mut master, &line.as_bytes()[..line.len() / 2]);
     drop(master);
     drop(slave);
     let _ = std::fs::remove_file(&link); // the by-id link vanishes with the device
