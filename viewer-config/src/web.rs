@@ -249,6 +249,56 @@ pub fn respond(path_and_query: &str, host_header: Option<&str>, cfg: &PageConfig
     }
 }
 
+/// The entity tag of a built-in file: a hash of its bytes, computed once per file and process.
+/// With it, a browser that reloads the page revalidates the 40 MB Wasm (`Cache-Control:
+/// no-cache`) and gets a 304 instead of downloading it again.
+fn etag_of(body: &'static [u8]) -> String {
+    use std::collections::HashMap;
+    use std::hash::{Hash, Hasher};
+    static TAGS: OnceLock<std::sync::Mutex<HashMap<usize, String>>> = OnceLock::new();
+    let tags = TAGS.get_or_init(Default::default);
+    let key = body.as_ptr() as usize;
+    if let Some(t) = tags.lock().ok().and_then(|m| m.get(&key).cloned()) {
+        return t;
+    }
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    body.hash(&mut h);
+    let tag = format!("\"{:016x}-{}\"", h.finish(), body.len());
+    if let Ok(mut m) = tags.lock() {
+        m.insert(key, tag.clone());
+    }
+    tag
+}
+
+/// [`respond`] with the request's `If-None-Match`: a built-in file gets an `ETag`, and a
+/// request that already has it gets `304 Not Modified` with no body.
+pub fn respond_conditional(
+    path_and_query: &str,
+    host_header: Option<&str>,
+    if_none_match: Option<&str>,
+    cfg: &PageConfig,
+) -> Reply {
+    let mut reply = respond(path_and_query, host_header, cfg);
+    if reply.status != 200 {
+        return reply;
+    }
+    let Body::Static(body) = reply.body else {
+        return reply;
+    };
+    let tag = etag_of(body);
+    let matches =
+        if_none_match.is_some_and(|v| v.split(',').any(|t| t.trim() == tag || t.trim() == "*"));
+    reply.headers.push(("ETag", tag));
+    if matches {
+        reply.status = 304;
+        reply
+            .headers
+            .retain(|(name, _)| *name != "rerun-final-length");
+        reply.body = Body::Owned(Vec::new());
+    }
+    reply
+}
+
 fn write_reply(request: tiny_http::Request, reply: Reply) -> std::io::Result<()> {
     let headers: Vec<tiny_http::Header> = reply
         .headers
@@ -284,8 +334,14 @@ fn serve_http(server: Arc<tiny_http::Server>, cfg: PageConfig) {
                     .iter()
                     .find(|h| h.field.equiv("Host"))
                     .map(|h| h.value.as_str().to_owned());
+                let if_none_match = request
+                    .headers()
+                    .iter()
+                    .find(|h| h.field.equiv("If-None-Match"))
+                    .map(|h| h.value.as_str().to_owned());
                 let url = request.url().to_owned();
-                let reply = respond(&url, host.as_deref(), &cfg);
+                let reply =
+                    respond_conditional(&url, host.as_deref(), if_none_match.as_deref(), &cfg);
                 let status = reply.status;
                 if let Err(err) = write_reply(request, reply) {
                     tracing::debug!(url, cause = %err, "web viewer: response not sent");
@@ -563,6 +619,23 @@ mod tests {
         assert_eq!(header(&wasm, "Content-Type"), Some("application/wasm"));
         assert_eq!(&wasm.body.bytes()[..4], b"\0asm");
         assert!(wasm.body.bytes().len() > 1_000_000);
+    }
+
+    #[test]
+    fn a_reload_revalidates_the_wasm_instead_of_downloading_it_again() {
+        let first = respond_conditional("/re_viewer_bg.wasm", None, None, &cfg());
+        assert_eq!(first.status, 200);
+        let tag = header(&first, "ETag").expect("an ETag").to_owned();
+        assert!(first.body.bytes().len() > 1_000_000);
+        let again = respond_conditional("/re_viewer_bg.wasm", None, Some(&tag), &cfg());
+        assert_eq!(again.status, 304);
+        assert!(again.body.bytes().is_empty());
+        assert_eq!(header(&again, "ETag"), Some(tag.as_str()));
+        // Another file's tag does not match; the CSP stays on every reply.
+        let js = respond_conditional("/re_viewer.js", None, Some(&tag), &cfg());
+        assert_eq!(js.status, 200);
+        assert_ne!(header(&js, "ETag"), Some(tag.as_str()));
+        assert!(header(&again, "Content-Security-Policy").is_some());
     }
 
     #[test]
