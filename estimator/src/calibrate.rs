@@ -323,6 +323,15 @@ impl Rows {
         d
     }
 
+    /// Each row's residual y − a·θ at the parameters `theta`.
+    fn residuals(&self, theta: &[f64; NP]) -> Vec<f64> {
+        self.a
+            .iter()
+            .zip(&self.y)
+            .map(|(a, y)| y - a.iter().zip(theta).map(|(x, t)| x * t).sum::<f64>())
+            .collect()
+    }
+
     fn extend(&mut self, o: Rows) {
         self.a.extend(o.a);
         self.y.extend(o.y);
@@ -594,16 +603,7 @@ fn solve(
             cov_full[i][k] = cov[(c, d)] / (norms[c] * norms[d]);
         }
     }
-    let residuals = (0..rows.a.len())
-        .map(|k| {
-            rows.y[k]
-                - rows.a[k]
-                    .iter()
-                    .zip(&theta)
-                    .map(|(x, t)| x * t)
-                    .sum::<f64>()
-        })
-        .collect();
+    let residuals = rows.residuals(&theta);
     Some(Solution {
         theta,
         std,
@@ -701,16 +701,7 @@ pub fn calibrate(
     let i0_nominal = wheels.map(|w| w.current_offset_ma * 1e-3);
     let nominal_rows = all_rows(f.kt, i0_nominal);
     let all = vec![true; nominal_rows.y.len()];
-    let nominal_res: Vec<f64> = (0..nominal_rows.y.len())
-        .map(|k| {
-            nominal_rows.y[k]
-                - nominal_rows.a[k]
-                    .iter()
-                    .zip(&nominal_theta)
-                    .map(|(x, t)| x * t)
-                    .sum::<f64>()
-        })
-        .collect();
+    let nominal_res = nominal_rows.residuals(&nominal_theta);
 
     let mut free = [true; NP];
     let mut notes = Vec::new();

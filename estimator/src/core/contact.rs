@@ -25,6 +25,7 @@
 use nalgebra::Vector2;
 
 use super::dynamics::{L, R};
+use super::observer::DecayCache;
 
 /// How the position is computed in contact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -140,6 +141,8 @@ pub struct ContactEstimator {
     w_dot: f64,
     /// |ω̇| with a decaying hold (`YAW_ACC_HOLD_S`), rad/s².
     w_dot_env: f64,
+    /// exp(−Δt/`YAW_ACC_HOLD_S`), cached per Δt (this runs every sample).
+    w_dot_hold: DecayCache,
     /// v̇ from the smoothed v, smoothed again (`YAW_ACC_TC_S`), m/s².
     v_dot: f64,
     /// 1 / wheel radius, 1 / re-zero time constant, 1 / noise time constant (no division per
@@ -170,6 +173,7 @@ impl ContactEstimator {
             w_smooth: 0.0,
             w_dot: 0.0,
             w_dot_env: 0.0,
+            w_dot_hold: DecayCache::new(1.0 / YAW_ACC_HOLD_S),
             v_dot: 0.0,
             inv_radius_m: 1.0 / p.wheel_radius_m,
             inv_rezero_tc_s: 1.0 / p.rezero_tc_s,
@@ -275,7 +279,7 @@ impl ContactEstimator {
         self.w_dot += (w_dot_now - self.w_dot) * beta_a;
         let v_dot_now = (self.v_smooth - v_prev) / dt_s.max(1e-6);
         self.v_dot += (v_dot_now - self.v_dot) * beta_a;
-        let hold = (-dt_s / YAW_ACC_HOLD_S).exp();
+        let hold = self.w_dot_hold.decay(dt_s);
         self.w_dot_env = self.w_dot.abs().max(self.w_dot_env * hold);
 
         let mut out = ContactState {
