@@ -35,6 +35,15 @@ pub fn positive_seconds(text: &str) -> Result<Duration, String> {
         .ok_or_else(|| format!("must be a positive number of seconds, got {text}"))
 }
 
+/// Parse a finite number of seconds, zero or more (zero: "none").
+pub fn non_negative_seconds(text: &str) -> Result<Duration, String> {
+    let s: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| format!("must be zero or a positive number of seconds, got {text}"))
+}
+
 /// Parse a positive, finite number (a speed factor, a size).
 pub fn positive_number(text: &str) -> Result<f64, String> {
     let x: f64 = text
@@ -70,6 +79,15 @@ mod tests {
                 .to_string();
             assert!(!err.contains("unexpected argument"), "{bad}: {err}");
             assert!(err.contains("seconds"), "{bad}: {err}");
+        }
+    }
+
+    #[test]
+    fn non_negative_seconds_take_zero_but_not_negatives() {
+        assert_eq!(non_negative_seconds("0"), Ok(Duration::ZERO));
+        assert_eq!(non_negative_seconds("2.5"), Ok(Duration::from_millis(2500)));
+        for bad in ["-1", "x", "inf", "NaN"] {
+            assert!(non_negative_seconds(bad).is_err(), "{bad}");
         }
     }
 

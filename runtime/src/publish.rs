@@ -1,7 +1,10 @@
 //! Declaring what every service declares: JSON publishers and liveliness tokens.
 
+use std::time::Duration;
+
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
+use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
 use crate::error::ZenohContext;
 
@@ -18,6 +21,44 @@ pub async fn json_publisher(
         .congestion_control(congestion)
         .await
         .zenoh_context(|| format!("cannot declare publisher on {key}"))
+}
+
+/// What an [`advanced_json_publisher`] keeps and announces, so that `zenoh-ext`
+/// `AdvancedSubscriber`s see what they missed and can fetch it again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Recovery {
+    /// Samples kept for recovery and late joiners (0: none; misses are still detectable).
+    pub cache_samples: usize,
+    /// Period of the heartbeat that tells subscribers the last sequence number, so that the
+    /// last samples before a silence are recovered too.
+    pub heartbeat: Duration,
+}
+
+/// Declare a JSON publisher on `key` as a `zenoh-ext` `AdvancedPublisher`: every sample carries
+/// a sequence number (sample-miss detection, with a heartbeat every `recovery.heartbeat`), the
+/// last `recovery.cache_samples` are kept and served to subscribers that missed them or join
+/// late, and the publisher announces itself (publisher detection) so that late joiners find
+/// its cache.
+pub async fn advanced_json_publisher(
+    session: &zenoh::Session,
+    key: String,
+    congestion: CongestionControl,
+    recovery: Recovery,
+) -> anyhow::Result<AdvancedPublisher<'static>> {
+    let builder = session
+        .declare_publisher(key.clone())
+        .encoding(Encoding::APPLICATION_JSON)
+        .congestion_control(congestion)
+        .sample_miss_detection(MissDetectionConfig::default().heartbeat(recovery.heartbeat))
+        .publisher_detection();
+    let builder = if recovery.cache_samples > 0 {
+        builder.cache(CacheConfig::default().max_samples(recovery.cache_samples))
+    } else {
+        builder
+    };
+    builder
+        .await
+        .zenoh_context(|| format!("cannot declare the advanced publisher on {key}"))
 }
 
 /// Declare the liveliness token `key` (`cpe/<robot>/alive/<service>`).

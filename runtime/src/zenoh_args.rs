@@ -73,6 +73,16 @@ pub struct ZenohArgs {
     /// Enable multicast scouting (off by default: cpe only talks to explicit endpoints).
     #[arg(long)]
     pub scout: bool,
+    /// A network interface whose links may be slow or cut, e.g. wlan0 (repeatable; for the
+    /// robot's router). Every put routed out of it becomes droppable, so a congested or cut
+    /// lab link never holds up the robot; the lab recovers the estimates it missed from the
+    /// estimator's cache (docs/interface.md, "Lossy links").
+    #[arg(long = "lossy-interface", value_name = "IFACE")]
+    pub lossy_interfaces: Vec<String>,
+    /// Stamp every publication with the session's clock (not a flag: the estimator sets it,
+    /// so that a late subscriber's history can be cut by age).
+    #[arg(skip)]
+    pub timestamps: bool,
 }
 
 impl ZenohArgs {
@@ -150,6 +160,12 @@ impl ZenohArgs {
             r#"{"router": -1, "peer": -1, "client": -1}"#.into(),
         )?;
         set_unless_given(&mut config, "connect/exit_on_failure", "false".into())?;
+        if self.timestamps {
+            set(&mut config, "timestamping/enabled", "true".into())?;
+        }
+        if !self.lossy_interfaces.is_empty() {
+            add_lossy_interfaces(&mut config, &self.lossy_interfaces)?;
+        }
         set_unless_given(
             &mut config,
             "connect/retry",
@@ -203,6 +219,37 @@ impl ZenohArgs {
             opened = self.open() => opened.map(Some),
         }
     }
+}
+
+/// The id of the QoS rule that `--lossy-interface` adds.
+pub const LOSSY_RULE_ID: &str = "cpe-lossy-interfaces";
+
+/// Add to `qos/network` (after any rule of the user's file) the rule that makes every put and
+/// delete leaving through `interfaces` droppable (zenoh's QoS overwrite interceptor, egress).
+fn add_lossy_interfaces(config: &mut zenoh::Config, interfaces: &[String]) -> anyhow::Result<()> {
+    for name in interfaces {
+        anyhow::ensure!(
+            !name.is_empty() && !name.contains(['/', ' ']),
+            "--lossy-interface {name:?}: not an interface name (e.g. wlan0)"
+        );
+    }
+    let mut rules: Vec<serde_json::Value> = config
+        .get_json("qos/network")
+        .ok()
+        .and_then(|text| serde_json::from_str(&text).ok())
+        .unwrap_or_default();
+    rules.push(serde_json::json!({
+        "id": LOSSY_RULE_ID,
+        "messages": ["put", "delete"],
+        "interfaces": interfaces,
+        "flows": ["egress"],
+        "overwrite": { "congestion_control": "drop" },
+    }));
+    set(
+        config,
+        "qos/network",
+        serde_json::Value::Array(rules).to_string(),
+    )
 }
 
 fn set(config: &mut zenoh::Config, key: &str, value: String) -> anyhow::Result<()> {
@@ -297,6 +344,47 @@ mod tests {
         assert_eq!(json(&c, "connect/exit_on_failure"), true);
         assert_eq!(json(&c, "listen/endpoints")[0], "tcp/127.0.0.1:0");
         assert_eq!(json(&c, "scouting/multicast/enabled"), false);
+    }
+
+    #[test]
+    fn lossy_interfaces_make_their_egress_droppable() {
+        let none = ZenohArgs::default().to_config().expect("config");
+        assert_eq!(json(&none, "qos/network"), serde_json::json!([]));
+        let args = ZenohArgs {
+            lossy_interfaces: vec!["wlan0".into(), "veth1".into()],
+            ..ZenohArgs::default()
+        };
+        let rules = json(&args.to_config().expect("config"), "qos/network");
+        let rule = &rules[0];
+        assert_eq!(rule["id"], LOSSY_RULE_ID);
+        assert_eq!(rule["interfaces"], serde_json::json!(["wlan0", "veth1"]));
+        assert_eq!(rule["flows"], serde_json::json!(["egress"]));
+        assert_eq!(rule["overwrite"]["congestion_control"], "drop");
+        let bad = ZenohArgs {
+            lossy_interfaces: vec!["tcp/1.2.3.4:5".into()],
+            ..ZenohArgs::default()
+        };
+        let err = bad.to_config().expect_err("not an interface");
+        assert!(format!("{err:#}").contains("--lossy-interface"), "{err:#}");
+    }
+
+    #[test]
+    fn a_lossy_interface_rule_comes_after_the_files_rules() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let file = dir.path().join("z.json5");
+        std::fs::write(
+            &file,
+            r#"{ qos: { network: [ { id: "mine", messages: ["put"], overwrite: { priority: "data" } } ] } }"#,
+        )
+        .expect("write");
+        let args = ZenohArgs {
+            zenoh_config: Some(file),
+            lossy_interfaces: vec!["wlan0".into()],
+            ..ZenohArgs::default()
+        };
+        let rules = json(&args.to_config().expect("config"), "qos/network");
+        assert_eq!(rules[0]["id"], "mine");
+        assert_eq!(rules[1]["id"], LOSSY_RULE_ID);
     }
 
     #[test]
