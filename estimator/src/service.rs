@@ -32,7 +32,9 @@ use cpe_protocol::config::RobotConfig;
 use cpe_protocol::keys;
 use cpe_protocol::msg::ENCODING_JSON;
 use cpe_protocol::status::{Dropped, EstimatorStatus, Published, Rates, StatusMsg};
-use cpe_runtime::publish::{json_publisher, liveliness_token, put_json_or_warn};
+use cpe_runtime::publish::{
+    advanced_json_publisher, json_publisher, liveliness_token, put_json_or_warn, Recovery,
+};
 use cpe_runtime::{StatusArgs, ZenohArgs, ZenohContext};
 use tokio_util::sync::CancellationToken;
 use tracing::{debug, error, info, trace, warn};
@@ -76,6 +78,10 @@ pub struct ServiceOptions {
     pub output_congestion: OutputCongestion,
     /// Period of `status`.
     pub status_interval: Duration,
+    /// Samples of `contact` and of `pose` each kept for subscribers that missed them (a lab
+    /// logger behind a cut link) or that join late; 0 keeps none. `torque` is never kept: a
+    /// lab subscriber only counts what it missed of it.
+    pub cache_samples: usize,
     /// WARN when samples are lost upstream (at once, then at most every [`LOST_WARN_EVERY`]);
     /// off, they are only counted in `status.lost` (the demo, whose simulated firmware drops
     /// samples on purpose, shows them in its status line instead).
@@ -89,10 +95,19 @@ impl Default for ServiceOptions {
             decimation: Decimation::default(),
             output_congestion: OutputCongestion::default(),
             status_interval: Duration::from_secs(1),
+            cache_samples: DEFAULT_CACHE_SAMPLES,
             warn_lost: true,
         }
     }
 }
+
+/// Default of `--cache-samples`: 30 s of `contact` and of `pose` at 1 kHz, the longest lab-link
+/// outage after which a lab recording is still complete (docs/interface.md, "Lossy links").
+pub const DEFAULT_CACHE_SAMPLES: usize = 30_000;
+
+/// Period of the outputs' heartbeat (their last sequence number): a subscriber learns within
+/// this time that it missed the last samples before a silence.
+pub const HEARTBEAT: Duration = Duration::from_millis(250);
 
 /// Counters of what a robot's outputs did, updated after each `put` (outside the lock).
 #[derive(Debug, Default)]
@@ -116,10 +131,12 @@ impl Puts {
 /// One robot's Zenoh side: its state and its pre-declared publishers.
 struct RobotIo {
     state: Mutex<RobotState>,
+    /// Held from the end of a sample's estimation to the end of its puts (see `on_raw`).
+    publish_turn: Mutex<()>,
     puts: Puts,
-    torque: zenoh::pubsub::Publisher<'static>,
-    pose: zenoh::pubsub::Publisher<'static>,
-    contact: zenoh::pubsub::Publisher<'static>,
+    torque: zenoh_ext::AdvancedPublisher<'static>,
+    pose: zenoh_ext::AdvancedPublisher<'static>,
+    contact: zenoh_ext::AdvancedPublisher<'static>,
 }
 
 fn lock(m: &Mutex<RobotState>) -> MutexGuard<'_, RobotState> {
@@ -132,12 +149,29 @@ impl RobotIo {
     /// lock is held only to step and encode; the `put`s happen after it is released.
     fn on_raw(&self, sample: &zenoh::sample::Sample) {
         let payload = sample.payload().to_bytes();
-        let emit = {
+        // The outputs' sequence numbers (zenoh-ext) must follow the samples' order: a
+        // subscriber that recovers missed samples delivers them by sequence number. Should
+        // zenoh ever run this callback on two threads at once (raw arriving over two links),
+        // the publish turn is taken before the state is released, so puts keep the order in
+        // which the samples were estimated.
+        let (emit, _turn) = {
             let mut st = lock(&self.state);
             match st.on_raw(&payload) {
                 Ok(emit) => {
                     trace!(robot = %st.id, samples = st.stats().samples, "estimated a sample");
-                    emit
+                    let turn = match self.publish_turn.try_lock() {
+                        Ok(turn) => turn,
+                        Err(_) => {
+                            static SAID: std::sync::Once = std::sync::Once::new();
+                            SAID.call_once(|| {
+                                warn!(robot = %st.id, "raw samples arrive on two threads at once; their outputs are published in order")
+                            });
+                            self.publish_turn
+                                .lock()
+                                .unwrap_or_else(|poisoned| poisoned.into_inner())
+                        }
+                    };
+                    (emit, turn)
                 }
                 Err(e) => {
                     if st.bad_payloads == 1 {
@@ -279,6 +313,16 @@ pub async fn run(
     let started = Instant::now();
     let congestion = opts.output_congestion.zenoh();
     let json = || zenoh::bytes::Encoding::from(ENCODING_JSON);
+    // Every output carries a sequence number, so that a subscriber knows what it missed;
+    // contact and pose are also kept, so that it can fetch them again.
+    let kept = Recovery {
+        cache_samples: opts.cache_samples,
+        heartbeat: HEARTBEAT,
+    };
+    let counted = Recovery {
+        cache_samples: 0,
+        heartbeat: HEARTBEAT,
+    };
 
     let mut ios = Vec::with_capacity(robots.len());
     let mut subscribers = Vec::with_capacity(robots.len());
@@ -290,10 +334,12 @@ pub async fn run(
         let pipeline = cfg.pipeline(opts.pipeline_override);
         let io = Arc::new(RobotIo {
             state: Mutex::new(RobotState::new(cfg, pipeline, opts.decimation)),
+            publish_turn: Mutex::new(()),
             puts: Puts::default(),
-            torque: json_publisher(&session, keys::torque(id), congestion).await?,
-            pose: json_publisher(&session, keys::pose(id), congestion).await?,
-            contact: json_publisher(&session, keys::contact(id), congestion).await?,
+            torque: advanced_json_publisher(&session, keys::torque(id), congestion, counted)
+                .await?,
+            pose: advanced_json_publisher(&session, keys::pose(id), congestion, kept).await?,
+            contact: advanced_json_publisher(&session, keys::contact(id), congestion, kept).await?,
         });
         status_pubs
             .push(json_publisher(&session, keys::status(id), CongestionControl::Block).await?);
@@ -419,6 +465,10 @@ pub struct RunArgs {
     /// Congestion control of the outputs.
     #[arg(long, value_enum, default_value_t = OutputCongestion::Block)]
     pub output_congestion: OutputCongestion,
+    /// Samples of contact and of pose each kept for subscribers that missed them or join late
+    /// (30000: 30 s at 1 kHz, about 32 MB per robot); 0 keeps none.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_CACHE_SAMPLES)]
+    pub cache_samples: usize,
     /// How often `status` is published.
     #[command(flatten)]
     pub status: StatusArgs,
@@ -439,6 +489,7 @@ impl RunArgs {
             },
             output_congestion: self.output_congestion,
             status_interval: self.status.status_interval,
+            cache_samples: self.cache_samples,
             warn_lost: true,
         }
     }
@@ -476,8 +527,13 @@ fn load_one(path: &Path) -> anyhow::Result<RobotConfig> {
 pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result<()> {
     let robots = load_configs(&args.config)?;
     let opts = args.options();
+    // Timestamped outputs: a late subscriber's `--history-s` is cut by age at the cache.
+    let zenoh = ZenohArgs {
+        timestamps: true,
+        ..args.zenoh.clone()
+    };
     // A client waits here for its router (retrying forever); Ctrl-C/SIGTERM still ends it.
-    let Some(session) = args.zenoh.open_until_cancelled(&cancel).await? else {
+    let Some(session) = zenoh.open_until_cancelled(&cancel).await? else {
         return Ok(());
     };
     let result = run(session.clone(), robots, opts, cancel).await;
