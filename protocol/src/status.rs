@@ -188,6 +188,14 @@ pub struct ViewerStatus {
     pub decode_errors: u64,
     /// Samples skipped by `--decimate`.
     pub decimated: u64,
+    /// Samples the estimator numbered that never arrived and were not recovered: `torque` the
+    /// link dropped (it is not cached), or `contact`/`pose` older than the estimator's cache.
+    #[serde(default)]
+    pub missed: u64,
+    /// Estimates (contact, pose, torque) that arrived with a `seq` not above the previous one
+    /// of their stream: 0 when recovery delivers in order (an MBED reset counts once).
+    #[serde(default)]
+    pub out_of_order: u64,
     /// Events lost by the sinks (their queues were full), all sinks together.
     pub dropped: u64,
     /// Events queued for the file sink now.

@@ -77,6 +77,10 @@ pub struct LogArgs {
     /// Start a new numbered .rrd file once the current one reaches N MB.
     #[arg(long, value_name = "N")]
     pub rotate_mb: Option<f64>,
+    /// At start, fetch this many seconds of contact and pose history from the estimator's
+    /// cache (it keeps 30 s at 1 kHz by default); 0: none.
+    #[arg(long = "history-s", value_name = "S", default_value = "30", value_parser = cpe_runtime::flags::non_negative_seconds)]
+    pub history: std::time::Duration,
     /// Events each sink may queue before the oldest are dropped.
     #[arg(long, default_value_t = 200_000)]
     pub queue: usize,
@@ -161,6 +165,8 @@ impl LogArgs {
             mode: self.mode,
             zenoh_config: self.zenoh_config.clone(),
             scout: self.scout,
+            // A lab logger routes nothing: `--lossy-interface` is for the robot's router.
+            ..ZenohArgs::default()
         }
     }
 
@@ -217,6 +223,7 @@ impl LogArgs {
                 ..WriterOptions::default()
             },
             status_interval: Some(self.status.status_interval),
+            history: (!self.history.is_zero()).then_some(self.history),
         })
     }
 }

@@ -1,8 +1,15 @@
 //! `cpe-viewer log`: Zenoh `cpe/<robot>/**` → Rerun sinks.
 //!
-//! [`run`] opens the sink workers ([`crate::sinks`]), subscribes with a callback that decodes
-//! each sample ([`Event::decode`]), applies `--decimate`, and pushes the event into every
-//! worker's drop-oldest queue, so the Zenoh receive path never waits on Rerun. About once a
+//! [`run`] opens the sink workers ([`crate::sinks`]), subscribes with callbacks that decode
+//! each sample ([`Event::decode`]), apply `--decimate`, and push the event into every worker's
+//! drop-oldest queue, so the Zenoh receive path never waits on Rerun.
+//!
+//! The estimator's outputs come through `zenoh-ext` `AdvancedSubscriber`s (docs/interface.md,
+//! "Lossy links"): `contact` and `pose` are recovered from the estimator's cache after a link
+//! outage and delivered in order, and a logger that starts late first gets the cache's history
+//! (`--history-s`); of `torque`, which is not cached, every sample missed is counted
+//! (`status.missed`). Everything else under `cpe/<robot>/**` comes through one plain
+//! subscriber. About once a
 //! second it publishes its own counters on `cpe/<robot>/status` (`"service": "viewer"`, with
 //! `dropped` = events the sinks lost) and warns when drops grow. On cancel it drains and closes
 //! the sinks (the `.rrd` gets its footer) and returns a [`LogReport`].
@@ -14,9 +21,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_protocol::msg::ENCODING_JSON;
+use cpe_protocol::decode::Payload;
+use cpe_protocol::keys::{self, Topic};
+use cpe_protocol::msg::{LatestMsg, ENCODING_JSON};
 use cpe_protocol::status::{StatusMsg, ViewerStatus};
-use cpe_protocol::{keys, RobotId, RobotPattern};
+use cpe_protocol::{RobotId, RobotPattern};
 use cpe_runtime::io::unix_ns_now;
 use cpe_runtime::ZenohContext;
 use tokio_util::sync::CancellationToken;
@@ -46,6 +55,9 @@ pub struct LogOptions {
     pub writer: WriterOptions,
     /// Publish the viewer's status on Zenoh this often (`None`: never).
     pub status_interval: Option<Duration>,
+    /// At start, fetch this much `contact` and `pose` history from the estimator's cache
+    /// (`None`: none).
+    pub history: Option<Duration>,
 }
 
 impl Default for LogOptions {
@@ -60,9 +72,21 @@ impl Default for LogOptions {
             queue_capacity: 200_000,
             writer: WriterOptions::default(),
             status_interval: Some(Duration::from_secs(1)),
+            history: Some(DEFAULT_HISTORY),
         }
     }
 }
+
+/// Default of `--history-s`: the estimator's default cache (30 s at 1 kHz).
+pub const DEFAULT_HISTORY: Duration = Duration::from_secs(30);
+
+/// The streams that come through advanced subscribers, and whether they are recovered
+/// (cached by the estimator) or only counted when missed.
+const ADVANCED: [(Topic, bool); 3] = [
+    (Topic::Contact, true),
+    (Topic::Pose, true),
+    (Topic::Torque, false),
+];
 
 /// What the logger did.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -75,6 +99,11 @@ pub struct LogReport {
     pub decode_errors: u64,
     /// Samples skipped by `--decimate`.
     pub decimated: u64,
+    /// Samples the publishers numbered that never arrived (not recovered).
+    pub missed: u64,
+    /// Estimates (contact, pose, torque) delivered with a `seq` not above the previous one of
+    /// their stream (an MBED reset, which restarts `seq`, counts once).
+    pub out_of_order: u64,
     /// One report per sink.
     pub sinks: Vec<SinkReport>,
 }
@@ -99,6 +128,238 @@ struct Counters {
     per_sample: AtomicU64,
     decode_errors: AtomicU64,
     decimated: AtomicU64,
+    missed: AtomicU64,
+    out_of_order: AtomicU64,
+}
+
+/// The receive path shared by every subscriber: decode, decimate, hand to the sinks.
+struct Intake {
+    workers: Arc<Vec<SinkWorker>>,
+    counters: Arc<Counters>,
+    seen: Arc<Mutex<Vec<RobotId>>>,
+    decimate: u64,
+    per_stream: Mutex<HashMap<String, u64>>,
+    /// The newest `seq` delivered per robot and estimate stream (contact 0, pose 1, torque 2).
+    last_seq: Mutex<HashMap<(Arc<str>, u8), u64>>,
+    /// Per robot: the `contact` and `pose` published before this logger started that it does
+    /// not want (older than `--history-s`).
+    before_start: HashMap<String, Cutoff>,
+}
+
+/// What a logger that starts late keeps of the estimates published before it started: those
+/// at most `history` older than the newest then (`latest`). zenoh-ext 1.10's heartbeat
+/// recovery may send a new subscriber the whole cache (a heartbeat that races the history
+/// query asks for every sample up to its sequence number), so the cut is made here, on the
+/// MBED clock of the estimates themselves (no clock of the lab PC involved).
+#[derive(Debug)]
+struct Cutoff {
+    /// Newest `seq` published when the logger started: later samples are always kept (a
+    /// restarted estimator starts its `t_s` at 0 again, but the firmware's `seq` goes on).
+    seq: u64,
+    /// Samples up to `seq` older than this `t_s` are dropped, until one is kept: from then on
+    /// (samples arrive in `seq` order) every later one is kept too, whatever the jitter of
+    /// the MBED clock.
+    t_s: f64,
+    /// Per stream (contact, pose): a sample has been kept.
+    open: [std::sync::atomic::AtomicBool; 2],
+}
+
+impl Cutoff {
+    fn new(seq: u64, t_s: f64) -> Self {
+        Self {
+            seq,
+            t_s,
+            open: Default::default(),
+        }
+    }
+
+    fn drops(&self, stream: usize, seq: u64, t_s: f64) -> bool {
+        let open = &self.open[stream];
+        if open.load(Ordering::Relaxed) {
+            return false;
+        }
+        if seq <= self.seq && t_s < self.t_s {
+            return true;
+        }
+        open.store(true, Ordering::Relaxed);
+        false
+    }
+}
+
+/// Ask every estimator of `robots` for its newest estimates, and cut `history` before them.
+/// No answer (no estimator yet) is no cut: then nothing was published before.
+async fn cutoffs(
+    session: &zenoh::Session,
+    robots: &RobotPattern,
+    history: Duration,
+) -> HashMap<String, Cutoff> {
+    let key = Topic::Latest.pattern(robots);
+    let mut out = HashMap::new();
+    let replies = match session.get(&key).timeout(Duration::from_secs(2)).await {
+        Ok(replies) => replies,
+        Err(e) => {
+            tracing::warn!(key, cause = %e, "cannot ask for the newest estimates: history is not cut");
+            return out;
+        }
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        let Ok(sample) = reply.result() else { continue };
+        let Some((robot, _)) = keys::split(sample.key_expr().as_str()) else {
+            continue;
+        };
+        let Ok(latest) = serde_json::from_slice::<LatestMsg>(&sample.payload().to_bytes()) else {
+            continue;
+        };
+        let newest = &latest.contact;
+        let cut = Cutoff::new(
+            newest.seq.max(latest.pose.seq),
+            newest.t_s.max(latest.pose.t_s) - history.as_secs_f64(),
+        );
+        tracing::debug!(robot = %robot, ?cut, "history before this is not logged");
+        out.insert(robot.to_string(), cut);
+    }
+    out
+}
+
+impl Intake {
+    fn on_sample(&self, sample: &zenoh::sample::Sample) {
+        let counters = &self.counters;
+        counters.received.fetch_add(1, Ordering::Relaxed);
+        let key = sample.key_expr().as_str();
+        let bytes = sample.payload().to_bytes();
+        let ev = match Event::decode(key, &bytes, unix_ns_now()) {
+            Ok(Some(ev)) => ev,
+            Ok(None) => return,
+            Err(err) => {
+                counters.decode_errors.fetch_add(1, Ordering::Relaxed);
+                tracing::debug!(key, cause = %err, "undecodable sample skipped");
+                return;
+            }
+        };
+        if let Some(cut) = self.before_start.get(&*ev.robot) {
+            let drops = match &ev.payload {
+                Payload::Contact(m) => cut.drops(0, m.seq, m.t_s),
+                Payload::Pose(m) => cut.drops(1, m.seq, m.t_s),
+                _ => false,
+            };
+            if drops {
+                return;
+            }
+        }
+        let estimate = match &ev.payload {
+            Payload::Contact(m) => Some((0, m.seq)),
+            Payload::Pose(m) => Some((1, m.seq)),
+            Payload::Torque(m) => Some((2, m.seq)),
+            _ => None,
+        };
+        if let Some((stream, seq)) = estimate {
+            let mut last = self
+                .last_seq
+                .lock()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            if let Some(prev) = last.insert((Arc::clone(&ev.robot), stream), seq) {
+                if seq <= prev {
+                    counters.out_of_order.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+        if ev.payload.is_per_sample() {
+            counters.per_sample.fetch_add(1, Ordering::Relaxed);
+        }
+        if self.decimate > 1 && ev.payload.is_per_sample() {
+            let mut per_stream = self
+                .per_stream
+                .lock()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            let n = per_stream.entry(key.to_owned()).or_insert(0);
+            *n += 1;
+            if !(*n - 1).is_multiple_of(self.decimate) {
+                counters.decimated.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+        }
+        if let Ok(mut s) = self.seen.lock() {
+            if !s.iter().any(|r| r.as_str() == &*ev.robot) {
+                if let Ok(id) = RobotId::new(&*ev.robot) {
+                    s.push(id);
+                }
+            }
+        }
+        tracing::trace!(key, "event");
+        let ev = Arc::new(ev);
+        for w in self.workers.iter() {
+            w.push(Arc::clone(&ev));
+        }
+    }
+}
+
+/// Whether `key` is one of the [`ADVANCED`] streams (which the plain subscriber skips).
+fn is_advanced(key: &str) -> bool {
+    let mut parts = key.split('/');
+    match (parts.next(), parts.next(), parts.next(), parts.next()) {
+        (Some(keys::PREFIX), Some(_), Some(topic), None) => {
+            ADVANCED.iter().any(|(t, _)| t.name() == topic)
+        }
+        _ => false,
+    }
+}
+
+/// The advanced subscribers and their miss listeners (kept alive together).
+type Advanced = Vec<(
+    zenoh_ext::AdvancedSubscriber<()>,
+    zenoh_ext::SampleMissListener<()>,
+)>;
+
+/// Declare the [`ADVANCED`] subscribers for `robots`.
+async fn subscribe_advanced(
+    session: &zenoh::Session,
+    robots: &RobotPattern,
+    history: Option<Duration>,
+    intake: &Arc<Intake>,
+) -> anyhow::Result<Advanced> {
+    use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
+    let mut subs = Vec::new();
+    for (topic, recovered) in ADVANCED {
+        let key = topic.pattern(robots);
+        let on_sample = {
+            let intake = Arc::clone(intake);
+            move |sample: zenoh::sample::Sample| intake.on_sample(&sample)
+        };
+        let builder = session.declare_subscriber(key.clone()).callback(on_sample);
+        let subscriber = match (recovered, history) {
+            (true, Some(age)) => {
+                builder
+                    .recovery(RecoveryConfig::default().heartbeat())
+                    .history(
+                        HistoryConfig::default()
+                            .detect_late_publishers()
+                            .max_age(age.as_secs_f64().max(1e-3)),
+                    )
+                    .await
+            }
+            (true, None) => {
+                builder
+                    .recovery(RecoveryConfig::default().heartbeat())
+                    .await
+            }
+            (false, _) => builder.advanced().await,
+        }
+        .zenoh_context(|| format!("cannot subscribe to {key}"))?;
+        let counters = Arc::clone(&intake.counters);
+        let missed_key = key.clone();
+        let listener = subscriber
+            .sample_miss_listener()
+            .callback(move |miss| {
+                let total =
+                    counters.missed.fetch_add(u64::from(miss.nb()), Ordering::Relaxed)
+                        + u64::from(miss.nb());
+                tracing::warn!(key = %missed_key, missed = miss.nb(), total, "samples missed (not recovered)");
+            })
+            .await
+            .zenoh_context(|| format!("cannot listen for missed samples on {key}"))?;
+        subs.push((subscriber, listener));
+    }
+    Ok(subs)
 }
 
 /// Build the sink workers for these options.
@@ -153,49 +414,23 @@ pub async fn run(
     let counters = Arc::new(Counters::default());
     let seen: Arc<Mutex<Vec<RobotId>>> = Arc::new(Mutex::new(Vec::new()));
     let key = keys::everything(&opts.robot);
-    let decimate = u64::from(opts.decimate.max(1));
+    let intake = Arc::new(Intake {
+        workers: Arc::clone(&workers),
+        counters: Arc::clone(&counters),
+        seen: Arc::clone(&seen),
+        decimate: u64::from(opts.decimate.max(1)),
+        per_stream: Mutex::new(HashMap::new()),
+        last_seq: Mutex::new(HashMap::new()),
+        before_start: cutoffs(&session, &opts.robot, opts.history.unwrap_or_default()).await,
+    });
+    let advanced = subscribe_advanced(&session, &opts.robot, opts.history, &intake).await?;
     let subscriber = {
-        let workers = Arc::clone(&workers);
-        let counters = Arc::clone(&counters);
-        let seen = Arc::clone(&seen);
-        let mut per_stream: HashMap<String, u64> = HashMap::new();
+        let intake = Arc::clone(&intake);
         session
             .declare_subscriber(key.clone())
-            .callback_mut(move |sample| {
-                counters.received.fetch_add(1, Ordering::Relaxed);
-                let key = sample.key_expr().as_str();
-                let bytes = sample.payload().to_bytes();
-                let ev = match Event::decode(key, &bytes, unix_ns_now()) {
-                    Ok(Some(ev)) => ev,
-                    Ok(None) => return,
-                    Err(err) => {
-                        counters.decode_errors.fetch_add(1, Ordering::Relaxed);
-                        tracing::debug!(key, cause = %err, "undecodable sample skipped");
-                        return;
-                    }
-                };
-                if ev.payload.is_per_sample() {
-                    counters.per_sample.fetch_add(1, Ordering::Relaxed);
-                }
-                if decimate > 1 && ev.payload.is_per_sample() {
-                    let n = per_stream.entry(key.to_owned()).or_insert(0);
-                    *n += 1;
-                    if !(*n - 1).is_multiple_of(decimate) {
-                        counters.decimated.fetch_add(1, Ordering::Relaxed);
-                        return;
-                    }
-                }
-                if let Ok(mut s) = seen.lock() {
-                    if !s.iter().any(|r| r.as_str() == &*ev.robot) {
-                        if let Ok(id) = RobotId::new(&*ev.robot) {
-                            s.push(id);
-                        }
-                    }
-                }
-                tracing::trace!(key, "event");
-                let ev = Arc::new(ev);
-                for w in workers.iter() {
-                    w.push(Arc::clone(&ev));
+            .callback(move |sample| {
+                if !is_advanced(sample.key_expr().as_str()) {
+                    intake.on_sample(&sample);
                 }
             })
             .await
@@ -235,6 +470,8 @@ pub async fn run(
                 per_sample: counters.per_sample.load(Ordering::Relaxed),
                 decode_errors: counters.decode_errors.load(Ordering::Relaxed),
                 decimated: counters.decimated.load(Ordering::Relaxed),
+                missed: counters.missed.load(Ordering::Relaxed),
+                out_of_order: counters.out_of_order.load(Ordering::Relaxed),
                 dropped,
                 uptime_s: started.elapsed().as_secs_f64(),
                 ..ViewerStatus::default()
@@ -276,6 +513,14 @@ pub async fn run(
     if let Err(e) = subscriber.undeclare().await {
         tracing::warn!(cause = %e, "cannot undeclare the subscriber");
     }
+    for (subscriber, listener) in advanced {
+        if let Err(e) = listener.undeclare().await {
+            tracing::debug!(cause = %e, "cannot undeclare a sample-miss listener");
+        }
+        if let Err(e) = subscriber.undeclare().await {
+            tracing::warn!(cause = %e, "cannot undeclare an advanced subscriber");
+        }
+    }
     let sinks: Vec<SinkReport> =
         tokio::task::spawn_blocking(move || workers.iter().map(SinkWorker::finish).collect())
             .await
@@ -285,6 +530,50 @@ pub async fn run(
         per_sample: counters.per_sample.load(Ordering::Relaxed),
         decode_errors: counters.decode_errors.load(Ordering::Relaxed),
         decimated: counters.decimated.load(Ordering::Relaxed),
+        missed: counters.missed.load(Ordering::Relaxed),
+        out_of_order: counters.out_of_order.load(Ordering::Relaxed),
         sinks,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_estimates_come_through_the_advanced_subscribers() {
+        for key in ["cpe/r1/contact", "cpe/r1/pose", "cpe/r7/torque"] {
+            assert!(is_advanced(key), "{key}");
+        }
+        for key in [
+            "cpe/r1/raw",
+            "cpe/r1/status",
+            "cpe/r1/truth",
+            "cpe/r1/contact/extra",
+            "other/r1/contact",
+            "cpe/contact",
+        ] {
+            assert!(!is_advanced(key), "{key}");
+        }
+    }
+
+    #[test]
+    fn a_late_logger_drops_only_what_was_published_too_long_before_it_started() {
+        let cut = Cutoff::new(40_000, 20.0);
+        assert!(
+            cut.drops(0, 10_000, 10.0),
+            "older than the history, before the start"
+        );
+        assert!(!cut.drops(0, 30_000, 25.0), "within the history");
+        assert!(
+            !cut.drops(0, 30_001, 19.999),
+            "once one is kept, so are the later ones (the MBED clock jitters)"
+        );
+        assert!(cut.drops(1, 10_000, 10.0), "each stream on its own");
+        let cut = Cutoff::new(40_000, 20.0);
+        assert!(
+            !cut.drops(0, 40_001, 0.5),
+            "a restarted estimator's early t_s, published after the start"
+        );
+    }
 }

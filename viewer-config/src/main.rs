@@ -50,6 +50,8 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
                 received = report.received,
                 dropped = report.dropped(),
                 decode_errors = report.decode_errors,
+                missed = report.missed,
+                out_of_order = report.out_of_order,
                 files = ?report.files(),
                 "logger stopped"
             );

@@ -194,14 +194,19 @@ struct BridgeClock {
     /// `(seq, rx_unix_ns)` at `seq % RING`.
     ring: Vec<Option<(u32, i64)>>,
     /// The newest exact match of each stream (estimates, truth): `(t_s, rx_unix_ns)`.
-    last: [Option<(f64, i64)>; 2],
+    last: [Option<(f64, i64)>; 4],
 }
 
-/// Which stream asks [`BridgeClock::at`] (each has its own MBED-time origin).
-#[derive(Debug, Clone, Copy)]
+/// Which stream asks [`BridgeClock::at`] and [`EstimateClock::place`]. Each has its own
+/// MBED-time origin (truth) or its own delivery order: after a link outage the recovered
+/// `contact` and `pose` arrive after the live `torque` that followed them (docs/interface.md,
+/// "Lossy links"), so no stream's times may be judged by another's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stream {
-    Estimate = 0,
-    Truth = 1,
+    Torque = 0,
+    Pose = 1,
+    Contact = 2,
+    Truth = 3,
 }
 
 impl BridgeClock {
@@ -211,7 +216,7 @@ impl BridgeClock {
     fn new() -> Self {
         Self {
             ring: Vec::new(),
-            last: [None; 2],
+            last: [None; 4],
         }
     }
 
@@ -328,7 +333,8 @@ struct RobotState {
     /// A truth message arrived (its series' styling is logged).
     truth_seen: bool,
     bridge: BridgeClock,
-    estimate_clock: EstimateClock,
+    /// One per estimate stream (torque, pose, contact), indexed by [`Stream`].
+    estimate_clock: [EstimateClock; 3],
     /// The ±1σ segment is on screen (cleared when the contact or its σ goes away).
     sigma_drawn: bool,
 }
@@ -358,7 +364,7 @@ impl RobotState {
             truth_open: false,
             truth_seen: false,
             bridge: BridgeClock::new(),
-            estimate_clock: EstimateClock::default(),
+            estimate_clock: Default::default(),
             sigma_drawn: false,
         }
     }
@@ -634,8 +640,8 @@ impl RerunWriter {
     fn times(&mut self, robot: &Arc<str>, seq: u64, t_s: f64, rx_ns: i64, stream: Stream) -> Times {
         let st = self.robot_state(robot);
         let t_s = match stream {
-            Stream::Estimate => st.estimate_clock.place(seq, t_s, st.bridge.exact(seq)),
             Stream::Truth => t_s,
+            estimate => st.estimate_clock[estimate as usize].place(seq, t_s, st.bridge.exact(seq)),
         };
         let bridge_ns = st.bridge.at(seq, t_s, stream);
         Times {
@@ -651,7 +657,7 @@ impl RerunWriter {
         rx_ns: i64,
         m: &TorqueMsg,
     ) -> Result<usize, RecordingStreamError> {
-        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Estimate);
+        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Torque);
         let l = [m.left.command_nm, m.left.disturbance_nm, m.left.reaction_nm];
         let r = [
             m.right.command_nm,
@@ -669,7 +675,7 @@ impl RerunWriter {
         rx_ns: i64,
         m: &ContactMsg,
     ) -> Result<usize, RecordingStreamError> {
-        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Estimate);
+        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Contact);
         let mut n = 0;
         let silent = self
             .robot_state(robot)
@@ -766,7 +772,7 @@ impl RerunWriter {
         rx_ns: i64,
         m: &PoseMsg,
     ) -> Result<usize, RecordingStreamError> {
-        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Estimate);
+        let t = self.times(robot, m.seq, m.t_s, rx_ns, Stream::Pose);
         let mut n = self.push_row(robot, |s| &mut s.speed, t, &[m.v_m_s, m.omega_rad_s])?;
         let (world_period, traj_period, g, k) = (
             self.opts.world_period_s,
@@ -1044,7 +1050,7 @@ mod tests {
     fn bridge_clock_survives_an_estimator_restart_and_bridges_an_mbed_reset() {
         let t0 = 1_700_000_000_000_000_000u64;
         let mut c = BridgeClock::new();
-        assert_eq!(c.at(5, 0.0, Stream::Estimate), None, "no raw seen yet");
+        assert_eq!(c.at(5, 0.0, Stream::Contact), None, "no raw seen yet");
         // The bridge stamps raw seq 4_000_000_000.. (about to wrap) 1 ms apart.
         let first = 4_294_966_000u32;
         for k in 0..3000u32 {
@@ -1054,7 +1060,7 @@ mod tests {
         // t_s from 0: its rows still land at the bridge's times, across the seq wrap.
         let joined = u64::from(first) + 1500;
         for k in 0..1000u64 {
-            let got = c.at(joined + k, k as f64 * 1e-3, Stream::Estimate);
+            let got = c.at(joined + k, k as f64 * 1e-3, Stream::Contact);
             assert_eq!(got, Some((t0 + (1500 + k) * 1_000_000) as i64), "row {k}");
         }
         // Truth carries the wire seq.
@@ -1065,7 +1071,7 @@ mod tests {
         // After an MBED reset the unwrapped seq no longer follows the wire seq: the rows move
         // on from the last match by MBED time.
         let last_t = 0.999;
-        let after = c.at((1 << 33) + 100_000, last_t + 0.5, Stream::Estimate);
+        let after = c.at((1 << 33) + 100_000, last_t + 0.5, Stream::Contact);
         assert_eq!(after, Some((t0 + 2499 * 1_000_000 + 500_000_000) as i64));
     }
 
