@@ -4,7 +4,7 @@
 Usage:
   check_rrd.py FILE.rrd --robot r1 [--truth-tol-m 0.03] [--min-contact-rows N]
                [--require-blueprint] [--min-t-s T] [--require-truth] [--entities a,b,...]
-               [--gaps-over S]
+               [--gaps-over S] [--series-stats ENTITY,...]
 
 Prints one JSON line with what it found (`entity_paths`: every entity path of the recording;
 `timelines`, `entity_timelines`: the timelines of the recording and of each entity); exits 0 when every check passes, 1 when one fails,
@@ -18,6 +18,13 @@ The checks:
   * (--min-t-s) the newest mbed_time in the file is at least T seconds.
 With --gaps-over S it also reports (no check) the gaps longer than S in each robot's
 contact/force_n and truth/force_n series, each with whether a NaN row breaks the line there.
+With --series-stats it also reports (no check), as `series`, for each entity path given: its
+data rows (NaN break rows left out), distinct mbed_time values, duplicates (rows at a time
+already seen), out_of_order (rows earlier than the row before them, in the order the file
+holds them; rerun may order a chunk's rows by another of its timelines, so this is not always
+the order they were logged in; `out_of_order_at`: the first five such (previous, row) time
+pairs), the first and last time and the largest step
+between consecutive distinct times; with --series-times also every distinct time, in ms.
 """
 import argparse
 import json
@@ -91,6 +98,26 @@ def find_gaps(rows, breaks, over_s):
     return gaps
 
 
+def series_stats(rows, with_times):
+    """What --series-stats reports of one series' (time, values) rows, in file order; with
+    `with_times`, also every distinct time in whole milliseconds (`times_ms`)."""
+    times = [t for t, _ in rows if t is not None]
+    distinct = sorted(set(times))
+    disorder = [(a, b) for a, b in zip(times, times[1:]) if b < a]
+    steps = [b - a for a, b in zip(distinct, distinct[1:])]
+    return {
+        "rows": len(times),
+        "distinct": len(distinct),
+        "duplicates": len(times) - len(distinct),
+        "out_of_order": len(disorder),
+        "out_of_order_at": disorder[:5],
+        "first_s": distinct[0] if distinct else None,
+        "last_s": distinct[-1] if distinct else None,
+        "max_step_s": max(steps) if steps else None,
+        **({"times_ms": sorted({round(t * 1000) for t in distinct})} if with_times else {}),
+    }
+
+
 def chunk_timelines(chunk):
     """Names of the timelines a chunk has (its index columns; row ids and components excluded)."""
     out = []
@@ -117,6 +144,11 @@ def main():
                     help="report (as `gaps`) every gap longer than S s of mbed_time in each "
                          "robot's contact/force_n and truth/force_n, and whether a NaN row "
                          "breaks the line there")
+    ap.add_argument("--series-stats", default=None,
+                    help="comma-separated entity paths: report rows, duplicates, order and "
+                         "steps of each (as `series`)")
+    ap.add_argument("--series-times", action="store_true",
+                    help="with --series-stats: also list each series' distinct times, in ms")
     ap.add_argument("--require-footer", action="store_true",
                     help="the file must be complete (footer/manifest written on close)")
     a = ap.parse_args()
@@ -185,6 +217,11 @@ def main():
                                 breaks.get(f"/{r}/{name}", []), a.gaps_over)
                 for name in ("contact/force_n", "truth/force_n")
             }
+    if a.series_stats:
+        result["series"] = {
+            p: series_stats(series.get(p, []), a.series_times)
+            for p in a.series_stats.split(",") if p
+        }
     if a.require_footer:
         try:
             reader.store(store=recordings[0])

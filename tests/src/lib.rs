@@ -4,6 +4,8 @@
 //! * [`offline`]: run a scenario through the core and score it against truth.
 //! * [`env`]: which tools the machine has, and when a test may skip without them.
 //! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
+//! * [`netns`]: two hosts in network namespaces joined by a veth pair, to congest or cut.
+//! * [`process`]: the workspace's binaries as child processes (killed when dropped).
 //! * [`service`]: the estimator service in-process, fed by the simulator and observed.
 //! * [`pty`]: feeding a bridge through a pseudo-terminal.
 //! * [`viewer`]: helpers for the Rerun logger tests.
@@ -11,7 +13,9 @@
 
 pub mod env;
 pub mod net;
+pub mod netns;
 pub mod offline;
+pub mod process;
 pub mod pty;
 pub mod secure;
 pub mod service;

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use cpe_tests::net::{free_port, open_peer};
+use cpe_tests::process::{bin, Child};
 use cpe_tests::service::{assert_converges, config, simulate, start_service, Feeder, Observer};
 use zenoh::qos::CongestionControl;
 
@@ -207,65 +208,6 @@ async fn garbage_flood_is_counted_and_real_estimates_go_on() {
     svc.stop().await;
     for s in [publisher, stranger, client] {
         s.close().await.expect("close");
-    }
-}
-
-/// A workspace binary next to this test's own (`target/release/`): the workspace build
-/// (`cargo build --release --workspace --tests`) makes them all.
-fn bin(name: &str) -> std::path::PathBuf {
-    let exe = std::env::current_exe().expect("the test's path");
-    let dir = exe
-        .parent()
-        .and_then(|deps| deps.parent())
-        .expect("target/release/deps");
-    let path = dir.join(name);
-    assert!(
-        path.exists(),
-        "{} not built: run `cargo build --release --workspace --tests` first",
-        path.display()
-    );
-    path
-}
-
-/// A child process, SIGKILLed and reaped when dropped (also when the test fails), with its
-/// stderr in a file.
-struct Child {
-    child: std::process::Child,
-    stderr: std::path::PathBuf,
-}
-
-impl Child {
-    fn spawn(program: &std::path::Path, args: &[&str], stderr: std::path::PathBuf) -> Self {
-        let err = std::fs::File::create(&stderr).expect("stderr file");
-        let child = std::process::Command::new(program)
-            .args(args)
-            .env("RUST_LOG", "info")
-            .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::null())
-            .stderr(err)
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {}: {e}", program.display()));
-        Self { child, stderr }
-    }
-
-    /// SIGKILL, as the OOM killer or a power cut would.
-    fn kill(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-
-    fn is_running(&mut self) -> bool {
-        matches!(self.child.try_wait(), Ok(None))
-    }
-
-    fn stderr(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-}
-
-impl Drop for Child {
-    fn drop(&mut self) {
-        self.kill();
     }
 }
 
@@ -538,14 +480,10 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
     .unwrap_or_else(|e| panic!("{e}: {}", logger.stderr()));
     assert!(logger.is_running(), "{}", logger.stderr());
     // SIGTERM: it drains and exits 0 within 30 s, the full disk notwithstanding.
-    let term = std::process::Command::new("kill")
-        .args(["-TERM", &logger.child.id().to_string()])
-        .status()
-        .expect("kill -TERM");
-    assert!(term.success());
+    assert!(logger.signal("TERM"), "kill -TERM");
     let deadline = Instant::now() + Duration::from_secs(30);
     let status = loop {
-        if let Some(st) = logger.child.try_wait().expect("wait") {
+        if let Some(st) = logger.try_status() {
             break st;
         }
         assert!(
