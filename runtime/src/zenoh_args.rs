@@ -57,7 +57,8 @@ impl Mode {
 pub struct ZenohArgs {
     /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable). An endpoint that is not
     /// up yet is retried (250 ms doubling to 2 s): forever by the services, which do not exit
-    /// for it; until its --timeout-ms by `cpe-estimator query`.
+    /// for it; until its --timeout-ms by `cpe-estimator query`. (`cpe-viewer log` also takes a
+    /// Rerun viewer URL here.)
     #[arg(long = "connect", value_name = "ENDPOINT")]
     pub connect: Vec<String>,
     /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable). A malformed endpoint or a

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::{RobotId, RobotPattern};
-use cpe_runtime::{Mode, StatusArgs, ZenohArgs};
+use cpe_runtime::{StatusArgs, ZenohArgs};
 
 use crate::logger::LogOptions;
 use crate::sinks::{Rotation, ServeSpec};
@@ -45,10 +45,6 @@ pub struct LogArgs {
     /// Save to this .rrd file.
     #[arg(long, value_name = "FILE.rrd")]
     pub save: Option<PathBuf>,
-    /// A Rerun viewer URL (rerun+http://HOST:9876/proxy) or a Zenoh endpoint (tcp/HOST:PORT).
-    /// Repeatable.
-    #[arg(long = "connect", value_name = "URL|ENDPOINT")]
-    pub connect: Vec<String>,
     /// Serve a gRPC server that viewers connect to (`rerun --connect`).
     #[arg(long)]
     pub serve: bool,
@@ -88,18 +84,10 @@ pub struct LogArgs {
     /// reference robot).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Zenoh endpoint to listen on (repeatable).
-    #[arg(long = "listen", value_name = "ENDPOINT")]
-    pub listen: Vec<String>,
-    /// Zenoh session mode.
-    #[arg(long, value_enum)]
-    pub mode: Option<Mode>,
-    /// A zenoh configuration file (JSON5).
-    #[arg(long = "zenoh-config", value_name = "FILE")]
-    pub zenoh_config: Option<PathBuf>,
-    /// Enable Zenoh multicast scouting (off by default).
-    #[arg(long)]
-    pub scout: bool,
+    /// The Zenoh flags, as every networked command has them. Here `--connect` also takes a
+    /// Rerun viewer URL (rerun+http://HOST:9876/proxy): the logger streams to it.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
     /// How often the viewer's own status is published.
     #[command(flatten)]
     pub status: StatusArgs,
@@ -152,21 +140,17 @@ impl LogArgs {
         })
     }
 
-    /// The Zenoh flags (the Zenoh half of `--connect`).
+    /// The Zenoh flags without the viewer URLs of `--connect`.
     pub fn zenoh(&self) -> ZenohArgs {
         ZenohArgs {
             connect: self
+                .zenoh
                 .connect
                 .iter()
                 .filter(|c| !is_viewer_url(c))
                 .cloned()
                 .collect(),
-            listen: self.listen.clone(),
-            mode: self.mode,
-            zenoh_config: self.zenoh_config.clone(),
-            scout: self.scout,
-            // A lab logger routes nothing: `--lossy-interface` is for the robot's router.
-            ..ZenohArgs::default()
+            ..self.zenoh.clone()
         }
     }
 
@@ -204,6 +188,7 @@ impl LogArgs {
             robot: self.robot.clone(),
             save: self.save.clone(),
             connect: self
+                .zenoh
                 .connect
                 .iter()
                 .filter(|c| is_viewer_url(c))
