@@ -528,10 +528,13 @@ fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_record
         );
         let first_ms = s.times_ms.first().copied().unwrap_or(i64::MAX);
         let expected: BTreeSet<i64> = lab[path].times_ms.range(first_ms..).copied().collect();
-        assert_eq!(
-            s.times_ms, expected,
-            "{path}: from its first sample on, the late logger has every sample"
+        let lost: Vec<i64> = expected.difference(&s.times_ms).copied().take(20).collect();
+        assert!(
+            lost.is_empty(),
+            "{path}: from its first sample on, the late logger has every sample; it lacks (ms) {lost:?}: {}",
+            late.stderr()
         );
+        assert_eq!(s.times_ms, expected, "{path}: and nothing else");
     }
 
     assert_eq!(
