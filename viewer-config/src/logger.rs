@@ -236,23 +236,23 @@ impl Intake {
                 return;
             }
         };
-        if let Some(cut) = self.before_start.get(&*ev.robot) {
-            let drops = match &ev.payload {
-                Payload::Contact(m) => cut.drops(0, m.seq, m.t_s),
-                Payload::Pose(m) => cut.drops(1, m.seq, m.t_s),
-                _ => false,
-            };
-            if drops {
-                return;
-            }
-        }
+        // The estimate streams, numbered as `last_seq` and `Cutoff::open` number them.
         let estimate = match &ev.payload {
-            Payload::Contact(m) => Some((0, m.seq)),
-            Payload::Pose(m) => Some((1, m.seq)),
-            Payload::Torque(m) => Some((2, m.seq)),
+            Payload::Contact(m) => Some((0, m.seq, m.t_s)),
+            Payload::Pose(m) => Some((1, m.seq, m.t_s)),
+            Payload::Torque(m) => Some((2, m.seq, m.t_s)),
             _ => None,
         };
-        if let Some((stream, seq)) = estimate {
+        if let Some((stream, seq, t_s)) = estimate {
+            // Torque is not cached: nothing of it comes from before the start.
+            if stream < 2
+                && self
+                    .before_start
+                    .get(&*ev.robot)
+                    .is_some_and(|cut| cut.drops(usize::from(stream), seq, t_s))
+            {
+                return;
+            }
             let mut last = self
                 .last_seq
                 .lock()
