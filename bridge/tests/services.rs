@@ -141,12 +141,7 @@ async fn replay_publishes_every_sample_in_order_with_its_timing() {
     );
 
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let got: Vec<Sample> = raw
-        .lock()
-        .expect("raw")
-        .iter()
-        .map(RawMsg::sample)
-        .collect();
+    let got: Vec<Sample> = raw.lock().expect("raw").iter().map(|r| r.sample).collect();
     assert!(
         got == want,
         "replayed samples differ ({} of {})",
@@ -199,12 +194,7 @@ async fn replay_max_is_not_paced_and_still_loses_nothing() {
     while raw.lock().expect("raw").len() < want.len() && Instant::now() < deadline {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let got: Vec<Sample> = raw
-        .lock()
-        .expect("raw")
-        .iter()
-        .map(RawMsg::sample)
-        .collect();
+    let got: Vec<Sample> = raw.lock().expect("raw").iter().map(|r| r.sample).collect();
     assert!(
         got == want,
         "replayed samples differ ({} of {})",
@@ -310,12 +300,7 @@ async fn live_sim_publishes_the_simulator_samples_and_truth_in_real_time() {
         summary.max_late_s * 1e3
     );
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let got: Vec<Sample> = raw
-        .lock()
-        .expect("raw")
-        .iter()
-        .map(RawMsg::sample)
-        .collect();
+    let got: Vec<Sample> = raw.lock().expect("raw").iter().map(|r| r.sample).collect();
     assert!(
         got == want_samples,
         "published samples differ ({} of {})",

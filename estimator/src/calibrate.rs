@@ -46,7 +46,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::core::dynamics::{L, R};
 use crate::core::unwrap::{StepKind, Unwrapper};
-use crate::offline::{open_input, progress_bar, read_samples};
+use crate::offline::{open_input, read_samples, with_progress};
 
 /// Samples per regression window.
 pub const WINDOW: usize = 100;
@@ -1113,21 +1113,15 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     let total = size
         .zip(push.as_ref().map_or(Some(0), |p| p.1))
         .map(|(a, b)| a + b);
-    let bar = progress_bar(total, crate::offline::PROGRESS_MIN_BYTES);
-    let cal = calibrate_reader(
-        &nominal,
-        &mut input,
-        push.as_mut().map(|p| &mut *p.0 as &mut dyn Read),
-        |b| {
-            if let Some(bar) = &bar {
-                bar.set_position(b);
-            }
-        },
-    )
+    let cal = with_progress(total, crate::offline::PROGRESS_MIN_BYTES, |progress| {
+        calibrate_reader(
+            &nominal,
+            &mut input,
+            push.as_mut().map(|p| &mut *p.0 as &mut dyn Read),
+            progress,
+        )
+    })
     .with_context(|| format!("calibrating from {}", args.input.display()))?;
-    if let Some(bar) = bar {
-        bar.finish_and_clear();
-    }
     let table = cal.describe();
     print!("{table}");
     let header = format!(

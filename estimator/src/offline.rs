@@ -31,22 +31,58 @@ pub(crate) const PROGRESS_MIN_BYTES: u64 = 8 << 20;
 /// Read chunk size.
 const CHUNK_BYTES: usize = 64 << 10;
 
-/// `cpe-estimator offline` arguments.
+/// What every offline command reads: a robot config and a raw capture, estimated with one
+/// pipeline (`cpe-estimator offline`, `cpe-viewer offline`).
 #[derive(Debug, Clone, clap::Args)]
-pub struct OfflineArgs {
-    /// Robot configuration (TOML).
+pub struct CaptureArgs {
+    /// Robot configuration (TOML): the estimator's parameters (and the drawing's geometry).
     #[arg(long)]
     pub config: PathBuf,
     /// Raw capture, exactly as it came off the serial port (`-` for stdin).
     #[arg(long)]
     pub input: PathBuf,
-    /// Where to write the JSON lines (default: stdout).
-    #[arg(long)]
-    pub output: Option<PathBuf>,
     /// Observer pipeline: paper, coupled or kalman (default: `[estimator] pipeline` in the
     /// config, else kalman).
     #[arg(long, value_name = "NAME")]
     pub pipeline: Option<PipelineKind>,
+}
+
+/// A capture opened by [`CaptureArgs::open`].
+pub struct Capture {
+    /// The loaded, validated config.
+    pub cfg: RobotConfig,
+    /// `--pipeline`, else the config's.
+    pub pipeline: PipelineKind,
+    /// The capture's bytes.
+    pub input: Box<dyn Read>,
+    /// Its size in bytes, when known (not for stdin).
+    pub size: Option<u64>,
+}
+
+impl CaptureArgs {
+    /// Load the config and open the capture; errors name the file.
+    pub fn open(&self) -> anyhow::Result<Capture> {
+        let cfg = RobotConfig::load(&self.config)?;
+        let pipeline = cfg.pipeline(self.pipeline);
+        let (input, size) = open_input(&self.input)?;
+        Ok(Capture {
+            cfg,
+            pipeline,
+            input,
+            size,
+        })
+    }
+}
+
+/// `cpe-estimator offline` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct OfflineArgs {
+    /// The config, the capture and the pipeline.
+    #[command(flatten)]
+    pub capture: CaptureArgs,
+    /// Where to write the JSON lines (default: stdout).
+    #[arg(long)]
+    pub output: Option<PathBuf>,
 }
 
 /// What an offline run saw.
@@ -246,17 +282,34 @@ pub fn open_input(path: &Path) -> anyhow::Result<(Box<dyn Read>, Option<u64>)> {
     Ok((Box::new(f), Some(meta.len())))
 }
 
-/// A progress bar by bytes read, on stderr, when the input has a known size of at least
-/// `min_bytes` and stderr is a terminal (never in pipes, logs or tests).
-pub fn progress_bar(size: Option<u64>, min_bytes: u64) -> Option<indicatif::ProgressBar> {
-    let n = size.filter(|&n| n >= min_bytes && io::stderr().is_terminal())?;
-    let bar = indicatif::ProgressBar::new(n);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{bar:40} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
-    ) {
-        bar.set_style(style);
+/// Run `work` with a progress bar by bytes read on stderr, when the input has a known size of at
+/// least `min_bytes` and stderr is a terminal (never in pipes, logs or tests). `work` gets the
+/// callback that reports the bytes read so far.
+pub fn with_progress<T>(
+    size: Option<u64>,
+    min_bytes: u64,
+    work: impl FnOnce(&mut dyn FnMut(u64)) -> T,
+) -> T {
+    let bar = size
+        .filter(|&n| n >= min_bytes && io::stderr().is_terminal())
+        .map(|n| {
+            let bar = indicatif::ProgressBar::new(n);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{bar:40} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
+            ) {
+                bar.set_style(style);
+            }
+            bar
+        });
+    let out = work(&mut |b| {
+        if let Some(bar) = &bar {
+            bar.set_position(b);
+        }
+    });
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
     }
-    Some(bar)
+    out
 }
 
 /// The error for a capture in which no sample decoded (an empty file, random bytes, a truth
@@ -274,9 +327,12 @@ pub fn ensure_samples(summary: &Summary, input: &Path) -> anyhow::Result<()> {
 
 /// Run offline estimation (the `offline` subcommand).
 pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
-    let cfg = RobotConfig::load(&args.config)?;
-    let pipeline = cfg.pipeline(args.pipeline);
-    let (mut input, size) = open_input(&args.input)?;
+    let Capture {
+        cfg,
+        pipeline,
+        mut input,
+        size,
+    } = args.capture.open()?;
     let mut output: Box<dyn Write> = match &args.output {
         Some(p) => Box::new(BufWriter::with_capacity(
             1 << 16,
@@ -284,18 +340,12 @@ pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
         )),
         None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
     };
-    let bar = progress_bar(size, PROGRESS_MIN_BYTES);
-    let summary = process(&cfg, pipeline, &mut input, &mut output, |b| {
-        if let Some(bar) = &bar {
-            bar.set_position(b);
-        }
+    let summary = with_progress(size, PROGRESS_MIN_BYTES, |progress| {
+        process(&cfg, pipeline, &mut input, &mut output, progress)
     })
-    .with_context(|| format!("offline estimation of {}", args.input.display()))?;
-    if let Some(bar) = bar {
-        bar.finish_and_clear();
-    }
+    .with_context(|| format!("offline estimation of {}", args.capture.input.display()))?;
     eprintln!("{}", summary.describe(pipeline));
-    ensure_samples(&summary, &args.input)
+    ensure_samples(&summary, &args.capture.input)
 }
 
 #[cfg(test)]

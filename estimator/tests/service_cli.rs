@@ -255,12 +255,7 @@ async fn late_side_gets_estimates(other: ZenohArgs) -> zenoh::Session {
             let s = cpe_protocol::wire::Sample {
                 seq,
                 t_us: seq.wrapping_mul(1000),
-                enc_l: 0,
-                enc_r: 0,
-                i_l_ma: 0,
-                i_r_ma: 0,
-                iref_l_ma: 0,
-                iref_r_ma: 0,
+                ..cpe_protocol::wire::Sample::default()
             };
             raw.put(serde_json::to_vec(&RawMsg::new(&s, 0)).expect("json"))
                 .await

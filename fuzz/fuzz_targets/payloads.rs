@@ -77,7 +77,7 @@ fuzz_target!(|data: &[u8]| {
         let pipeline = PipelineKind::ALL[usize::from(pick / 8 % 3)];
         let mut est = Estimator::new(cfg, pipeline);
         // Twice, so the second is a step (or a restart) after the first.
-        for s in [raw.sample(), raw.sample()] {
+        for s in [raw.sample, raw.sample] {
             let out = est.step(&s);
             cpe_fuzz::check_published(&out.torque, &out.pose, &out.contact);
         }

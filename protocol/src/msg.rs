@@ -14,24 +14,14 @@ use crate::wire::Sample;
 pub const ENCODING_JSON: &str = "application/json";
 
 /// `cpe/<robot>/raw`: one MBED sample plus the host receive time.
+///
+/// On the wire the sample's fields stand at the top level beside `rx_unix_ns`
+/// (`{"seq":…,"t_us":…,"enc_l":…,…,"rx_unix_ns":…}`): the fields of [`Sample`], flattened.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RawMsg {
-    /// Sample counter (wraps at 2^32).
-    pub seq: u32,
-    /// MBED microsecond ticker (wraps at 2^32).
-    pub t_us: u32,
-    /// Left encoder counts.
-    pub enc_l: i32,
-    /// Right encoder counts.
-    pub enc_r: i32,
-    /// Left measured current, mA.
-    pub i_l_ma: i32,
-    /// Right measured current, mA.
-    pub i_r_ma: i32,
-    /// Left current reference, mA.
-    pub iref_l_ma: i32,
-    /// Right current reference, mA.
-    pub iref_r_ma: i32,
+    /// The decoded MBED line (`seq`, `t_us`, encoders, currents and references).
+    #[serde(flatten)]
+    pub sample: Sample,
     /// Host receive time, ns since the Unix epoch.
     pub rx_unix_ns: u64,
 }
@@ -40,29 +30,8 @@ impl RawMsg {
     /// Wrap a sample with its host receive time.
     pub fn new(s: &Sample, rx_unix_ns: u64) -> Self {
         Self {
-            seq: s.seq,
-            t_us: s.t_us,
-            enc_l: s.enc_l,
-            enc_r: s.enc_r,
-            i_l_ma: s.i_l_ma,
-            i_r_ma: s.i_r_ma,
-            iref_l_ma: s.iref_l_ma,
-            iref_r_ma: s.iref_r_ma,
+            sample: *s,
             rx_unix_ns,
-        }
-    }
-
-    /// The sample without the receive time.
-    pub fn sample(&self) -> Sample {
-        Sample {
-            seq: self.seq,
-            t_us: self.t_us,
-            enc_l: self.enc_l,
-            enc_r: self.enc_r,
-            i_l_ma: self.i_l_ma,
-            i_r_ma: self.i_r_ma,
-            iref_l_ma: self.iref_l_ma,
-            iref_r_ma: self.iref_r_ma,
         }
     }
 }

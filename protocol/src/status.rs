@@ -175,9 +175,10 @@ pub struct EstimatorStatus {
     pub uptime_s: f64,
 }
 
-/// `cpe/<robot>/status` of the Rerun logger (`"service": "viewer"`).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct ViewerStatus {
+/// What the Rerun logger has counted since it started: in its `status` (flattened) and in the
+/// report it returns when it stops.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct ViewerCounts {
     /// Samples received from Zenoh.
     pub received: u64,
     /// Of `received`: the per-sample messages (torque, pose, contact, truth), before
@@ -196,6 +197,14 @@ pub struct ViewerStatus {
     /// of their stream: 0 when recovery delivers in order (an MBED reset counts once).
     #[serde(default)]
     pub out_of_order: u64,
+}
+
+/// `cpe/<robot>/status` of the Rerun logger (`"service": "viewer"`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct ViewerStatus {
+    /// The counters (flattened into the object).
+    #[serde(flatten)]
+    pub counts: ViewerCounts,
     /// Events lost by the sinks (their queues were full), all sinks together.
     pub dropped: u64,
     /// Events queued for the file sink now.
@@ -263,7 +272,10 @@ mod tests {
             uptime_s: 2.0,
         });
         let viewer = StatusMsg::Viewer(ViewerStatus {
-            received: 5,
+            counts: ViewerCounts {
+                received: 5,
+                ..ViewerCounts::default()
+            },
             file_dropped: Some(0),
             ..ViewerStatus::default()
         });

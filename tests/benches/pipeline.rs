@@ -157,7 +157,7 @@ async fn paced_puts(
     for raw in samples {
         tick.tick().await;
         let payload = serde_json::to_vec(raw)?;
-        clocks.sent[raw.seq as usize].store(clocks.now_ns(), Ordering::Relaxed);
+        clocks.sent[raw.sample.seq as usize].store(clocks.now_ns(), Ordering::Relaxed);
         publisher.put(payload).await.zenoh_context(|| "put")?;
     }
     Ok(())
@@ -198,8 +198,12 @@ type Latency = (Percentiles, usize);
 async fn latencies(
     samples: &[RawMsg],
 ) -> anyhow::Result<((Percentiles, usize), (Percentiles, usize))> {
-    let max_seq = samples.iter().map(|s| s.seq as usize).max().unwrap_or(0);
-    let seqs: Vec<usize> = samples.iter().map(|s| s.seq as usize).collect();
+    let max_seq = samples
+        .iter()
+        .map(|s| s.sample.seq as usize)
+        .max()
+        .unwrap_or(0);
+    let seqs: Vec<usize> = samples.iter().map(|s| s.sample.seq as usize).collect();
 
     // (a) bare: two sessions, one hop.
     let bare_port = free_port();
@@ -211,7 +215,7 @@ async fn latencies(
         .declare_subscriber("bench/bare/raw")
         .callback(move |sample| {
             if let Ok(raw) = serde_json::from_slice::<RawMsg>(&sample.payload().to_bytes()) {
-                c.mark_received(raw.seq as usize);
+                c.mark_received(raw.sample.seq as usize);
             }
         })
         .await
@@ -322,8 +326,12 @@ async fn tls_vs_tcp(samples: &[RawMsg]) -> anyhow::Result<Option<(Latency, Laten
     let Some(deployment) = Deployment::make() else {
         return Ok(None);
     };
-    let max_seq = samples.iter().map(|s| s.seq as usize).max().unwrap_or(0);
-    let seqs: Vec<usize> = samples.iter().map(|s| s.seq as usize).collect();
+    let max_seq = samples
+        .iter()
+        .map(|s| s.sample.seq as usize)
+        .max()
+        .unwrap_or(0);
+    let seqs: Vec<usize> = samples.iter().map(|s| s.sample.seq as usize).collect();
     let tcp_port = free_port();
     let tcp_router = ZenohArgs::loopback(&[endpoint(tcp_port).as_str()], &[])
         .with_mode(Mode::Router)
@@ -613,10 +621,9 @@ async fn async_main() -> anyhow::Result<()> {
             .iter()
             .enumerate()
             .map(|(i, r)| {
-                serde_json::to_vec(&RawMsg {
-                    seq: i as u32,
-                    ..*r
-                })
+                let mut r = *r;
+                r.sample.seq = i as u32;
+                serde_json::to_vec(&r)
             })
             .collect::<Result<_, _>>()?;
         let payloads = Arc::new(payloads);

@@ -142,9 +142,9 @@ fn zenoh_end_to_end(
         let report = task.await.expect("logger task").expect("logger");
         E2e {
             published: msgs.len() as u64,
-            received: report.received,
+            received: report.counts.received,
             per_sample_published: want,
-            per_sample: report.per_sample,
+            per_sample: report.counts.per_sample,
             dropped: report.dropped(),
             file_events: report.sinks.iter().map(|s| s.writer.events).sum(),
             publish_wall_s,
@@ -209,11 +209,13 @@ fn offline_cases(dir: &std::path::Path, reps: usize) -> (String, Vec<OfflineCase
         ] {
             let save = dir.join("offline.rrd");
             let report = cpe_viewer::offline::run(&cpe_viewer::offline::OfflineArgs {
-                config: files.config.clone(),
-                input: files.wire.clone(),
+                capture: cpe_estimator::offline::CaptureArgs {
+                    config: files.config.clone(),
+                    input: files.wire.clone(),
+                    pipeline: None,
+                },
                 truth,
                 save: save.clone(),
-                pipeline: None,
             })
             .expect("viewer offline");
             assert_eq!(report.writer.errors, 0, "{name}: rerun errors");

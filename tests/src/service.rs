@@ -231,7 +231,7 @@ pub fn assert_converges(run: &Run, contacts: &[ContactMsg], label: &str, toleran
         let mut errors: Vec<f64> = Vec::new();
         let mut flagged = 0usize;
         for ((raw, _), c) in run.delivered.iter().zip(contacts) {
-            if raw.seq < settled_from || raw.seq > end.saturating_sub(100) {
+            if raw.sample.seq < settled_from || raw.sample.seq > end.saturating_sub(100) {
                 continue;
             }
             if c.in_contact {
@@ -264,7 +264,7 @@ pub fn assert_converges(run: &Run, contacts: &[ContactMsg], label: &str, toleran
         .delivered
         .iter()
         .zip(contacts)
-        .filter(|((raw, _), c)| raw.seq + 300 < first && c.in_contact)
+        .filter(|((raw, _), c)| raw.sample.seq + 300 < first && c.in_contact)
         .count();
     assert_eq!(
         early_flags, 0,

@@ -247,7 +247,7 @@ pub async fn wait_logged(
         .declare_subscriber("cpe/*/status")
         .callback(move |s| {
             if let Ok(StatusMsg::Viewer(v)) = serde_json::from_slice(&s.payload().to_bytes()) {
-                let _ = tx.send(v.per_sample);
+                let _ = tx.send(v.counts.per_sample);
             }
         })
         .await

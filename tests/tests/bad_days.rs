@@ -285,7 +285,7 @@ async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
     // at once): the logger places a restarted estimator by these receive times.
     let t0 = cpe_runtime::io::unix_ns_now();
     for (raw, _) in &mut run.delivered {
-        raw.rx_unix_ns = t0 + u64::from(raw.t_us) * 1_000;
+        raw.rx_unix_ns = t0 + u64::from(raw.sample.t_us) * 1_000;
     }
     let samples = run.delivered.clone();
     let feed = tokio::spawn(async move {
@@ -339,7 +339,7 @@ async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
     let fed_after = run
         .delivered
         .iter()
-        .filter(|(r, _)| u64::from(r.seq) >= first_seq)
+        .filter(|(r, _)| u64::from(r.sample.seq) >= first_seq)
         .count() as u64;
     assert_eq!(
         after_restart, fed_after,

@@ -81,7 +81,7 @@ async fn contact_converges_and_latest_has_all_parts() {
         );
     }
     assert!(latest["contact"]["in_contact"].is_boolean());
-    let last_seq = run.delivered.last().expect("samples").0.seq;
+    let last_seq = run.delivered.last().expect("samples").0.sample.seq;
     assert_eq!(
         latest["contact"]["seq"].as_u64().map(|s| s as u32),
         Some(last_seq),
@@ -113,8 +113,11 @@ async fn seq_gaps_are_counted_and_the_estimate_recovers() {
         (start + (end - start) / 3, start + (end - start) / 3 + 25),
     ];
     let before = run.delivered.len();
-    run.delivered
-        .retain(|(raw, _)| !holes.iter().any(|&(a, b)| raw.seq >= a && raw.seq < b));
+    run.delivered.retain(|(raw, _)| {
+        !holes
+            .iter()
+            .any(|&(a, b)| raw.sample.seq >= a && raw.sample.seq < b)
+    });
     let cut = (before - run.delivered.len()) as u64;
     assert!(cut >= 150, "the test removed samples ({cut})");
 
@@ -156,7 +159,7 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
     let first_part: Vec<_> = run
         .delivered
         .iter()
-        .filter(|(raw, _)| raw.seq < 7000)
+        .filter(|(raw, _)| raw.sample.seq < 7000)
         .copied()
         .collect();
     {
@@ -258,10 +261,10 @@ async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest
     let mut changes = Vec::new();
     let mut state = false;
     for (raw, _) in &run.delivered {
-        let out = core.step(&raw.sample());
+        let out = core.step(&raw.sample);
         if out.contact.in_contact != state {
             state = out.contact.in_contact;
-            changes.push((raw.seq, state));
+            changes.push((raw.sample.seq, state));
         }
     }
     assert!(
@@ -318,7 +321,7 @@ async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest
         cpe_estimator::query::query_latest(&client, &robot("r1").into(), Duration::from_secs(3))
             .await
             .expect("query");
-    let last = run.delivered.last().expect("samples").0.seq;
+    let last = run.delivered.last().expect("samples").0.sample.seq;
     assert_eq!(
         answers.ok[0].json["torque"]["seq"]
             .as_u64()

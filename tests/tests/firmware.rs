@@ -165,24 +165,33 @@ async fn the_bridge_reads_emulated_firmware() {
         "its status lines are firmware text: {stats:?}"
     );
     for w in raw.windows(2) {
-        assert_eq!(w[1].seq, w[0].seq.wrapping_add(1), "seq counts up by one");
         assert_eq!(
-            w[1].t_us.wrapping_sub(w[0].t_us),
+            w[1].sample.seq,
+            w[0].sample.seq.wrapping_add(1),
+            "seq counts up by one"
+        );
+        assert_eq!(
+            w[1].sample.t_us.wrapping_sub(w[0].sample.t_us),
             1000,
             "1 ms between samples on the MBED clock"
         );
-        let step = w[1].enc_l.wrapping_sub(w[0].enc_l).unsigned_abs();
+        let step = w[1]
+            .sample
+            .enc_l
+            .wrapping_sub(w[0].sample.enc_l)
+            .unsigned_abs();
         assert!(
             step <= 7,
             "the left encoder moves 7 counts a sample at most: {step}"
         );
     }
     let wrapped = |f: fn(&RawMsg) -> u32| raw.windows(2).any(|w| f(&w[1]) < f(&w[0]));
-    assert!(wrapped(|m| m.seq), "seq wrapped");
-    assert!(wrapped(|m| m.t_us), "t_us wrapped");
+    assert!(wrapped(|m| m.sample.seq), "seq wrapped");
+    assert!(wrapped(|m| m.sample.t_us), "t_us wrapped");
     assert!(
         raw.windows(2)
-            .any(|w| (w[0].enc_l > 0) != (w[1].enc_l > 0) && w[0].enc_l.unsigned_abs() > 1 << 30),
+            .any(|w| (w[0].sample.enc_l > 0) != (w[1].sample.enc_l > 0)
+                && w[0].sample.enc_l.unsigned_abs() > 1 << 30),
         "the left encoder wrapped through i32::MAX"
     );
     let _ = bridge_session.close().await;

@@ -87,7 +87,11 @@ async fn five_robots_each_converge_to_their_own_truth_without_cross_talk() {
         assert_eq!(status.lost, run.gaps, "{id}: its own seq gaps");
         let contacts = observer.contacts();
         let got: Vec<u32> = contacts.iter().map(|c| c.seq as u32).collect();
-        let sent: Vec<u32> = run.delivered.iter().map(|(raw, _)| raw.seq).collect();
+        let sent: Vec<u32> = run
+            .delivered
+            .iter()
+            .map(|(raw, _)| raw.sample.seq)
+            .collect();
         assert!(
             got == sent,
             "{id}: cpe/{id}/contact carries exactly the seqs published on cpe/{id}/raw"
@@ -124,7 +128,7 @@ async fn five_robots_each_converge_to_their_own_truth_without_cross_talk() {
     for (((id, _, _), run), answer) in ROBOTS.iter().zip(&runs).zip(&answers.ok) {
         assert_eq!(answer.key, keys::latest(&robot(id)));
         assert_eq!(answer.json["robot"], *id);
-        let last = run.delivered.last().expect("samples").0.seq;
+        let last = run.delivered.last().expect("samples").0.sample.seq;
         assert_eq!(
             answer.json["contact"]["seq"].as_u64().map(|s| s as u32),
             Some(last),

@@ -187,10 +187,8 @@ async fn intrude(d: &Deployment, acl: bool) -> Leaks {
 
     let run = simulate("straight_paper", SEED);
     for (i, (sample, _)) in run.delivered.iter().take(FAKE).enumerate() {
-        let fake = RawMsg {
-            seq: 1_000_000 + i as u32,
-            ..*sample
-        };
+        let mut fake: RawMsg = *sample;
+        fake.sample.seq = 1_000_000 + i as u32;
         raw.put(serde_json::to_vec(&fake).expect("json"))
             .await
             .expect("put raw");
@@ -346,7 +344,7 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
     assert_eq!(latest["robot"], ROBOT, "{latest}");
     assert_eq!(
         latest["contact"]["seq"],
-        run.delivered.last().expect("samples").0.seq,
+        run.delivered.last().expect("samples").0.sample.seq,
         "latest is the last sample: {latest}"
     );
     eprintln!(

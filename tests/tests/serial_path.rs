@@ -264,7 +264,7 @@ async fn every_valid_sample_arrives_in_order_and_bad_lines_are_counted() {
     rig.stream(&chunks, 10);
     let (raw, status, log, stats) = rig.finish(expected.samples.len()).await;
 
-    let got: Vec<Sample> = raw.iter().map(RawMsg::sample).collect();
+    let got: Vec<Sample> = raw.iter().map(|r| r.sample).collect();
     assert_eq!(
         got.len(),
         expected.samples.len(),
@@ -341,7 +341,7 @@ async fn simulated_robot_over_the_serial_path_gives_the_right_contact_position()
     rig.stream(&chunks, 10);
     let (raw, status, log, _) = rig.finish(expected.samples.len()).await;
 
-    let got: Vec<Sample> = raw.iter().map(RawMsg::sample).collect();
+    let got: Vec<Sample> = raw.iter().map(|r| r.sample).collect();
     assert!(
         got == expected.samples,
         "samples differ from what was written (order or content)"
@@ -368,8 +368,8 @@ async fn simulated_robot_over_the_serial_path_gives_the_right_contact_position()
     let mut flagged = 0usize;
     let mut contact_start_s: Option<f64> = None;
     for r in &raw {
-        let out = est.step(&r.sample());
-        let Some(t) = truth_by_seq.get(&u64::from(r.seq)) else {
+        let out = est.step(&r.sample);
+        let Some(t) = truth_by_seq.get(&u64::from(r.sample.seq)) else {
             continue;
         };
         if !t.in_contact {

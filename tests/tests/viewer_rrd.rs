@@ -133,8 +133,12 @@ async fn logger_takes_every_robot_under_its_own_root() {
         ..LogOptions::default()
     };
     let report = run_logger_with(opts, msgs, 8).await;
-    assert!(report.received >= n, "received {} of {n}", report.received);
-    assert_eq!(report.decode_errors, 0);
+    assert!(
+        report.counts.received >= n,
+        "received {} of {n}",
+        report.counts.received
+    );
+    assert_eq!(report.counts.decode_errors, 0);
     assert_eq!(report.dropped(), 0);
     // Two robots, each with its own root, blueprint with both (≥ 8 views), estimates near truth.
     let v = check_rrd(
@@ -248,11 +252,13 @@ async fn offline_recording_has_the_live_loggers_entities() {
         dir.join("live.rrd"),
     );
     let args = |truth: bool, save: &std::path::Path| cpe_viewer::offline::OfflineArgs {
-        config: files.config.clone(),
-        input: files.wire.clone(),
+        capture: cpe_estimator::offline::CaptureArgs {
+            config: files.config.clone(),
+            input: files.wire.clone(),
+            pipeline: None,
+        },
         truth: truth.then(|| files.truth.clone()),
         save: save.to_owned(),
-        pipeline: None,
     };
     let report = cpe_viewer::offline::run(&args(true, &with_truth)).expect("offline with truth");
     eprintln!("{}", report.describe(&with_truth));
@@ -418,9 +424,9 @@ async fn absent_viewer_does_not_stall_the_file() {
     };
     let report = run_logger_with(opts, msgs, 4).await;
     assert!(
-        report.received >= n,
+        report.counts.received >= n,
         "Zenoh delivered everything: {} of {n}",
-        report.received
+        report.counts.received
     );
     let file = report
         .sinks
@@ -486,7 +492,7 @@ async fn decimate_keeps_one_in_n_per_sample_messages() {
     };
     let report = run_logger_with(opts, msgs, 4).await;
     assert_eq!(
-        report.decimated,
+        report.counts.decimated,
         per_sample - per_sample / 10,
         "9 in 10 per-sample messages skipped"
     );
@@ -495,7 +501,7 @@ async fn decimate_keeps_one_in_n_per_sample_messages() {
         .iter()
         .find(|s| s.name == "file")
         .expect("file sink");
-    let others = report.received - per_sample; // status and text lines are never decimated
+    let others = report.counts.received - per_sample; // status and text lines are never decimated
     assert_eq!(file.writer.events, per_sample / 10 + others);
     let v = check_rrd(&rrd, &["--robot", "r1", "--require-truth"]).expect("python check");
     assert_eq!(v["ok"], true, "{v}");

@@ -24,7 +24,7 @@ use anyhow::Context;
 use cpe_protocol::decode::Payload;
 use cpe_protocol::keys::{self, Topic};
 use cpe_protocol::msg::{LatestMsg, ENCODING_JSON};
-use cpe_protocol::status::{StatusMsg, ViewerStatus};
+use cpe_protocol::status::{StatusMsg, ViewerCounts, ViewerStatus};
 use cpe_protocol::{RobotId, RobotPattern};
 use cpe_runtime::io::unix_ns_now;
 use cpe_runtime::ZenohContext;
@@ -91,19 +91,9 @@ const ADVANCED: [(Topic, bool); 3] = [
 /// What the logger did.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct LogReport {
-    /// Samples received from Zenoh.
-    pub received: u64,
-    /// Of `received`: the per-sample messages (torque, pose, contact, truth).
-    pub per_sample: u64,
-    /// Samples that did not decode.
-    pub decode_errors: u64,
-    /// Samples skipped by `--decimate`.
-    pub decimated: u64,
-    /// Samples the publishers numbered that never arrived (not recovered).
-    pub missed: u64,
-    /// Estimates (contact, pose, torque) delivered with a `seq` not above the previous one of
-    /// their stream (an MBED reset, which restarts `seq`, counts once).
-    pub out_of_order: u64,
+    /// The counters, as in its last status.
+    #[serde(flatten)]
+    pub counts: ViewerCounts,
     /// One report per sink.
     pub sinks: Vec<SinkReport>,
 }
@@ -130,6 +120,20 @@ struct Counters {
     decimated: AtomicU64,
     missed: AtomicU64,
     out_of_order: AtomicU64,
+}
+
+impl Counters {
+    fn snapshot(&self) -> ViewerCounts {
+        let get = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        ViewerCounts {
+            received: get(&self.received),
+            per_sample: get(&self.per_sample),
+            decode_errors: get(&self.decode_errors),
+            decimated: get(&self.decimated),
+            missed: get(&self.missed),
+            out_of_order: get(&self.out_of_order),
+        }
+    }
 }
 
 /// The receive path shared by every subscriber: decode, decimate, hand to the sinks.
@@ -466,12 +470,7 @@ pub async fn run(
         }
         if opts.status_interval.is_some() {
             let mut status = ViewerStatus {
-                received: counters.received.load(Ordering::Relaxed),
-                per_sample: counters.per_sample.load(Ordering::Relaxed),
-                decode_errors: counters.decode_errors.load(Ordering::Relaxed),
-                decimated: counters.decimated.load(Ordering::Relaxed),
-                missed: counters.missed.load(Ordering::Relaxed),
-                out_of_order: counters.out_of_order.load(Ordering::Relaxed),
+                counts: counters.snapshot(),
                 dropped,
                 uptime_s: started.elapsed().as_secs_f64(),
                 ..ViewerStatus::default()
@@ -526,12 +525,7 @@ pub async fn run(
             .await
             .context("sink shutdown task failed")?;
     Ok(LogReport {
-        received: counters.received.load(Ordering::Relaxed),
-        per_sample: counters.per_sample.load(Ordering::Relaxed),
-        decode_errors: counters.decode_errors.load(Ordering::Relaxed),
-        decimated: counters.decimated.load(Ordering::Relaxed),
-        missed: counters.missed.load(Ordering::Relaxed),
-        out_of_order: counters.out_of_order.load(Ordering::Relaxed),
+        counts: counters.snapshot(),
         sinks,
     })
 }

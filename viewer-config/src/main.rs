@@ -47,11 +47,11 @@ async fn real_main(cli: Cli) -> anyhow::Result<()> {
             };
             let report = cpe_viewer::logger::run(session, opts, cancel).await?;
             tracing::info!(
-                received = report.received,
+                received = report.counts.received,
                 dropped = report.dropped(),
-                decode_errors = report.decode_errors,
-                missed = report.missed,
-                out_of_order = report.out_of_order,
+                decode_errors = report.counts.decode_errors,
+                missed = report.counts.missed,
+                out_of_order = report.counts.out_of_order,
                 files = ?report.files(),
                 "logger stopped"
             );

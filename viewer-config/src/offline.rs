@@ -39,12 +39,9 @@ const FLUSH_EVERY_SAMPLES: u64 = 4096;
 /// `cpe-viewer offline` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct OfflineArgs {
-    /// Robot configuration (TOML): the estimator's parameters and the drawing's geometry.
-    #[arg(long)]
-    pub config: PathBuf,
-    /// Raw capture, exactly as it came off the serial port (`-` for stdin).
-    #[arg(long)]
-    pub input: PathBuf,
+    /// The config, the capture and the pipeline.
+    #[command(flatten)]
+    pub capture: est_offline::CaptureArgs,
     /// Ground truth, one JSON object per sample (`cpe-bridge sim --truth FILE`), drawn beside
     /// the estimate.
     #[arg(long, value_name = "FILE")]
@@ -52,10 +49,6 @@ pub struct OfflineArgs {
     /// The recording to write.
     #[arg(long, value_name = "OUT.rrd")]
     pub save: PathBuf,
-    /// Observer pipeline: paper, coupled or kalman (default: `[estimator] pipeline` in the
-    /// config, else kalman).
-    #[arg(long, value_name = "NAME")]
-    pub pipeline: Option<PipelineKind>,
 }
 
 /// What an offline recording run did.
@@ -233,9 +226,12 @@ fn record(
 /// Run `cpe-viewer offline`: write `args.save` and return what was done.
 pub fn run(args: &OfflineArgs) -> anyhow::Result<OfflineReport> {
     let t0 = Instant::now();
-    let cfg = RobotConfig::load(&args.config)?;
-    let pipeline = cfg.pipeline(args.pipeline);
-    let (mut input, size) = est_offline::open_input(&args.input)?;
+    let est_offline::Capture {
+        cfg,
+        pipeline,
+        mut input,
+        size,
+    } = args.capture.open()?;
     // A bad truth file fails before the recording is created.
     let truth = args.truth.as_deref().map(TruthReader::open).transpose()?;
     crate::sinks::check_writable(&args.save)?;
@@ -251,19 +247,13 @@ pub fn run(args: &OfflineArgs) -> anyhow::Result<OfflineReport> {
         ..WriterOptions::default()
     };
     let mut writer = RerunWriter::new(rec, opts);
-    let bar = est_offline::progress_bar(size, PROGRESS_MIN_BYTES);
-    let result = record(&cfg, pipeline, &mut input, truth, &mut writer, |b| {
-        if let Some(bar) = &bar {
-            bar.set_position(b);
-        }
+    let result = est_offline::with_progress(size, PROGRESS_MIN_BYTES, |progress| {
+        record(&cfg, pipeline, &mut input, truth, &mut writer, progress)
     });
-    if let Some(bar) = bar {
-        bar.finish_and_clear();
-    }
     let checked = result
-        .with_context(|| format!("offline recording of {}", args.input.display()))
+        .with_context(|| format!("offline recording of {}", args.capture.input.display()))
         .and_then(|r| {
-            est_offline::ensure_samples(&r.0, &args.input)?;
+            est_offline::ensure_samples(&r.0, &args.capture.input)?;
             Ok(r)
         });
     let (estimation, truth_rows, mbed_s) = match checked {

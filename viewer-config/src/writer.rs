@@ -563,7 +563,7 @@ impl RerunWriter {
             Payload::Raw(m) => {
                 self.robot_state(&ev.robot)
                     .bridge
-                    .on_raw(m.seq, m.rx_unix_ns);
+                    .on_raw(m.sample.seq, m.rx_unix_ns);
                 Ok(0)
             }
             Payload::Latest(_) => Ok(0),

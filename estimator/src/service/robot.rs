@@ -109,7 +109,7 @@ impl RobotState {
                 return Err(e.into());
             }
         };
-        let out = self.estimator.step(&raw.sample());
+        let out = self.estimator.step(&raw.sample);
         let phase = self.received;
         self.received += 1;
         let changed = out.contact.in_contact != self.last_in_contact;
@@ -158,12 +158,7 @@ mod tests {
         let s = Sample {
             seq,
             t_us: seq.wrapping_mul(1000),
-            enc_l: 0,
-            enc_r: 0,
-            i_l_ma: 0,
-            i_r_ma: 0,
-            iref_l_ma: 0,
-            iref_r_ma: 0,
+            ..Sample::default()
         };
         serde_json::to_vec(&RawMsg::new(&s, 1)).expect("encode raw")
     }
