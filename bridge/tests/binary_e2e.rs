@@ -194,12 +194,10 @@ async fn the_serial_binary_publishes_records_and_stops_on_sigterm() {
         "only {} of 2000 samples arrived",
         raw.lock().expect("raw").len()
     );
-    let seqs: Vec<u32> = raw
-        .lock()
-        .expect("raw")
-        .iter()
-        .map(|r| r.sample.seq)
-        .collect();
+    let seqs: Vec<u32> = {
+        let got = raw.lock().expect("raw");
+        got.iter().map(|r| r.sample.seq).collect()
+    };
     assert!(
         seqs == (0..2000).collect::<Vec<_>>(),
         "samples out of order or missing"
@@ -315,12 +313,10 @@ async fn a_client_records_while_its_router_is_down_and_publishes_the_queue_once_
         raw.lock().expect("raw").len(),
         stderr()
     );
-    let seqs: Vec<u32> = raw
-        .lock()
-        .expect("raw")
-        .iter()
-        .map(|r| r.sample.seq)
-        .collect();
+    let seqs: Vec<u32> = {
+        let got = raw.lock().expect("raw");
+        got.iter().map(|r| r.sample.seq).collect()
+    };
     assert!(
         seqs == (0..2000).collect::<Vec<_>>(),
         "queued samples out of order or duplicated"

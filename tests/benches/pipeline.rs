@@ -193,17 +193,18 @@ async fn wait_matched(publisher: &zenoh::pubsub::Publisher<'static>) -> anyhow::
 /// Latency percentiles, and how many samples never arrived.
 type Latency = (Percentiles, usize);
 
+/// The highest seq of the capture, and the seqs in the order they are sent.
+fn seq_order(samples: &[RawMsg]) -> (usize, Vec<usize>) {
+    let seqs: Vec<usize> = samples.iter().map(|s| s.sample.seq as usize).collect();
+    (seqs.iter().copied().max().unwrap_or(0), seqs)
+}
+
 /// (a) and (b), interleaved in chunks so that machine load (other builds on the same two cores)
 /// hits both alike: one hop publisher → subscriber, and bridge → estimator service → contact.
 async fn latencies(
     samples: &[RawMsg],
 ) -> anyhow::Result<((Percentiles, usize), (Percentiles, usize))> {
-    let max_seq = samples
-        .iter()
-        .map(|s| s.sample.seq as usize)
-        .max()
-        .unwrap_or(0);
-    let seqs: Vec<usize> = samples.iter().map(|s| s.sample.seq as usize).collect();
+    let (max_seq, seqs) = seq_order(samples);
 
     // (a) bare: two sessions, one hop.
     let bare_port = free_port();
@@ -326,12 +327,7 @@ async fn tls_vs_tcp(samples: &[RawMsg]) -> anyhow::Result<Option<(Latency, Laten
     let Some(deployment) = Deployment::make() else {
         return Ok(None);
     };
-    let max_seq = samples
-        .iter()
-        .map(|s| s.sample.seq as usize)
-        .max()
-        .unwrap_or(0);
-    let seqs: Vec<usize> = samples.iter().map(|s| s.sample.seq as usize).collect();
+    let (max_seq, seqs) = seq_order(samples);
     let tcp_port = free_port();
     let tcp_router = ZenohArgs::loopback(&[endpoint(tcp_port).as_str()], &[])
         .with_mode(Mode::Router)

@@ -179,12 +179,10 @@ async fn unplug_and_replug_at_the_same_path_resumes_and_reports_the_gap() {
     .await
     .expect("a status counting every sample");
 
-    let seqs: Vec<u32> = raw
-        .lock()
-        .expect("raw")
-        .iter()
-        .map(|r| r.sample.seq)
-        .collect();
+    let seqs: Vec<u32> = {
+        let got = raw.lock().expect("raw");
+        got.iter().map(|r| r.sample.seq).collect()
+    };
     let want: Vec<u32> = (0..1000).chain(1500..2500).collect();
     assert!(
         seqs == want,
