@@ -47,20 +47,46 @@ fn main() -> anyhow::Result<()> {
         "all" => &[ScenarioSet::HeldOut, ScenarioSet::Tuning],
         other => anyhow::bail!("CPE_BENCH_SET: held_out, tuning or all, not {other:?}"),
     };
+    let seeds: Option<Vec<u64>> = match std::env::var("CPE_BENCH_SEEDS") {
+        Ok(v) => Some(
+            v.split(',')
+                .map(|x| {
+                    x.trim().parse().map_err(|_| {
+                        anyhow::anyhow!("CPE_BENCH_SEEDS: comma-separated seeds, not {x:?}")
+                    })
+                })
+                .collect::<anyhow::Result<_>>()?,
+        ),
+        Err(_) => None,
+    };
     let seeds_for = |s: ScenarioSet| -> Vec<u64> {
-        std::env::var("CPE_BENCH_SEEDS")
-            .ok()
-            .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
-            .filter(|v: &Vec<u64>| !v.is_empty())
-            .unwrap_or_else(|| match s {
-                ScenarioSet::HeldOut => HELD_OUT_SEEDS.to_vec(),
-                _ => vec![1],
-            })
+        seeds.clone().unwrap_or_else(|| match s {
+            ScenarioSet::HeldOut => HELD_OUT_SEEDS.to_vec(),
+            _ => vec![1],
+        })
     };
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
+    if let Some(o) = only.as_deref() {
+        if !REGISTRY
+            .iter()
+            .any(|e| e.name == o && sets.contains(&e.set))
+        {
+            let names: Vec<&str> = REGISTRY
+                .iter()
+                .filter(|e| sets.contains(&e.set))
+                .map(|e| e.name)
+                .collect();
+            anyhow::bail!(
+                "CPE_BENCH_SCENARIO: no scenario {o:?} in CPE_BENCH_SET={set}; there are: {}",
+                names.join(", ")
+            );
+        }
+    }
     let started = std::time::Instant::now();
     let mut results: Vec<Scored> = Vec::new();
     let mut cal_cache: HashMap<(&'static str, u64), RobotConfig> = HashMap::new();
+    // Every calibrated run's rows, for the pooled coverage with calibrated configs.
+    let mut cal_pooled_rows: Vec<Vec<Row>> = Vec::new();
     for e in REGISTRY.iter().filter(|e| sets.contains(&e.set)) {
         if only.as_deref().is_some_and(|o| o != e.name) {
             continue;
@@ -92,6 +118,7 @@ fn main() -> anyhow::Result<()> {
             let refs: Vec<&[Row]> = cal_rows.iter().map(Vec::as_slice).collect();
             score_runs(&refs)
         });
+        cal_pooled_rows.extend(cal_rows);
         for (i, rows) in per.into_iter().enumerate() {
             let refs: Vec<&[Row]> = rows.iter().map(Vec::as_slice).collect();
             let pipeline = PipelineKind::ALL[i];
@@ -115,7 +142,7 @@ fn main() -> anyhow::Result<()> {
     }
 
     println!(
-        "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>6}",
+        "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>6} {:>6} {:>6}",
         "scenario",
         "set",
         "pipeline",
@@ -129,7 +156,9 @@ fn main() -> anyhow::Result<()> {
         "contacts",
         "cal_med",
         "cal_p95",
-        "cal_f%"
+        "cal_f%",
+        "cal±1σ",
+        "cal±2σ"
     );
     for r in &results {
         let s = &r.score;
@@ -139,7 +168,7 @@ fn main() -> anyhow::Result<()> {
             fmt_opt(s.latency_s, 1e3, 0, "missed")
         };
         println!(
-            "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8.3} {:>4}/{:<3} {:>7} {:>7} {:>6}",
+            "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8.3} {:>4}/{:<3} {:>7} {:>7} {:>6} {:>6} {:>6}",
             r.name,
             match r.set {
                 ScenarioSet::HeldOut => "held-out",
@@ -159,6 +188,8 @@ fn main() -> anyhow::Result<()> {
             fmt_opt(r.calibrated.as_ref().and_then(|c| c.median_mm), 1.0, 1, "-"),
             fmt_opt(r.calibrated.as_ref().and_then(|c| c.p95_mm), 1.0, 1, "-"),
             fmt_opt(r.calibrated.as_ref().and_then(|c| c.force_err_pct), 1.0, 1, "-"),
+            fmt_opt(r.calibrated.as_ref().and_then(|c| c.within_1std), 100.0, 0, "-"),
+            fmt_opt(r.calibrated.as_ref().and_then(|c| c.within_2std), 100.0, 0, "-"),
         );
     }
 
@@ -188,6 +219,10 @@ fn main() -> anyhow::Result<()> {
             .iter()
             .flat_map(|r| r.rows.iter().map(Vec::as_slice))
             .collect();
+        score_runs(&refs)
+    };
+    let cal_pooled = {
+        let refs: Vec<&[Row]> = cal_pooled_rows.iter().map(Vec::as_slice).collect();
         score_runs(&refs)
     };
     let latency = worst(&all_def, |s| s.latency_s);
@@ -233,6 +268,15 @@ fn main() -> anyhow::Result<()> {
         fmt_opt(c1, 100.0, 0, "-"),
         fmt_opt(c2, 100.0, 0, "-"),
     );
+    println!(
+        "  with the calibrated configs ({} runs of scenarios with a calibration run): median {} mm, \
+         p95 {} mm, ±1σ {} %, ±2σ {} %",
+        cal_pooled_rows.len(),
+        fmt_opt(cal_pooled.median_mm, 1.0, 1, "-"),
+        fmt_opt(cal_pooled.p95_mm, 1.0, 1, "-"),
+        fmt_opt(cal_pooled.within_1std, 100.0, 0, "-"),
+        fmt_opt(cal_pooled.within_2std, 100.0, 0, "-"),
+    );
     for (k, v) in targets.as_object().into_iter().flatten() {
         println!(
             "  {k:<38} {}",
@@ -264,7 +308,9 @@ fn main() -> anyhow::Result<()> {
         .collect();
     println!(
         "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "results": table, "targets": targets})
+        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "results": table, "targets": targets,
+            "pooled": {"within_1std": c1, "within_2std": c2, "median_mm": pooled.median_mm, "p95_mm": pooled.p95_mm},
+            "calibrated_pooled": {"runs": cal_pooled_rows.len(), "within_1std": cal_pooled.within_1std, "within_2std": cal_pooled.within_2std, "median_mm": cal_pooled.median_mm, "p95_mm": cal_pooled.p95_mm}})
     );
     Ok(())
 }
