@@ -976,6 +976,30 @@ pub fn calibrate(
         s.std[JYAW],
         false,
     );
+    // What is left of the torque ratio's uncertainty goes into `std_m`. The written ratio under
+    // load is (1 + e)(1 − η_L)/((1 − e)(1 − η_R)) ≈ 1 + 2e − η_L + η_R; its std is taken with the
+    // terms as if independent. The fit's own combined std (`ratio_half_std`) is smaller, since e
+    // and the losses are correlated, but it holds for the fit's values only, not once a loss
+    // below zero is written as 0 (on the kt robot: 0.08 % where the written ratio was 0.46 %
+    // off).
+    if free[E] {
+        let eta_std = |j: usize| {
+            let i = wheel_param(j, ETA);
+            if free[i] {
+                s.std[i]
+            } else {
+                0.0
+            }
+        };
+        let ratio_std =
+            round6(((2.0 * s.std[E]).powi(2) + eta_std(L).powi(2) + eta_std(R).powi(2)).sqrt());
+        notes.push(format!(
+            "estimator.torque_ratio_std = {ratio_std} (the std of the torque ratio under load \
+             as written; it was {}): std_m carries it",
+            nominal.estimator.torque_ratio_std
+        ));
+        cfg.estimator.torque_ratio_std = ratio_std;
+    }
     if let Err((key, problem)) = cfg.validate() {
         return Err(CalibrateError::Invalid { key, problem });
     }

@@ -189,6 +189,13 @@ pub struct EstimatorConfig {
     /// it a depth. 0 turns it off.
     #[serde(default = "default_yaw_inertia_std")]
     pub yaw_inertia_std_kg_m2: f64,
+    /// Standard error of the ratio of the wheels' torques under load, as a fraction (0.05 =
+    /// 5 %): the torque constants' and gear losses' left-right mismatch that the config does not
+    /// know. A mismatch Δε moves a contact at x by x(W − x)/W·Δε, an error that no averaging
+    /// removes, so `std_m` carries it. `cpe-estimator calibrate` writes the std it reached (a
+    /// few tenths of a percent); 0 leaves it out.
+    #[serde(default = "default_torque_ratio_std")]
+    pub torque_ratio_std: f64,
     /// Time after the contact gate closes during which samples weigh little in the position
     /// estimate (the onset transient), s.
     #[serde(default = "default_onset_holdoff")]
@@ -232,6 +239,9 @@ fn default_slide_rw() -> f64 {
 fn default_yaw_inertia_std() -> f64 {
     0.1
 }
+fn default_torque_ratio_std() -> f64 {
+    0.05
+}
 fn default_onset_holdoff() -> f64 {
     0.15
 }
@@ -251,6 +261,7 @@ impl Default for EstimatorConfig {
             object_depth_std_m: default_object_depth_std(),
             contact_slide_rw_m2_s: default_slide_rw(),
             yaw_inertia_std_kg_m2: default_yaw_inertia_std(),
+            torque_ratio_std: default_torque_ratio_std(),
             onset_holdoff_s: default_onset_holdoff(),
             kalman_torque_rw_nm2_s: default_kalman_rw(),
             paper_observer_gain_rad_s: default_paper_gain(),
@@ -390,6 +401,16 @@ impl RobotConfig {
         positive("estimator.object_depth_std_m", e.object_depth_std_m)?;
         non_negative("estimator.contact_slide_rw_m2_s", e.contact_slide_rw_m2_s)?;
         non_negative("estimator.yaw_inertia_std_kg_m2", e.yaw_inertia_std_kg_m2)?;
+        non_negative("estimator.torque_ratio_std", e.torque_ratio_std)?;
+        if e.torque_ratio_std >= 1.0 {
+            return Err((
+                "estimator.torque_ratio_std".into(),
+                format!(
+                    "is a fraction (0.05 = 5 %) and must be below 1, got {}",
+                    e.torque_ratio_std
+                ),
+            ));
+        }
         non_negative("estimator.onset_holdoff_s", e.onset_holdoff_s)?;
         positive("estimator.kalman_torque_rw_nm2_s", e.kalman_torque_rw_nm2_s)?;
         positive(

@@ -21,6 +21,7 @@ fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
             "object_depth_std_m" => e.object_depth_std_m = *v,
             "contact_slide_rw_m2_s" => e.contact_slide_rw_m2_s = *v,
             "yaw_inertia_std_kg_m2" => e.yaw_inertia_std_kg_m2 = *v,
+            "torque_ratio_std" => e.torque_ratio_std = *v,
             "onset_holdoff_s" => e.onset_holdoff_s = *v,
             "output_filter_rad_s" => e.output_filter_rad_s = *v,
             "kalman_torque_rw_nm2_s" => e.kalman_torque_rw_nm2_s = *v,

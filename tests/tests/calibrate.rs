@@ -127,6 +127,25 @@ fn calibrate_finds_the_torque_constant_ratio_of_the_kt_robot() {
         l / r
     );
     assert!(ratio_std < 0.01, "ratio std {ratio_std}");
+    // The std it reached for the ratio under load (with the gear losses, what moves a contact)
+    // goes into the config for `std_m` to carry: far below the uncalibrated default, and honest:
+    // the true ratio under load is within SIGMAS of it.
+    let written = cal.config.estimator.torque_ratio_std;
+    let default = cpe_protocol::config::EstimatorConfig::default().torque_ratio_std;
+    let loss = |f: f64| 1.0 - f;
+    let true_load = k.left.torque_constant_scale * loss(k.left.drive.gear_loss_fraction)
+        / (k.right.torque_constant_scale * loss(k.right.drive.gear_loss_fraction));
+    let cal_load = l * loss(cal.config.left.gear_loss_fraction)
+        / (r * loss(cal.config.right.gear_loss_fraction));
+    assert!(
+        written > 0.0 && written < 0.3 * default,
+        "torque_ratio_std {written}, default {default}"
+    );
+    assert!(
+        (cal_load / true_load - 1.0).abs() <= SIGMAS * written,
+        "ratio under load {cal_load} ± {written}, true {true_load}"
+    );
+    assert!(cal.notes.iter().any(|n| n.contains("torque_ratio_std")));
 }
 
 #[test]

@@ -420,3 +420,28 @@ fn a_sliding_contact_is_tracked_within_its_stated_std() {
         "only {within_2std} of the errors within ±2 std"
     );
 }
+
+#[test]
+fn a_torque_ratio_error_is_carried_into_the_std() {
+    // kt_push_tuning (tuning set): the kt robot's torque constants differ from its config by
+    // several percent, in opposite directions, which moves the estimate at x by x(W − x)/W·Δε,
+    // a bias of millimetres that no averaging removes. With the default `torque_ratio_std`
+    // (5 %) std_m covers it; without the term (0), the filter's own std is far too small.
+    let within_2std = |sigma: f64| {
+        let run = run_pipelines("kt_push_tuning", 1, &[PipelineKind::DEFAULT], |c| {
+            c.estimator.torque_ratio_std = sigma;
+        })
+        .expect("run")
+        .remove(0);
+        let s = score(&run);
+        eprintln!(
+            "torque_ratio_std {sigma}: median {:?} mm, within ±1σ {:?}, ±2σ {:?}",
+            s.median_mm, s.within_1std, s.within_2std
+        );
+        s.within_2std.expect("scored")
+    };
+    let default = cpe_protocol::config::EstimatorConfig::default().torque_ratio_std;
+    let (with, without) = (within_2std(default), within_2std(0.0));
+    assert!(with >= 0.9, "with the ratio term: {with} within ±2 std");
+    assert!(without < 0.5, "without it: {without} within ±2 std");
+}

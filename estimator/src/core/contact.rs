@@ -80,6 +80,9 @@ pub struct ContactParams {
     /// Uncertainty of the yaw inertia the torques carry while turning, kg·m² (see
     /// `[estimator] yaw_inertia_std_kg_m2`).
     pub yaw_inertia_std_kg_m2: f64,
+    /// Standard error of the wheels' torque ratio under load, a fraction (see
+    /// `[estimator] torque_ratio_std`).
+    pub torque_ratio_std: f64,
     /// Onset hold-off, s.
     pub onset_holdoff_s: f64,
     /// Correlation time of the torque noise, s (for the standard error).
@@ -311,7 +314,7 @@ impl ContactEstimator {
                     let d = x - self.inst_mean_m;
                     self.inst_mean_m += beta * d;
                     self.inst_var_m2 = (1.0 - beta) * (self.inst_var_m2 + beta * d * d);
-                    out.std_m = Some(self.inst_var_m2.sqrt());
+                    out.std_m = Some(with_ratio_error(&p, x, self.inst_var_m2.sqrt()));
                 }
             }
             PositionMethod::Tracking => {
@@ -360,7 +363,7 @@ impl ContactEstimator {
                     steady,
                 ) {
                     out.from_left_m = Some(f.x_m);
-                    out.std_m = Some(f.std_m);
+                    out.std_m = Some(with_ratio_error(&p, f.x_m, f.std_m));
                     if k != 0.0 || self.track.depth_learnt() {
                         out.object_depth_m = Some(f.depth_m);
                         out.object_depth_std_m = Some(f.depth_std_m);
@@ -372,6 +375,17 @@ impl ContactEstimator {
         self.since_entry_s += dt_s;
         out
     }
+}
+
+/// `std_m` of an estimate at `x_m` with the torque-ratio error added: a mismatch Δε of the
+/// wheels' torque ratio moves x = W·τ_R/(τ_L + τ_R) by x(W − x)/W·Δε. It is one error for the
+/// whole contact (no averaging removes it), so it is added to the filter's std, not fed to it.
+#[inline]
+fn with_ratio_error(p: &ContactParams, x_m: f64, std_m: f64) -> f64 {
+    let w = p.track_width_m;
+    let x = x_m.clamp(0.0, w);
+    let ratio_m = x * (w - x) / w * p.torque_ratio_std;
+    (std_m * std_m + ratio_m * ratio_m).sqrt()
 }
 
 /// What the [`Tracker`] says after one sample.

@@ -155,6 +155,7 @@ impl Estimator {
             object_depth_std_m: e.object_depth_std_m,
             slide_rw_m2_s: e.contact_slide_rw_m2_s,
             yaw_inertia_std_kg_m2: e.yaw_inertia_std_kg_m2,
+            torque_ratio_std: e.torque_ratio_std,
             onset_holdoff_s: e.onset_holdoff_s,
             noise_corr_s: 1.0 / out_rad_s,
             noise_tc_s: 0.3,
