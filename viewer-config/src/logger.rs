@@ -80,6 +80,12 @@ impl Default for LogOptions {
 /// Default of `--history-s`: the estimator's default cache (30 s at 1 kHz).
 pub const DEFAULT_HISTORY: Duration = Duration::from_secs(30);
 
+/// How much more history the logger asks the estimators' caches for than it keeps. What is
+/// kept is cut on the estimates' own clock ([`Cutoff`]); the caches' oldest edge, where
+/// zenoh-ext 1.10 was seen to lose a sample (the second of the history, reported as missed, in
+/// the two-host test), then falls outside it.
+const HISTORY_MARGIN: Duration = Duration::from_secs(2);
+
 /// The streams that come through advanced subscribers, and whether they are recovered
 /// (cached by the estimator) or only counted when missed.
 const ADVANCED: [(Topic, bool); 3] = [
@@ -337,7 +343,7 @@ async fn subscribe_advanced(
                     .history(
                         HistoryConfig::default()
                             .detect_late_publishers()
-                            .max_age(age.as_secs_f64().max(1e-3)),
+                            .max_age((age + HISTORY_MARGIN).as_secs_f64()),
                     )
                     .await
             }
