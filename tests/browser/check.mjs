@@ -353,7 +353,8 @@ async function main() {
     // torque plots already have theirs.
     if (args.baselineMbedS > 0) {
       report.baseline_mbed_s = await waitMbed(args.baselineMbedS);
-      const { b } = await shoot(null);
+      // Kept beside the final screenshot, for a look when the pixel checks fail.
+      const { b } = await shoot(args.screenshot.replace(/(\.png)?$/, "-baseline.png"));
       report.contact_baseline = regionStats(b, CONTACT_REGION);
       report.torque_baseline = regionStats(b, TORQUE_REGION);
     }

@@ -16,7 +16,9 @@
 //!   compiled into rerun's Wasm), none to any other host (fonts, `app.rerun.io`).
 //!
 //! The screenshot is written to `$CPE_WEB_SCREENSHOT` if set (the README's
-//! `viewer-config/docs/web.png` is one), else into the test's temp dir.
+//! `viewer-config/docs/web.png` is one), else into the test's temp dir; the one before the
+//! first contact beside it (`-baseline.png`). A failed pixel check copies both to
+//! `$CARGO_TARGET_TMPDIR/browser-failure/`.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -208,6 +210,22 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
             .as_f64()
             .unwrap_or_else(|| panic!("{key}: {}", report[key]))
     };
+    // When a pixel check fails, both screenshots are copied out of the temp dir (which goes
+    // with the test) and the message names where.
+    let keep_shots = |what: String| -> String {
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-failure");
+        let baseline = baseline_path(&screenshot);
+        let copied = std::fs::create_dir_all(&dir).is_ok()
+            && [&screenshot, &baseline].iter().all(|p| {
+                p.file_name()
+                    .is_some_and(|n| std::fs::copy(p, dir.join(n)).is_ok())
+            });
+        if copied {
+            format!("{what}; both screenshots are kept in {}", dir.display())
+        } else {
+            format!("{what}; (the screenshots could not be kept)")
+        }
+    };
     let (before, torque_before) = (fraction("contact_baseline"), fraction("torque_baseline"));
     let (after, torque_after) = (fraction("contact"), fraction("torque"));
     eprintln!(
@@ -216,23 +234,35 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
     );
     assert!(
         torque_before > 0.002,
-        "the torque plot shows no series before the contact: {}",
-        report["torque_baseline"]
+        "{}",
+        keep_shots(format!(
+            "the torque plot shows no series before the contact: {}",
+            report["torque_baseline"]
+        ))
     );
     assert!(
         after > 0.002 && after > 5.0 * before,
-        "the contact plot's region shows no series in contact: {} (before: {})",
-        report["contact"],
-        report["contact_baseline"]
+        "{}",
+        keep_shots(format!(
+            "the contact plot's region shows no series in contact: {} (before: {})",
+            report["contact"], report["contact_baseline"]
+        ))
     );
     let hue_bins = report["contact"]["hue_bins"].as_u64().expect("hues");
     assert!(
         hue_bins >= 2,
-        "one color only in the contact plot: {}",
-        report["contact"]
+        "{}",
+        keep_shots(format!(
+            "one color only in the contact plot: {}",
+            report["contact"]
+        ))
     );
     let change = report["contact_change"].as_f64().expect("change");
-    assert!(change > 0.0005, "the contact plot did not move: {change}");
+    assert!(
+        change > 0.0005,
+        "{}",
+        keep_shots(format!("the contact plot did not move: {change}"))
+    );
     let png = std::fs::read(&screenshot).expect("screenshot");
     assert!(png.starts_with(b"\x89PNG"), "screenshot is a PNG");
 
@@ -241,4 +271,14 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
         "the estimator published {} samples",
         demo_report.samples
     );
+}
+
+/// Where check.mjs writes the screenshot taken before the first contact: beside `shot`, with
+/// `-baseline` before its `.png`.
+fn baseline_path(shot: &std::path::Path) -> PathBuf {
+    let s = shot.to_string_lossy();
+    PathBuf::from(format!(
+        "{}-baseline.png",
+        s.strip_suffix(".png").unwrap_or(&s)
+    ))
 }
