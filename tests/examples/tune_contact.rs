@@ -64,7 +64,7 @@ fn main() {
             if std::env::var("CPE_TRACE").ok().as_deref() == Some(e.name) && seed == seeds[0] {
                 for r in run[0].rows.iter().step_by(250) {
                     println!(
-                        "  t {:5.2} truth {:?} est {:?} std {:?} depth {:?}±{:?} (true {:?}) F {:.1}",
+                        "  t {:5.2} truth {:?} est {:?} std {:?} depth {:?}±{:?} (true {:?}) F {:.2} est {:.2}",
                         r.t_s,
                         r.truth_from_left_m.map(|x| (x * 1e3).round()),
                         r.from_left_m.map(|x| (x * 1e3).round()),
@@ -73,6 +73,7 @@ fn main() {
                         r.object_depth_std_m.map(|x| (x * 1e3).round()),
                         r.truth_object_depth_m,
                         r.truth_force_n,
+                        r.force_n,
                     );
                 }
             }
