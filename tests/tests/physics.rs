@@ -445,3 +445,26 @@ fn a_torque_ratio_error_is_carried_into_the_std() {
     assert!(with >= 0.9, "with the ratio term: {with} within ±2 std");
     assert!(without < 0.5, "without it: {without} within ±2 std");
 }
+
+#[test]
+fn a_contact_that_moves_at_a_curvature_change_stays_within_its_std() {
+    // s_curve (tuning set): as the robot turns into each arc, the box re-seats and the contact
+    // moves along the bumper by 2–3 cm, just where the curvature changes — the one place the
+    // depth is learnt. Read as depth alone, that move sent the depth to 0.33 m (true 0.1 m) and
+    // left the position 15 mm off, 3 std out, for the rest of the push (median 14.6 mm, 39 %
+    // within ±2 std). The position gets process noise while the curvature changes, so it
+    // follows the move and its std covers what it cannot tell apart (the depth is still
+    // wrong, by 127 mm instead of 153 mm: it is not observable here).
+    let run = run_pipelines("s_curve", 1, &[PipelineKind::DEFAULT], |_| {})
+        .expect("run")
+        .remove(0);
+    let s = score(&run);
+    eprintln!(
+        "s_curve: median {:?} mm, p95 {:?} mm, within ±1σ {:?}, ±2σ {:?}, depth error {:?} mm",
+        s.median_mm, s.p95_mm, s.within_1std, s.within_2std, s.depth_median_mm
+    );
+    let within_2std = s.within_2std.expect("scored");
+    assert!(within_2std >= 0.9, "only {within_2std} within ±2 std");
+    let median = s.median_mm.expect("scored");
+    assert!(median < 10.0, "median error {median} mm");
+}

@@ -9,8 +9,9 @@
 //!   pipeline, when a one-sided CUSUM jump test on F̂ alarms while F̂ is above the threshold;
 //!   leave below half the threshold for ≥ 20 ms.
 //! * **Position** by a small Kalman filter that tracks the contact (see [`Tracker`]), restarted
-//!   at each contact. Its state is the position x_c (a random walk: a contact may slide) and the
-//!   object's depth a; its standard error is `std_m`. Samples in the first `onset_holdoff_s`
+//!   at each contact. Its state is the position x_c (a random walk: a contact may slide, and
+//!   more so while the curvature changes, when a box re-seats on the bumper) and the object's
+//!   depth a; its standard error is `std_m`. Samples in the first `onset_holdoff_s`
 //!   after the gate closes weigh 1/50: the onset transient (the object being accelerated from
 //!   rest) cannot dominate, yet a position exists from the first sample in contact.
 //! * **Curve correction.** The object's floor friction acts at its centre, a depth a ahead of the
@@ -351,6 +352,20 @@ impl ContactEstimator {
                 // settling at a standstill; neither is a slide.
                 let steady = self.v_dot.abs() < SLIDE_MAX_ACCEL_M_S2
                     && self.v_smooth.abs() > SLIDE_MIN_SPEED_M_S;
+                // A box re-seats on the bumper when the path's curvature κ = ω/v changes (the
+                // robot turns under it before its floor friction lets it follow), so the contact
+                // may move then: the position gets process noise (λ·κ̇)²·τ per second. Without
+                // it a move at a curvature change reads as depth, the one place the depth is
+                // learnt (s_curve: the depth went to 0.33 m for a true 0.1 m, and the position
+                // stayed 15 mm off for the rest of the push, 3σ out).
+                let kappa_rate = if self.v_smooth.abs() > SLIDE_MIN_SPEED_M_S {
+                    (self.w_dot * self.v_smooth - self.w_smooth * self.v_dot)
+                        / (self.v_smooth * self.v_smooth)
+                } else {
+                    0.0
+                };
+                let reseat = CURVE_RESEAT_M * kappa_rate;
+                let reseat_q_m2 = reseat * reseat * CURVE_RESEAT_CORR_S * dt_s;
                 if let Some(f) = self.track.update(
                     &p,
                     dt_s,
@@ -361,6 +376,7 @@ impl ContactEstimator {
                     weight,
                     model_var,
                     steady,
+                    reseat_q_m2,
                 ) {
                     out.from_left_m = Some(f.x_m);
                     out.std_m = Some(with_ratio_error(&p, f.x_m, f.std_m));
@@ -466,6 +482,14 @@ const SLIDE_SIGMAS2: f64 = 9.0;
 const SLIDE_MIN_SPEED_M_S: f64 = 0.05;
 /// Above this |v̇| the slide detector rests, m/s².
 const SLIDE_MAX_ACCEL_M_S2: f64 = 0.1;
+/// How far a contact may move along the bumper per unit change of the path's curvature, m per
+/// 1/m (tuned on the tuning set, seeds 1, 2, kalman; pooled median / p95 mm and ±1σ / ±2σ:
+/// 0 → 2.39 / 16.98, 74 % / 91 %; 0.05 → 2.34 / 17.76, 76 % / 93 %; 0.1 → 2.05 / 16.66,
+/// 78 % / 95 %; 0.2 → 2.10 / 16.41, 81 % / 95 %; checked on seeds 3, 4: 0 → 2.45 / 17.06,
+/// 74 % / 91 %; 0.1 → 1.98 / 16.60, 79 % / 96 %).
+const CURVE_RESEAT_M: f64 = 0.1;
+/// Correlation time of that move, s (about one change of the curvature).
+const CURVE_RESEAT_CORR_S: f64 = 0.5;
 /// Smoothing of the yaw acceleration, s.
 const YAW_ACC_TC_S: f64 = 0.1;
 /// How long a yaw acceleration keeps the measurement noise up after it ends, s (the torque
@@ -519,7 +543,8 @@ impl Tracker {
 
     /// One sample: `y` = W·τ_R, `s` = S, curve factor `k` and its slope, sample weight, and
     /// the variance of y's model error (N·m·m)², already scaled for its correlation, and whether
-    /// the robot moves at a steady speed (slides are looked for only then).
+    /// the robot moves at a steady speed (slides are looked for only then), and the position's
+    /// extra process noise for this sample while the curvature changes, m².
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn update(
@@ -533,12 +558,13 @@ impl Tracker {
         weight: f64,
         model_var: f64,
         steady: bool,
+        reseat_q_m2: f64,
     ) -> Option<TrackOutput> {
         if !self.started {
             return None;
         }
         // Predict.
-        self.pxx += p.slide_rw_m2_s * dt_s;
+        self.pxx += p.slide_rw_m2_s * dt_s + reseat_q_m2;
         self.paa += DEPTH_RW_M2_S * dt_s;
         if s.abs() < 1e-9 {
             return Some(self.output());
