@@ -2,6 +2,7 @@
 //! no model or observer code with the estimator. Each test can fail.
 
 use cpe_estimator::core::PipelineKind;
+use cpe_protocol::config::RobotConfig;
 use cpe_tests::offline::{run_pipelines, run_scenario, score, Run};
 
 fn contact_rows(run: &Run, from_s: f64) -> impl Iterator<Item = &cpe_sim::score::Row> {
@@ -280,6 +281,13 @@ fn the_per_sample_path_does_not_allocate() {
     }
 }
 
+/// Seed 1 of scenario `name` through the default pipeline, with `tweak` applied to its config.
+fn default_with(name: &str, tweak: impl Fn(&mut RobotConfig)) -> Run {
+    run_pipelines(name, 1, &[PipelineKind::DEFAULT], tweak)
+        .expect("run")
+        .remove(0)
+}
+
 /// Signed errors (estimate − truth) of the contact positions past `from_s` after the onset.
 fn signed_errors(run: &Run, from_s: f64) -> Vec<f64> {
     contact_rows(run, from_s)
@@ -292,12 +300,10 @@ fn on_a_straight_push_the_depth_prior_changes_nothing() {
     let runs: Vec<Run> = [0.05, 0.3]
         .iter()
         .map(|&a| {
-            run_pipelines("straight_left", 1, &[PipelineKind::DEFAULT], |c| {
+            default_with("straight_left", |c| {
                 c.estimator.object_depth_m = a;
                 c.estimator.object_depth_std_m = a / 2.0;
             })
-            .expect("run")
-            .remove(0)
         })
         .collect();
     let (a, b) = (&runs[0].rows, &runs[1].rows);
@@ -329,12 +335,10 @@ fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
     // held tight), a bias of about d·Δa·κ = 0.2·0.1/1.5 = 13 mm more appears — so the test can
     // tell.
     let mean_err = |depth: f64| {
-        let run = run_pipelines("arc_1m5_box15", 1, &[PipelineKind::DEFAULT], |c| {
+        let run = default_with("arc_1m5_box15", |c| {
             c.estimator.object_depth_m = depth;
             c.estimator.object_depth_std_m = 0.005;
-        })
-        .expect("run")
-        .remove(0);
+        });
         let e = signed_errors(&run, 3.0);
         assert!(e.len() > 3000, "only {} positions", e.len());
         e.iter().sum::<f64>() / e.len() as f64
@@ -357,11 +361,9 @@ fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
 fn on_a_constant_arc_the_std_grows_with_the_depth_spread() {
     // Late in a constant arc only x_c + k·a is measured; std_m must carry d·σ_a·|κ|.
     let late_std = |sigma_a: f64| {
-        let run = run_pipelines("arc_2m5_box30", 1, &[PipelineKind::DEFAULT], |c| {
+        let run = default_with("arc_2m5_box30", |c| {
             c.estimator.object_depth_std_m = sigma_a;
-        })
-        .expect("run")
-        .remove(0);
+        });
         let mut s: Vec<f64> = run
             .rows
             .iter()
@@ -382,9 +384,7 @@ fn a_sliding_contact_is_tracked_within_its_stated_std() {
     // slide_1m (tuning set): the box slides outwards along a plastic bumper on a 1 m arc, by
     // several centimetres. A filter that holds the contact still (no slide detection) lags by
     // centimetres; the default one follows it, and its std covers the error it has.
-    let run = run_pipelines("slide_1m", 1, &[PipelineKind::DEFAULT], |_| {})
-        .expect("run")
-        .remove(0);
+    let run = run_scenario("slide_1m", 1, PipelineKind::DEFAULT).expect("run");
     let rows: Vec<_> = contact_rows(&run, 3.0)
         .filter(|r| r.from_left_m.is_some() && r.truth_from_left_m.is_some())
         .collect();
@@ -428,11 +428,9 @@ fn a_torque_ratio_error_is_carried_into_the_std() {
     // a bias of millimetres that no averaging removes. With the default `torque_ratio_std`
     // (5 %) std_m covers it; without the term (0), the filter's own std is far too small.
     let within_2std = |sigma: f64| {
-        let run = run_pipelines("kt_push_tuning", 1, &[PipelineKind::DEFAULT], |c| {
+        let run = default_with("kt_push_tuning", |c| {
             c.estimator.torque_ratio_std = sigma;
-        })
-        .expect("run")
-        .remove(0);
+        });
         let s = score(&run);
         eprintln!(
             "torque_ratio_std {sigma}: median {:?} mm, within ±1σ {:?}, ±2σ {:?}",
@@ -455,9 +453,7 @@ fn a_contact_that_moves_at_a_curvature_change_stays_within_its_std() {
     // within ±2 std). The position gets process noise while the curvature changes, so it
     // follows the move and its std covers what it cannot tell apart (the depth is still
     // wrong, by 127 mm instead of 153 mm: it is not observable here).
-    let run = run_pipelines("s_curve", 1, &[PipelineKind::DEFAULT], |_| {})
-        .expect("run")
-        .remove(0);
+    let run = run_scenario("s_curve", 1, PipelineKind::DEFAULT).expect("run");
     let s = score(&run);
     eprintln!(
         "s_curve: median {:?} mm, p95 {:?} mm, within ±1σ {:?}, ±2σ {:?}, depth error {:?} mm",

@@ -350,15 +350,15 @@ impl ContactEstimator {
                 // Slides are looked for at a steady speed only: speeding up and braking move the
                 // torques' split for a while (the object's inertia), and so does the object
                 // settling at a standstill; neither is a slide.
-                let steady = self.v_dot.abs() < SLIDE_MAX_ACCEL_M_S2
-                    && self.v_smooth.abs() > SLIDE_MIN_SPEED_M_S;
+                let moving = self.v_smooth.abs() > SLIDE_MIN_SPEED_M_S;
+                let steady = moving && self.v_dot.abs() < SLIDE_MAX_ACCEL_M_S2;
                 // A box re-seats on the bumper when the path's curvature κ = ω/v changes (the
                 // robot turns under it before its floor friction lets it follow), so the contact
                 // may move then: the position gets process noise (λ·κ̇)²·τ per second. Without
                 // it a move at a curvature change reads as depth, the one place the depth is
                 // learnt (s_curve: the depth went to 0.33 m for a true 0.1 m, and the position
                 // stayed 15 mm off for the rest of the push, 3σ out).
-                let kappa_rate = if self.v_smooth.abs() > SLIDE_MIN_SPEED_M_S {
+                let kappa_rate = if moving {
                     (self.w_dot * self.v_smooth - self.w_smooth * self.v_dot)
                         / (self.v_smooth * self.v_smooth)
                 } else {
