@@ -210,43 +210,103 @@ fn xor_and_high_bits(bytes: &[u8]) -> (u8, u8) {
     (x, hi & 0x80)
 }
 
-/// Parse the eight comma-separated decimal fields in one pass.
+/// The bytes `b[i..i + 8]` as a little-endian word; past the end of `b` the bytes are 0 (not a
+/// digit, so a digit run stops there).
+#[inline(always)]
+fn word_at(b: &[u8], i: usize) -> u64 {
+    let load = |j: usize| {
+        let w = &b[j..j + 8];
+        u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]])
+    };
+    let n = b.len();
+    if i + 8 <= n {
+        load(i)
+    } else if n >= 8 && i < n {
+        // The last eight bytes, shifted down so that b[i] comes first; zeros come in above.
+        load(n - 8) >> (8 * (i + 8 - n))
+    } else {
+        let mut t = [0u8; 8];
+        let rest = b.get(i..).unwrap_or(&[]);
+        t[..rest.len()].copy_from_slice(rest);
+        u64::from_le_bytes(t)
+    }
+}
+
+/// How many of the word's bytes, from the first, are ASCII digits (0–8). The payload's high
+/// bits were checked before (every byte < 0x80), so the byte-wise additions carry nothing
+/// across bytes.
+#[inline(always)]
+fn digit_run(w: u64) -> u32 {
+    const HI: u64 = 0x8080_8080_8080_8080;
+    // Bit 7 set where the byte is ≥ b'0' (b + 0x50 ≥ 0x80) and ≤ b'9' (b + 0x46 < 0x80).
+    let digits = w.wrapping_add(0x5050_5050_5050_5050) & !w.wrapping_add(0x4646_4646_4646_4646);
+    ((!digits & HI).trailing_zeros()) / 8
+}
+
+/// The value of the first `k` (1–8) ASCII digits of `w`, the first byte the most significant
+/// (fast_float's eight-digit conversion, with the digits moved up so that the missing ones are
+/// leading zeros).
+#[inline(always)]
+fn digits_value(w: u64, k: u32) -> u64 {
+    debug_assert!((1..=8).contains(&k));
+    // Only the first k bytes are digits; a borrow from a later byte runs upwards (to later
+    // bytes), and the shift drops those.
+    let d = w.wrapping_sub(0x3030_3030_3030_3030) << (8 * (8 - k));
+    let d = (d.wrapping_mul(10)).wrapping_add(d >> 8) & 0x00FF_00FF_00FF_00FF;
+    let d = (d.wrapping_mul(100)).wrapping_add(d >> 16) & 0x0000_FFFF_0000_FFFF;
+    (d.wrapping_mul(10_000)).wrapping_add(d >> 32) & 0xFFFF_FFFF
+}
+
+/// Parse the eight comma-separated decimal fields in one pass, eight digits at a time.
+///
+/// A field is what `str::parse` of its type reads: an optional `+` (or `-` on the signed
+/// fields), then one or more digits, leading zeros allowed. (The byte-at-a-time parser this
+/// replaced is kept in the tests as the reference: `fast_fields_equal_the_bytewise_reference`.)
 #[inline]
 fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
     let mut vals = [0i64; 8];
-    let mut idx = 0usize;
-    let mut i = 0usize;
     let n = fields.len();
+    let mut i = 0usize;
+    let mut idx = 0usize;
     loop {
-        // One field, as `str::parse` of its type reads it: an optional `+` (or `-` on the
-        // signed fields), then one or more digits, leading zeros allowed.
-        let neg = idx >= 2 && i < n && fields[i] == b'-';
-        if i < n && (neg || fields[i] == b'+') {
+        let bad = LineError::BadNumber(idx as u8);
+        let neg = idx >= 2 && fields.get(i) == Some(&b'-');
+        if neg || fields.get(i) == Some(&b'+') {
             i += 1;
         }
-        let digits_start = i;
-        let mut v: i64 = 0;
-        while i < n && fields[i].is_ascii_digit() {
-            v = v * 10 + i64::from(fields[i] - b'0');
-            i += 1;
-            // Past every field's range (and far from overflowing i64): stop here.
+        let mut v: u64 = 0;
+        let mut any = false;
+        loop {
+            let w = word_at(fields, i);
+            let k = digit_run(w);
+            if k == 0 {
+                break;
+            }
+            any = true;
+            // 10^k · v + the new digits; v ≤ 2^32 here, so this cannot overflow.
+            v = v * POW10[k as usize] + digits_value(w, k);
+            i += k as usize;
+            // Past every field's range: stop (leading zeros keep v small and go on).
             if v > 1 << 32 {
-                return Err(LineError::BadNumber(idx as u8));
+                return Err(bad);
+            }
+            if k < 8 {
+                break;
             }
         }
         let at_end = i == n;
-        if i == digits_start || !(at_end || fields[i] == b',') {
+        if !any || !(at_end || fields[i] == b',') {
             // Empty, sign only, or a stray character.
-            return Err(LineError::BadNumber(idx as u8));
+            return Err(bad);
         }
-        let v = if neg { -v } else { v };
+        let v = if neg { -(v as i64) } else { v as i64 };
         let ok = if idx < 2 {
             (0..=i64::from(u32::MAX)).contains(&v)
         } else {
             (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
         };
         if !ok {
-            return Err(LineError::BadNumber(idx as u8));
+            return Err(bad);
         }
         vals[idx] = v;
         idx += 1;
@@ -272,6 +332,19 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
         iref_r_ma: vals[7] as i32,
     })
 }
+
+/// 10^k for a digit run of k = 0–8.
+const POW10: [u64; 9] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+];
 
 /// The payload of a sample line, between `$` and `*`.
 struct Payload<'a>(&'a Sample);
@@ -724,6 +797,84 @@ mod tests {
         assert_eq!(b.describe(), "bad_checksum=2, bad_number=1, stray_cr=1");
     }
 
+    /// The byte-at-a-time field parser that `parse_fields` replaced, kept as its reference.
+    fn bytewise_fields(fields: &[u8]) -> Result<Sample, LineError> {
+        let mut vals = [0i64; 8];
+        let mut idx = 0usize;
+        let mut i = 0usize;
+        let n = fields.len();
+        loop {
+            let neg = idx >= 2 && i < n && fields[i] == b'-';
+            if i < n && (neg || fields[i] == b'+') {
+                i += 1;
+            }
+            let digits_start = i;
+            let mut v: i64 = 0;
+            while i < n && fields[i].is_ascii_digit() {
+                v = v * 10 + i64::from(fields[i] - b'0');
+                i += 1;
+                if v > 1 << 32 {
+                    return Err(LineError::BadNumber(idx as u8));
+                }
+            }
+            let at_end = i == n;
+            if i == digits_start || !(at_end || fields[i] == b',') {
+                return Err(LineError::BadNumber(idx as u8));
+            }
+            let v = if neg { -v } else { v };
+            let ok = if idx < 2 {
+                (0..=i64::from(u32::MAX)).contains(&v)
+            } else {
+                (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
+            };
+            if !ok {
+                return Err(LineError::BadNumber(idx as u8));
+            }
+            vals[idx] = v;
+            idx += 1;
+            if at_end {
+                break;
+            }
+            i += 1;
+            if idx == 8 {
+                return Err(LineError::FieldCount);
+            }
+        }
+        if idx != 8 {
+            return Err(LineError::FieldCount);
+        }
+        Ok(Sample {
+            seq: vals[0] as u32,
+            t_us: vals[1] as u32,
+            enc_l: vals[2] as i32,
+            enc_r: vals[3] as i32,
+            i_l_ma: vals[4] as i32,
+            i_r_ma: vals[5] as i32,
+            iref_l_ma: vals[6] as i32,
+            iref_r_ma: vals[7] as i32,
+        })
+    }
+
+    #[test]
+    fn fast_fields_handle_every_digit_run_length() {
+        // Each field 1–24 characters long (leading zeros, signs), so a run ends at every
+        // position of a word and crosses words.
+        for len in 1..=24usize {
+            for sign in ["", "+", "-"] {
+                for last in ["7", "4294967295", "4294967296", "2147483648", "2147483647"] {
+                    let zeros = len.saturating_sub(last.len());
+                    let f = format!("{sign}{}{last}", "0".repeat(zeros));
+                    let line = [f.as_str(); 8].join(",");
+                    assert_eq!(
+                        parse_fields(line.as_bytes()),
+                        bytewise_fields(line.as_bytes()),
+                        "{line}"
+                    );
+                }
+            }
+        }
+    }
+
     proptest! {
         #[test]
         fn prop_encode_parse_round_trip(
@@ -735,6 +886,25 @@ mod tests {
             prop_assert!(line.len() <= MAX_LINE_BYTES + 2);
             let frames = decode_all(line.as_bytes());
             prop_assert_eq!(frames, vec![Frame::Sample(s)]);
+        }
+
+        #[test]
+        fn fast_fields_equal_the_bytewise_reference(f in "[-+0-9,x]{0,120}") {
+            prop_assert_eq!(parse_fields(f.as_bytes()), bytewise_fields(f.as_bytes()), "{}", f);
+        }
+
+        #[test]
+        fn fast_fields_equal_the_reference_on_near_valid_lines(
+            vals in proptest::collection::vec((0usize..14, "[-+]?", any::<i64>()), 6..10),
+            tail in "[,x+]?",
+        ) {
+            let f = vals
+                .iter()
+                .map(|(z, sign, v)| format!("{sign}{}{}", "0".repeat(*z), v.unsigned_abs() >> (v & 31)))
+                .collect::<Vec<_>>()
+                .join(",")
+                + &tail;
+            prop_assert_eq!(parse_fields(f.as_bytes()), bytewise_fields(f.as_bytes()), "{}", f);
         }
 
         #[test]
