@@ -200,9 +200,15 @@ pub struct EstimatorConfig {
     /// estimate (the onset transient), s.
     #[serde(default = "default_onset_holdoff")]
     pub onset_holdoff_s: f64,
-    /// Kalman pipeline: random-walk intensity of each external torque, N²·m²/s.
+    /// Kalman pipeline: random-walk intensity of the external torques' sum (the push force
+    /// times r, over √2), N²·m²/s.
     #[serde(default = "default_kalman_rw")]
     pub kalman_torque_rw_nm2_s: f64,
+    /// Kalman pipeline: random-walk intensity of the external torques' difference (the moment
+    /// that places the contact, over √2), N²·m²/s. Faster than the sum's, so that a contact
+    /// sliding along the bumper is followed without lag while the force stays smooth.
+    #[serde(default = "default_kalman_moment_rw")]
+    pub kalman_moment_rw_nm2_s: f64,
     /// Paper pipeline: DOB bandwidth g, rad/s (its own best tuning on the accuracy bench).
     #[serde(default = "default_paper_gain")]
     pub paper_observer_gain_rad_s: f64,
@@ -248,6 +254,9 @@ fn default_onset_holdoff() -> f64 {
 fn default_kalman_rw() -> f64 {
     1e-3
 }
+fn default_kalman_moment_rw() -> f64 {
+    0.3
+}
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
@@ -264,6 +273,7 @@ impl Default for EstimatorConfig {
             torque_ratio_std: default_torque_ratio_std(),
             onset_holdoff_s: default_onset_holdoff(),
             kalman_torque_rw_nm2_s: default_kalman_rw(),
+            kalman_moment_rw_nm2_s: default_kalman_moment_rw(),
             paper_observer_gain_rad_s: default_paper_gain(),
             paper_output_filter_rad_s: default_paper_output(),
             curve_correction: true,
@@ -413,6 +423,7 @@ impl RobotConfig {
         }
         non_negative("estimator.onset_holdoff_s", e.onset_holdoff_s)?;
         positive("estimator.kalman_torque_rw_nm2_s", e.kalman_torque_rw_nm2_s)?;
+        positive("estimator.kalman_moment_rw_nm2_s", e.kalman_moment_rw_nm2_s)?;
         positive(
             "estimator.paper_observer_gain_rad_s",
             e.paper_observer_gain_rad_s,

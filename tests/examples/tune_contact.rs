@@ -25,6 +25,7 @@ fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
             "onset_holdoff_s" => e.onset_holdoff_s = *v,
             "output_filter_rad_s" => e.output_filter_rad_s = *v,
             "kalman_torque_rw_nm2_s" => e.kalman_torque_rw_nm2_s = *v,
+            "kalman_moment_rw_nm2_s" => e.kalman_moment_rw_nm2_s = *v,
             other => panic!("unknown key {other}"),
         }
     }

@@ -422,6 +422,31 @@ fn a_sliding_contact_is_tracked_within_its_stated_std() {
 }
 
 #[test]
+fn a_steady_slide_is_followed_without_lag() {
+    // slide_1m (tuning set) slides at about 23 mm/s for seven seconds. The moment (the torques'
+    // difference, which places the contact) is a faster random walk in the Kalman filter than
+    // the force: with the force's own rate the position lagged by 0.4 s, about 9 mm all along.
+    let signed = |run: &Run| {
+        let errs = signed_errors(run, 1.0);
+        assert!(errs.len() > 3000, "only {} positions", errs.len());
+        errs.iter().sum::<f64>() / errs.len() as f64
+    };
+    let fast = signed(&default_with("slide_1m", |_| {}));
+    let slow = signed(&default_with("slide_1m", |c| {
+        c.estimator.kalman_moment_rw_nm2_s = c.estimator.kalman_torque_rw_nm2_s;
+    }));
+    eprintln!("mean signed error while sliding: {fast} m; with the force's random walk {slow} m");
+    assert!(
+        fast.abs() < 0.003,
+        "the estimate lags the slide by {fast} m"
+    );
+    assert!(
+        slow.abs() > 2.0 * fast.abs(),
+        "the scenario does not show the lag: {slow} m vs {fast} m"
+    );
+}
+
+#[test]
 fn a_torque_ratio_error_is_carried_into_the_std() {
     // kt_push_tuning (tuning set): the kt robot's torque constants differ from its config by
     // several percent, in opposite directions, which moves the estimate at x by x(W − x)/W·Δε,

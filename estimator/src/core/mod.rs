@@ -129,6 +129,7 @@ impl Estimator {
                 model.clone(),
                 e.current_noise_ma,
                 e.kalman_torque_rw_nm2_s,
+                e.kalman_moment_rw_nm2_s,
             )),
         };
         let params = ContactParams {

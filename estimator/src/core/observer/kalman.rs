@@ -42,25 +42,32 @@ enum Inner {
 }
 
 impl KalmanObserver {
-    /// A filter for `model` with current-sensor noise `current_noise_ma` (1σ) and torque random
-    /// walk `q_tau_nm2_s`. Uses the exact modal split when the model is symmetric.
-    pub fn new(model: Model, current_noise_ma: f64, q_tau_nm2_s: f64) -> Self {
+    /// A filter for `model` with current-sensor noise `current_noise_ma` (1σ) and the random
+    /// walks of the external torques' sum and difference (in the orthonormal basis T below),
+    /// `q_tau_nm2_s` and `q_moment_nm2_s`. Uses the exact modal split when the model is
+    /// symmetric.
+    pub fn new(model: Model, current_noise_ma: f64, q_tau_nm2_s: f64, q_moment_nm2_s: f64) -> Self {
         let symmetric = model.m_w[(0, 0)] == model.m_w[(1, 1)]
             && model.rad_per_count[0] == model.rad_per_count[1]
             && model.kt_nm_per_a[0] == model.kt_nm_per_a[1];
-        Self::with_split(model, current_noise_ma, q_tau_nm2_s, symmetric)
+        Self::with_split(
+            model,
+            current_noise_ma,
+            [q_tau_nm2_s, q_moment_nm2_s],
+            symmetric,
+        )
     }
 
-    /// Like [`KalmanObserver::new`], choosing the implementation explicitly (`modal` must only be
-    /// true for a symmetric model).
-    pub fn with_split(model: Model, current_noise_ma: f64, q_tau_nm2_s: f64, modal: bool) -> Self {
+    /// Like [`KalmanObserver::new`] (`q_nm2_s`: the sum's and the difference's random walks),
+    /// choosing the implementation explicitly (`modal` must only be true for a symmetric model).
+    pub fn with_split(model: Model, current_noise_ma: f64, q_nm2_s: [f64; 2], modal: bool) -> Self {
         let inner = if modal {
-            Inner::Modal(ModalKalman::new(&model, current_noise_ma, q_tau_nm2_s))
+            Inner::Modal(ModalKalman::new(&model, current_noise_ma, q_nm2_s))
         } else {
             Inner::Full(Box::new(FullKalman::new(
                 model.clone(),
                 current_noise_ma,
-                q_tau_nm2_s,
+                q_nm2_s,
             )))
         };
         Self { model, inner }
@@ -185,14 +192,15 @@ impl Mode {
 struct ModalKalman {
     modes: [Mode; 2],
     var_u_nm2: f64,
-    q_tau_nm2_s: f64,
+    /// Random walks of the translation and rotation modes' torques, N²·m²/s.
+    q_tau_nm2_s: [f64; 2],
     r_rad2: f64,
     cached_dt_s: f64,
     started: bool,
 }
 
 impl ModalKalman {
-    fn new(model: &Model, current_noise_ma: f64, q_tau_nm2_s: f64) -> Self {
+    fn new(model: &Model, current_noise_ma: f64, q_tau_nm2_s: [f64; 2]) -> Self {
         let kt = model.kt_nm_per_a.max();
         let sigma_u = kt * current_noise_ma.max(1.0) * 1e-3;
         let q = model.rad_per_count[0];
@@ -236,8 +244,8 @@ impl ModalKalman {
             self.started = true;
         }
         if inp.dt_s != self.cached_dt_s {
-            for m in &mut self.modes {
-                m.rebuild(inp.dt_s, self.var_u_nm2, self.q_tau_nm2_s);
+            for (m, q) in self.modes.iter_mut().zip(self.q_tau_nm2_s) {
+                m.rebuild(inp.dt_s, self.var_u_nm2, q);
             }
             self.cached_dt_s = inp.dt_s;
         }
@@ -268,8 +276,9 @@ pub struct FullKalman {
     p: M6,
     /// Per-step input-noise variance of the motor torque, N²·m².
     var_u_nm2: f64,
-    /// Random-walk intensity of τ_ext, N²·m²/s.
-    q_tau_nm2_s: f64,
+    /// Random-walk intensity of τ_ext, N²·m²/s, in the wheel basis [R, L] (from the sum's and
+    /// the difference's: T·diag(q_sum, q_diff)·Tᵀ).
+    q_tau_nm2_s: Matrix2<f64>,
     /// Measurement noise (q²/12), rad², [R, L].
     r_rad2: Vector2<f64>,
     cached_dt_s: f64,
@@ -282,10 +291,17 @@ pub struct FullKalman {
 
 impl FullKalman {
     /// A full filter for `model`.
-    pub fn new(model: Model, current_noise_ma: f64, q_tau_nm2_s: f64) -> Self {
+    pub fn new(model: Model, current_noise_ma: f64, q_nm2_s: [f64; 2]) -> Self {
         let kt = model.kt_nm_per_a.max();
         let sigma_u = kt * current_noise_ma.max(1.0) * 1e-3;
         let r_rad2 = model.rad_per_count.map(|q| q * q / 12.0);
+        let [q_sum, q_diff] = q_nm2_s;
+        let q_tau_nm2_s = Matrix2::new(
+            q_sum + q_diff,
+            q_sum - q_diff,
+            q_sum - q_diff,
+            q_sum + q_diff,
+        ) * 0.5;
         Self {
             model,
             x: V6::zeros(),
@@ -322,8 +338,11 @@ impl FullKalman {
             }
         }
         let mut q = g * g.transpose() * self.var_u_nm2;
-        q[(4, 4)] += self.q_tau_nm2_s * dt_s;
-        q[(5, 5)] += self.q_tau_nm2_s * dt_s;
+        for i in 0..2 {
+            for j in 0..2 {
+                q[(i + 4, j + 4)] += self.q_tau_nm2_s[(i, j)] * dt_s;
+            }
+        }
         self.f = f;
         self.g_in = g;
         self.q = q;
@@ -385,10 +404,47 @@ mod tests {
     use cpe_protocol::config::RobotConfig;
 
     #[test]
+    fn the_moment_random_walk_leaves_the_force_alone() {
+        // The sum (force) and difference (moment) modes are independent: a faster moment walk
+        // changes the difference of the torques and nothing of their sum.
+        let model = Model::new(&RobotConfig::reference());
+        let mut slow = KalmanObserver::new(model.clone(), 10.0, 1e-3, 1e-3);
+        let mut fast = KalmanObserver::new(model, 10.0, 1e-3, 0.3);
+        let q = std::f64::consts::TAU / 4096.0;
+        let mut moved_diff = 0.0f64;
+        for k in 0..2000 {
+            let t = k as f64 * 1e-3;
+            let th = Vector2::new((6.0 * t / q).floor() * q, (5.0 * t / q).floor() * q);
+            let inp = ObsInput {
+                dt_s: 1e-3,
+                alpha_g: zoh_alpha(100.0, 1e-3),
+                alpha_out: zoh_alpha(50.0, 1e-3),
+                omega_rad_s: Vector2::new(6.0, 5.0),
+                theta_rad: th,
+                motor_nm: Vector2::new(0.1 + 0.05 * (3.0 * t).sin(), 0.12),
+            };
+            let (a, b) = (slow.update(&inp), fast.update(&inp));
+            let sum = |o: &ObsOutput| o.reaction_nm[0] + o.reaction_nm[1];
+            let diff = |o: &ObsOutput| o.reaction_nm[0] - o.reaction_nm[1];
+            assert!(
+                (sum(&a) - sum(&b)).abs() < 1e-12,
+                "step {k}: {a:?} vs {b:?}"
+            );
+            moved_diff = moved_diff.max((diff(&a) - diff(&b)).abs());
+        }
+        assert!(
+            moved_diff > 1e-4,
+            "the moment walk changed nothing: {moved_diff}"
+        );
+    }
+
+    #[test]
     fn modal_split_equals_the_full_filter() {
         let model = Model::new(&RobotConfig::reference());
-        let mut full = KalmanObserver::with_split(model.clone(), 10.0, 1e-3, false);
-        let mut modal = KalmanObserver::new(model, 10.0, 1e-3);
+        // Different random walks for the sum and the difference: the full filter's wheel-basis
+        // Q must be the modal one rotated.
+        let mut full = KalmanObserver::with_split(model.clone(), 10.0, [1e-3, 3e-2], false);
+        let mut modal = KalmanObserver::new(model, 10.0, 1e-3, 3e-2);
         assert!(modal.is_modal() && !full.is_modal());
         let q = std::f64::consts::TAU / 4096.0;
         let (mut th_r, mut th_l) = (0.0f64, 0.0f64);
