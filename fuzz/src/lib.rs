@@ -84,6 +84,7 @@ pub fn check_published(torque: &TorqueMsg, pose: &PoseMsg, contact: &ContactMsg)
     finite_opt("contact.std_m", contact.std_m);
     finite_opt("contact.object_depth_m", contact.object_depth_m);
     finite_opt("contact.object_depth_std_m", contact.object_depth_std_m);
+    finite_opt("contact.force_magnitude_n", contact.force_magnitude_n);
     if let Some(s) = contact.std_m {
         assert!(s >= 0.0, "std_m {s} < 0");
     }

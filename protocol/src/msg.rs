@@ -91,6 +91,11 @@ pub struct ContactMsg {
     /// Push force estimate F̂ = (τ_L + τ_R)/r, N, reported in and out of contact; signed (out of
     /// contact it is noise around 0 and may be negative).
     pub force_n: f64,
+    /// Magnitude of the contact force, N, in contact only (`null` out of contact): `force_n`
+    /// with the lateral part that the object's floor friction adds on a curve,
+    /// F̂·√(1 + (f_y/F̂)²). Equal to `force_n` on a straight push and in the `paper` pipeline.
+    #[serde(default)]
+    pub force_magnitude_n: Option<f64>,
     /// Contact point along the axle line from the left wheel, m.
     pub from_left_m: Option<f64>,
     /// Contact point from the right wheel, m (= W − from_left_m).

@@ -33,7 +33,7 @@ pub struct Row {
     pub truth_in_contact: bool,
     /// Truth: contact point from the left wheel, m.
     pub truth_from_left_m: Option<f64>,
-    /// Truth: push force, N.
+    /// Truth: the contact force's magnitude, N.
     pub truth_force_n: f64,
     /// Estimate: gate closed.
     pub in_contact: bool,
@@ -43,6 +43,8 @@ pub struct Row {
     pub std_m: Option<f64>,
     /// Estimate: force, N.
     pub force_n: f64,
+    /// Estimate: the contact force's magnitude, N (in contact; else `force_n` is scored).
+    pub force_magnitude_n: Option<f64>,
     /// Truth: the pushed box's half-depth, m.
     pub truth_object_depth_m: Option<f64>,
     /// Estimate: the box's half-depth, m.
@@ -63,6 +65,7 @@ impl Row {
             from_left_m: est.and_then(|c| c.from_left_m),
             std_m: est.and_then(|c| c.std_m),
             force_n: est.map_or(0.0, |c| c.force_n),
+            force_magnitude_n: est.and_then(|c| c.force_magnitude_n),
             truth_object_depth_m: truth.object_depth_m,
             object_depth_m: est.and_then(|c| c.object_depth_m),
             object_depth_std_m: est.and_then(|c| c.object_depth_std_m),
@@ -130,7 +133,8 @@ pub struct ContactScore {
 ///   the fraction whose error is ≤ 1·`std_m` (≤ 2·`std_m`). A position without a `std_m` is
 ///   not covered. An honest Gaussian std gives 68 % and 95 %.
 /// * **Force error** (`force_err_pct`, `force_err_p95_pct`): |F̂ − F|/F in % over the scored
-///   (loaded, settled) periods, F̂ the estimate's `force_n` (0 where there is no estimate);
+///   (loaded, settled) periods, F the truth's contact-force magnitude and F̂ the estimate's
+///   `force_magnitude_n`, or its `force_n` where it has none (0 where there is no estimate);
 ///   median and 95th percentile.
 /// * **Depth error** (`depth_median_mm`, `depth_p95_mm`): |â − a| of `object_depth_m` over the
 ///   scored periods where the truth and the estimate both have one; `depth_periods` counts them.
@@ -271,7 +275,8 @@ pub fn score_runs(runs: &[&[Row]]) -> Score {
             let mut estimates_m = Vec::new();
             for r in run.iter().filter(|r| scored(r, t0)) {
                 scored_periods += 1;
-                contact_force.push((r.force_n - r.truth_force_n).abs() / r.truth_force_n * 100.0);
+                let force = r.force_magnitude_n.unwrap_or(r.force_n);
+                contact_force.push((force - r.truth_force_n).abs() / r.truth_force_n * 100.0);
                 if let (Some(x), Some(xt)) = (r.from_left_m, r.truth_from_left_m) {
                     contact_errs_m.push((x - xt).abs());
                     contact_std.push(((x - xt).abs(), r.std_m));
@@ -410,6 +415,7 @@ mod tests {
             from_left_m: x,
             std_m: std,
             force_n: f,
+            force_magnitude_n: None,
             truth_object_depth_m: Some(0.1),
             object_depth_m: depth,
             object_depth_std_m: depth.map(|_| 0.05),
@@ -513,6 +519,15 @@ mod tests {
             50,
         );
         assert!((score(&none).force_err_pct.expect("force") - 100.0).abs() < 1e-9);
+        // Where the estimate has a magnitude (the push plus the lateral part), that is scored.
+        let with_magnitude = contact_run(
+            |_| Row {
+                force_magnitude_n: Some(10.2),
+                ..scored_row(0.0, Some(0.2), Some(0.01), 9.0, None)
+            },
+            50,
+        );
+        assert!((score(&with_magnitude).force_err_pct.expect("force") - 2.0).abs() < 1e-9);
     }
 
     #[test]

@@ -94,6 +94,7 @@ pub fn synthetic_robot(robot: &str, samples: u64, contact: SyntheticContact) -> 
             std_m: in_contact.then_some(0.002),
             object_depth_m: in_contact.then_some(0.1),
             object_depth_std_m: in_contact.then_some(0.05),
+            force_magnitude_n: None,
         };
         let truth = TruthMsg {
             t_s,

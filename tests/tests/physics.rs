@@ -447,6 +447,29 @@ fn a_steady_slide_is_followed_without_lag() {
 }
 
 #[test]
+fn on_an_arc_the_force_magnitude_carries_the_lateral_friction() {
+    // arc_1m5_box15 with its depth known: on the 1.5 m arc the box's floor friction pulls
+    // sideways by about κ·(d + a) = (0.2 + 0.15)/1.5 = 0.23 of the push, so the contact force is
+    // about 2.7 % larger than the push along the heading that the wheels' sum measures.
+    let run = default_with("arc_1m5_box15", |c| {
+        c.estimator.object_depth_m = 0.15;
+        c.estimator.object_depth_std_m = 0.005;
+    });
+    let rel = |pick: &dyn Fn(&cpe_sim::score::Row) -> Option<f64>| {
+        let mut e: Vec<f64> = contact_rows(&run, 1.0)
+            .filter_map(|r| Some((pick(r)? - r.truth_force_n).abs() / r.truth_force_n))
+            .collect();
+        assert!(e.len() > 3000, "only {} forces", e.len());
+        cpe_sim::score::median(&mut e).expect("a median")
+    };
+    let push = rel(&|r| Some(r.force_n));
+    let magnitude = rel(&|r| r.force_magnitude_n);
+    eprintln!("median force error: push {push}, magnitude {magnitude}");
+    assert!(push > 0.02, "the arc shows no lateral force: {push}");
+    assert!(magnitude < 0.01, "force magnitude off by {magnitude}");
+}
+
+#[test]
 fn a_torque_ratio_error_is_carried_into_the_std() {
     // kt_push_tuning (tuning set): the kt robot's torque constants differ from its config by
     // several percent, in opposite directions, which moves the estimate at x by x(W − x)/W·Δε,

@@ -107,6 +107,10 @@ pub struct ContactState {
     pub entered: bool,
     /// Force estimate F̂, N (after re-zeroing).
     pub force_n: f64,
+    /// Magnitude of the contact force, N (in contact only): F̂·√(1 + (f_y/F̂)²), with the lateral
+    /// part f_y/F̂ from the curve model (the object's floor friction at its depth; 0 where the
+    /// path is straight or the pipeline does not model it).
+    pub force_magnitude_n: Option<f64>,
     /// Position from the left wheel, m (in contact only).
     pub from_left_m: Option<f64>,
     /// Standard error, m (in contact only).
@@ -290,6 +294,7 @@ impl ContactEstimator {
             in_contact: self.in_contact,
             entered,
             force_n,
+            force_magnitude_n: None,
             from_left_m: None,
             std_m: None,
             object_depth_m: None,
@@ -299,6 +304,7 @@ impl ContactEstimator {
         if !self.in_contact {
             return out;
         }
+        out.force_magnitude_n = Some(force_n);
         let w_m = p.track_width_m;
         match p.method {
             PositionMethod::Instant => {
@@ -325,6 +331,8 @@ impl ContactEstimator {
                 // feed itself). Without curve correction, or at a standstill, k = 0 and the
                 // depth neither matters nor is learnt.
                 let (mut k, mut dk_dx) = (0.0, 0.0);
+                // The lateral force per unit push and unit lever: f_y/F̂ = −ω·(d + a)/(v − ω·y_c).
+                let mut lateral_per_m = 0.0;
                 if p.curve_correction {
                     let y_c = w_m / 2.0 - self.estimate_m.unwrap_or(w_m / 2.0);
                     let denom = self.v_smooth - self.w_smooth * y_c;
@@ -333,7 +341,8 @@ impl ContactEstimator {
                     if denom.abs() > 0.02
                         && self.w_smooth.abs() > CURVE_DEADBAND_PER_M * self.v_smooth.abs()
                     {
-                        k = self.w_smooth * p.bumper_offset_m / denom;
+                        lateral_per_m = self.w_smooth / denom;
+                        k = lateral_per_m * p.bumper_offset_m;
                         dk_dx = -k * self.w_smooth / denom;
                     }
                 }
@@ -380,6 +389,10 @@ impl ContactEstimator {
                 ) {
                     out.from_left_m = Some(f.x_m);
                     out.std_m = Some(with_ratio_error(&p, f.x_m, f.std_m));
+                    // The push F̂ is the force along the heading; on a curve the contact force
+                    // also has the lateral part that the moment model carries.
+                    let lateral = lateral_per_m * (p.bumper_offset_m + f.depth_m);
+                    out.force_magnitude_n = Some(force_n * lateral.hypot(1.0));
                     if k != 0.0 || self.track.depth_learnt() {
                         out.object_depth_m = Some(f.depth_m);
                         out.object_depth_std_m = Some(f.depth_std_m);

@@ -287,6 +287,7 @@ impl Estimator {
                 seq,
                 in_contact: c.in_contact,
                 force_n: c.force_n,
+                force_magnitude_n: c.force_magnitude_n,
                 from_left_m: c.from_left_m,
                 from_right_m: c.from_left_m.map(|x| self.model.track_width_m - x),
                 std_m: c.std_m,
