@@ -48,6 +48,13 @@ def check_contact(c, where):
             need(v is None or is_number(v), f"{where}.{f} is neither a number nor null: {c!r}")
         else:
             need(v is None, f"{where}.{f} must be null when not in contact: {c!r}")
+    need("force_magnitude_n" in c, f"{where}.force_magnitude_n is missing: {c!r}")
+    if c["in_contact"]:
+        # The push plus the lateral part on a curve: never smaller than the push.
+        need(is_number(c["force_magnitude_n"]) and c["force_magnitude_n"] >= c["force_n"] - 1e-9,
+             f"{where}.force_magnitude_n is not a number >= force_n in contact: {c!r}")
+    else:
+        need(c["force_magnitude_n"] is None, f"{where}.force_magnitude_n must be null when not in contact: {c!r}")
     if c["in_contact"] and is_number(c["from_left_m"]) and is_number(c["from_right_m"]):
         need(c["from_left_m"] + c["from_right_m"] > 0.0, f"{where}: from_left_m + from_right_m <= 0: {c!r}")
 
