@@ -300,12 +300,7 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
             return Err(bad);
         }
         let v = if neg { -(v as i64) } else { v as i64 };
-        let ok = if idx < 2 {
-            (0..=i64::from(u32::MAX)).contains(&v)
-        } else {
-            (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
-        };
-        if !ok {
+        if !field_in_range(idx, v) {
             return Err(bad);
         }
         vals[idx] = v;
@@ -321,7 +316,23 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
     if idx != 8 {
         return Err(LineError::FieldCount);
     }
-    Ok(Sample {
+    Ok(sample_of(&vals))
+}
+
+/// Whether field `idx` holds `v` in its type's range (`seq` and `t_us` are u32, the rest i32).
+#[inline(always)]
+fn field_in_range(idx: usize, v: i64) -> bool {
+    if idx < 2 {
+        (0..=i64::from(u32::MAX)).contains(&v)
+    } else {
+        (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
+    }
+}
+
+/// The sample of eight range-checked field values, in wire order.
+#[inline(always)]
+fn sample_of(vals: &[i64; 8]) -> Sample {
+    Sample {
         seq: vals[0] as u32,
         t_us: vals[1] as u32,
         enc_l: vals[2] as i32,
@@ -330,7 +341,7 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
         i_r_ma: vals[5] as i32,
         iref_l_ma: vals[6] as i32,
         iref_r_ma: vals[7] as i32,
-    })
+    }
 }
 
 /// 10^k for a digit run of k = 0–8.
@@ -822,12 +833,7 @@ mod tests {
                 return Err(LineError::BadNumber(idx as u8));
             }
             let v = if neg { -v } else { v };
-            let ok = if idx < 2 {
-                (0..=i64::from(u32::MAX)).contains(&v)
-            } else {
-                (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
-            };
-            if !ok {
+            if !field_in_range(idx, v) {
                 return Err(LineError::BadNumber(idx as u8));
             }
             vals[idx] = v;
@@ -843,16 +849,7 @@ mod tests {
         if idx != 8 {
             return Err(LineError::FieldCount);
         }
-        Ok(Sample {
-            seq: vals[0] as u32,
-            t_us: vals[1] as u32,
-            enc_l: vals[2] as i32,
-            enc_r: vals[3] as i32,
-            i_l_ma: vals[4] as i32,
-            i_r_ma: vals[5] as i32,
-            iref_l_ma: vals[6] as i32,
-            iref_r_ma: vals[7] as i32,
-        })
+        Ok(sample_of(&vals))
     }
 
     #[test]
