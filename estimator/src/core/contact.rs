@@ -392,7 +392,7 @@ impl ContactEstimator {
                     // The push F̂ is the force along the heading; on a curve the contact force
                     // also has the lateral part that the moment model carries.
                     let lateral = lateral_per_m * (p.bumper_offset_m + f.depth_m);
-                    out.force_magnitude_n = Some(force_n * lateral.hypot(1.0));
+                    out.force_magnitude_n = Some(force_n * (1.0 + lateral * lateral).sqrt());
                     if k != 0.0 || self.track.depth_learnt() {
                         out.object_depth_m = Some(f.depth_m);
                         out.object_depth_std_m = Some(f.depth_std_m);
