@@ -275,6 +275,8 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
             i += 1;
         }
         let mut v: u64 = 0;
+        // Whether the field had a digit (a flag, not `i` against the run's start: that compare
+        // cost about 100 instructions per line, by callgrind).
         let mut any = false;
         loop {
             let w = word_at(fields, i);

@@ -288,6 +288,13 @@ fn default_with(name: &str, tweak: impl Fn(&mut RobotConfig)) -> Run {
         .remove(0)
 }
 
+/// Mean signed error (estimate − truth) of the contact positions past `from_s` after the onset.
+fn mean_signed_error(run: &Run, from_s: f64) -> f64 {
+    let e = signed_errors(run, from_s);
+    assert!(e.len() > 3000, "only {} positions", e.len());
+    e.iter().sum::<f64>() / e.len() as f64
+}
+
 /// Signed errors (estimate − truth) of the contact positions past `from_s` after the onset.
 fn signed_errors(run: &Run, from_s: f64) -> Vec<f64> {
     contact_rows(run, from_s)
@@ -339,9 +346,7 @@ fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
             c.estimator.object_depth_m = depth;
             c.estimator.object_depth_std_m = 0.005;
         });
-        let e = signed_errors(&run, 3.0);
-        assert!(e.len() > 3000, "only {} positions", e.len());
-        e.iter().sum::<f64>() / e.len() as f64
+        mean_signed_error(&run, 3.0)
     };
     let known = mean_err(0.15);
     let wrong = mean_err(0.05);
@@ -426,15 +431,13 @@ fn a_steady_slide_is_followed_without_lag() {
     // slide_1m (tuning set) slides at about 23 mm/s for seven seconds. The moment (the torques'
     // difference, which places the contact) is a faster random walk in the Kalman filter than
     // the force: with the force's own rate the position lagged by 0.4 s, about 9 mm all along.
-    let signed = |run: &Run| {
-        let errs = signed_errors(run, 1.0);
-        assert!(errs.len() > 3000, "only {} positions", errs.len());
-        errs.iter().sum::<f64>() / errs.len() as f64
-    };
-    let fast = signed(&default_with("slide_1m", |_| {}));
-    let slow = signed(&default_with("slide_1m", |c| {
-        c.estimator.kalman_moment_rw_nm2_s = c.estimator.kalman_torque_rw_nm2_s;
-    }));
+    let fast = mean_signed_error(&default_with("slide_1m", |_| {}), 1.0);
+    let slow = mean_signed_error(
+        &default_with("slide_1m", |c| {
+            c.estimator.kalman_moment_rw_nm2_s = c.estimator.kalman_torque_rw_nm2_s;
+        }),
+        1.0,
+    );
     eprintln!("mean signed error while sliding: {fast} m; with the force's random walk {slow} m");
     assert!(
         fast.abs() < 0.003,

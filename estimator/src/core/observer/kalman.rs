@@ -338,11 +338,8 @@ impl FullKalman {
             }
         }
         let mut q = g * g.transpose() * self.var_u_nm2;
-        for i in 0..2 {
-            for j in 0..2 {
-                q[(i + 4, j + 4)] += self.q_tau_nm2_s[(i, j)] * dt_s;
-            }
-        }
+        let mut q_tau = q.fixed_view_mut::<2, 2>(4, 4);
+        q_tau += self.q_tau_nm2_s * dt_s;
         self.f = f;
         self.g_in = g;
         self.q = q;
