@@ -215,7 +215,11 @@ impl ContactEstimator {
         v_m_s: f64,
         yaw_rate_rad_s: f64,
     ) -> ContactState {
-        let p = self.p;
+        // Borrowed, not copied: a copy of the parameters was 3 % of the step.
+        let p = &self.p;
+        // 1/Δt once: the rates below multiply by it (a division on the sample's critical path
+        // costs as much as a dozen multiplications).
+        let inv_dt = 1.0 / dt_s.max(1e-6);
         let tau = raw_nm - self.offset_nm;
         let sum_nm = tau[R] + tau[L];
         let force_n = sum_nm * self.inv_radius_m;
@@ -260,7 +264,7 @@ impl ContactEstimator {
                 self.since_entry_s = 0.0;
                 self.below_s = 0.0;
                 self.inst_started = false;
-                self.track.start(&p, sigma_n * p.wheel_radius_m);
+                self.track.start(p, sigma_n * p.wheel_radius_m);
                 self.estimate_m = None;
             } else if force_n.abs() < 0.5 * enter_n && self.above_s == 0.0 {
                 // Clearly free motion: learn the offsets and the noise level.
@@ -276,16 +280,16 @@ impl ContactEstimator {
         // v and ω for the curve factor are smoothed (`CURVE_TC_S`): their sample noise comes
         // from the same encoders as the torques', and a noisy regressor would teach the filter
         // a depth from noise.
-        let beta_k = (dt_s / CURVE_TC_S).min(1.0);
+        let beta_k = (dt_s * (1.0 / CURVE_TC_S)).min(1.0);
         let v_prev = self.v_smooth;
         self.v_smooth += (v_m_s - self.v_smooth) * beta_k;
         let w_prev = self.w_smooth;
         self.w_smooth += (yaw_rate_rad_s - self.w_smooth) * beta_k;
         // The yaw acceleration, for the unmodelled moment σ_J·ω̇ (see `yaw_moment_var`).
-        let beta_a = (dt_s / YAW_ACC_TC_S).min(1.0);
-        let w_dot_now = (self.w_smooth - w_prev) / dt_s.max(1e-6);
+        let beta_a = (dt_s * (1.0 / YAW_ACC_TC_S)).min(1.0);
+        let w_dot_now = (self.w_smooth - w_prev) * inv_dt;
         self.w_dot += (w_dot_now - self.w_dot) * beta_a;
-        let v_dot_now = (self.v_smooth - v_prev) / dt_s.max(1e-6);
+        let v_dot_now = (self.v_smooth - v_prev) * inv_dt;
         self.v_dot += (v_dot_now - self.v_dot) * beta_a;
         let hold = self.w_dot_hold.decay(dt_s);
         self.w_dot_env = self.w_dot.abs().max(self.w_dot_env * hold);
@@ -321,7 +325,7 @@ impl ContactEstimator {
                     let d = x - self.inst_mean_m;
                     self.inst_mean_m += beta * d;
                     self.inst_var_m2 = (1.0 - beta) * (self.inst_var_m2 + beta * d * d);
-                    out.std_m = Some(with_ratio_error(&p, x, self.inst_var_m2.sqrt()));
+                    out.std_m = Some(with_ratio_error(p, x, self.inst_var_m2.sqrt()));
                 }
             }
             PositionMethod::Tracking => {
@@ -341,21 +345,18 @@ impl ContactEstimator {
                     if denom.abs() > 0.02
                         && self.w_smooth.abs() > CURVE_DEADBAND_PER_M * self.v_smooth.abs()
                     {
-                        lateral_per_m = self.w_smooth / denom;
+                        let inv_denom = 1.0 / denom;
+                        lateral_per_m = self.w_smooth * inv_denom;
                         k = lateral_per_m * p.bumper_offset_m;
-                        dk_dx = -k * self.w_smooth / denom;
+                        dk_dx = -k * lateral_per_m;
                     }
                 }
-                let weight = if self.since_entry_s < p.onset_holdoff_s {
-                    0.02
-                } else {
-                    1.0
-                };
+                let onset = self.since_entry_s < p.onset_holdoff_s;
                 // The unmodelled moment σ_J·|ω̇| moves W·τ_R by r·σ_J·|ω̇| (the sum is unchanged).
                 // It is one error over a whole change of the yaw rate, not white noise: each
                 // sample counts as Δt/`YAW_MODEL_CORR_S` of an independent one.
                 let sigma_y = p.wheel_radius_m * p.yaw_inertia_std_kg_m2 * self.w_dot_env;
-                let model_var = sigma_y * sigma_y * (YAW_MODEL_CORR_S / dt_s.max(1e-6));
+                let model_var = sigma_y * sigma_y * (YAW_MODEL_CORR_S * inv_dt);
                 // Slides are looked for at a steady speed only: speeding up and braking move the
                 // torques' split for a while (the object's inertia), and so does the object
                 // settling at a standstill; neither is a slide.
@@ -376,19 +377,20 @@ impl ContactEstimator {
                 let reseat = CURVE_RESEAT_M * kappa_rate;
                 let reseat_q_m2 = reseat * reseat * CURVE_RESEAT_CORR_S * dt_s;
                 if let Some(f) = self.track.update(
-                    &p,
+                    p,
                     dt_s,
+                    inv_dt,
                     w_m * tau[R],
                     sum_nm,
                     k,
                     dk_dx,
-                    weight,
+                    onset,
                     model_var,
                     steady,
                     reseat_q_m2,
                 ) {
                     out.from_left_m = Some(f.x_m);
-                    out.std_m = Some(with_ratio_error(&p, f.x_m, f.std_m));
+                    out.std_m = Some(with_ratio_error(p, f.x_m, f.std_m));
                     // The push F̂ is the force along the heading; on a curve the contact force
                     // also has the lateral part that the moment model carries.
                     let lateral = lateral_per_m * (p.bumper_offset_m + f.depth_m);
@@ -467,6 +469,8 @@ struct Tracker {
     started: bool,
 }
 
+/// The weight of a sample in the onset hold-off (see [`ContactEstimator`]).
+const ONSET_WEIGHT: f64 = 0.02;
 /// Depth random walk, m²/s: a box turning on the bumper changes its lever arm slowly.
 const DEPTH_RW_M2_S: f64 = 1e-6;
 /// Time constant of the smoothing of v and ω in the curve factor, s.
@@ -554,8 +558,8 @@ impl Tracker {
         self.depth_info > 0.0
     }
 
-    /// One sample: `y` = W·τ_R, `s` = S, curve factor `k` and its slope, sample weight, and
-    /// the variance of y's model error (N·m·m)², already scaled for its correlation, and whether
+    /// One sample: Δt and 1/Δt, `y` = W·τ_R, `s` = S, curve factor `k` and its slope, whether
+    /// it is in the onset hold-off (then it weighs `ONSET_WEIGHT`), and the variance of y's model error (N·m·m)², already scaled for its correlation, and whether
     /// the robot moves at a steady speed (slides are looked for only then), and the position's
     /// extra process noise for this sample while the curvature changes, m².
     #[allow(clippy::too_many_arguments)]
@@ -564,11 +568,12 @@ impl Tracker {
         &mut self,
         p: &ContactParams,
         dt_s: f64,
+        inv_dt: f64,
         y: f64,
         s: f64,
         k: f64,
         dk_dx: f64,
-        weight: f64,
+        onset: bool,
         model_var: f64,
         steady: bool,
         reseat_q_m2: f64,
@@ -582,64 +587,74 @@ impl Tracker {
         if s.abs() < 1e-9 {
             return Some(self.output());
         }
+        let (weight, inv_weight) = if onset {
+            (ONSET_WEIGHT, 1.0 / ONSET_WEIGHT)
+        } else {
+            (1.0, 1.0)
+        };
         // Update with y/S = h(x, a) = x + k(x)·(d + a): H = [1 + k'·(d + a), k].
+        let inv_s = 1.0 / s;
         let lever_m = p.bumper_offset_m + self.a;
         let resid_z = y - s * (self.x + k * lever_m);
-        let beta = (dt_s / RESIDUAL_TC_S).min(1.0) * weight;
+        let beta = (dt_s * (1.0 / RESIDUAL_TC_S)).min(1.0) * weight;
         self.var_z += (resid_z * resid_z - self.var_z) * beta;
-        let n_corr = (2.0 * p.noise_corr_s / dt_s.max(1e-6)).max(1.0);
-        let mut r = (self.var_z * n_corr + model_var) / (weight * s * s);
-        if weight < 1.0 {
+        let n_corr = (2.0 * p.noise_corr_s * inv_dt).max(1.0);
+        let mut r = (self.var_z * n_corr + model_var) * (inv_s * inv_s) * inv_weight;
+        if onset {
             // The onset transient (the object accelerated from rest) carries large torques,
             // so an S²-weighted sample would dominate for good: in the hold-off a sample is
             // worth no more than a guess within the track width.
             let w = p.track_width_m;
             r = r.max(w * w * n_corr);
         }
-        let innov = resid_z / s;
+        let innov = resid_z * inv_s;
         let hx = 1.0 + dk_dx * lever_m;
         let ph_x = self.pxx * hx + self.pxa * k;
         let ph_a = self.pxa * hx + self.paa * k;
         let mut s_innov = hx * ph_x + k * ph_a + r;
+        let mut inv_s_innov = 1.0 / s_innov;
         // A robust update: a sample whose innovation is beyond 3σ of what the filter expects
         // (a release, a bump, the robot braking) is down-weighted so that its pull is bounded,
         // instead of moving the estimate by centimetres at once.
-        let nis = innov * innov / s_innov;
+        let nis = innov * innov * inv_s_innov;
         if nis > GATE_SIGMAS2 {
-            s_innov += r * (nis / GATE_SIGMAS2 - 1.0);
+            s_innov += r * (nis * (1.0 / GATE_SIGMAS2) - 1.0);
+            inv_s_innov = 1.0 / s_innov;
         }
         // A sliding contact: the innovation's running mean stands out of what the filter
         // expects of it. Then the position gets
         // process noise at the rate of the slide (innovation² per `SLIDE_TC_S`), so the
         // position follows it instead of the depth absorbing it.
-        let beta_s = (dt_s / SLIDE_TC_S).min(1.0) * weight;
+        let slide_beta = (dt_s * (1.0 / SLIDE_TC_S)).min(1.0);
+        let beta_s = slide_beta * weight;
         self.innov_mean_m += (innov - self.innov_mean_m) * beta_s;
         self.innov_var_m2 += (s_innov - self.innov_var_m2) * beta_s;
         // (s_innov already counts the samples' correlation: r carries n_corr.)
-        let mean_var = self.innov_var_m2 * (dt_s / SLIDE_TC_S).min(1.0) * 0.5;
+        let mean_var = self.innov_var_m2 * slide_beta * 0.5;
         let excess = self.innov_mean_m * self.innov_mean_m - SLIDE_SIGMAS2 * mean_var;
-        if excess > 0.0 && weight >= 1.0 && steady {
-            let q = excess * dt_s / SLIDE_Q_TC_S;
+        if excess > 0.0 && !onset && steady {
+            let q = excess * dt_s * (1.0 / SLIDE_Q_TC_S);
             self.pxx += q;
             let ph_x_add = q * hx;
             s_innov += hx * ph_x_add;
-            return Some(self.finish_update(innov, ph_x + ph_x_add, ph_a, s_innov, k, weight));
+            let inv_s_innov = 1.0 / s_innov;
+            return Some(self.finish_update(innov, ph_x + ph_x_add, ph_a, inv_s_innov, k, weight));
         }
-        Some(self.finish_update(innov, ph_x, ph_a, s_innov, k, weight))
+        Some(self.finish_update(innov, ph_x, ph_a, inv_s_innov, k, weight))
     }
 
-    /// The Kalman update with the innovation `innov`, P·Hᵀ = (`ph_x`, `ph_a`) and its variance.
+    /// The Kalman update with the innovation `innov`, P·Hᵀ = (`ph_x`, `ph_a`) and the inverse
+    /// of its variance.
     #[inline]
     fn finish_update(
         &mut self,
         innov: f64,
         ph_x: f64,
         ph_a: f64,
-        s_innov: f64,
+        inv_s: f64,
         k: f64,
         weight: f64,
     ) -> TrackOutput {
-        let inv_s = 1.0 / s_innov;
         self.x += ph_x * inv_s * innov;
         self.a += ph_a * inv_s * innov;
         self.pxx -= ph_x * ph_x * inv_s;

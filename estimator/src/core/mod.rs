@@ -30,7 +30,7 @@ use self::kinematics::{body_velocity, DeadReckoning};
 use self::observer::coupled::CoupledObserver;
 use self::observer::kalman::KalmanObserver;
 use self::observer::paper::PaperObserver;
-use self::observer::{DecayCache, ObsInput, ObsOutput, Observer};
+use self::observer::{ObsInput, ObsOutput, Observer};
 use self::unwrap::{StepKind, Unwrapper};
 
 pub use cpe_protocol::config::PipelineKind;
@@ -103,8 +103,6 @@ pub struct Estimator {
     pose: DeadReckoning,
     /// Counts since the state started, [R, L].
     counts: [i64; 2],
-    decay_g: DecayCache,
-    decay_out: DecayCache,
     stats: Stats,
 }
 
@@ -121,9 +119,11 @@ impl Estimator {
             (e.observer_gain_rad_s, e.output_filter_rad_s)
         };
         let observer = match pipeline {
-            PipelineKind::Paper => AnyObserver::Paper(PaperObserver::new(model.clone(), g_rad_s)),
+            PipelineKind::Paper => {
+                AnyObserver::Paper(PaperObserver::new(model.clone(), g_rad_s, out_rad_s))
+            }
             PipelineKind::Coupled => {
-                AnyObserver::Coupled(CoupledObserver::new(model.clone(), g_rad_s))
+                AnyObserver::Coupled(CoupledObserver::new(model.clone(), g_rad_s, out_rad_s))
             }
             PipelineKind::Kalman => AnyObserver::Kalman(KalmanObserver::new(
                 model.clone(),
@@ -172,8 +172,6 @@ impl Estimator {
             contact: ContactEstimator::new(params),
             pose: DeadReckoning::default(),
             counts: [0, 0],
-            decay_g: DecayCache::new(g_rad_s),
-            decay_out: DecayCache::new(out_rad_s),
             stats: Stats::default(),
         }
     }
@@ -235,9 +233,7 @@ impl Estimator {
                 );
                 let inp = ObsInput {
                     dt_s: tick.dt_s,
-                    alpha_g: self.decay_g.alpha(tick.dt_s),
-                    alpha_out: self.decay_out.alpha(tick.dt_s),
-                    omega_rad_s: dtheta / tick.dt_s,
+                    omega_rad_s: dtheta * (1.0 / tick.dt_s),
                     theta_rad: theta,
                     motor_nm,
                 };

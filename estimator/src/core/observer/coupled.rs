@@ -10,7 +10,7 @@
 
 use nalgebra::Vector2;
 
-use super::{Lpf2, ObsInput, ObsOutput, Observer};
+use super::{DecayCache, Lpf2, ObsInput, ObsOutput, Observer};
 use crate::core::dynamics::Model;
 
 /// State of the coupled observer.
@@ -18,6 +18,9 @@ use crate::core::dynamics::Model;
 pub struct CoupledObserver {
     model: Model,
     g_rad_s: f64,
+    /// The ZOH gains of g and of the output filter for the sample's Δt.
+    decay_g: DecayCache,
+    decay_out: DecayCache,
     /// LPF_g state.
     z: Vector2<f64>,
     out: Lpf2,
@@ -26,11 +29,13 @@ pub struct CoupledObserver {
 }
 
 impl CoupledObserver {
-    /// A coupled observer with bandwidth `g_rad_s`.
-    pub fn new(model: Model, g_rad_s: f64) -> Self {
+    /// A coupled observer with bandwidth `g_rad_s` and an output filter at `out_rad_s`.
+    pub fn new(model: Model, g_rad_s: f64, out_rad_s: f64) -> Self {
         Self {
             model,
             g_rad_s,
+            decay_g: DecayCache::new(g_rad_s),
+            decay_out: DecayCache::new(out_rad_s),
             z: Vector2::zeros(),
             out: Lpf2::default(),
             omega: Lpf2::default(),
@@ -56,10 +61,11 @@ impl Observer for CoupledObserver {
             self.omega.y = inp.omega_rad_s;
             self.started = true;
         }
-        self.z += (drive + p - self.z) * inp.alpha_g;
+        let alpha_g = self.decay_g.alpha(inp.dt_s);
+        self.z += (drive + p - self.z) * alpha_g;
         let raw = self.z - p;
-        let reaction = self.out.update(&raw, inp.alpha_out);
-        let omega = self.omega.update(&inp.omega_rad_s, inp.alpha_g);
+        let reaction = self.out.update(&raw, self.decay_out.alpha(inp.dt_s));
+        let omega = self.omega.update(&inp.omega_rad_s, alpha_g);
         ObsOutput {
             disturbance_nm: reaction + friction,
             reaction_nm: reaction,

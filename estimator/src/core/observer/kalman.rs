@@ -110,29 +110,25 @@ struct Mode {
     p: [f64; 6],
     /// 1 / modal inertia.
     m_inv: f64,
-    /// F entries: Δt, −Δt²/(2m), −Δt/m.
+    /// F entries: Δt, −Δt²/(2m), −Δt/m (the input matrix G is (−fb, −fc, 0)).
     fa: f64,
     fb: f64,
     fc: f64,
-    g: Vector3<f64>,
-    /// Q as [q00, q01, q02, q11, q12, q22].
-    q: [f64; 6],
+    /// The nonzero entries of Q: [q00, q01, q11, q22] (q02 = q12 = 0).
+    q: [f64; 4],
 }
 
 impl Mode {
     fn rebuild(&mut self, dt_s: f64, var_u_nm2: f64, q_tau_nm2_s: f64) {
         let h2 = dt_s * dt_s / 2.0;
+        let (g0, g1) = (h2 * self.m_inv, dt_s * self.m_inv);
         self.fa = dt_s;
-        self.fb = -h2 * self.m_inv;
-        self.fc = -dt_s * self.m_inv;
-        self.g = Vector3::new(h2 * self.m_inv, dt_s * self.m_inv, 0.0);
-        let g = self.g;
+        self.fb = -g0;
+        self.fc = -g1;
         self.q = [
-            g[0] * g[0] * var_u_nm2,
-            g[0] * g[1] * var_u_nm2,
-            0.0,
-            g[1] * g[1] * var_u_nm2,
-            0.0,
+            g0 * g0 * var_u_nm2,
+            g0 * g1 * var_u_nm2,
+            g1 * g1 * var_u_nm2,
             q_tau_nm2_s * dt_s,
         ];
     }
@@ -153,8 +149,8 @@ impl Mode {
         let (a, b, c) = (self.fa, self.fb, self.fc);
         let x = self.x;
         self.x = Vector3::new(
-            x[0] + a * x[1] + b * x[2] + self.g[0] * u_nm,
-            x[1] + c * x[2] + self.g[1] * u_nm,
+            x[0] + a * x[1] + b * x[2] - b * u_nm,
+            x[1] + c * x[2] - c * u_nm,
             x[2],
         );
         let [p00, p01, p02, p11, p12, p22] = self.p;
@@ -167,10 +163,10 @@ impl Mode {
         let q = self.q;
         let n00 = r00 + a * r01 + b * r02 + q[0];
         let n01 = r01 + c * r02 + q[1];
-        let n02 = r02 + q[2];
-        let n11 = r11 + c * r12 + q[3];
-        let n12 = r12 + q[4];
-        let n22 = p22 + q[5];
+        let n02 = r02;
+        let n11 = r11 + c * r12 + q[2];
+        let n12 = r12;
+        let n22 = p22 + q[3];
         // Update with z = θ + noise.
         let inv_s = 1.0 / (n00 + r_rad2);
         let (k0, k1, k2) = (n00 * inv_s, n01 * inv_s, n02 * inv_s);
@@ -213,8 +209,7 @@ impl ModalKalman {
             fa: 0.0,
             fb: 0.0,
             fc: 0.0,
-            g: Vector3::zeros(),
-            q: [0.0; 6],
+            q: [0.0; 4],
         };
         Self {
             modes: [mode(a + b), mode(a - b)],
@@ -397,7 +392,6 @@ impl Observer for FullKalman {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::observer::zoh_alpha;
     use cpe_protocol::config::RobotConfig;
 
     #[test]
@@ -414,8 +408,6 @@ mod tests {
             let th = Vector2::new((6.0 * t / q).floor() * q, (5.0 * t / q).floor() * q);
             let inp = ObsInput {
                 dt_s: 1e-3,
-                alpha_g: zoh_alpha(100.0, 1e-3),
-                alpha_out: zoh_alpha(50.0, 1e-3),
                 omega_rad_s: Vector2::new(6.0, 5.0),
                 theta_rad: th,
                 motor_nm: Vector2::new(0.1 + 0.05 * (3.0 * t).sin(), 0.12),
@@ -455,8 +447,6 @@ mod tests {
             );
             let inp = ObsInput {
                 dt_s: dt,
-                alpha_g: zoh_alpha(100.0, dt),
-                alpha_out: zoh_alpha(50.0, dt),
                 omega_rad_s: Vector2::new((c_r * q - th_r) / dt, (c_l * q - th_l) / dt),
                 theta_rad: Vector2::new(c_r * q, c_l * q),
                 motor_nm: Vector2::new(0.1 + 0.05 * t.cos(), 0.12),

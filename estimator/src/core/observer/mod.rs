@@ -20,10 +20,6 @@ use nalgebra::Vector2;
 pub struct ObsInput {
     /// Time since the previous sample, s.
     pub dt_s: f64,
-    /// ZOH gain of the observer bandwidth g for this Δt: 1 − exp(−g·Δt).
-    pub alpha_g: f64,
-    /// ZOH gain of the output filter for this Δt.
-    pub alpha_out: f64,
     /// Mean wheel speeds over the step from the encoders, [R, L], rad/s.
     pub omega_rad_s: Vector2<f64>,
     /// Wheel angles since the state (re)started, [R, L], rad (quantized).

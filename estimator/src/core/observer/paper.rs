@@ -14,7 +14,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
-use super::{Lpf2, ObsInput, ObsOutput, Observer};
+use super::{DecayCache, Lpf2, ObsInput, ObsOutput, Observer};
 use crate::core::dynamics::Model;
 
 /// State of the paper's DOB/RTOB pipeline.
@@ -22,6 +22,9 @@ use crate::core::dynamics::Model;
 pub struct PaperObserver {
     model: Model,
     g_rad_s: f64,
+    /// The ZOH gains of g and of the output filter for the sample's Δt.
+    decay_g: DecayCache,
+    decay_out: DecayCache,
     /// Platform part of M_w: M_w − diag(J_R, J_L).
     m_platform: Matrix2<f64>,
     z: Vector2<f64>,
@@ -34,12 +37,14 @@ pub struct PaperObserver {
 }
 
 impl PaperObserver {
-    /// The paper's pipeline with DOB bandwidth `g_rad_s`.
-    pub fn new(model: Model, g_rad_s: f64) -> Self {
+    /// The paper's pipeline with DOB bandwidth `g_rad_s` and an output filter at `out_rad_s`.
+    pub fn new(model: Model, g_rad_s: f64, out_rad_s: f64) -> Self {
         let m_platform = model.m_w - Matrix2::from_diagonal(&model.j_wheel);
         Self {
             model,
             g_rad_s,
+            decay_g: DecayCache::new(g_rad_s),
+            decay_out: DecayCache::new(out_rad_s),
             m_platform,
             z: Vector2::zeros(),
             acc1: Lpf2::default(),
@@ -72,18 +77,21 @@ impl Observer for PaperObserver {
             self.started = true;
         }
         // 1. DOB per wheel.
-        self.z += (inp.motor_nm + p - self.z) * inp.alpha_g;
+        let alpha_g = self.decay_g.alpha(inp.dt_s);
+        self.z += (inp.motor_nm + p - self.z) * alpha_g;
         let dob = self.z - p;
         // 2. RTOB.
         let rtob = dob - friction;
         // 3. The path's model torque from differentiated, filtered encoder data.
         let acc_raw = (w - self.prev_omega) / inp.dt_s;
         self.prev_omega = w;
-        let a_acc = inp.alpha_g;
+        let a_acc = alpha_g;
         let acc = self.acc2.update(&self.acc1.update(&acc_raw, a_acc), a_acc);
         let model_nm = self.m_platform * acc;
-        let reaction = self.out.update(&(rtob - model_nm), inp.alpha_out);
-        let omega = self.omega.update(&w, inp.alpha_g);
+        let reaction = self
+            .out
+            .update(&(rtob - model_nm), self.decay_out.alpha(inp.dt_s));
+        let omega = self.omega.update(&w, alpha_g);
         ObsOutput {
             disturbance_nm: reaction + friction,
             reaction_nm: reaction,
