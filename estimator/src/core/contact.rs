@@ -130,6 +130,8 @@ pub struct ContactEstimator {
     offset_nm: Vector2<f64>,
     /// Running mean square of F̂ in free motion, N².
     noise_var_n2: f64,
+    /// σ_F = max(√`noise_var_n2`, `noise_floor_n`), N (kept: it changes in free motion only).
+    sigma_n: f64,
     in_contact: bool,
     above_s: f64,
     below_s: f64,
@@ -163,10 +165,12 @@ pub struct ContactEstimator {
 impl ContactEstimator {
     /// A fresh estimator.
     pub fn new(p: ContactParams) -> Self {
+        let noise_var_n2 = (0.5 * p.min_force_n).max(p.noise_floor_n).powi(2);
         Self {
             p,
             offset_nm: Vector2::zeros(),
-            noise_var_n2: (0.5 * p.min_force_n).max(p.noise_floor_n).powi(2),
+            noise_var_n2,
+            sigma_n: noise_var_n2.sqrt().max(p.noise_floor_n),
             in_contact: false,
             above_s: 0.0,
             below_s: 0.0,
@@ -223,7 +227,7 @@ impl ContactEstimator {
         let tau = raw_nm - self.offset_nm;
         let sum_nm = tau[R] + tau[L];
         let force_n = sum_nm * self.inv_radius_m;
-        let sigma_n = self.noise_var_n2.sqrt().max(p.noise_floor_n);
+        let sigma_n = self.sigma_n;
         let enter_n = p.min_force_n.max(p.enter_sigmas * sigma_n);
         let exit_n = enter_n * p.exit_ratio;
         let mut entered = false;
@@ -274,6 +278,7 @@ impl ContactEstimator {
                 }
                 let beta_noise = (dt_s * self.inv_noise_tc_s).min(1.0);
                 self.noise_var_n2 += (force_n * force_n - self.noise_var_n2) * beta_noise;
+                self.sigma_n = self.noise_var_n2.sqrt().max(p.noise_floor_n);
             }
         }
 
@@ -325,7 +330,7 @@ impl ContactEstimator {
                     let d = x - self.inst_mean_m;
                     self.inst_mean_m += beta * d;
                     self.inst_var_m2 = (1.0 - beta) * (self.inst_var_m2 + beta * d * d);
-                    out.std_m = Some(with_ratio_error(p, x, self.inst_var_m2.sqrt()));
+                    out.std_m = Some(with_ratio_error(p, x, self.inst_var_m2));
                 }
             }
             PositionMethod::Tracking => {
@@ -390,14 +395,17 @@ impl ContactEstimator {
                     reseat_q_m2,
                 ) {
                     out.from_left_m = Some(f.x_m);
-                    out.std_m = Some(with_ratio_error(p, f.x_m, f.std_m));
+                    out.std_m = Some(with_ratio_error(p, f.x_m, f.var_m2));
                     // The push F̂ is the force along the heading; on a curve the contact force
                     // also has the lateral part that the moment model carries.
-                    let lateral = lateral_per_m * (p.bumper_offset_m + f.depth_m);
-                    out.force_magnitude_n = Some(force_n * (1.0 + lateral * lateral).sqrt());
+                    // (Off the curves the magnitude is F̂ itself, already set: no square root.)
+                    if lateral_per_m != 0.0 {
+                        let lateral = lateral_per_m * (p.bumper_offset_m + f.depth_m);
+                        out.force_magnitude_n = Some(force_n * (1.0 + lateral * lateral).sqrt());
+                    }
                     if k != 0.0 || self.track.depth_learnt() {
                         out.object_depth_m = Some(f.depth_m);
-                        out.object_depth_std_m = Some(f.depth_std_m);
+                        out.object_depth_std_m = Some(f.depth_var_m2.sqrt());
                     }
                     self.estimate_m = Some(f.x_m);
                 }
@@ -408,15 +416,16 @@ impl ContactEstimator {
     }
 }
 
-/// `std_m` of an estimate at `x_m` with the torque-ratio error added: a mismatch Δε of the
-/// wheels' torque ratio moves x = W·τ_R/(τ_L + τ_R) by x(W − x)/W·Δε. It is one error for the
-/// whole contact (no averaging removes it), so it is added to the filter's std, not fed to it.
+/// `std_m` of an estimate at `x_m` of variance `var_m2`, with the torque-ratio error added: a
+/// mismatch Δε of the wheels' torque ratio moves x = W·τ_R/(τ_L + τ_R) by x(W − x)/W·Δε. It is
+/// one error for the whole contact (no averaging removes it), so it is added to the filter's
+/// variance, not fed to it.
 #[inline]
-fn with_ratio_error(p: &ContactParams, x_m: f64, std_m: f64) -> f64 {
+fn with_ratio_error(p: &ContactParams, x_m: f64, var_m2: f64) -> f64 {
     let w = p.track_width_m;
     let x = x_m.clamp(0.0, w);
     let ratio_m = x * (w - x) / w * p.torque_ratio_std;
-    (std_m * std_m + ratio_m * ratio_m).sqrt()
+    (var_m2 + ratio_m * ratio_m).sqrt()
 }
 
 /// What the [`Tracker`] says after one sample.
@@ -424,12 +433,12 @@ fn with_ratio_error(p: &ContactParams, x_m: f64, std_m: f64) -> f64 {
 pub struct TrackOutput {
     /// Contact position from the left wheel, m.
     pub x_m: f64,
-    /// Its standard error, m.
-    pub std_m: f64,
+    /// Its variance, m² (the square roots are taken where they are published).
+    pub var_m2: f64,
     /// Object depth, m.
     pub depth_m: f64,
-    /// Its standard error, m.
-    pub depth_std_m: f64,
+    /// Its variance, m².
+    pub depth_var_m2: f64,
 }
 
 /// The contact-position filter: a Kalman filter over θ = (x_c, a).
@@ -671,9 +680,9 @@ impl Tracker {
     fn output(&self) -> TrackOutput {
         TrackOutput {
             x_m: self.x,
-            std_m: self.pxx.max(0.0).sqrt(),
+            var_m2: self.pxx.max(0.0),
             depth_m: self.a,
-            depth_std_m: self.paa.max(0.0).sqrt(),
+            depth_var_m2: self.paa.max(0.0),
         }
     }
 }

@@ -89,6 +89,10 @@ pub struct Model {
     pub friction: [Friction; 2],
     /// Encoder resolution, rad per count, [R, L].
     pub rad_per_count: Vector2<f64>,
+    /// r/2, m (see [`Model::body_motion`]).
+    pub half_radius_m: f64,
+    /// r/W (see [`Model::body_motion`]).
+    pub radius_per_track: f64,
 }
 
 /// M_w of docs/physics.md §2, [R, L].
@@ -112,6 +116,17 @@ pub fn inertia_matrix(
 }
 
 impl Model {
+    /// The body motion of wheel motions [R, L] (speeds or one step's rotations): forward
+    /// r(a_R + a_L)/2 and yaw r(a_R − a_L)/W, as [`body_velocity`](super::kinematics::body_velocity)
+    /// with r/2 and r/W precomputed (no division per sample).
+    #[inline]
+    pub fn body_motion(&self, a_r: f64, a_l: f64) -> (f64, f64) {
+        (
+            self.half_radius_m * (a_r + a_l),
+            self.radius_per_track * (a_r - a_l),
+        )
+    }
+
     /// The model of a validated config.
     pub fn new(cfg: &RobotConfig) -> Self {
         let p = &cfg.robot;
@@ -152,6 +167,8 @@ impl Model {
                 tau / f64::from(cfg.right.counts_per_rev),
                 tau / f64::from(cfg.left.counts_per_rev),
             ),
+            half_radius_m: p.wheel_radius_m / 2.0,
+            radius_per_track: p.wheel_radius_m / p.track_width_m,
         }
     }
 

@@ -121,18 +121,11 @@ fn rotate((c, s): (f64, f64), (sa, ca): (f64, f64)) -> (f64, f64) {
 }
 
 impl DeadReckoning {
-    /// Advance by wheel rotations `[dθ_R, dθ_L]` (rad), using the heading at the middle of the
-    /// step (eqs. 18–19).
+    /// Advance by one step's body motion: the distance `ds_m` along the heading and the heading
+    /// change `dphi_rad` ([`body_velocity`] of the wheel rotations), using the heading at the
+    /// middle of the step (eqs. 18–19).
     #[inline]
-    pub fn advance(
-        &mut self,
-        dtheta_r_rad: f64,
-        dtheta_l_rad: f64,
-        wheel_radius_m: f64,
-        track_width_m: f64,
-    ) {
-        let ds_m = wheel_radius_m * (dtheta_r_rad + dtheta_l_rad) / 2.0;
-        let dphi_rad = wheel_radius_m * (dtheta_r_rad - dtheta_l_rad) / track_width_m;
+    pub fn advance(&mut self, ds_m: f64, dphi_rad: f64) {
         if self.steps_since_exact == 0 || self.steps_since_exact >= 1024 || dphi_rad.abs() >= 0.05 {
             let (s, c) = self.heading_rad.sin_cos();
             self.dir = (c, s);
@@ -198,14 +191,15 @@ mod tests {
         let n = (period_s / 1e-3).round() as usize;
         let dt = period_s / n as f64;
         let mut p = DeadReckoning::default();
+        let (ds, dphi) = body_velocity(wr * dt, wl * dt, r, w);
         for _ in 0..n {
-            p.advance(wr * dt, wl * dt, r, w);
+            p.advance(ds, dphi);
         }
         assert!(p.x_m.abs() < 1e-6 && p.y_m.abs() < 1e-6, "{p:?}");
         // Quarter circle: at (R, R) heading π/2.
         let mut p = DeadReckoning::default();
         for _ in 0..n / 4 {
-            p.advance(wr * dt, wl * dt, r, w);
+            p.advance(ds, dphi);
         }
         assert!(
             (p.x_m - 1.0).abs() < 1e-3 && (p.y_m - 1.0).abs() < 1e-3,
@@ -225,9 +219,9 @@ mod tests {
                 0.006 + 0.004 * (t * 0.7).sin(),
                 0.006 - 0.003 * (t * 1.3).cos(),
             );
-            fast.advance(dr, dl, r, w);
             let ds = r * (dr + dl) / 2.0;
             let dphi = r * (dr - dl) / w;
+            fast.advance(ds, dphi);
             x += ds * (phi + dphi / 2.0).cos();
             y += ds * (phi + dphi / 2.0).sin();
             phi += dphi;

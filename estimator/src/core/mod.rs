@@ -26,7 +26,7 @@ use nalgebra::Vector2;
 
 use self::contact::{ContactEstimator, ContactParams, EntryTest, PositionMethod};
 use self::dynamics::{Model, L, R};
-use self::kinematics::{body_velocity, DeadReckoning};
+use self::kinematics::DeadReckoning;
 use self::observer::coupled::CoupledObserver;
 use self::observer::kalman::KalmanObserver;
 use self::observer::paper::PaperObserver;
@@ -225,12 +225,8 @@ impl Estimator {
                     Vector2::new(tick.dcounts[R] as f64 * q[R], tick.dcounts[L] as f64 * q[L]);
                 let theta =
                     Vector2::new(self.counts[R] as f64 * q[R], self.counts[L] as f64 * q[L]);
-                self.pose.advance(
-                    dtheta[R],
-                    dtheta[L],
-                    self.model.wheel_radius_m,
-                    self.model.track_width_m,
-                );
+                let (ds_m, dphi_rad) = self.model.body_motion(dtheta[R], dtheta[L]);
+                self.pose.advance(ds_m, dphi_rad);
                 let inp = ObsInput {
                     dt_s: tick.dt_s,
                     omega_rad_s: dtheta * (1.0 / tick.dt_s),
@@ -238,12 +234,9 @@ impl Estimator {
                     motor_nm,
                 };
                 let obs = self.observer.update(&inp);
-                let (v, yaw) = body_velocity(
-                    obs.omega_rad_s[R],
-                    obs.omega_rad_s[L],
-                    self.model.wheel_radius_m,
-                    self.model.track_width_m,
-                );
+                let (v, yaw) = self
+                    .model
+                    .body_motion(obs.omega_rad_s[R], obs.omega_rad_s[L]);
                 let c = self.contact.update(&obs.reaction_nm, tick.dt_s, v, yaw);
                 if c.entered {
                     self.stats.contacts += 1;
