@@ -17,7 +17,7 @@
 //! ten times cheaper; an asymmetric config runs the full 6-state filter. A test checks that both
 //! give the same estimates.
 
-use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 use super::{ObsInput, ObsOutput, Observer};
 use crate::core::dynamics::Model;
@@ -99,60 +99,105 @@ impl Observer for KalmanObserver {
 /// 1/√2.
 const S2: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
-/// One mode (translation or rotation): states [θ, ω, τ] in the modal basis. The covariance is
-/// kept as its six distinct entries and propagated with the closed forms of F·P·Fᵀ for
+/// Two lanes, one per mode (lane 0 translation, lane 1 rotation): the two modes run the same
+/// arithmetic on different numbers, so each operation on a `Lanes` is one two-wide vector
+/// instruction (SSE2 or NEON, by the compiler's SLP vectorizer) instead of two scalar ones, and
+/// each lane computes exactly what a scalar filter would (same operations, same order).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Lanes([f64; 2]);
+
+impl Lanes {
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        Self([v, v])
+    }
+}
+
+macro_rules! lanes_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl std::ops::$tr for Lanes {
+            type Output = Lanes;
+            #[inline(always)]
+            fn $f(self, o: Lanes) -> Lanes {
+                Lanes([self.0[0] $op o.0[0], self.0[1] $op o.0[1]])
+            }
+        }
+        impl std::ops::$tr<Lanes> for f64 {
+            type Output = Lanes;
+            #[inline(always)]
+            fn $f(self, o: Lanes) -> Lanes {
+                Lanes([self $op o.0[0], self $op o.0[1]])
+            }
+        }
+    };
+}
+lanes_op!(Add, add, +);
+lanes_op!(Sub, sub, -);
+lanes_op!(Mul, mul, *);
+lanes_op!(Div, div, /);
+
+impl std::ops::Neg for Lanes {
+    type Output = Lanes;
+    #[inline(always)]
+    fn neg(self) -> Lanes {
+        Lanes([-self.0[0], -self.0[1]])
+    }
+}
+
+/// The modal coordinates (T·v: sum and difference over √2) of a wheel-basis pair [R, L].
+#[inline(always)]
+fn to_modes(v: &Vector2<f64>) -> Lanes {
+    Lanes([(v[0] + v[1]) * S2, (v[0] - v[1]) * S2])
+}
+
+/// The wheel-basis pair [R, L] of modal coordinates (T is its own inverse).
+#[inline(always)]
+fn from_modes(m: Lanes) -> Vector2<f64> {
+    Vector2::new((m.0[0] + m.0[1]) * S2, (m.0[0] - m.0[1]) * S2)
+}
+
+/// Both modes: per mode the states [θ, ω, τ] in the modal basis. The covariance is kept as its
+/// six distinct entries and propagated with the closed forms of F·P·Fᵀ for
 /// F = [[1, Δt, −Δt²/(2m)], [0, 1, −Δt/m], [0, 0, 1]] (checked against the matrix product by
 /// the full-filter equality test).
 #[derive(Debug, Clone)]
-struct Mode {
-    x: Vector3<f64>,
+struct Modes {
+    /// [θ, ω, τ].
+    x: [Lanes; 3],
     /// [p00, p01, p02, p11, p12, p22].
-    p: [f64; 6],
+    p: [Lanes; 6],
     /// 1 / modal inertia.
-    m_inv: f64,
+    m_inv: Lanes,
     /// F entries: Δt, −Δt²/(2m), −Δt/m (the input matrix G is (−fb, −fc, 0)).
     fa: f64,
-    fb: f64,
-    fc: f64,
+    fb: Lanes,
+    fc: Lanes,
     /// The nonzero entries of Q: [q00, q01, q11, q22] (q02 = q12 = 0).
-    q: [f64; 4],
+    q: [Lanes; 4],
 }
 
-impl Mode {
-    fn rebuild(&mut self, dt_s: f64, var_u_nm2: f64, q_tau_nm2_s: f64) {
+impl Modes {
+    fn rebuild(&mut self, dt_s: f64, var_u_nm2: f64, q_tau_nm2_s: Lanes) {
         let h2 = dt_s * dt_s / 2.0;
         let (g0, g1) = (h2 * self.m_inv, dt_s * self.m_inv);
         self.fa = dt_s;
         self.fb = -g0;
         self.fc = -g1;
         self.q = [
-            g0 * g0 * var_u_nm2,
-            g0 * g1 * var_u_nm2,
-            g1 * g1 * var_u_nm2,
-            q_tau_nm2_s * dt_s,
+            g0 * g0 * Lanes::splat(var_u_nm2),
+            g0 * g1 * Lanes::splat(var_u_nm2),
+            g1 * g1 * Lanes::splat(var_u_nm2),
+            q_tau_nm2_s * Lanes::splat(dt_s),
         ];
     }
 
-    fn set_covariance(&mut self, m: &Matrix3<f64>) {
-        self.p = [
-            m[(0, 0)],
-            m[(0, 1)],
-            m[(0, 2)],
-            m[(1, 1)],
-            m[(1, 2)],
-            m[(2, 2)],
-        ];
-    }
-
+    /// Predict with the net torque `u_nm` and update with the angle `z_rad`, both modal.
     #[inline]
-    fn step(&mut self, u_nm: f64, z_rad: f64, r_rad2: f64) {
+    fn step(&mut self, u_nm: Lanes, z_rad: Lanes, r_rad2: f64) {
         let (a, b, c) = (self.fa, self.fb, self.fc);
-        let x = self.x;
-        self.x = Vector3::new(
-            x[0] + a * x[1] + b * x[2] - b * u_nm,
-            x[1] + c * x[2] - c * u_nm,
-            x[2],
-        );
+        let [x0, x1, x2] = self.x;
+        let x0 = x0 + a * x1 + b * x2 - b * u_nm;
+        let x1 = x1 + c * x2 - c * u_nm;
         let [p00, p01, p02, p11, p12, p22] = self.p;
         // Rows of F·P.
         let r00 = p00 + a * p01 + b * p02;
@@ -168,10 +213,10 @@ impl Mode {
         let n12 = r12;
         let n22 = p22 + q[3];
         // Update with z = θ + noise.
-        let inv_s = 1.0 / (n00 + r_rad2);
+        let inv_s = 1.0 / (n00 + Lanes::splat(r_rad2));
         let (k0, k1, k2) = (n00 * inv_s, n01 * inv_s, n02 * inv_s);
-        let y = z_rad - self.x[0];
-        self.x += Vector3::new(k0, k1, k2) * y;
+        let y = z_rad - x0;
+        self.x = [x0 + k0 * y, x1 + k1 * y, x2 + k2 * y];
         self.p = [
             n00 - k0 * n00,
             n01 - k0 * n01,
@@ -186,10 +231,10 @@ impl Mode {
 /// The two modes of a symmetric robot.
 #[derive(Debug, Clone)]
 struct ModalKalman {
-    modes: [Mode; 2],
+    modes: Modes,
     var_u_nm2: f64,
     /// Random walks of the translation and rotation modes' torques, N²·m²/s.
-    q_tau_nm2_s: [f64; 2],
+    q_tau_nm2_s: Lanes,
     r_rad2: f64,
     cached_dt_s: f64,
     started: bool,
@@ -202,19 +247,20 @@ impl ModalKalman {
         let q = model.rad_per_count[0];
         let a = model.m_w[(0, 0)];
         let b = model.m_w[(0, 1)];
-        let mode = |m: f64| Mode {
-            x: Vector3::zeros(),
-            p: [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
-            m_inv: 1.0 / m,
-            fa: 0.0,
-            fb: 0.0,
-            fc: 0.0,
-            q: [0.0; 4],
-        };
+        let one = Lanes::splat(1.0);
+        let zero = Lanes::default();
         Self {
-            modes: [mode(a + b), mode(a - b)],
+            modes: Modes {
+                x: [zero; 3],
+                p: [one, zero, zero, one, zero, one],
+                m_inv: Lanes([1.0 / (a + b), 1.0 / (a - b)]),
+                fa: 0.0,
+                fb: zero,
+                fc: zero,
+                q: [zero; 4],
+            },
             var_u_nm2: sigma_u * sigma_u,
-            q_tau_nm2_s,
+            q_tau_nm2_s: Lanes(q_tau_nm2_s),
             r_rad2: q * q / 12.0,
             cached_dt_s: f64::NAN,
             started: false,
@@ -223,42 +269,33 @@ impl ModalKalman {
 
     #[inline]
     fn update(&mut self, model: &Model, inp: &ObsInput) -> ObsOutput {
-        let th = inp.theta_rad;
+        let z = to_modes(&inp.theta_rad);
+        let m = &mut self.modes;
         if !self.started {
-            let w = inp.omega_rad_s;
-            let th_m = [(th[0] + th[1]) * S2, (th[0] - th[1]) * S2];
-            let w_m = [(w[0] + w[1]) * S2, (w[0] - w[1]) * S2];
-            for (i, m) in self.modes.iter_mut().enumerate() {
-                m.x = Vector3::new(th_m[i], w_m[i], 0.0);
-                m.set_covariance(&Matrix3::from_diagonal(&Vector3::new(
-                    self.r_rad2,
-                    1.0,
-                    0.05,
-                )));
-            }
+            m.x = [z, to_modes(&inp.omega_rad_s), Lanes::default()];
+            let zero = Lanes::default();
+            m.p = [
+                Lanes::splat(self.r_rad2),
+                zero,
+                zero,
+                Lanes::splat(1.0),
+                zero,
+                Lanes::splat(0.05),
+            ];
             self.started = true;
         }
         if inp.dt_s != self.cached_dt_s {
-            for (m, q) in self.modes.iter_mut().zip(self.q_tau_nm2_s) {
-                m.rebuild(inp.dt_s, self.var_u_nm2, q);
-            }
+            m.rebuild(inp.dt_s, self.var_u_nm2, self.q_tau_nm2_s);
             self.cached_dt_s = inp.dt_s;
         }
-        let [a, b] = &self.modes;
-        let omega_hat = Vector2::new((a.x[1] + b.x[1]) * S2, (a.x[1] - b.x[1]) * S2);
+        let omega_hat = from_modes(m.x[1]);
         let u = inp.motor_nm - model.friction_nm(&omega_hat, &inp.motor_nm);
-        let u_m = [(u[0] + u[1]) * S2, (u[0] - u[1]) * S2];
-        let z_m = [(th[0] + th[1]) * S2, (th[0] - th[1]) * S2];
-        for (i, m) in self.modes.iter_mut().enumerate() {
-            m.step(u_m[i], z_m[i], self.r_rad2);
-        }
-        let [a, b] = &self.modes;
-        let reaction = Vector2::new((a.x[2] + b.x[2]) * S2, (a.x[2] - b.x[2]) * S2);
-        let omega = Vector2::new((a.x[1] + b.x[1]) * S2, (a.x[1] - b.x[1]) * S2);
+        m.step(to_modes(&u), z, self.r_rad2);
+        let reaction = from_modes(m.x[2]);
         ObsOutput {
             disturbance_nm: reaction + (inp.motor_nm - u),
             reaction_nm: reaction,
-            omega_rad_s: omega,
+            omega_rad_s: from_modes(m.x[1]),
         }
     }
 }
