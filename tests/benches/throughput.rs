@@ -123,7 +123,9 @@ fn parse_and_estimate(bytes: &[u8], est: &mut Estimator) -> u64 {
         dec.extend(chunk);
         while let Some(f) = dec.next_frame() {
             if let Frame::Sample(s) = f {
-                black_box(est.step(&s));
+                // By reference, as the parser's sample above: passing the 256-byte Output by
+                // value would time a copy of it into black_box's argument too.
+                black_box(&est.step(&s));
                 n += 1;
             }
         }
@@ -133,7 +135,7 @@ fn parse_and_estimate(bytes: &[u8], est: &mut Estimator) -> u64 {
 
 fn estimate_only(samples: &[Sample], est: &mut Estimator) -> u64 {
     for s in samples {
-        black_box(est.step(s));
+        black_box(&est.step(s));
     }
     samples.len() as u64
 }
