@@ -589,6 +589,32 @@ mod tests {
         }
     }
 
+    /// One line of a plausible stream: a sample, a text line, a blank one, an over-long one or
+    /// arbitrary bytes (which may hold newlines of their own).
+    fn stream_line() -> impl Strategy<Value = Vec<u8>> {
+        prop_oneof![
+            4 => any::<[i32; 8]>().prop_map(|v| encode(&Sample {
+                seq: v[0] as u32,
+                t_us: v[1] as u32,
+                enc_l: v[2],
+                enc_r: v[3],
+                i_l_ma: v[4],
+                i_r_ma: v[5],
+                iref_l_ma: v[6],
+                iref_r_ma: v[7],
+            })
+            .into_bytes()),
+            1 => "[ -~]{0,60}\r?\n".prop_map(String::into_bytes),
+            1 => Just(b"\r\n".to_vec()),
+            1 => (MAX_LINE_BYTES..3 * MAX_LINE_BYTES).prop_map(|n| {
+                let mut v = vec![b'7'; n];
+                v.push(b'\n');
+                v
+            }),
+            1 => proptest::collection::vec(any::<u8>(), 0..80),
+        ]
+    }
+
     fn decode_all(bytes: &[u8]) -> Vec<Frame> {
         let mut d = LineDecoder::new();
         d.extend(bytes);
@@ -904,6 +930,57 @@ mod tests {
                 .join(",")
                 + &tail;
             prop_assert_eq!(parse_fields(f.as_bytes()), bytewise_fields(f.as_bytes()), "{}", f);
+        }
+
+        #[test]
+        fn prop_chunked_decoding_equals_one_pass(
+            lines in proptest::collection::vec(stream_line(), 0..300),
+            cuts in proptest::collection::vec(1usize..3000, 1..40),
+            pull_all in proptest::collection::vec(any::<bool>(), 1..40),
+        ) {
+            // The buffer is compacted past 4096 consumed bytes and cut at an over-long line:
+            // any chunking and any pulling must give what one pass over the stream gives.
+            let stream = lines.concat();
+            let mut d = LineDecoder::new();
+            let mut got = Vec::new();
+            let (mut at, mut k) = (0, 0);
+            while at < stream.len() {
+                let end = (at + cuts[k % cuts.len()]).min(stream.len());
+                d.extend(&stream[at..end]);
+                if pull_all[k % pull_all.len()] {
+                    got.extend(std::iter::from_fn(|| d.next_frame()));
+                } else {
+                    got.extend(d.next_frame());
+                }
+                at = end;
+                k += 1;
+            }
+            got.extend(std::iter::from_fn(|| d.next_frame()));
+            let mut one = LineDecoder::new();
+            one.extend(&stream);
+            let want: Vec<Frame> = std::iter::from_fn(|| one.next_frame()).collect();
+            prop_assert_eq!(&got, &want);
+            prop_assert_eq!(d.pending(), one.pending());
+        }
+
+        #[test]
+        fn prop_reset_forgets_every_pending_line(
+            before in proptest::collection::vec(stream_line(), 0..80),
+            after in proptest::collection::vec(stream_line(), 0..80),
+            cut in 1usize..700,
+        ) {
+            // Complete lines not yet pulled are dropped by reset() like a partial one: what
+            // follows decodes as on a new decoder.
+            let (before, after) = (before.concat(), after.concat());
+            let mut d = LineDecoder::new();
+            for chunk in before.chunks(cut) {
+                d.extend(chunk);
+                let _ = d.next_frame();
+            }
+            d.reset();
+            d.extend(&after);
+            let got: Vec<Frame> = std::iter::from_fn(|| d.next_frame()).collect();
+            prop_assert_eq!(got, decode_all(&after));
         }
 
         #[test]
