@@ -154,10 +154,13 @@ pub fn parse_line(line: &[u8]) -> Result<Line<'_>, LineError> {
     if line.is_empty() {
         return Ok(Line::Blank);
     }
-    if memchr::memchr(b'\r', line).is_some() {
-        return Err(LineError::StrayCr);
-    }
+    // A stray '\r' anywhere is reported before anything else is looked at. On a sample line the
+    // payload's scan below finds it on the way; the other paths ask memchr.
+    let stray_cr = || memchr::memchr(b'\r', line).is_some();
     if line.first() != Some(&b'$') {
+        if stray_cr() {
+            return Err(LineError::StrayCr);
+        }
         // Firmware text: printable ASCII/UTF-8 and tabs only.
         let text = std::str::from_utf8(line).map_err(|_| LineError::Binary)?;
         if text.chars().any(|c| c.is_control() && c != '\t') {
@@ -168,16 +171,27 @@ pub fn parse_line(line: &[u8]) -> Result<Line<'_>, LineError> {
     let body = &line[1..];
     // Check first: the checksum trailer `*HH`.
     let n = body.len();
+    let missing = || {
+        Err(if stray_cr() {
+            LineError::StrayCr
+        } else {
+            LineError::MissingChecksum
+        })
+    };
     if n < 3 || body[n - 3] != b'*' {
-        return Err(LineError::MissingChecksum);
+        return missing();
     }
     let (Some(hi), Some(lo)) = (hex_val(body[n - 2]), hex_val(body[n - 1])) else {
-        return Err(LineError::MissingChecksum);
+        return missing();
     };
+    // '$', '*' and two hex digits: a '\r' can only be in the payload now.
     let payload = &body[..n - 3];
     // Check first: the whole payload must be ASCII and match the checksum before any field is
-    // looked at. One pass over 8-byte words does both.
-    let (xor, high_bits) = xor_and_high_bits(payload);
+    // looked at. One pass over 8-byte words does both, and looks for '\r'.
+    let (xor, high_bits, has_cr) = scan_payload(payload);
+    if has_cr {
+        return Err(LineError::StrayCr);
+    }
     if high_bits != 0 {
         return Err(LineError::Binary);
     }
@@ -190,24 +204,45 @@ pub fn parse_line(line: &[u8]) -> Result<Line<'_>, LineError> {
     parse_fields(fields).map(Line::Sample)
 }
 
-/// XOR of all bytes, and the OR of their high bits (non-zero if any byte is not ASCII).
+/// XOR of all bytes, the OR of their high bits (non-zero if any byte is not ASCII), and whether
+/// any byte is '\r': eight bytes at a time, the last partial word as the final eight bytes
+/// shifted down (the zeros shifted in change no XOR, no OR and are not '\r').
 #[inline]
-fn xor_and_high_bits(bytes: &[u8]) -> (u8, u8) {
-    let mut x = 0u64;
-    let mut hi = 0u64;
-    let mut words = bytes.chunks_exact(8);
-    for w in &mut words {
-        let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+fn scan_payload(bytes: &[u8]) -> (u8, u8, bool) {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    const HIGH: u64 = 0x8080_8080_8080_8080;
+    const CRS: u64 = 0x0d0d_0d0d_0d0d_0d0d;
+    let load = |w: &[u8]| u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+    let (mut x, mut hi, mut cr) = (0u64, 0u64, 0u64);
+    let mut add = |v: u64| {
         x ^= v;
         hi |= v;
+        // A zero byte of v ^ CRS (exact as a test of "any").
+        let c = v ^ CRS;
+        cr |= c.wrapping_sub(ONES) & !c;
+    };
+    let n = bytes.len();
+    let mut words = bytes.chunks_exact(8);
+    for w in &mut words {
+        add(load(w));
     }
-    let x = x.to_le_bytes().iter().fold(0u8, |a, b| a ^ b);
-    let hi = hi.to_le_bytes().iter().fold(0u8, |a, b| a | b);
-    let (x, hi) = words
-        .remainder()
-        .iter()
-        .fold((x, hi), |(a, h), &b| (a ^ b, h | b));
-    (x, hi & 0x80)
+    let rest = words.remainder().len();
+    if rest > 0 {
+        if n >= 8 {
+            add(load(&bytes[n - 8..]) >> (8 * (8 - rest)));
+        } else {
+            let mut t = [0u8; 8];
+            t[..n].copy_from_slice(bytes);
+            add(load(&t));
+        }
+    }
+    // (c − 1…) & !c & 0x80… is non-zero exactly when c has a zero byte: a borrow only starts at
+    // a zero byte, and !c drops the high bits of bytes ≥ 0x80.
+    let has_cr = cr & HIGH != 0;
+    let x = x ^ (x >> 32);
+    let x = x ^ (x >> 16);
+    let x = x ^ (x >> 8);
+    (x as u8, if hi & HIGH != 0 { 0x80 } else { 0 }, has_cr)
 }
 
 /// The bytes `b[i..i + 8]` as a little-endian word; past the end of `b` the bytes are 0 (not a
@@ -719,6 +754,27 @@ mod tests {
                 LineError::StrayCr,
             ),
             (b"boot\rok\n".to_vec(), LineError::StrayCr),
+            // A '\r' wins over every later check, wherever it is on a sample line.
+            (
+                b"$CPE1,1,2,3,4,5,6,7,8*\r1\n".to_vec(),
+                LineError::StrayCr,
+            ),
+            (
+                b"$CPE1,1,2,3,4,5,6,7,8\r9\n".to_vec(),
+                LineError::StrayCr,
+            ),
+            (
+                with_cs("CPE1,1,2,3,\r4,5,6,7,8").into(),
+                LineError::StrayCr,
+            ),
+            (
+                b"$CPE1,1,2,3,\r4,5,6,7,8*00\n".to_vec(),
+                LineError::StrayCr,
+            ),
+            (
+                b"$CPE1,1,2,3,\r4,5,\xff6,7,8*00\n".to_vec(),
+                LineError::StrayCr,
+            ),
             (
                 format!("${}\n", "9".repeat(400)).into_bytes(),
                 LineError::TooLong,
@@ -981,6 +1037,24 @@ mod tests {
             d.extend(&after);
             let got: Vec<Frame> = std::iter::from_fn(|| d.next_frame()).collect();
             prop_assert_eq!(got, decode_all(&after));
+        }
+
+        #[test]
+        fn scan_payload_equals_the_bytewise_reference(
+            bytes in proptest::collection::vec(
+                prop_oneof![
+                    4 => 0x20u8..0x7f,
+                    1 => Just(b'\r'),
+                    1 => prop_oneof![Just(0x8du8), Just(0x0c), Just(0x0e), Just(0), Just(0xff)],
+                    1 => any::<u8>(),
+                ],
+                0..70,
+            ),
+        ) {
+            let xor = bytes.iter().fold(0u8, |a, b| a ^ b);
+            let high = bytes.iter().fold(0u8, |a, b| a | b) & 0x80;
+            let want = (xor, high, bytes.contains(&b'\r'));
+            prop_assert_eq!(scan_payload(&bytes), want, "{:?}", bytes);
         }
 
         #[test]
