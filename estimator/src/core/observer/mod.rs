@@ -71,8 +71,8 @@ pub fn zoh_alpha(g_rad_s: f64, dt_s: f64) -> f64 {
 
 /// exp(−rate·Δt) for a stream of Δt that jitter around a nominal value, without calling `exp`
 /// per sample: exp(−rate·Δt) = exp(−rate·Δt₀)·exp(−rate·(Δt − Δt₀)), the second factor by its
-/// Taylor series to 6th order while |rate·(Δt − Δt₀)| < 0.05 (relative error < 2·10⁻¹³), else
-/// computed afresh and made the new Δt₀.
+/// Taylor series (to 3rd order while |rate·(Δt − Δt₀)| < 10⁻⁴, to 6th while < 0.05: relative
+/// error < 2·10⁻¹³), else computed afresh and made the new Δt₀.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DecayCache {
     rate_per_s: f64,
@@ -98,6 +98,11 @@ impl DecayCache {
         const I5: f64 = 1.0 / 5.0;
         const I6: f64 = 1.0 / 6.0;
         let d = -self.rate_per_s * (dt_s - self.base_dt_s);
+        if d.abs() < 1e-4 {
+            // The common case, Δt jittering by microseconds: the 4th-order term is below
+            // 5·10⁻¹⁸ of the result here, so the third-order series is as exact.
+            return self.base_decay * (1.0 + d * (1.0 + d * 0.5 * (1.0 + d * I3)));
+        }
         if d.abs() < 0.05 {
             let series = 1.0
                 + d * (1.0
@@ -134,6 +139,14 @@ mod tests {
                 (got - exact).abs() < 1e-12 * exact.max(1e-3),
                 "dt {dt}: {got} vs {exact}"
             );
+        }
+        // A slow rate under microsecond jitter takes the third-order path (|d| < 1e-4).
+        let mut slow = DecayCache::new(1.0 / 0.3);
+        for k in 0..10_000u32 {
+            let dt = 1e-3 + f64::from(k % 23) * 1e-6;
+            let exact = (-dt / 0.3).exp();
+            let got = slow.decay(dt);
+            assert!((got - exact).abs() < 1e-15, "dt {dt}: {got} vs {exact}");
         }
     }
 }
