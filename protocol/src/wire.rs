@@ -297,88 +297,76 @@ fn digits_value(w: u64, k: u32) -> u64 {
 /// A field is what `str::parse` of its type reads: an optional `+` (or `-` on the signed
 /// fields), then one or more digits, leading zeros allowed. (The byte-at-a-time parser this
 /// replaced is kept in the tests as the reference: `fast_fields_equal_the_bytewise_reference`.)
+/// The eight fields are eight calls of [`field`], not a loop over them: each call knows its
+/// field's type and place, so no index, sign rule or range is looked up per field.
 #[inline]
 fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
-    let mut vals = [0i64; 8];
+    let i = &mut 0usize;
+    Ok(Sample {
+        seq: field(fields, i, 0, false)? as u32,
+        t_us: field(fields, i, 1, false)? as u32,
+        enc_l: field(fields, i, 2, true)? as i32,
+        enc_r: field(fields, i, 3, true)? as i32,
+        i_l_ma: field(fields, i, 4, true)? as i32,
+        i_r_ma: field(fields, i, 5, true)? as i32,
+        iref_l_ma: field(fields, i, 6, true)? as i32,
+        iref_r_ma: field(fields, i, 7, true)? as i32,
+    })
+}
+
+/// Field `idx` (0–7) starting at `fields[*i]`: its value, range-checked for a u32, or an i32 if
+/// `signed`. `*i` is left on the next field. Fields 0–6 must end in a comma and field 7 at the
+/// end of the line, else the line has the wrong field count.
+#[inline(always)]
+fn field(fields: &[u8], i: &mut usize, idx: u8, signed: bool) -> Result<i64, LineError> {
+    let bad = LineError::BadNumber(idx);
     let n = fields.len();
-    let mut i = 0usize;
-    let mut idx = 0usize;
+    let first = fields.get(*i).copied();
+    let neg = signed && first == Some(b'-');
+    if neg || first == Some(b'+') {
+        *i += 1;
+    }
+    let mut v: u64 = 0;
+    // Whether the field had a digit (a flag, not `i` against the run's start: that compare
+    // cost about 100 instructions per line, by callgrind).
+    let mut any = false;
     loop {
-        let bad = LineError::BadNumber(idx as u8);
-        let neg = idx >= 2 && fields.get(i) == Some(&b'-');
-        if neg || fields.get(i) == Some(&b'+') {
-            i += 1;
-        }
-        let mut v: u64 = 0;
-        // Whether the field had a digit (a flag, not `i` against the run's start: that compare
-        // cost about 100 instructions per line, by callgrind).
-        let mut any = false;
-        loop {
-            let w = word_at(fields, i);
-            let k = digit_run(w);
-            if k == 0 {
-                break;
-            }
-            any = true;
-            // 10^k · v + the new digits; v ≤ 2^32 here, so this cannot overflow.
-            v = v * POW10[k as usize] + digits_value(w, k);
-            i += k as usize;
-            // Past every field's range: stop (leading zeros keep v small and go on).
-            if v > 1 << 32 {
-                return Err(bad);
-            }
-            if k < 8 {
-                break;
-            }
-        }
-        let at_end = i == n;
-        if !any || !(at_end || fields[i] == b',') {
-            // Empty, sign only, or a stray character.
-            return Err(bad);
-        }
-        let v = if neg { -(v as i64) } else { v as i64 };
-        if !field_in_range(idx, v) {
-            return Err(bad);
-        }
-        vals[idx] = v;
-        idx += 1;
-        if at_end {
+        let w = word_at(fields, *i);
+        let k = digit_run(w);
+        if k == 0 {
             break;
         }
-        i += 1; // the comma
-        if idx == 8 {
-            return Err(LineError::FieldCount);
+        any = true;
+        // 10^k · v + the new digits; v ≤ 2^32 here, so this cannot overflow.
+        v = v * POW10[k as usize] + digits_value(w, k);
+        *i += k as usize;
+        // Past every field's range: stop (leading zeros keep v small and go on).
+        if v > 1 << 32 {
+            return Err(bad);
+        }
+        if k < 8 {
+            break;
         }
     }
-    if idx != 8 {
+    let at_end = *i == n;
+    if !any || !(at_end || fields[*i] == b',') {
+        // Empty, sign only, or a stray character.
+        return Err(bad);
+    }
+    let v = if neg { -(v as i64) } else { v as i64 };
+    let in_range = if signed {
+        (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
+    } else {
+        v <= i64::from(u32::MAX)
+    };
+    if !in_range {
+        return Err(bad);
+    }
+    if at_end != (idx == 7) {
         return Err(LineError::FieldCount);
     }
-    Ok(sample_of(&vals))
-}
-
-/// Whether field `idx` holds `v` in its type's range (`seq` and `t_us` are u32, the rest i32).
-#[inline(always)]
-fn field_in_range(idx: usize, v: i64) -> bool {
-    if idx < 2 {
-        (0..=i64::from(u32::MAX)).contains(&v)
-    } else {
-        (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
-    }
-}
-
-/// The sample of eight range-checked field values, in wire order.
-#[inline(always)]
-fn sample_of(vals: &[i64; 8]) -> Sample {
-    Sample {
-        seq: vals[0] as u32,
-        t_us: vals[1] as u32,
-        enc_l: vals[2] as i32,
-        enc_r: vals[3] as i32,
-        i_l_ma: vals[4] as i32,
-        i_r_ma: vals[5] as i32,
-        iref_l_ma: vals[6] as i32,
-        iref_r_ma: vals[7] as i32,
-    }
+    *i += 1; // the comma (or past the end after the last field, where nothing reads)
+    Ok(v)
 }
 
 /// 10^k for a digit run of k = 0–8.
@@ -755,22 +743,10 @@ mod tests {
             ),
             (b"boot\rok\n".to_vec(), LineError::StrayCr),
             // A '\r' wins over every later check, wherever it is on a sample line.
-            (
-                b"$CPE1,1,2,3,4,5,6,7,8*\r1\n".to_vec(),
-                LineError::StrayCr,
-            ),
-            (
-                b"$CPE1,1,2,3,4,5,6,7,8\r9\n".to_vec(),
-                LineError::StrayCr,
-            ),
-            (
-                with_cs("CPE1,1,2,3,\r4,5,6,7,8").into(),
-                LineError::StrayCr,
-            ),
-            (
-                b"$CPE1,1,2,3,\r4,5,6,7,8*00\n".to_vec(),
-                LineError::StrayCr,
-            ),
+            (b"$CPE1,1,2,3,4,5,6,7,8*\r1\n".to_vec(), LineError::StrayCr),
+            (b"$CPE1,1,2,3,4,5,6,7,8\r9\n".to_vec(), LineError::StrayCr),
+            (with_cs("CPE1,1,2,3,\r4,5,6,7,8").into(), LineError::StrayCr),
+            (b"$CPE1,1,2,3,\r4,5,6,7,8*00\n".to_vec(), LineError::StrayCr),
             (
                 b"$CPE1,1,2,3,\r4,5,\xff6,7,8*00\n".to_vec(),
                 LineError::StrayCr,
@@ -890,6 +866,29 @@ mod tests {
         b.add(LineError::StrayCr);
         assert_eq!(b.total(), 4);
         assert_eq!(b.describe(), "bad_checksum=2, bad_number=1, stray_cr=1");
+    }
+
+    /// Whether field `idx` holds `v` in its type's range (`seq` and `t_us` are u32, the rest i32).
+    fn field_in_range(idx: usize, v: i64) -> bool {
+        if idx < 2 {
+            (0..=i64::from(u32::MAX)).contains(&v)
+        } else {
+            (i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&v)
+        }
+    }
+
+    /// The sample of eight range-checked field values, in wire order.
+    fn sample_of(vals: &[i64; 8]) -> Sample {
+        Sample {
+            seq: vals[0] as u32,
+            t_us: vals[1] as u32,
+            enc_l: vals[2] as i32,
+            enc_r: vals[3] as i32,
+            i_l_ma: vals[4] as i32,
+            i_r_ma: vals[5] as i32,
+            iref_l_ma: vals[6] as i32,
+            iref_r_ma: vals[7] as i32,
+        }
     }
 
     /// The byte-at-a-time field parser that `parse_fields` replaced, kept as its reference.
