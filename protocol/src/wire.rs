@@ -321,17 +321,21 @@ fn parse_fields(fields: &[u8]) -> Result<Sample, LineError> {
 fn field(fields: &[u8], i: &mut usize, idx: u8, signed: bool) -> Result<i64, LineError> {
     let bad = LineError::BadNumber(idx);
     let n = fields.len();
-    let first = fields.get(*i).copied();
-    let neg = signed && first == Some(b'-');
-    if neg || first == Some(b'+') {
+    // The sign is the first word's first byte; after one, the word is shifted down past it
+    // (a zero comes in on top, so it holds at most seven digits).
+    let mut w = word_at(fields, *i);
+    let mut avail = 8;
+    let neg = signed && w as u8 == b'-';
+    if neg || w as u8 == b'+' {
         *i += 1;
+        w >>= 8;
+        avail = 7;
     }
     let mut v: u64 = 0;
     // Whether the field had a digit (a flag, not `i` against the run's start: that compare
     // cost about 100 instructions per line, by callgrind).
     let mut any = false;
     loop {
-        let w = word_at(fields, *i);
         let k = digit_run(w);
         if k == 0 {
             break;
@@ -344,9 +348,11 @@ fn field(fields: &[u8], i: &mut usize, idx: u8, signed: bool) -> Result<i64, Lin
         if v > 1 << 32 {
             return Err(bad);
         }
-        if k < 8 {
+        if k < avail {
             break;
         }
+        w = word_at(fields, *i);
+        avail = 8;
     }
     let at_end = *i == n;
     if !any || !(at_end || fields[*i] == b',') {
