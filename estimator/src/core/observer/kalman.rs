@@ -5,7 +5,8 @@
 //!   noise as process noise), the external torques as random walks.
 //! * Measurements: the encoder angles, with uniform quantization noise q²/12 per wheel.
 //! * Discretization: the chain θ → ω → τ is nilpotent, so `F = I + AΔt + A²Δt²/2` is exact for
-//!   each Δt; F, G and Q are rebuilt only when Δt (in µs) changes.
+//!   each Δt; the full filter rebuilds F, G and Q when Δt (in µs) changes, the modal one forms
+//!   its few entries every step.
 //!
 //! Because the current predicts the acceleration, the filter needs no differentiation; its
 //! bandwidth follows from the noise levels (coarser encoders automatically average longer).
@@ -168,33 +169,36 @@ struct Modes {
     p: [Lanes; 6],
     /// 1 / modal inertia.
     m_inv: Lanes,
-    /// F entries: Δt, −Δt²/(2m), −Δt/m (the input matrix G is (−fb, −fc, 0)).
-    fa: f64,
-    fb: Lanes,
-    fc: Lanes,
-    /// The nonzero entries of Q: [q00, q01, q11, q22] (q02 = q12 = 0).
-    q: [Lanes; 4],
 }
 
 impl Modes {
-    fn rebuild(&mut self, dt_s: f64, var_u_nm2: f64, q_tau_nm2_s: Lanes) {
+    /// Predict over `dt_s` with the net torque `u_nm` and update with the angle `z_rad`, both
+    /// modal; `var_u_nm2` is the input noise, `q_tau_nm2_s` the torques' random walks.
+    ///
+    /// F and Q are formed afresh each step (a dozen two-wide multiplications): Δt changes by
+    /// microseconds on most samples, so a cache of them was rebuilt almost every step anyway,
+    /// and its stores and loads cost more than the arithmetic.
+    #[inline]
+    fn step(
+        &mut self,
+        dt_s: f64,
+        var_u_nm2: f64,
+        q_tau_nm2_s: Lanes,
+        u_nm: Lanes,
+        z_rad: Lanes,
+        r_rad2: f64,
+    ) {
+        // F = [[1, a, b], [0, 1, c], [0, 0, 1]]; the input matrix G is (−b, −c, 0).
         let h2 = dt_s * dt_s / 2.0;
         let (g0, g1) = (h2 * self.m_inv, dt_s * self.m_inv);
-        self.fa = dt_s;
-        self.fb = -g0;
-        self.fc = -g1;
-        self.q = [
+        let (a, b, c) = (dt_s, -g0, -g1);
+        // The nonzero entries of Q: [q00, q01, q11, q22] (q02 = q12 = 0).
+        let q = [
             g0 * g0 * Lanes::splat(var_u_nm2),
             g0 * g1 * Lanes::splat(var_u_nm2),
             g1 * g1 * Lanes::splat(var_u_nm2),
             q_tau_nm2_s * Lanes::splat(dt_s),
         ];
-    }
-
-    /// Predict with the net torque `u_nm` and update with the angle `z_rad`, both modal.
-    #[inline]
-    fn step(&mut self, u_nm: Lanes, z_rad: Lanes, r_rad2: f64) {
-        let (a, b, c) = (self.fa, self.fb, self.fc);
         let [x0, x1, x2] = self.x;
         let x0 = x0 + a * x1 + b * x2 - b * u_nm;
         let x1 = x1 + c * x2 - c * u_nm;
@@ -205,7 +209,6 @@ impl Modes {
         let r02 = p02 + a * p12 + b * p22;
         let r11 = p11 + c * p12;
         let r12 = p12 + c * p22;
-        let q = self.q;
         let n00 = r00 + a * r01 + b * r02 + q[0];
         let n01 = r01 + c * r02 + q[1];
         let n02 = r02;
@@ -236,7 +239,6 @@ struct ModalKalman {
     /// Random walks of the translation and rotation modes' torques, N²·m²/s.
     q_tau_nm2_s: Lanes,
     r_rad2: f64,
-    cached_dt_s: f64,
     started: bool,
 }
 
@@ -254,15 +256,10 @@ impl ModalKalman {
                 x: [zero; 3],
                 p: [one, zero, zero, one, zero, one],
                 m_inv: Lanes([1.0 / (a + b), 1.0 / (a - b)]),
-                fa: 0.0,
-                fb: zero,
-                fc: zero,
-                q: [zero; 4],
             },
             var_u_nm2: sigma_u * sigma_u,
             q_tau_nm2_s: Lanes(q_tau_nm2_s),
             r_rad2: q * q / 12.0,
-            cached_dt_s: f64::NAN,
             started: false,
         }
     }
@@ -284,13 +281,16 @@ impl ModalKalman {
             ];
             self.started = true;
         }
-        if inp.dt_s != self.cached_dt_s {
-            m.rebuild(inp.dt_s, self.var_u_nm2, self.q_tau_nm2_s);
-            self.cached_dt_s = inp.dt_s;
-        }
         let omega_hat = from_modes(m.x[1]);
         let u = inp.motor_nm - model.friction_nm(&omega_hat, &inp.motor_nm);
-        m.step(to_modes(&u), z, self.r_rad2);
+        m.step(
+            inp.dt_s,
+            self.var_u_nm2,
+            self.q_tau_nm2_s,
+            to_modes(&u),
+            z,
+            self.r_rad2,
+        );
         let reaction = from_modes(m.x[2]);
         ObsOutput {
             disturbance_nm: reaction + (inp.motor_nm - u),
