@@ -28,6 +28,7 @@ between consecutive distinct times; with --series-times also every distinct time
 """
 import argparse
 import json
+import math
 import statistics
 import sys
 
@@ -133,6 +134,9 @@ def main():
     ap.add_argument("rrd")
     ap.add_argument("--robot", default="r1")
     ap.add_argument("--truth-tol-m", type=float, default=0.03)
+    ap.add_argument("--force-tol", type=float, default=0.15,
+                    help="with --require-truth: the estimated force magnitude's median over the "
+                         "last second of contact within this fraction of the truth's")
     ap.add_argument("--min-contact-rows", type=int, default=1)
     ap.add_argument("--require-blueprint", action="store_true")
     ap.add_argument("--require-truth", action="store_true")
@@ -188,6 +192,7 @@ def main():
             continue
         required += [
             f"/{r}/torque/left", f"/{r}/torque/right", f"/{r}/contact/force_n",
+            f"/{r}/contact/force_magnitude_n",
             f"/{r}/contact/in_contact", f"/{r}/world/robot", f"/{r}/world/robot/body",
             f"/{r}/world/trajectory",
         ]
@@ -282,6 +287,20 @@ def check_contact(a, r, series, result, failures):
                 failures.append(f"{r}: contact series ends at {est_x:.4f} m, truth {true_x:.4f} m (> {a.truth_tol_m} m)")
             if len(v_last) != 3:
                 failures.append(f"{r}: contact rows should be [estimate, +1σ, −1σ], got {len(v_last)} values")
+            # The force magnitude (NaN out of contact) against the truth's, which is a magnitude.
+            last_s = lambda path: [v[0] for t, v in series.get(path, [])  # noqa: E731
+                                   if t is not None and t_last - 1.0 < t <= t_last + 1e-9
+                                   and v and math.isfinite(v[0])]
+            mag = last_s(f"/{r}/contact/force_magnitude_n")
+            true_f = last_s(f"/{r}/truth/force_n")
+            if not mag:
+                failures.append(f"{r}: no force magnitude rows in the last second of contact")
+            elif true_f:
+                est_f, want_f = statistics.median(mag), statistics.median(true_f)
+                mine.update({"force_magnitude_n": est_f, "truth_force_n": want_f})
+                if abs(est_f - want_f) > a.force_tol * max(abs(want_f), 1.0):
+                    failures.append(f"{r}: force magnitude {est_f:.2f} N, truth {want_f:.2f} N "
+                                    f"(> {a.force_tol:.0%})")
 
 
 if __name__ == "__main__":

@@ -94,7 +94,7 @@ pub fn synthetic_robot(robot: &str, samples: u64, contact: SyntheticContact) -> 
             std_m: in_contact.then_some(0.002),
             object_depth_m: in_contact.then_some(0.1),
             object_depth_std_m: in_contact.then_some(0.05),
-            force_magnitude_n: None,
+            force_magnitude_n: in_contact.then_some(force),
         };
         let truth = TruthMsg {
             t_s,

@@ -79,6 +79,11 @@ pub mod paths {
     pub fn contact_force(robot: &str) -> String {
         format!("/{robot}/contact/force_n")
     }
+    /// Estimated magnitude of the contact force (the push with its lateral part on a curve), N;
+    /// NaN out of contact. The truth's force is a magnitude too.
+    pub fn contact_force_magnitude(robot: &str) -> String {
+        format!("/{robot}/contact/force_magnitude_n")
+    }
     /// Contact gate state, 0 or 1.
     pub fn contact_state(robot: &str) -> String {
         format!("/{robot}/contact/in_contact")
@@ -253,6 +258,7 @@ pub fn robot_views(robot: &str) -> RobotLayout {
             paths::root(robot),
             vec![
                 paths::contact_force(robot),
+                paths::contact_force_magnitude(robot),
                 paths::truth_force(robot),
                 paths::contact_state(robot),
             ],
@@ -416,6 +422,7 @@ mod tests {
             paths::contact_from_left("r1"),
             paths::truth_from_left("r1"),
             paths::contact_force("r1"),
+            paths::contact_force_magnitude("r1"),
             paths::contact_state("r1"),
             paths::trajectory("r1"),
             paths::body("r1"),

@@ -310,6 +310,7 @@ struct RobotState {
     torque_r: Series,
     contact_pos: Series,
     contact_force: Series,
+    contact_force_mag: Series,
     contact_state: Series,
     truth_pos: Series,
     truth_force: Series,
@@ -346,6 +347,7 @@ impl RobotState {
             torque_r: Series::new(paths::torque(robot, "right"), 3),
             contact_pos: Series::new(paths::contact_from_left(robot), 3),
             contact_force: Series::new(paths::contact_force(robot), 1),
+            contact_force_mag: Series::new(paths::contact_force_magnitude(robot), 1),
             contact_state: Series::new(paths::contact_state(robot), 1),
             truth_pos: Series::new(paths::truth_from_left(robot), 1),
             truth_force: Series::new(paths::truth_force(robot), 1),
@@ -369,12 +371,13 @@ impl RobotState {
         }
     }
 
-    fn series_mut(&mut self) -> [&mut Series; 8] {
+    fn series_mut(&mut self) -> [&mut Series; 9] {
         [
             &mut self.torque_l,
             &mut self.torque_r,
             &mut self.contact_pos,
             &mut self.contact_force,
+            &mut self.contact_force_mag,
             &mut self.contact_state,
             &mut self.truth_pos,
             &mut self.truth_force,
@@ -495,8 +498,14 @@ impl RerunWriter {
         rec.log_static(
             paths::contact_force(robot),
             &SeriesLines::new()
-                .with_names(["force estimate (N)"])
+                .with_names(["push estimate (N)"])
                 .with_colors([[40, 120, 230]]),
+        )?;
+        rec.log_static(
+            paths::contact_force_magnitude(robot),
+            &SeriesLines::new()
+                .with_names(["force magnitude estimate (N)"])
+                .with_colors([[150, 70, 200]]),
         )?;
         rec.log_static(
             paths::contact_state(robot),
@@ -528,7 +537,7 @@ impl RerunWriter {
             .with_colors([[250, 200, 0]])
             .with_radii([0.008]),
         )?;
-        Ok(10)
+        Ok(11)
     }
 
     fn robot_state(&mut self, robot: &Arc<str>) -> &mut RobotState {
@@ -696,6 +705,7 @@ impl RerunWriter {
                 self.robot_state(robot).contact_open = false;
             }
             n += self.push_row(robot, |s| &mut s.contact_force, brk, &[f64::NAN])?;
+            n += self.push_row(robot, |s| &mut s.contact_force_mag, brk, &[f64::NAN])?;
             n += self.push_row(robot, |s| &mut s.contact_state, brk, &[f64::NAN])?;
         }
         let open = self.robot_state(robot).contact_open;
@@ -709,6 +719,10 @@ impl RerunWriter {
             self.robot_state(robot).contact_open = false;
         }
         n += self.push_row(robot, |s| &mut s.contact_force, t, &[m.force_n])?;
+        // NaN out of contact: the line shows only where there is a contact force to compare
+        // with the truth's (a magnitude).
+        let magnitude = m.force_magnitude_n.unwrap_or(f64::NAN);
+        n += self.push_row(robot, |s| &mut s.contact_force_mag, t, &[magnitude])?;
         n += self.push_row(
             robot,
             |s| &mut s.contact_state,
