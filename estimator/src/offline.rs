@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context};
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::msg::LatestMsg;
-use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample};
+use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample, FRAME_BATCH};
 
 use crate::contact_log::ContactLog;
 use crate::core::{Estimator, Output, PipelineKind, Stats};
@@ -155,6 +155,7 @@ fn read_frames(
 ) -> anyhow::Result<ReadSummary> {
     let mut dec = LineDecoder::new();
     let mut buf = vec![0u8; CHUNK_BYTES];
+    let mut frames = Vec::with_capacity(FRAME_BATCH);
     let mut bytes = 0u64;
     loop {
         let n = match input.read(&mut buf) {
@@ -165,15 +166,23 @@ fn read_frames(
         };
         bytes += n as u64;
         dec.extend(&buf[..n]);
-        while let Some(frame) = dec.next_frame() {
-            match frame {
-                Frame::Sample(s) => on_item(Item::Sample(&s))?,
-                Frame::Text(t) => {
-                    tracing::trace!(text = %t, "firmware text line");
-                    on_item(Item::Text(&t))?;
+        // Decoded in batches, then handed on: faster than frame by frame (see
+        // `LineDecoder::next_frames`), and the same frames in the same order.
+        loop {
+            let got = dec.next_frames(&mut frames, FRAME_BATCH);
+            for frame in frames.drain(..) {
+                match frame {
+                    Frame::Sample(s) => on_item(Item::Sample(&s))?,
+                    Frame::Text(t) => {
+                        tracing::trace!(text = %t, "firmware text line");
+                        on_item(Item::Text(&t))?;
+                    }
+                    Frame::Blank => {}
+                    Frame::Bad(e) => tracing::debug!(cause = %e, "bad line dropped"),
                 }
-                Frame::Blank => {}
-                Frame::Bad(e) => tracing::debug!(cause = %e, "bad line dropped"),
+            }
+            if got < FRAME_BATCH {
+                break;
             }
         }
         on_progress(bytes);

@@ -3,7 +3,10 @@
 //! `cargo bench -p cpe-tests --bench throughput`. A capture is generated in memory before any
 //! timing (simulated scenarios re-encoded back to back with continuous counters, firmware text
 //! and all), then timed through: the parser alone (the baseline), and parser + `Estimator::step`
-//! for every pipeline. Each figure is the best of several passes. Where valgrind is installed,
+//! for every pipeline, as `cpe-estimator offline` runs them (frames decoded in batches of
+//! `FRAME_BATCH`, each batch then stepped; the target is judged on this), and frame by frame
+//! (each frame stepped as soon as it is decoded, reported beside it: about 15 % slower, the two
+//! loops' code evicting each other). Each figure is the best of several passes. Where valgrind is installed,
 //! the bench then runs itself under `valgrind --tool=callgrind` on a 100 k-sample capture and
 //! counts the instructions per sample of parse + estimate (collected inside
 //! `parse_and_estimate` only), a figure that does not depend on the machine's load. The final
@@ -14,7 +17,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use cpe_estimator::core::{Estimator, PipelineKind};
-use cpe_protocol::wire::{encode, Frame, LineDecoder, Sample};
+use cpe_protocol::wire::{encode, Frame, LineDecoder, Sample, FRAME_BATCH};
 use cpe_tests::offline::scenario_samples;
 use serde_json::json;
 
@@ -115,8 +118,37 @@ fn parse_only(bytes: &[u8]) -> u64 {
     n
 }
 
+/// Parse + estimate as `cpe-estimator offline` runs them: each chunk decoded in batches of
+/// `FRAME_BATCH` frames, each batch then stepped through the estimator.
 #[inline(never)]
 fn parse_and_estimate(bytes: &[u8], est: &mut Estimator) -> u64 {
+    let mut dec = LineDecoder::new();
+    let mut frames = Vec::with_capacity(FRAME_BATCH);
+    let mut n = 0u64;
+    for chunk in bytes.chunks(CHUNK_BYTES) {
+        dec.extend(chunk);
+        loop {
+            let got = dec.next_frames(&mut frames, FRAME_BATCH);
+            for f in frames.drain(..) {
+                if let Frame::Sample(s) = f {
+                    // By reference, as the parser's sample above: passing the 256-byte Output
+                    // by value would time a copy of it into black_box's argument too.
+                    black_box(&est.step(&s));
+                    n += 1;
+                }
+            }
+            if got < FRAME_BATCH {
+                break;
+            }
+        }
+    }
+    n
+}
+
+/// Parse + estimate frame by frame (each frame stepped as soon as it is decoded): reported
+/// beside the batched figure, which is faster because each loop's code stays hot.
+#[inline(never)]
+fn parse_and_estimate_per_frame(bytes: &[u8], est: &mut Estimator) -> u64 {
     let mut dec = LineDecoder::new();
     let mut n = 0u64;
     for chunk in bytes.chunks(CHUNK_BYTES) {
@@ -216,30 +248,40 @@ fn main() -> anyhow::Result<()> {
     let (parse_rate, parsed) = best_rate(|| parse_only(&bytes));
     anyhow::ensure!(parsed as usize == n, "parser lost samples: {parsed} of {n}");
     println!(
-        "{:<10} {:>16} {:>16} {:>18} {:>14}",
-        "pipeline", "parse+est /s", "estimate-only /s", "ns/sample (est)", "vs parse-only"
+        "{:<10} {:>16} {:>16} {:>16} {:>18} {:>14}",
+        "pipeline",
+        "parse+est /s",
+        "(per frame) /s",
+        "estimate-only /s",
+        "ns/sample (est)",
+        "vs parse-only"
     );
     println!(
-        "{:<10} {:>16.0} {:>16} {:>18} {:>14}",
-        "parse-only", parse_rate, "-", "-", "1.00"
+        "{:<10} {:>16.0} {:>16} {:>16} {:>18} {:>14}",
+        "parse-only", parse_rate, "-", "-", "-", "1.00"
     );
     let mut per = serde_json::Map::new();
     let mut default_rate = 0.0;
     for p in PipelineKind::ALL {
         let (rate, count) = best_rate(|| parse_and_estimate(&bytes, &mut Estimator::new(&cfg, p)));
         anyhow::ensure!(count as usize == n);
+        let (frame_rate, count) =
+            best_rate(|| parse_and_estimate_per_frame(&bytes, &mut Estimator::new(&cfg, p)));
+        anyhow::ensure!(count as usize == n);
         let (est_rate, _) = best_rate(|| estimate_only(&samples, &mut Estimator::new(&cfg, p)));
         println!(
-            "{:<10} {:>16.0} {:>16.0} {:>18.1} {:>14.2}",
+            "{:<10} {:>16.0} {:>16.0} {:>16.0} {:>18.1} {:>14.2}",
             p.name(),
             rate,
+            frame_rate,
             est_rate,
             1e9 / est_rate,
             rate / parse_rate
         );
         per.insert(
             p.name().into(),
-            json!({"samples_per_s": rate, "estimate_only_samples_per_s": est_rate, "ratio_to_parse_only": rate / parse_rate}),
+            json!({"samples_per_s": rate, "per_frame_samples_per_s": frame_rate,
+                   "estimate_only_samples_per_s": est_rate, "ratio_to_parse_only": rate / parse_rate}),
         );
         if p == PipelineKind::DEFAULT {
             default_rate = rate;
