@@ -210,20 +210,19 @@ impl ContactEstimator {
         self.offset_nm
     }
 
-    /// One step: raw reaction torques [R, L], Δt, forward speed and yaw rate.
+    /// One step: raw reaction torques [R, L], Δt and 1/max(Δt, 1 µs) (the caller has it
+    /// already), forward speed and yaw rate.
     #[inline]
     pub fn update(
         &mut self,
         raw_nm: &Vector2<f64>,
         dt_s: f64,
+        inv_dt: f64,
         v_m_s: f64,
         yaw_rate_rad_s: f64,
     ) -> ContactState {
         // Borrowed, not copied: a copy of the parameters was 3 % of the step.
         let p = &self.p;
-        // 1/Δt once: the rates below multiply by it (a division on the sample's critical path
-        // costs as much as a dozen multiplications).
-        let inv_dt = 1.0 / dt_s.max(1e-6);
         let tau = raw_nm - self.offset_nm;
         let sum_nm = tau[R] + tau[L];
         let force_n = sum_nm * self.inv_radius_m;

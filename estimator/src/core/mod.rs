@@ -227,9 +227,12 @@ impl Estimator {
                     Vector2::new(self.counts[R] as f64 * q[R], self.counts[L] as f64 * q[L]);
                 let (ds_m, dphi_rad) = self.model.body_motion(dtheta[R], dtheta[L]);
                 self.pose.advance(ds_m, dphi_rad);
+                // 1/Δt once for the speeds and the contact's rates (a step's Δt is ≥ 1 µs: the
+                // unwrapper restarts on a zero or backwards one).
+                let inv_dt = 1.0 / tick.dt_s.max(1e-6);
                 let inp = ObsInput {
                     dt_s: tick.dt_s,
-                    omega_rad_s: dtheta * (1.0 / tick.dt_s),
+                    omega_rad_s: dtheta * inv_dt,
                     theta_rad: theta,
                     motor_nm,
                 };
@@ -237,7 +240,9 @@ impl Estimator {
                 let (v, yaw) = self
                     .model
                     .body_motion(obs.omega_rad_s[R], obs.omega_rad_s[L]);
-                let c = self.contact.update(&obs.reaction_nm, tick.dt_s, v, yaw);
+                let c = self
+                    .contact
+                    .update(&obs.reaction_nm, tick.dt_s, inv_dt, v, yaw);
                 if c.entered {
                     self.stats.contacts += 1;
                 }
