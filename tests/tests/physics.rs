@@ -496,14 +496,15 @@ fn a_torque_ratio_error_is_carried_into_the_std() {
 }
 
 #[test]
-fn a_contact_that_moves_at_a_curvature_change_stays_within_its_std() {
-    // s_curve (tuning set): as the robot turns into each arc, the box re-seats and the contact
-    // moves along the bumper by 2–3 cm, just where the curvature changes — the one place the
-    // depth is learnt. Read as depth alone, that move sent the depth to 0.33 m (true 0.1 m) and
-    // left the position 15 mm off, 3 std out, for the rest of the push (median 14.6 mm, 39 %
-    // within ±2 std). The position gets process noise while the curvature changes, so it
-    // follows the move and its std covers what it cannot tell apart (the depth is still
-    // wrong, by 127 mm instead of 153 mm: it is not observable here).
+fn a_contact_that_moves_at_a_curvature_change_is_followed_and_teaches_the_depth() {
+    // s_curve (tuning set): as the robot turns into each arc, the contact moves along the bumper
+    // by 2–3 cm, just where the curvature changes. That move is the box's physics, not noise:
+    // the bumper turns the box by a lateral force at a lever a behind its centre and holds its
+    // floor friction torque, and both move the centre of pressure by λ·(a·(d + a) + ρ²)
+    // (ESTIMATOR.md, "The box on a curve"). Read as depth alone (the filter before), the move
+    // sent the depth to 0.33 m (true 0.1 m) and left the position 15 mm off; with only process
+    // noise for it, the position followed but the depth stayed 127 mm off and the median error
+    // was 8.6 mm. Modelled, the same move places the contact and teaches the depth.
     let run = run_scenario("s_curve", 1, PipelineKind::DEFAULT).expect("run");
     let s = score(&run);
     eprintln!(
@@ -513,5 +514,7 @@ fn a_contact_that_moves_at_a_curvature_change_stays_within_its_std() {
     let within_2std = s.within_2std.expect("scored");
     assert!(within_2std >= 0.9, "only {within_2std} within ±2 std");
     let median = s.median_mm.expect("scored");
-    assert!(median < 10.0, "median error {median} mm");
+    assert!(median < 5.0, "median error {median} mm");
+    let depth_err = s.depth_median_mm.expect("a depth estimate");
+    assert!(depth_err < 70.0, "the depth is {depth_err} mm off (median)");
 }

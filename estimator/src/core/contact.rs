@@ -20,6 +20,11 @@
 //!   x_c − d·f_y/F. On a constant arc only x_c + k·a is measured (k = ω·d/(v − ω·y_c)): the depth
 //!   comes from its prior (`object_depth_m` ± `object_depth_std_m`) and is learnt where the
 //!   curvature changes, and its spread is carried into `std_m`.
+//! * **The box on a curve.** The bumper turns the box by that lateral force, a lever a behind its
+//!   centre, and holds its floor friction torque F̂·ρ²·λ (λ = ω/(v − ω·y_c)): so the contact
+//!   itself sits λ·T(a) = λ·(a·(d + a) + ρ²) from the box's centre line and moves when λ changes.
+//!   The filter predicts that move (see [`cop_shift`]); while the curvature changes fast it is
+//!   what teaches the depth.
 //! * The paper's method ([`PositionMethod::Instant`]) instead applies eq. (7) to each sample, with
 //!   a fixed threshold and no re-zeroing or curve correction.
 
@@ -155,6 +160,8 @@ pub struct ContactEstimator {
     w_dot_hold: DecayCache,
     /// v̇ from the smoothed v, smoothed again (`YAW_ACC_TC_S`), m/s².
     v_dot: f64,
+    /// The curve factor λ of the last sample, held while the robot is too slow to measure it.
+    lambda_hold: f64,
     /// 1 / wheel radius, 1 / re-zero time constant, 1 / noise time constant (no division per
     /// sample).
     inv_radius_m: f64,
@@ -187,6 +194,7 @@ impl ContactEstimator {
             w_dot_env: 0.0,
             w_dot_hold: DecayCache::new(1.0 / YAW_ACC_HOLD_S),
             v_dot: 0.0,
+            lambda_hold: 0.0,
             inv_radius_m: 1.0 / p.wheel_radius_m,
             inv_rezero_tc_s: 1.0 / p.rezero_tc_s,
             inv_noise_tc_s: 1.0 / p.noise_tc_s,
@@ -344,16 +352,18 @@ impl ContactEstimator {
                 if p.curve_correction {
                     let y_c = w_m / 2.0 - self.estimate_m.unwrap_or(w_m / 2.0);
                     let denom = self.v_smooth - self.w_smooth * y_c;
-                    // A dead band on the curvature |ω/v| (radius > 1/CURVE_DEADBAND): on a
-                    // straight push the yaw-rate noise must not let the depth in.
-                    if denom.abs() > 0.02
-                        && self.w_smooth.abs() > CURVE_DEADBAND_PER_M * self.v_smooth.abs()
-                    {
-                        let inv_denom = 1.0 / denom;
-                        lateral_per_m = self.w_smooth * inv_denom;
-                        k = lateral_per_m * p.bumper_offset_m;
-                        dk_dx = -k * lateral_per_m;
+                    if self.v_smooth.abs() < CURVE_MIN_SPEED_M_S || denom.abs() <= 0.02 {
+                        // Too slow for the speeds' noise to leave a curvature: the path keeps
+                        // the last one (a robot brakes along its arc).
+                        lateral_per_m = self.lambda_hold;
+                    } else if self.w_smooth.abs() > CURVE_DEADBAND_PER_M * self.v_smooth.abs() {
+                        // A dead band on the curvature |ω/v| (radius > 1/CURVE_DEADBAND): on a
+                        // straight push the yaw-rate noise must not let the depth in.
+                        lateral_per_m = self.w_smooth / denom;
                     }
+                    self.lambda_hold = lateral_per_m;
+                    k = lateral_per_m * p.bumper_offset_m;
+                    dk_dx = -k * lateral_per_m;
                 }
                 let onset = self.since_entry_s < p.onset_holdoff_s;
                 // The unmodelled moment σ_J·|ω̇| moves W·τ_R by r·σ_J·|ω̇| (the sum is unchanged).
@@ -379,6 +389,7 @@ impl ContactEstimator {
                     0.0
                 };
                 let reseat = CURVE_RESEAT_M * kappa_rate;
+                let learn_depth = kappa_rate.abs() > CURVE_LEARN_RATE_PER_M_S;
                 let reseat_q_m2 = reseat * reseat * CURVE_RESEAT_CORR_S * dt_s;
                 if let Some(f) = self.track.update(
                     p,
@@ -386,6 +397,8 @@ impl ContactEstimator {
                     inv_dt,
                     w_m * tau[R],
                     sum_nm,
+                    lateral_per_m,
+                    learn_depth,
                     k,
                     dk_dx,
                     onset,
@@ -442,9 +455,10 @@ pub struct TrackOutput {
 
 /// The contact-position filter: a Kalman filter over θ = (x_c, a).
 ///
-/// * **Process.** The contact may slide along the bumper: x_c is a random walk of intensity
-///   `slide_rw_m2_s`; the depth a drifts very slowly (the box turning on the bumper changes the
-///   lever arm).
+/// * **Process.** The contact moves by Δλ·T(a) when the curve factor changes (the box's centre
+///   of pressure, [`cop_shift`]), and may slide along the bumper: x_c is a random walk of
+///   intensity `slide_rw_m2_s`; the depth a drifts very slowly (the box turning on the bumper
+///   changes the lever arm).
 /// * **Measurement.** W·τ_R/S = x_c + k·(d + a) + e, with S = τ_L + τ_R and the curve
 ///   factor k(x_c) (see the module docs), linearised at the estimate (an extended filter). The noise e of one sample is correlated over the torque
 ///   estimate's own bandwidth, so each sample counts as Δt/(2·τ_corr) of an independent one,
@@ -474,7 +488,27 @@ struct Tracker {
     innov_var_m2: f64,
     /// Upper bound of the depth, m.
     depth_max_m: f64,
+    /// The curve factor λ = ω/(v − ω·y_c) of the last sample, 1/m (NaN before the first): the
+    /// centre of pressure moves by Δλ·T(a) when it changes (see [`cop_shift`]).
+    lambda_prev: f64,
     started: bool,
+}
+
+/// Under the ellipsoidal limit surface a box's floor friction torque is about μ·m·g·ρ²·λ (ρ the
+/// footprint's mean distance from its centre), and ρ² ≈ this × a² (a square footprint:
+/// ρ = (√2 + asinh 1)/3 · a). The box's width is not known; what it gets wrong goes mostly into
+/// the depth, which moves the position only through d·Δa (ESTIMATOR.md).
+const RHO2_PER_DEPTH2: f64 = 0.5855;
+
+/// How far the centre of pressure sits from the box's centre line per unit curve factor λ, and
+/// its slope in the depth: T(a) = a·(d + a) + ρ²(a), m² (ESTIMATOR.md, "The box on a curve").
+/// The bumper turns the box by a lateral force λ·(d + a)·F̂ at a lever a behind its centre, and
+/// holds its floor friction torque F̂·ρ²·λ: both move the resultant along the bumper.
+#[inline]
+fn cop_shift(d_m: f64, a_m: f64) -> (f64, f64) {
+    let t = a_m * (d_m + a_m) + RHO2_PER_DEPTH2 * a_m * a_m;
+    let dt_da = d_m + 2.0 * a_m * (1.0 + RHO2_PER_DEPTH2);
+    (t, dt_da)
 }
 
 /// The weight of a sample in the onset hold-off (see [`ContactEstimator`]).
@@ -482,7 +516,12 @@ const ONSET_WEIGHT: f64 = 0.02;
 /// Depth random walk, m²/s: a box turning on the bumper changes its lever arm slowly.
 const DEPTH_RW_M2_S: f64 = 1e-6;
 /// Time constant of the smoothing of v and ω in the curve factor, s.
-const CURVE_TC_S: f64 = 0.2;
+const CURVE_TC_S: f64 = 0.1;
+/// The shift of the centre of pressure teaches the depth only while the path's curvature changes
+/// faster than this, 1/m per s (a deliberate turn-in; not the speed's jitter).
+const CURVE_LEARN_RATE_PER_M_S: f64 = 0.2;
+/// Below this forward speed the curve factor is held, m/s.
+const CURVE_MIN_SPEED_M_S: f64 = 0.05;
 /// Curvatures below this are straight, 1/m (a radius of 20 m).
 const CURVE_DEADBAND_PER_M: f64 = 0.05;
 /// Innovations beyond this many σ² are down-weighted (a robust update).
@@ -536,6 +575,7 @@ impl Tracker {
             innov_mean_m: 0.0,
             innov_var_m2: 0.0,
             depth_max_m: 0.0,
+            lambda_prev: f64::NAN,
             started: false,
         };
         t.start(p, 0.0);
@@ -559,6 +599,7 @@ impl Tracker {
         self.innov_var_m2 = 0.0;
         self.depth_max_m =
             p.object_depth_m + (DEPTH_BOUND_SIGMAS * p.object_depth_std_m).max(DEPTH_BOUND_MIN_M);
+        self.lambda_prev = f64::NAN;
         self.started = true;
     }
 
@@ -566,7 +607,8 @@ impl Tracker {
         self.depth_info > 0.0
     }
 
-    /// One sample: Δt and 1/Δt, `y` = W·τ_R, `s` = S, curve factor `k` and its slope, whether
+    /// One sample: Δt and 1/Δt, `y` = W·τ_R, `s` = S, the curve factor λ (0 where the path is
+    /// straight), the moment arm per unit depth `k` = λ·d and its slope, whether
     /// it is in the onset hold-off (then it weighs `ONSET_WEIGHT`), and the variance of y's model error (N·m·m)², already scaled for its correlation, and whether
     /// the robot moves at a steady speed (slides are looked for only then), and the position's
     /// extra process noise for this sample while the curvature changes, m².
@@ -579,6 +621,8 @@ impl Tracker {
         inv_dt: f64,
         y: f64,
         s: f64,
+        lambda: f64,
+        learn_depth: bool,
         k: f64,
         dk_dx: f64,
         onset: bool,
@@ -589,7 +633,20 @@ impl Tracker {
         if !self.started {
             return None;
         }
-        // Predict.
+        // Predict. Where the curve factor changes, the centre of pressure moves with it by
+        // Δλ·T(a): x ← x + Δλ·T(a), with the Jacobian [[1, Δλ·T'(a)], [0, 1]]. This couples the
+        // position to the depth, which is how the depth is learnt where the curvature changes.
+        let d_lambda = lambda - self.lambda_prev;
+        self.lambda_prev = lambda;
+        if d_lambda != 0.0 && d_lambda.is_finite() {
+            let (t, dt_da) = cop_shift(p.bumper_offset_m, self.a);
+            self.x += d_lambda * t;
+            if learn_depth {
+                let g = d_lambda * dt_da;
+                self.pxx += g * (2.0 * self.pxa + g * self.paa);
+                self.pxa += g * self.paa;
+            }
+        }
         self.pxx += p.slide_rw_m2_s * dt_s + reseat_q_m2;
         self.paa += DEPTH_RW_M2_S * dt_s;
         if s.abs() < 1e-9 {
@@ -685,3 +742,4 @@ impl Tracker {
         }
     }
 }
+
