@@ -828,6 +828,19 @@ pub const REGISTRY: &[ScenarioEntry] = &[
         build: realistic,
     },
     ScenarioEntry {
+        name: "field_arc_tuning",
+        about: "the field robot meets a box (half-depth 0.1 m, 3.5 kg) on a right arc of radius 1.7 m at 0.16 m: the contact begins on the arc",
+        set: Tuning,
+        kind: K::FieldCurve,
+        robot: "field",
+        calibration: Some("field_calibration"),
+        build: |n| {
+            arc(n, 0.25, -1.7, boxed(0.16, 5.0, 3.5, 0.4, 0.1, 0.24))
+                .with_robot(Robot::field())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
         name: "field_straight_tuning",
         about: "the field robot pushes a 3 kg box (half-depth 0.08 m) straight at 0.27 m, 0.25 m/s",
         set: Tuning,
