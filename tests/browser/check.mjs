@@ -281,23 +281,28 @@ async function main() {
 
     // rerun's own side panels hidden and its time panel collapsed: the plots then fill the page
     // in the blueprint's proportions alone, whatever the page's size (the regions below rely on
-    // it), and the smaller UI draws faster in software.
-    for (;;) {
-      const err = await page.evaluate(() => {
-        try {
-          const h = window.__cpe_handle;
-          h.override_panel_state("blueprint", "hidden");
-          h.override_panel_state("selection", "hidden");
-          h.override_panel_state("time", "collapsed");
-          return null;
-        } catch (e) {
-          return String(e);
-        }
-      });
-      if (err === null) break;
-      if (Date.now() > deadline) throw new Error(`cannot set the viewer's panels: ${err}`);
-      await sleep(500);
-    }
+    // it), and the smaller UI draws faster in software. Set again before every screenshot: a
+    // blueprint that arrives later (a slow machine) brings its own panel states, and once the
+    // screenshot showed all of rerun's panels, so that the contact region fell on another plot.
+    const hidePanels = async () => {
+      for (;;) {
+        const err = await page.evaluate(() => {
+          try {
+            const h = window.__cpe_handle;
+            h.override_panel_state("blueprint", "hidden");
+            h.override_panel_state("selection", "hidden");
+            h.override_panel_state("time", "collapsed");
+            return null;
+          } catch (e) {
+            return String(e);
+          }
+        });
+        if (err === null) return;
+        if (Date.now() > deadline) throw new Error(`cannot set the viewer's panels: ${err}`);
+        await sleep(500);
+      }
+    };
+    await hidePanels();
 
     // The viewer's `mbed_time` range, polled until it reaches `untilS` (MBED seconds). The
     // first call also checks that the data is live: the range grows between two looks at least
@@ -340,6 +345,7 @@ async function main() {
     // is enlarged for the screenshots (the regions above are fractions of the full one).
     const [fullW, fullH] = args.viewport.split("x").map(Number);
     const shoot = async (path) => {
+      await hidePanels();
       await page.setViewportSize({ width: fullW, height: fullH });
       await sleep(2500); // a few frames at the new size
       const a = decodePng(await page.screenshot());
