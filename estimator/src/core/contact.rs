@@ -345,8 +345,8 @@ impl ContactEstimator {
                 // last estimate, and its slope dk/dx_c = −k·ω/(v − ω·y_c) (the filter is an EKF:
                 // without the slope, moving along the unobservable direction x_c + k·a would
                 // feed itself). Without curve correction, or at a standstill, k = 0 and the
-                // depth neither matters nor is learnt.
-                let (mut k, mut dk_dx) = (0.0, 0.0);
+                // depth neither matters nor is learnt. The tracker forms k = λ·d and its slope
+                // from λ.
                 // The lateral force per unit push and unit lever: f_y/F̂ = −ω·(d + a)/(v − ω·y_c).
                 let mut lateral_per_m = 0.0;
                 if p.curve_correction {
@@ -362,8 +362,6 @@ impl ContactEstimator {
                         lateral_per_m = self.w_smooth / denom;
                     }
                     self.lambda_hold = lateral_per_m;
-                    k = lateral_per_m * p.bumper_offset_m;
-                    dk_dx = -k * lateral_per_m;
                 }
                 let onset = self.since_entry_s < p.onset_holdoff_s;
                 // The unmodelled moment σ_J·|ω̇| moves W·τ_R by r·σ_J·|ω̇| (the sum is unchanged).
@@ -399,8 +397,6 @@ impl ContactEstimator {
                     sum_nm,
                     lateral_per_m,
                     learn_depth,
-                    k,
-                    dk_dx,
                     onset,
                     model_var,
                     steady,
@@ -415,7 +411,7 @@ impl ContactEstimator {
                         let lateral = lateral_per_m * (p.bumper_offset_m + f.depth_m);
                         out.force_magnitude_n = Some(force_n * (1.0 + lateral * lateral).sqrt());
                     }
-                    if k != 0.0 || self.track.depth_learnt() {
+                    if lateral_per_m * p.bumper_offset_m != 0.0 || self.track.depth_learnt() {
                         out.object_depth_m = Some(f.depth_m);
                         out.object_depth_std_m = Some(f.depth_var_m2.sqrt());
                     }
@@ -608,7 +604,8 @@ impl Tracker {
     }
 
     /// One sample: Δt and 1/Δt, `y` = W·τ_R, `s` = S, the curve factor λ (0 where the path is
-    /// straight), the moment arm per unit depth `k` = λ·d and its slope, whether
+    /// straight; the moment arm per unit depth is k = λ·d), whether the depth learns from the
+    /// move of the centre of pressure, whether
     /// it is in the onset hold-off (then it weighs `ONSET_WEIGHT`), and the variance of y's model error (N·m·m)², already scaled for its correlation, and whether
     /// the robot moves at a steady speed (slides are looked for only then), and the position's
     /// extra process noise for this sample while the curvature changes, m².
@@ -623,8 +620,6 @@ impl Tracker {
         s: f64,
         lambda: f64,
         learn_depth: bool,
-        k: f64,
-        dk_dx: f64,
         onset: bool,
         model_var: f64,
         steady: bool,
@@ -633,6 +628,9 @@ impl Tracker {
         if !self.started {
             return None;
         }
+        // The moment arm per unit depth k = λ·d and its slope dk/dx_c = −k·λ (see the caller).
+        let k = lambda * p.bumper_offset_m;
+        let dk_dx = -k * lambda;
         // Predict. Where the curve factor changes, the centre of pressure moves with it by
         // Δλ·T(a): x ← x + Δλ·T(a), with the Jacobian [[1, Δλ·T'(a)], [0, 1]]. This couples the
         // position to the depth, which is how the depth is learnt where the curvature changes.
