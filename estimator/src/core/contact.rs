@@ -160,7 +160,8 @@ pub struct ContactEstimator {
     w_dot_hold: DecayCache,
     /// v̇ from the smoothed v, smoothed again (`YAW_ACC_TC_S`), m/s².
     v_dot: f64,
-    /// The curve factor λ of the last sample, held while the robot is too slow to measure it.
+    /// The curve factor λ last measured in this contact (NaN before the first), held while the
+    /// robot is too slow to measure it.
     lambda_hold: f64,
     /// 1 / wheel radius, 1 / re-zero time constant, 1 / noise time constant (no division per
     /// sample).
@@ -194,7 +195,7 @@ impl ContactEstimator {
             w_dot_env: 0.0,
             w_dot_hold: DecayCache::new(1.0 / YAW_ACC_HOLD_S),
             v_dot: 0.0,
-            lambda_hold: 0.0,
+            lambda_hold: f64::NAN,
             inv_radius_m: 1.0 / p.wheel_radius_m,
             inv_rezero_tc_s: 1.0 / p.rezero_tc_s,
             inv_noise_tc_s: 1.0 / p.noise_tc_s,
@@ -277,6 +278,7 @@ impl ContactEstimator {
                 self.inst_started = false;
                 self.track.start(p, sigma_n * p.wheel_radius_m);
                 self.estimate_m = None;
+                self.lambda_hold = f64::NAN;
             } else if force_n.abs() < 0.5 * enter_n && self.above_s == 0.0 {
                 // Clearly free motion: learn the offsets and the noise level.
                 let beta = (dt_s * self.inv_rezero_tc_s).min(1.0);
@@ -349,19 +351,29 @@ impl ContactEstimator {
                 // from λ.
                 // The lateral force per unit push and unit lever: f_y/F̂ = −ω·(d + a)/(v − ω·y_c).
                 let mut lateral_per_m = 0.0;
+                // The curve factor as the tracker sees it: NaN while this contact has not
+                // measured one yet (then the first one measured is its baseline, not a change).
+                let mut track_lambda = 0.0;
                 if p.curve_correction {
                     let y_c = w_m / 2.0 - self.estimate_m.unwrap_or(w_m / 2.0);
                     let denom = self.v_smooth - self.w_smooth * y_c;
                     if self.v_smooth.abs() < CURVE_MIN_SPEED_M_S || denom.abs() <= 0.02 {
                         // Too slow for the speeds' noise to leave a curvature: the path keeps
-                        // the last one (a robot brakes along its arc).
-                        lateral_per_m = self.lambda_hold;
-                    } else if self.w_smooth.abs() > CURVE_DEADBAND_PER_M * self.v_smooth.abs() {
-                        // A dead band on the curvature |ω/v| (radius > 1/CURVE_DEADBAND): on a
-                        // straight push the yaw-rate noise must not let the depth in.
-                        lateral_per_m = self.w_smooth / denom;
+                        // this contact's last one (a robot brakes along its arc); before the
+                        // first, none is assumed.
+                        track_lambda = self.lambda_hold;
+                        if !track_lambda.is_nan() {
+                            lateral_per_m = track_lambda;
+                        }
+                    } else {
+                        if self.w_smooth.abs() > CURVE_DEADBAND_PER_M * self.v_smooth.abs() {
+                            // A dead band on the curvature |ω/v| (radius > 1/CURVE_DEADBAND): on
+                            // a straight push the yaw-rate noise must not let the depth in.
+                            lateral_per_m = self.w_smooth / denom;
+                        }
+                        track_lambda = lateral_per_m;
+                        self.lambda_hold = lateral_per_m;
                     }
-                    self.lambda_hold = lateral_per_m;
                 }
                 let onset = self.since_entry_s < p.onset_holdoff_s;
                 // The unmodelled moment σ_J·|ω̇| moves W·τ_R by r·σ_J·|ω̇| (the sum is unchanged).
@@ -395,7 +407,7 @@ impl ContactEstimator {
                     inv_dt,
                     w_m * tau[R],
                     sum_nm,
-                    lateral_per_m,
+                    track_lambda,
                     learn_depth,
                     onset,
                     model_var,
@@ -604,11 +616,12 @@ impl Tracker {
     }
 
     /// One sample: Δt and 1/Δt, `y` = W·τ_R, `s` = S, the curve factor λ (0 where the path is
-    /// straight; the moment arm per unit depth is k = λ·d), whether the depth learns from the
-    /// move of the centre of pressure, whether
-    /// it is in the onset hold-off (then it weighs `ONSET_WEIGHT`), and the variance of y's model error (N·m·m)², already scaled for its correlation, and whether
-    /// the robot moves at a steady speed (slides are looked for only then), and the position's
-    /// extra process noise for this sample while the curvature changes, m².
+    /// straight, NaN while the contact has not measured one; the moment arm per unit depth is
+    /// k = λ·d), whether the depth learns from the move of the centre of pressure, whether it is
+    /// in the onset hold-off (then it weighs `ONSET_WEIGHT`), the variance of y's model error
+    /// (N·m·m)², already scaled for its correlation, whether the robot moves at a steady speed
+    /// (slides are looked for only then), and the position's extra process noise for this sample
+    /// while the curvature changes, m².
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn update(
@@ -628,14 +641,16 @@ impl Tracker {
         if !self.started {
             return None;
         }
+        // λ is NaN until this contact has measured one: no curve yet, and no change of it.
+        let d_lambda = lambda - self.lambda_prev;
+        self.lambda_prev = lambda;
+        let lambda = if lambda.is_nan() { 0.0 } else { lambda };
         // The moment arm per unit depth k = λ·d and its slope dk/dx_c = −k·λ (see the caller).
         let k = lambda * p.bumper_offset_m;
         let dk_dx = -k * lambda;
         // Predict. Where the curve factor changes, the centre of pressure moves with it by
         // Δλ·T(a): x ← x + Δλ·T(a), with the Jacobian [[1, Δλ·T'(a)], [0, 1]]. This couples the
         // position to the depth, which is how the depth is learnt where the curvature changes.
-        let d_lambda = lambda - self.lambda_prev;
-        self.lambda_prev = lambda;
         if d_lambda != 0.0 && d_lambda.is_finite() {
             let (t, dt_da) = cop_shift(p.bumper_offset_m, self.a);
             self.x += d_lambda * t;
@@ -738,5 +753,118 @@ impl Tracker {
             depth_m: self.a,
             depth_var_m2: self.paa.max(0.0),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> ContactParams {
+        ContactParams {
+            track_width_m: 0.3,
+            wheel_radius_m: 0.05,
+            bumper_offset_m: 0.2,
+            min_force_n: 1.0,
+            enter_sigmas: 6.0,
+            noise_floor_n: 0.05,
+            exit_ratio: 0.5,
+            enter_dwell_s: 0.010,
+            exit_dwell_s: 0.020,
+            entry: EntryTest::Dwell,
+            method: PositionMethod::Tracking,
+            object_depth_m: 0.15,
+            object_depth_std_m: 0.1,
+            slide_rw_m2_s: 1e-6,
+            yaw_inertia_std_kg_m2: 0.0,
+            torque_ratio_std: 0.0,
+            onset_holdoff_s: 0.1,
+            noise_corr_s: 0.005,
+            noise_tc_s: 0.3,
+            rezero: true,
+            rezero_tc_s: 1.0,
+            curve_correction: true,
+        }
+    }
+
+    /// Drives the estimator at 1 kHz for `secs` with a push `force_n` at `x_m` from the left
+    /// (seen through the moment model x + k·(d + a) with the prior depth) and speeds from
+    /// `motion(t)`, plus a small deterministic torque noise. Returns each sample's state.
+    fn drive(
+        est: &mut ContactEstimator,
+        rng: &mut u64,
+        secs: f64,
+        force_n: f64,
+        x_m: f64,
+        motion: impl Fn(f64) -> (f64, f64),
+    ) -> Vec<(f64, ContactState)> {
+        let p = params();
+        let dt = 1e-3;
+        let mut out = Vec::new();
+        for i in 0..(secs / dt).round() as usize {
+            let t = i as f64 * dt;
+            let (v, w) = motion(t);
+            let lambda = if v.abs() > 1e-9 {
+                w / (v - w * (p.track_width_m / 2.0 - x_m))
+            } else {
+                0.0
+            };
+            let s = force_n * p.wheel_radius_m;
+            let h = x_m + lambda * p.bumper_offset_m * (p.bumper_offset_m + p.object_depth_m);
+            let mut noise = || {
+                *rng = rng
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((*rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.004
+            };
+            let tau_r = s * h / p.track_width_m + noise();
+            let tau_l = s - s * h / p.track_width_m + noise();
+            let st = est.update(&Vector2::new(tau_r, tau_l), dt, 1.0 / dt, v, w);
+            out.push((t, st));
+        }
+        out
+    }
+
+    #[test]
+    fn a_contact_that_begins_at_a_standstill_does_not_inherit_the_last_contacts_curve() {
+        let mut est = ContactEstimator::new(params());
+        let mut rng = 7u64;
+        // Free motion, then a push on a left arc of radius 1 m, released, and the robot stops.
+        let arc = |_t: f64| (0.2, 0.2);
+        drive(&mut est, &mut rng, 2.0, 0.0, 0.15, arc);
+        let first = drive(&mut est, &mut rng, 2.0, 10.0, 0.10, arc);
+        assert!(first.last().is_some_and(|(_, s)| s.in_contact));
+        drive(&mut est, &mut rng, 0.5, 0.0, 0.15, arc);
+        let stopped = drive(&mut est, &mut rng, 0.5, 0.0, 0.15, |_| (0.0, 0.0));
+        assert!(stopped.last().is_some_and(|(_, s)| !s.in_contact));
+        // A new contact, straight ahead at 0.2 m, begins at a standstill and then the robot
+        // drives off straight: nothing about the contact changes when the speed shows.
+        let push = drive(&mut est, &mut rng, 3.0, 10.0, 0.20, |t| {
+            (
+                if t < 1.0 {
+                    0.0
+                } else {
+                    (0.2 * (t - 1.0)).min(0.2)
+                },
+                0.0,
+            )
+        });
+        let settled = push
+            .iter()
+            .find(|(t, _)| *t >= 0.9)
+            .map(|(_, s)| s.from_left_m);
+        let settled = settled.flatten().expect("an estimate at a standstill");
+        assert!((settled - 0.20).abs() < 0.002, "at a standstill: {settled}");
+        let worst = push
+            .iter()
+            .filter(|(t, _)| *t >= 1.0)
+            .filter_map(|(_, s)| s.from_left_m)
+            .map(|x| (x - 0.20).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.003,
+            "after driving off: {:.1} mm off",
+            worst * 1e3
+        );
     }
 }
