@@ -841,6 +841,19 @@ pub const REGISTRY: &[ScenarioEntry] = &[
         },
     },
     ScenarioEntry {
+        name: "field_left_arc_tuning",
+        about: "the field robot meets a box (half-depth 0.15 m, 3.2 kg) on a left arc of radius 1.5 m at 0.19 m: the contact begins on the arc",
+        set: Tuning,
+        kind: K::FieldCurve,
+        robot: "field",
+        calibration: Some("field_calibration"),
+        build: |n| {
+            arc(n, 0.25, 1.5, boxed(0.19, 5.0, 3.2, 0.4, 0.15, 0.22))
+                .with_robot(Robot::field())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
         name: "field_straight_tuning",
         about: "the field robot pushes a 3 kg box (half-depth 0.08 m) straight at 0.27 m, 0.25 m/s",
         set: Tuning,

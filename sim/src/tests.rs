@@ -852,6 +852,16 @@ const FIGURES: &[FigureRow] = &[
         &[(0.13579, 13.585)],
     ),
     (
+        "field_left_arc_tuning",
+        15957,
+        36,
+        7,
+        1.9458,
+        1.4401,
+        1.5837,
+        &[(0.23537, 12.402)],
+    ),
+    (
         "field_straight_tuning",
         15957,
         36,
