@@ -499,6 +499,9 @@ struct Tracker {
     /// The curve factor λ = ω/(v − ω·y_c) of the last sample, 1/m (NaN before the first): the
     /// centre of pressure moves by Δλ·T(a) when it changes (see [`cop_shift`]).
     lambda_prev: f64,
+    /// λ smoothed again (`JACOBIAN_LAMBDA_TC_S`) for the measurement's Jacobian, 1/m (NaN before
+    /// the first).
+    lambda_h: f64,
     started: bool,
 }
 
@@ -525,6 +528,13 @@ const ONSET_WEIGHT: f64 = 0.02;
 const DEPTH_RW_M2_S: f64 = 1e-6;
 /// Time constant of the smoothing of v and ω in the curve factor, s.
 const CURVE_TC_S: f64 = 0.1;
+/// Time constant of the second smoothing of the curve factor for the measurement's Jacobian, s
+/// (tuned on the tuning set, kalman, pooled median / p95 mm; seeds 1, 2: none 1.8 / 17.4,
+/// 0.1 → 1.7 / 17.2, 0.15 → 1.7 / 17.0, 0.2 → 1.8 / 17.0, 0.3 → 1.8 / 16.9, 1 → 1.8 / 17.3;
+/// seeds 3, 4: none 1.8 / 17.2, 0.1 → 1.7 / 17.1, 0.15 → 1.7 / 17.0. Above 0.1 s the slide
+/// suffers: slide_1m 2.0 / 29.2 → 2.4 / 28.6 (0.1), 2.5 / 32.1 (0.15), 7.3 / 41.5 (0.3),
+/// because a sliding contact changes k through y_c and the filter follows it by the depth).
+const JACOBIAN_LAMBDA_TC_S: f64 = 0.1;
 /// The shift of the centre of pressure teaches the depth only while the path's curvature changes
 /// faster than this, 1/m per s (a deliberate turn-in; not the speed's jitter).
 const CURVE_LEARN_RATE_PER_M_S: f64 = 0.2;
@@ -584,6 +594,7 @@ impl Tracker {
             innov_var_m2: 0.0,
             depth_max_m: 0.0,
             lambda_prev: f64::NAN,
+            lambda_h: f64::NAN,
             started: false,
         };
         t.start(p, 0.0);
@@ -608,6 +619,7 @@ impl Tracker {
         self.depth_max_m =
             p.object_depth_m + (DEPTH_BOUND_SIGMAS * p.object_depth_std_m).max(DEPTH_BOUND_MIN_M);
         self.lambda_prev = f64::NAN;
+        self.lambda_h = f64::NAN;
         self.started = true;
     }
 
@@ -645,9 +657,20 @@ impl Tracker {
         let d_lambda = lambda - self.lambda_prev;
         self.lambda_prev = lambda;
         let lambda = if lambda.is_nan() { 0.0 } else { lambda };
-        // The moment arm per unit depth k = λ·d and its slope dk/dx_c = −k·λ (see the caller).
+        // The moment arm per unit depth k = λ·d predicts the measurement. Its Jacobian takes λ
+        // smoothed once more, k_h = λ_h·d with the slope dk/dx_c = −k_h·λ_h (see the caller): on
+        // a constant arc the speeds' jitter moves k by a few per cent, in step with the torques'
+        // own disturbances (stiction, the floor), and an H that follows it learnt a depth from
+        // that noise (a field robot's box: 118 → 69 mm for a true 150 mm over 6 s, and 10 mm of
+        // position with it). A real change of the curvature still reaches H within the
+        // smoothing time.
         let k = lambda * p.bumper_offset_m;
-        let dk_dx = -k * lambda;
+        if self.lambda_h.is_nan() {
+            self.lambda_h = lambda;
+        }
+        self.lambda_h += (lambda - self.lambda_h) * (dt_s * (1.0 / JACOBIAN_LAMBDA_TC_S)).min(1.0);
+        let k_h = self.lambda_h * p.bumper_offset_m;
+        let dk_dx = -k_h * self.lambda_h;
         // Predict. Where the curve factor changes, the centre of pressure moves with it by
         // Δλ·T(a): x ← x + Δλ·T(a), with the Jacobian [[1, Δλ·T'(a)], [0, 1]]. This couples the
         // position to the depth, which is how the depth is learnt where the curvature changes.
@@ -687,9 +710,9 @@ impl Tracker {
         }
         let innov = resid_z * inv_s;
         let hx = 1.0 + dk_dx * lever_m;
-        let ph_x = self.pxx * hx + self.pxa * k;
-        let ph_a = self.pxa * hx + self.paa * k;
-        let mut s_innov = hx * ph_x + k * ph_a + r;
+        let ph_x = self.pxx * hx + self.pxa * k_h;
+        let ph_a = self.pxa * hx + self.paa * k_h;
+        let mut s_innov = hx * ph_x + k_h * ph_a + r;
         let mut inv_s_innov = 1.0 / s_innov;
         // A robust update: a sample whose innovation is beyond 3σ of what the filter expects
         // (a release, a bump, the robot braking) is down-weighted so that its pull is bounded,
@@ -716,9 +739,16 @@ impl Tracker {
             let ph_x_add = q * hx;
             s_innov += hx * ph_x_add;
             let inv_s_innov = 1.0 / s_innov;
-            return Some(self.finish_update(innov, ph_x + ph_x_add, ph_a, inv_s_innov, k, weight));
+            return Some(self.finish_update(
+                innov,
+                ph_x + ph_x_add,
+                ph_a,
+                inv_s_innov,
+                k_h,
+                weight,
+            ));
         }
-        Some(self.finish_update(innov, ph_x, ph_a, inv_s_innov, k, weight))
+        Some(self.finish_update(innov, ph_x, ph_a, inv_s_innov, k_h, weight))
     }
 
     /// The Kalman update with the innovation `innov`, P·Hᵀ = (`ph_x`, `ph_a`) and the inverse
