@@ -5,11 +5,13 @@
 //!
 //! `cargo run --release -p cpe-tests --example tune_contact -- contact_slide_rw_m2_s=1e-4`
 //! (`CPE_TUNE_SEEDS=1,2,3` picks the seeds, default `1,2`; they must lie in `TUNING_SEEDS`;
-//! `CPE_TUNE_PIPELINE=coupled` tunes another pipeline than the default).
+//! `CPE_TUNE_PIPELINE=coupled` tunes another pipeline than the default;
+//! `CPE_TUNE_TRUE_FRICTION=1` gives the config the true robot's Coulomb and viscous friction,
+//! the bound on what an online friction adaptation could gain: ESTIMATOR.md, "Re-zeroing").
 
 use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
-use cpe_sim::scenario::{ScenarioSet, REGISTRY, TUNING_SEEDS};
+use cpe_sim::scenario::{Scenario, ScenarioSet, REGISTRY, TUNING_SEEDS};
 use cpe_sim::score::{score_runs, Row};
 use cpe_tests::offline::run_pipelines;
 
@@ -56,12 +58,22 @@ fn main() {
         seeds.iter().all(|s| TUNING_SEEDS.contains(s)),
         "tune only on TUNING_SEEDS"
     );
+    let true_friction = std::env::var("CPE_TUNE_TRUE_FRICTION").is_ok_and(|v| v == "1");
     let mut all: Vec<Vec<Row>> = Vec::new();
     for e in REGISTRY.iter().filter(|e| e.set == ScenarioSet::Tuning) {
+        let truth = Scenario::by_name(e.name).expect("registered").truth;
         let mut runs = Vec::new();
         for &seed in &seeds {
-            let run =
-                run_pipelines(e.name, seed, &[pipeline], |c| apply(c, &settings)).expect("run");
+            let run = run_pipelines(e.name, seed, &[pipeline], |c| {
+                apply(c, &settings);
+                if true_friction {
+                    for (w, t) in [(&mut c.left, &truth.left), (&mut c.right, &truth.right)] {
+                        w.coulomb_nm = t.coulomb_nm;
+                        w.viscous_nm_s = t.viscous_nm_s;
+                    }
+                }
+            })
+            .expect("run");
             if std::env::var("CPE_TRACE").ok().as_deref() == Some(e.name) && seed == seeds[0] {
                 for r in run[0].rows.iter().step_by(250) {
                     println!(
