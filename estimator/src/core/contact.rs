@@ -160,9 +160,6 @@ pub struct ContactEstimator {
     w_dot_hold: DecayCache,
     /// v̇ from the smoothed v, smoothed again (`YAW_ACC_TC_S`), m/s².
     v_dot: f64,
-    /// The curve factor λ last measured in this contact (NaN before the first), held while the
-    /// robot is too slow to measure it.
-    lambda_hold: f64,
     /// 1 / wheel radius, 1 / re-zero time constant, 1 / noise time constant (no division per
     /// sample).
     inv_radius_m: f64,
@@ -195,7 +192,6 @@ impl ContactEstimator {
             w_dot_env: 0.0,
             w_dot_hold: DecayCache::new(1.0 / YAW_ACC_HOLD_S),
             v_dot: 0.0,
-            lambda_hold: f64::NAN,
             inv_radius_m: 1.0 / p.wheel_radius_m,
             inv_rezero_tc_s: 1.0 / p.rezero_tc_s,
             inv_noise_tc_s: 1.0 / p.noise_tc_s,
@@ -278,7 +274,6 @@ impl ContactEstimator {
                 self.inst_started = false;
                 self.track.start(p, sigma_n * p.wheel_radius_m);
                 self.estimate_m = None;
-                self.lambda_hold = f64::NAN;
             } else if force_n.abs() < 0.5 * enter_n && self.above_s == 0.0 {
                 // Clearly free motion: learn the offsets and the noise level.
                 let beta = (dt_s * self.inv_rezero_tc_s).min(1.0);
@@ -361,7 +356,7 @@ impl ContactEstimator {
                         // Too slow for the speeds' noise to leave a curvature: the path keeps
                         // this contact's last one (a robot brakes along its arc); before the
                         // first, none is assumed.
-                        track_lambda = self.lambda_hold;
+                        track_lambda = self.track.lambda_prev;
                         if !track_lambda.is_nan() {
                             lateral_per_m = track_lambda;
                         }
@@ -372,7 +367,6 @@ impl ContactEstimator {
                             lateral_per_m = self.w_smooth / denom;
                         }
                         track_lambda = lateral_per_m;
-                        self.lambda_hold = lateral_per_m;
                     }
                 }
                 let onset = self.since_entry_s < p.onset_holdoff_s;
@@ -496,8 +490,9 @@ struct Tracker {
     innov_var_m2: f64,
     /// Upper bound of the depth, m.
     depth_max_m: f64,
-    /// The curve factor λ = ω/(v − ω·y_c) of the last sample, 1/m (NaN before the first): the
-    /// centre of pressure moves by Δλ·T(a) when it changes (see [`cop_shift`]).
+    /// The curve factor λ = ω/(v − ω·y_c) of the last sample, 1/m (NaN until this contact has
+    /// measured one): the centre of pressure moves by Δλ·T(a) when it changes (see
+    /// [`cop_shift`]); below walking speed the caller holds it.
     lambda_prev: f64,
     /// λ smoothed again (`JACOBIAN_LAMBDA_TC_S`) for the measurement's Jacobian, 1/m (NaN before
     /// the first).
