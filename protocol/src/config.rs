@@ -178,6 +178,14 @@ pub struct EstimatorConfig {
     /// observable, and this spread is carried into `std_m` (about d·σ_a·|κ|).
     #[serde(default = "default_object_depth_std")]
     pub object_depth_std_m: f64,
+    /// Floor friction coefficient of the pushed objects, for their centripetal force on curves:
+    /// m·v·ω against the push μ·m·g is v·ω/(μ·g), and the mass cancels. Unset (the default), the
+    /// force is not modelled: set it together with `object_depth_m` when the boxes are known.
+    /// With the default depth prior the unmodelled force happens to cancel part of the prior's
+    /// error, and a sliding box is followed better without it (ESTIMATOR.md, "The box's
+    /// centripetal force").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_floor_mu: Option<f64>,
     /// How fast a contact may slide along the bumper: the random-walk intensity of its position
     /// in the tracking filter, m²/s (0 holds a contact still).
     #[serde(default = "default_slide_rw")]
@@ -268,6 +276,7 @@ impl Default for EstimatorConfig {
             output_filter_rad_s: default_output_filter(),
             object_depth_m: default_object_depth(),
             object_depth_std_m: default_object_depth_std(),
+            object_floor_mu: None,
             contact_slide_rw_m2_s: default_slide_rw(),
             yaw_inertia_std_kg_m2: default_yaw_inertia_std(),
             torque_ratio_std: default_torque_ratio_std(),
@@ -409,6 +418,9 @@ impl RobotConfig {
         positive("estimator.output_filter_rad_s", e.output_filter_rad_s)?;
         non_negative("estimator.object_depth_m", e.object_depth_m)?;
         positive("estimator.object_depth_std_m", e.object_depth_std_m)?;
+        if let Some(mu) = e.object_floor_mu {
+            positive("estimator.object_floor_mu", mu)?;
+        }
         non_negative("estimator.contact_slide_rw_m2_s", e.contact_slide_rw_m2_s)?;
         non_negative("estimator.yaw_inertia_std_kg_m2", e.yaw_inertia_std_kg_m2)?;
         non_negative("estimator.torque_ratio_std", e.torque_ratio_std)?;
@@ -493,6 +505,25 @@ viscous_nm_s = 0.002
         c.left.gear_loss_fraction = 0.04;
         let text = c.to_toml_string().expect("toml");
         assert_eq!(RobotConfig::from_toml_str(&text).expect("parse"), c);
+        // An optional key: absent unless set, and kept when set.
+        assert!(!text.contains("object_floor_mu"), "{text}");
+        c.estimator.object_floor_mu = Some(0.35);
+        let text = c.to_toml_string().expect("toml");
+        assert_eq!(RobotConfig::from_toml_str(&text).expect("parse"), c);
+    }
+
+    #[test]
+    fn object_floor_mu_must_be_positive() {
+        for bad in ["0.0", "-0.3"] {
+            let text = format!("{BASE}\n[estimator]\nobject_floor_mu = {bad}\n");
+            let err = RobotConfig::from_toml_str(&text)
+                .expect_err(bad)
+                .to_string();
+            assert!(err.contains("estimator.object_floor_mu"), "{err}");
+        }
+        let text = format!("{BASE}\n[estimator]\nobject_floor_mu = 0.4\n");
+        let c = RobotConfig::from_toml_str(&text).expect("parse");
+        assert_eq!(c.estimator.object_floor_mu, Some(0.4));
     }
 
     #[test]

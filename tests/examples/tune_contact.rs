@@ -21,6 +21,7 @@ fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
         match k.as_str() {
             "object_depth_m" => e.object_depth_m = *v,
             "object_depth_std_m" => e.object_depth_std_m = *v,
+            "object_floor_mu" => e.object_floor_mu = Some(*v),
             "contact_slide_rw_m2_s" => e.contact_slide_rw_m2_s = *v,
             "yaw_inertia_std_kg_m2" => e.yaw_inertia_std_kg_m2 = *v,
             "torque_ratio_std" => e.torque_ratio_std = *v,

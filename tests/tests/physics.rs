@@ -334,28 +334,29 @@ fn on_a_straight_push_the_depth_prior_changes_nothing() {
 
 #[test]
 fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
-    // arc_1m5_box15: a box of half-depth 0.15 m on a 1.5 m arc. Told the depth, the curve
-    // correction leaves only what it does not model: the box's centripetal force m·v²·κ,
-    // which against its floor friction μ·m·g shifts the estimate by d·v²κ/(μg) =
-    // 0.2·0.25²/1.5/(0.3·9.81) = 2.8 mm (the box's mass cancels, its μ is unknown to the
-    // estimator), plus 2 mm for the worn robot's own model error. Told a wrong depth (0.05 m,
-    // held tight), a bias of about d·Δa·κ = 0.2·0.1/1.5 = 13 mm more appears — so the test can
-    // tell.
+    // arc_1m5_box15: a box of half-depth 0.15 m (μ 0.3) on a 1.5 m arc. Told the box (its depth,
+    // and a guess of its floor friction, as a lab that knows its boxes would set them), the
+    // curve correction leaves only what it does not model:
+    // * the box's centripetal force m·v²·κ against its floor friction μ·m·g shifts the estimate
+    //   by d·v²κ/(μg) = 0.2·0.25²/1.5/(0.3·9.81) = 2.8 mm; with `object_floor_mu` = 0.4 the
+    //   estimator models it, which leaves 0.7 mm (without it the bias is 4.1 mm in all);
+    // * the box's centre line is λ·T(a) ≈ 44 mm off the centre of pressure, where the curve
+    //   factor takes its lateral offset (about 3 % of it, 1.4 mm), and the worn robot's own
+    //   model error.
+    // Told a wrong depth (0.05 m, held tight), a bias of about d·Δa·κ = 0.2·0.1/1.5 = 13 mm
+    // more appears, so the test can tell.
     let mean_err = |depth: f64| {
         let run = default_with("arc_1m5_box15", |c| {
             c.estimator.object_depth_m = depth;
             c.estimator.object_depth_std_m = 0.005;
+            c.estimator.object_floor_mu = Some(0.4);
         });
         mean_signed_error(&run, 3.0)
     };
     let known = mean_err(0.15);
     let wrong = mean_err(0.05);
     eprintln!("mean signed error: true depth {known} m, wrong depth {wrong} m");
-    let centripetal_m = 0.2 * 0.25f64.powi(2) / 1.5 / (0.3 * 9.81);
-    assert!(
-        known.abs() < centripetal_m + 0.002,
-        "bias with the true depth: {known} m"
-    );
+    assert!(known.abs() < 0.003, "bias with the true depth: {known} m");
     assert!(
         (wrong - known).abs() > 0.008,
         "a wrong depth should bias: {wrong} vs {known} m"

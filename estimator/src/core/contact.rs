@@ -81,6 +81,9 @@ pub struct ContactParams {
     pub object_depth_m: f64,
     /// Prior standard deviation of the depth, m.
     pub object_depth_std_m: f64,
+    /// The objects' centripetal force as a lever per unit v·(v − ω·y_c), 1/(μ·g) in s²/m; 0 where
+    /// it is not modelled (`[estimator] object_floor_mu` unset).
+    pub inertia_lever_per_v2: f64,
     /// Random-walk intensity of the contact position (how fast it may slide), m²/s.
     pub slide_rw_m2_s: f64,
     /// Uncertainty of the yaw inertia the torques carry while turning, kg·m² (see
@@ -345,7 +348,12 @@ impl ContactEstimator {
                 // depth neither matters nor is learnt. The tracker forms k = λ·d and its slope
                 // from λ.
                 // The lateral force per unit push and unit lever: f_y/F̂ = −ω·(d + a)/(v − ω·y_c).
+                // The box's centripetal force m·v·ω adds v·ω/(μ·g) of the push μ·m·g (the mass
+                // cancels): a lever of v·(v − ω·y_c)/(μ·g) more, about 16 mm at 0.25 m/s
+                // (`inertia_lever_m`), where `object_floor_mu` is set. Unmodelled, it biases an
+                // arc of known depth by 1–2 mm.
                 let mut lateral_per_m = 0.0;
+                let mut inertia_lever_m = 0.0;
                 // The curve factor as the tracker sees it: NaN while this contact has not
                 // measured one yet (then the first one measured is its baseline, not a change).
                 let mut track_lambda = 0.0;
@@ -365,6 +373,7 @@ impl ContactEstimator {
                             // A dead band on the curvature |ω/v| (radius > 1/CURVE_DEADBAND): on
                             // a straight push the yaw-rate noise must not let the depth in.
                             lateral_per_m = self.w_smooth / denom;
+                            inertia_lever_m = self.v_smooth * denom * p.inertia_lever_per_v2;
                         }
                         track_lambda = lateral_per_m;
                     }
@@ -407,6 +416,7 @@ impl ContactEstimator {
                     model_var,
                     steady,
                     reseat_q_m2,
+                    inertia_lever_m,
                 ) {
                     out.from_left_m = Some(f.x_m);
                     out.std_m = Some(with_ratio_error(p, f.x_m, f.var_m2));
@@ -414,7 +424,8 @@ impl ContactEstimator {
                     // also has the lateral part that the moment model carries.
                     // (Off the curves the magnitude is F̂ itself, already set: no square root.)
                     if lateral_per_m != 0.0 {
-                        let lateral = lateral_per_m * (p.bumper_offset_m + f.depth_m);
+                        let lateral =
+                            lateral_per_m * (p.bumper_offset_m + f.depth_m + inertia_lever_m);
                         out.force_magnitude_n = Some(force_n * (1.0 + lateral * lateral).sqrt());
                     }
                     if lateral_per_m * p.bumper_offset_m != 0.0 || self.track.depth_learnt() {
@@ -627,8 +638,8 @@ impl Tracker {
     /// k = λ·d), whether the depth learns from the move of the centre of pressure, whether it is
     /// in the onset hold-off (then it weighs `ONSET_WEIGHT`), the variance of y's model error
     /// (N·m·m)², already scaled for its correlation, whether the robot moves at a steady speed
-    /// (slides are looked for only then), and the position's extra process noise for this sample
-    /// while the curvature changes, m².
+    /// (slides are looked for only then), the position's extra process noise for this sample
+    /// while the curvature changes (m²), and the box's inertia as a lever added to d + a (m).
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn update(
@@ -644,6 +655,7 @@ impl Tracker {
         model_var: f64,
         steady: bool,
         reseat_q_m2: f64,
+        inertia_lever_m: f64,
     ) -> Option<TrackOutput> {
         if !self.started {
             return None;
@@ -688,9 +700,10 @@ impl Tracker {
         } else {
             (1.0, 1.0)
         };
-        // Update with y/S = h(x, a) = x + k(x)·(d + a): H = [1 + k'·(d + a), k].
+        // Update with y/S = h(x, a) = x + k(x)·(d + a + a_i): H = [1 + k'·(d + a + a_i), k],
+        // a_i the box's inertia as a lever (`inertia_lever_m`).
         let inv_s = 1.0 / s;
-        let lever_m = p.bumper_offset_m + self.a;
+        let lever_m = p.bumper_offset_m + self.a + inertia_lever_m;
         let resid_z = y - s * (self.x + k * lever_m);
         let beta = (dt_s * (1.0 / RESIDUAL_TC_S)).min(1.0) * weight;
         self.var_z += (resid_z * resid_z - self.var_z) * beta;
@@ -800,6 +813,7 @@ mod tests {
             method: PositionMethod::Tracking,
             object_depth_m: 0.15,
             object_depth_std_m: 0.1,
+            inertia_lever_per_v2: 0.0,
             slide_rw_m2_s: 1e-6,
             yaw_inertia_std_kg_m2: 0.0,
             torque_ratio_std: 0.0,

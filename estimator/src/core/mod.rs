@@ -35,6 +35,9 @@ use self::unwrap::{StepKind, Unwrapper};
 
 pub use cpe_protocol::config::PipelineKind;
 
+/// Standard gravity, m/s².
+const GRAVITY_M_S2: f64 = 9.80665;
+
 /// What one [`Estimator::step`] returns.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Output {
@@ -154,6 +157,9 @@ impl Estimator {
             },
             object_depth_m: e.object_depth_m,
             object_depth_std_m: e.object_depth_std_m,
+            inertia_lever_per_v2: e
+                .object_floor_mu
+                .map_or(0.0, |mu| 1.0 / (mu * GRAVITY_M_S2)),
             slide_rw_m2_s: e.contact_slide_rw_m2_s,
             yaw_inertia_std_kg_m2: e.yaw_inertia_std_kg_m2,
             torque_ratio_std: e.torque_ratio_std,
