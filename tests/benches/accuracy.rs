@@ -11,6 +11,11 @@
 //! definitions are on `cpe_sim::score::Score`), the targets of the default pipeline, and ends
 //! with one JSON line holding the same figures and a pass/fail per target.
 //!
+//! `CPE_BENCH_KNOWN_BOX=MU` scores what a lab gets that knows its boxes: every run's config is
+//! told the scenario's true box depth (`object_depth_m`, σ 10 mm) and `object_floor_mu` = MU
+//! (a guess; the boxes' own μ is 0.3–0.4). A scenario whose boxes differ in depth keeps the
+//! prior (stderr says so).
+//!
 //! Every scenario whose robot has a calibration run (`ScenarioEntry::calibration`) is scored a
 //! second time through the default pipeline with the config that `cpe-estimator calibrate` finds
 //! on that robot's calibration run (same seed): the `cal_*` columns, `calibrated` in the JSON,
@@ -20,6 +25,7 @@ use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
 use cpe_sim::scenario::{ScenarioKind, ScenarioSet, HELD_OUT_SEEDS, REGISTRY};
 use cpe_sim::score::{score_runs, Row, Score};
+use cpe_sim::Simulator;
 use cpe_tests::offline::{calibrated_config, run_pipelines};
 use serde_json::json;
 use std::collections::HashMap;
@@ -65,6 +71,20 @@ fn main() -> anyhow::Result<()> {
             _ => vec![1],
         })
     };
+    let known_box_mu: Option<f64> = match std::env::var("CPE_BENCH_KNOWN_BOX") {
+        Ok(v) => Some(
+            v.trim()
+                .parse()
+                .ok()
+                .filter(|mu: &f64| *mu > 0.0 && mu.is_finite())
+                .ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "CPE_BENCH_KNOWN_BOX: a floor friction coefficient > 0, not {v:?}"
+                    )
+                })?,
+        ),
+        Err(_) => None,
+    };
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     if let Some(o) = only.as_deref() {
         if !REGISTRY
@@ -94,7 +114,28 @@ fn main() -> anyhow::Result<()> {
         let mut per: Vec<Vec<Vec<Row>>> = vec![Vec::new(); PipelineKind::ALL.len()];
         let mut cal_rows: Vec<Vec<Row>> = Vec::new();
         for seed in seeds_for(e.set) {
-            let runs = run_pipelines(e.name, seed, &PipelineKind::ALL, |_| {})?;
+            // The known box, if asked for: the scenario's one box depth and the μ guess.
+            let mut known: Option<(f64, f64)> = None;
+            if let Some(mu) = known_box_mu {
+                let sim = Simulator::new(e.name, seed)?;
+                let depths: Vec<f64> = sim.scenario().objects.iter().map(|o| o.depth_m).collect();
+                match depths.first() {
+                    Some(&a) if depths.iter().all(|&d| d == a) => known = Some((a, mu)),
+                    Some(_) => eprintln!(
+                        "accuracy: {}: its boxes differ in depth ({depths:?}); the prior is kept",
+                        e.name
+                    ),
+                    None => {}
+                }
+            }
+            let tell = |c: &mut RobotConfig| {
+                if let Some((a, mu)) = known {
+                    c.estimator.object_depth_m = a;
+                    c.estimator.object_depth_std_m = 0.01;
+                    c.estimator.object_floor_mu = Some(mu);
+                }
+            };
+            let runs = run_pipelines(e.name, seed, &PipelineKind::ALL, tell)?;
             for (i, run) in runs.into_iter().enumerate() {
                 per[i].push(run.rows);
             }
@@ -109,8 +150,10 @@ fn main() -> anyhow::Result<()> {
                         c
                     }
                 };
-                let mut c =
-                    run_pipelines(e.name, seed, &[PipelineKind::DEFAULT], |c| *c = cfg.clone())?;
+                let mut c = run_pipelines(e.name, seed, &[PipelineKind::DEFAULT], |c| {
+                    *c = cfg.clone();
+                    tell(c);
+                })?;
                 cal_rows.push(c.remove(0).rows);
             }
         }
@@ -261,7 +304,10 @@ fn main() -> anyhow::Result<()> {
     });
     println!();
     println!(
-        "default pipeline: {def}; set {set}; {:.1} s; pooled: median {} mm, p95 {} mm, ±1σ {} %, ±2σ {} %",
+        "default pipeline: {def}; set {set}{}; {:.1} s; pooled: median {} mm, p95 {} mm, ±1σ {} %, ±2σ {} %",
+        known_box_mu.map_or(String::new(), |mu| format!(
+            "; boxes known (their depth, object_floor_mu {mu})"
+        )),
         started.elapsed().as_secs_f64(),
         fmt_opt(pooled.median_mm, 1.0, 1, "-"),
         fmt_opt(pooled.p95_mm, 1.0, 1, "-"),
@@ -308,7 +354,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     println!(
         "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "results": table, "targets": targets,
+        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "results": table, "targets": targets,
             "pooled": {"within_1std": c1, "within_2std": c2, "median_mm": pooled.median_mm, "p95_mm": pooled.p95_mm},
             "calibrated_pooled": {"runs": cal_pooled_rows.len(), "within_1std": cal_pooled.within_1std, "within_2std": cal_pooled.within_2std, "median_mm": cal_pooled.median_mm, "p95_mm": cal_pooled.p95_mm}})
     );
