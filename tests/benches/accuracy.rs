@@ -23,9 +23,8 @@
 
 use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
-use cpe_sim::scenario::{ScenarioKind, ScenarioSet, HELD_OUT_SEEDS, REGISTRY};
+use cpe_sim::scenario::{Scenario, ScenarioKind, ScenarioSet, HELD_OUT_SEEDS, REGISTRY};
 use cpe_sim::score::{score_runs, Row, Score};
-use cpe_sim::Simulator;
 use cpe_tests::offline::{calibrated_config, run_pipelines};
 use serde_json::json;
 use std::collections::HashMap;
@@ -113,28 +112,29 @@ fn main() -> anyhow::Result<()> {
         }
         let mut per: Vec<Vec<Vec<Row>>> = vec![Vec::new(); PipelineKind::ALL.len()];
         let mut cal_rows: Vec<Vec<Row>> = Vec::new();
-        for seed in seeds_for(e.set) {
-            // The known box, if asked for: the scenario's one box depth and the μ guess.
-            let mut known: Option<(f64, f64)> = None;
-            if let Some(mu) = known_box_mu {
-                let sim = Simulator::new(e.name, seed)?;
-                let depths: Vec<f64> = sim.scenario().objects.iter().map(|o| o.depth_m).collect();
-                match depths.first() {
-                    Some(&a) if depths.iter().all(|&d| d == a) => known = Some((a, mu)),
-                    Some(_) => eprintln!(
-                        "accuracy: {}: its boxes differ in depth ({depths:?}); the prior is kept",
-                        e.name
-                    ),
-                    None => {}
-                }
+        // The known box, if asked for: the scenario's one box depth (its build has no seed).
+        let mut known_depth_m: Option<f64> = None;
+        if known_box_mu.is_some() {
+            let scenario = Scenario::by_name(e.name)
+                .ok_or_else(|| anyhow::anyhow!("{} is not registered", e.name))?;
+            let depths: Vec<f64> = scenario.objects.iter().map(|o| o.depth_m).collect();
+            match depths.first() {
+                Some(&a) if depths.iter().all(|&d| d == a) => known_depth_m = Some(a),
+                Some(_) => eprintln!(
+                    "accuracy: {}: its boxes differ in depth ({depths:?}); the prior is kept",
+                    e.name
+                ),
+                None => {}
             }
-            let tell = |c: &mut RobotConfig| {
-                if let Some((a, mu)) = known {
-                    c.estimator.object_depth_m = a;
-                    c.estimator.object_depth_std_m = 0.01;
-                    c.estimator.object_floor_mu = Some(mu);
-                }
-            };
+        }
+        let tell = |c: &mut RobotConfig| {
+            if let Some(a) = known_depth_m {
+                c.estimator.object_depth_m = a;
+                c.estimator.object_depth_std_m = 0.01;
+                c.estimator.object_floor_mu = known_box_mu;
+            }
+        };
+        for seed in seeds_for(e.set) {
             let runs = run_pipelines(e.name, seed, &PipelineKind::ALL, tell)?;
             for (i, run) in runs.into_iter().enumerate() {
                 per[i].push(run.rows);
