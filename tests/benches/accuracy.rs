@@ -13,8 +13,9 @@
 //!
 //! `CPE_BENCH_KNOWN_BOX=MU` scores what a lab gets that knows its boxes: every run's config is
 //! told the scenario's true box depth (`object_depth_m`, σ 10 mm) and `object_floor_mu` = MU
-//! (a guess; the boxes' own μ is 0.3–0.4). A scenario whose boxes differ in depth keeps the
-//! prior (stderr says so).
+//! (a guess; the boxes' own μ is 0.3–0.4). `CPE_BENCH_KNOWN_BOX_STD_M` sets the depth's σ
+//! instead (e.g. 0.1: the true depth as the prior's mean, with the default spread). A scenario
+//! whose boxes differ in depth keeps the prior (stderr says so).
 //!
 //! Every scenario whose robot has a calibration run (`ScenarioEntry::calibration`) is scored a
 //! second time through the default pipeline with the config that `cpe-estimator calibrate` finds
@@ -84,6 +85,17 @@ fn main() -> anyhow::Result<()> {
         ),
         Err(_) => None,
     };
+    let known_box_std_m: f64 = match std::env::var("CPE_BENCH_KNOWN_BOX_STD_M") {
+        Ok(v) => v
+            .trim()
+            .parse()
+            .ok()
+            .filter(|s: &f64| *s > 0.0 && s.is_finite())
+            .ok_or_else(|| {
+                anyhow::anyhow!("CPE_BENCH_KNOWN_BOX_STD_M: a depth σ > 0 in m, not {v:?}")
+            })?,
+        Err(_) => 0.01,
+    };
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     if let Some(o) = only.as_deref() {
         if !REGISTRY
@@ -130,7 +142,7 @@ fn main() -> anyhow::Result<()> {
         let tell = |c: &mut RobotConfig| {
             if let Some(a) = known_depth_m {
                 c.estimator.object_depth_m = a;
-                c.estimator.object_depth_std_m = 0.01;
+                c.estimator.object_depth_std_m = known_box_std_m;
                 c.estimator.object_floor_mu = known_box_mu;
             }
         };
@@ -306,7 +318,7 @@ fn main() -> anyhow::Result<()> {
     println!(
         "default pipeline: {def}; set {set}{}; {:.1} s; pooled: median {} mm, p95 {} mm, ±1σ {} %, ±2σ {} %",
         known_box_mu.map_or(String::new(), |mu| format!(
-            "; boxes known (their depth, object_floor_mu {mu})"
+            "; boxes known (their depth ± {known_box_std_m} m, object_floor_mu {mu})"
         )),
         started.elapsed().as_secs_f64(),
         fmt_opt(pooled.median_mm, 1.0, 1, "-"),
@@ -354,7 +366,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     println!(
         "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "results": table, "targets": targets,
+        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "known_box_std_m": known_box_mu.map(|_| known_box_std_m), "results": table, "targets": targets,
             "pooled": {"within_1std": c1, "within_2std": c2, "median_mm": pooled.median_mm, "p95_mm": pooled.p95_mm},
             "calibrated_pooled": {"runs": cal_pooled_rows.len(), "within_1std": cal_pooled.within_1std, "within_2std": cal_pooled.within_2std, "median_mm": cal_pooled.median_mm, "p95_mm": cal_pooled.p95_mm}})
     );
