@@ -727,6 +727,19 @@ pub const REGISTRY: &[ScenarioEntry] = &[
         build: |n| arc(n, 0.3, -2.5, boxed(0.25, 5.0, 3.0, 0.4, 0.3, 0.3)).with_robot(Robot::worn()),
     },
     ScenarioEntry {
+        name: "arc_1m8_box28",
+        about: "a deep 4.5 kg box (half-depth 0.28 m, 0.3 m wide, mu 0.35) met left of centre on a right arc of radius 1.8 m at 0.14 m, worn robot, a lossy link",
+        set: Tuning,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            arc(n, 0.22, -1.8, boxed(0.14, 5.0, 4.5, 0.35, 0.28, 0.3))
+                .with_robot(Robot::worn())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
         name: "s_curve",
         about: "push through a left then right R 1.5 m S-curve at 0.20 m, box half-depth 0.1 m, worn robot",
         set: Tuning,

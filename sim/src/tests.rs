@@ -212,6 +212,7 @@ fn a_box_with_depth_on_an_arc_pushes_sideways_as_physics_predicts() {
         "arc_1m2_box10",
         "arc_2m_box30",
         "arc_2m5_box30",
+        "arc_1m8_box28",
     ] {
         let mut sim = Simulator::new(name, SEED).expect("scenario");
         let d = sim.scenario().truth.bumper_offset_m;
@@ -739,6 +740,16 @@ const FIGURES: &[FigureRow] = &[
         -1.3828,
         -1.1401,
         &[(0.17081, 11.483)],
+    ),
+    (
+        "arc_1m8_box28",
+        15957,
+        36,
+        7,
+        2.0219,
+        -0.9959,
+        -1.1611,
+        &[(0.04863, 14.988)],
     ),
     (
         "s_curve",
