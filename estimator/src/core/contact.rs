@@ -19,7 +19,8 @@
 //!   ω·(d + a); so f_y/F ≈ −ω·(d + a)/(v − ω·y_c) and the torques' moment reads the position
 //!   x_c − d·f_y/F. On a constant arc only x_c + k·a is measured (k = ω·d/(v − ω·y_c)): the depth
 //!   comes from its prior (`object_depth_m` ± `object_depth_std_m`) and is learnt where the
-//!   curvature changes, and its spread is carried into `std_m`.
+//!   curvature changes (not in the impact's first half second, `DEPTH_LEARN_SETTLE_S`), and
+//!   its spread is carried into `std_m`.
 //! * **The box on a curve.** The bumper turns the box by that lateral force, a lever a behind its
 //!   centre, and holds its floor friction torque F̂·ρ²·λ (λ = ω/(v − ω·y_c)): so the contact
 //!   itself sits λ·T(a) = λ·(a·(d + a) + ρ²) from the box's centre line and moves when λ changes.
@@ -402,7 +403,9 @@ impl ContactEstimator {
                     0.0
                 };
                 let reseat = CURVE_RESEAT_M * kappa_rate;
-                let learn_depth = kappa_rate.abs() > CURVE_LEARN_RATE_PER_M_S;
+                // Not in the impact's transient either (`DEPTH_LEARN_SETTLE_S`).
+                let learn_depth = kappa_rate.abs() > CURVE_LEARN_RATE_PER_M_S
+                    && self.since_entry_s >= p.onset_holdoff_s + DEPTH_LEARN_SETTLE_S;
                 let reseat_q_m2 = reseat * reseat * CURVE_RESEAT_CORR_S * dt_s;
                 if let Some(f) = self.track.update(
                     p,
@@ -508,6 +511,8 @@ struct Tracker {
     /// λ smoothed again (`JACOBIAN_LAMBDA_TC_S`) for the measurement's Jacobian, 1/m (NaN before
     /// the first).
     lambda_h: f64,
+    /// The estimate at which the last sample's λ was formed, m.
+    x_lambda_m: f64,
     started: bool,
 }
 
@@ -544,6 +549,17 @@ const JACOBIAN_LAMBDA_TC_S: f64 = 0.1;
 /// The shift of the centre of pressure teaches the depth only while the path's curvature changes
 /// faster than this, 1/m per s (a deliberate turn-in; not the speed's jitter).
 const CURVE_LEARN_RATE_PER_M_S: f64 = 0.2;
+/// The depth learns from curvature changes only this long after the onset hold-off, s. An
+/// off-centre impact yaws the robot and its controller turns it back over about half a second:
+/// the curvature changes then, but the box is being struck, not carried round a curve, and the
+/// quasi-static centre-of-pressure model does not hold. Learnt from that, a deep box's depth
+/// moved the wrong way and its σ fell from 0.1 to 0.08 m on a constant arc, where nothing can
+/// teach it (arc_1m8_box28: ±2σ 31 % → 92 %). Tuned on the tuning set, kalman, pooled median /
+/// p95 mm, seeds 1, 2 (with the λ fix above): 0 → 1.89 / 18.01, 0.3 → 1.95 / 18.86,
+/// 0.5 → 1.90 / 18.53, 1.0 → 1.81 / 18.54 (but s_curve_2m_box20 3.7 → 6.5 mm); seeds 3, 4:
+/// 0 → 1.85 / 18.10, 0.5 → 1.81 / 18.59. field_left_arc_tuning 16.6 → 13.2 mm (±1σ 18 → 57 %),
+/// field_arc_tuning 3.3 → 4.1 (seeds 3, 4: 3.6 → 2.8), arc_1m8_box28 18.0 → 19.3 mm.
+const DEPTH_LEARN_SETTLE_S: f64 = 0.5;
 /// Below this forward speed the curve factor is held, m/s.
 const CURVE_MIN_SPEED_M_S: f64 = 0.05;
 /// Curvatures below this are straight, 1/m (a radius of 20 m).
@@ -601,6 +617,7 @@ impl Tracker {
             depth_max_m: 0.0,
             lambda_prev: f64::NAN,
             lambda_h: f64::NAN,
+            x_lambda_m: 0.0,
             started: false,
         };
         t.start(p, 0.0);
@@ -626,6 +643,7 @@ impl Tracker {
             p.object_depth_m + (DEPTH_BOUND_SIGMAS * p.object_depth_std_m).max(DEPTH_BOUND_MIN_M);
         self.lambda_prev = f64::NAN;
         self.lambda_h = f64::NAN;
+        self.x_lambda_m = self.x;
         self.started = true;
     }
 
@@ -661,7 +679,16 @@ impl Tracker {
             return None;
         }
         // λ is NaN until this contact has measured one: no curve yet, and no change of it.
-        let d_lambda = lambda - self.lambda_prev;
+        // λ = ω/(v − ω·y_c) is formed at the last estimate's lateral offset y_c = W/2 − x, so it
+        // also moves when the estimate does (∂λ/∂y_c = λ²). That part is not the path's: the
+        // box's centre of pressure moves with the true offset, which is still. It is taken out,
+        // else the estimate converging after an onset on an arc moved itself and taught the
+        // depth (slide_1m 2.4 → 2.0 mm, seeds 1, 2; ESTIMATOR.md, "The depth on a constant arc").
+        let mut d_lambda = lambda - self.lambda_prev;
+        if d_lambda != 0.0 && d_lambda.is_finite() {
+            d_lambda += lambda * lambda * (self.x - self.x_lambda_m);
+        }
+        self.x_lambda_m = self.x;
         self.lambda_prev = lambda;
         let lambda = if lambda.is_nan() { 0.0 } else { lambda };
         // The moment arm per unit depth k = λ·d predicts the measurement. Its Jacobian takes λ
