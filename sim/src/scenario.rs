@@ -740,6 +740,19 @@ pub const REGISTRY: &[ScenarioEntry] = &[
         },
     },
     ScenarioEntry {
+        name: "arc_1m4_box10",
+        about: "a 3.5 kg box (half-depth 0.1 m, 0.22 m wide) on a left arc of radius 1.4 m at 0.22 m, 0.22 m/s, worn robot, a lossy link",
+        set: Tuning,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| {
+            arc(n, 0.22, 1.4, boxed(0.22, 5.0, 3.5, 0.4, 0.1, 0.22))
+                .with_robot(Robot::worn())
+                .lossy()
+        },
+    },
+    ScenarioEntry {
         name: "s_curve",
         about: "push through a left then right R 1.5 m S-curve at 0.20 m, box half-depth 0.1 m, worn robot",
         set: Tuning,

@@ -213,6 +213,7 @@ fn a_box_with_depth_on_an_arc_pushes_sideways_as_physics_predicts() {
         "arc_2m_box30",
         "arc_2m5_box30",
         "arc_1m8_box28",
+        "arc_1m4_box10",
     ] {
         let mut sim = Simulator::new(name, SEED).expect("scenario");
         let d = sim.scenario().truth.bumper_offset_m;
@@ -750,6 +751,16 @@ const FIGURES: &[FigureRow] = &[
         -0.9959,
         -1.1611,
         &[(0.04863, 14.988)],
+    ),
+    (
+        "arc_1m4_box10",
+        15957,
+        36,
+        7,
+        1.7819,
+        1.2119,
+        1.4929,
+        &[(0.24836, 13.393)],
     ),
     (
         "s_curve",
