@@ -524,11 +524,12 @@ fn a_contact_that_moves_at_a_curvature_change_is_followed_and_teaches_the_depth(
 fn on_a_constant_arc_the_impact_teaches_no_depth() {
     // arc_1m8_box28 (tuning set): a deep box (half-depth 0.28 m) met left of centre on a constant
     // 1.8 m arc. The off-centre impact yaws the robot and its controller turns it back, so the
-    // curvature changes for about half a second; but the box is being struck then, not carried
-    // round a curve. On a constant arc nothing else can teach the depth, so its σ must stay at
-    // the prior's, and std_m must cover the bias that the prior leaves (d·Δa·κ ≈ 0.2·0.13/1.8 =
-    // 14 mm). Learnt from the impact (before `DEPTH_LEARN_SETTLE_S`), the depth's σ fell to
-    // 0.08 m and only 31 % of the errors were within ±2 std_m.
+    // curvature changes for about half a second; but the box is being struck and turned onto
+    // the bumper then, not carried round a curve, and its centre of pressure follows only part
+    // of the modelled move (`COP_SETTLE_S`). On a constant arc nothing else can teach the depth,
+    // so its σ must stay near the prior's, and std_m must cover the bias that the prior leaves
+    // (d·Δa·κ ≈ 0.2·0.13/1.8 = 14 mm). With the full move modelled from the first sample, the
+    // depth's σ fell to 0.080 m and only 29 % of the errors were within ±2 std_m.
     let run = run_scenario("arc_1m8_box28", 1, PipelineKind::DEFAULT).expect("run");
     let prior = cpe_protocol::config::EstimatorConfig::default().object_depth_std_m;
     let mut depth_std: Vec<f64> = contact_rows(&run, 1.0)
@@ -542,7 +543,7 @@ fn on_a_constant_arc_the_impact_teaches_no_depth() {
         s.median_mm, s.within_1std, s.within_2std
     );
     assert!(
-        depth_std > 0.95 * prior,
+        depth_std > 0.9 * prior,
         "the depth's σ fell to {depth_std} m on a constant arc (prior {prior} m)"
     );
     let within_2std = s.within_2std.expect("scored");

@@ -19,8 +19,8 @@
 //!   ω·(d + a); so f_y/F ≈ −ω·(d + a)/(v − ω·y_c) and the torques' moment reads the position
 //!   x_c − d·f_y/F. On a constant arc only x_c + k·a is measured (k = ω·d/(v − ω·y_c)): the depth
 //!   comes from its prior (`object_depth_m` ± `object_depth_std_m`) and is learnt where the
-//!   curvature changes (not in the impact's first half second, `DEPTH_LEARN_SETTLE_S`), and
-//!   its spread is carried into `std_m`.
+//!   curvature changes (at half weight in the impact's first half second, `COP_SETTLE_S`),
+//!   and its spread is carried into `std_m`.
 //! * **The box on a curve.** The bumper turns the box by that lateral force, a lever a behind its
 //!   centre, and holds its floor friction torque F̂·ρ²·λ (λ = ω/(v − ω·y_c)): so the contact
 //!   itself sits λ·T(a) = λ·(a·(d + a) + ρ²) from the box's centre line and moves when λ changes.
@@ -403,9 +403,14 @@ impl ContactEstimator {
                     0.0
                 };
                 let reseat = CURVE_RESEAT_M * kappa_rate;
-                // Not in the impact's transient either (`DEPTH_LEARN_SETTLE_S`).
-                let learn_depth = kappa_rate.abs() > CURVE_LEARN_RATE_PER_M_S
-                    && self.since_entry_s >= p.onset_holdoff_s + DEPTH_LEARN_SETTLE_S;
+                let learn_depth = kappa_rate.abs() > CURVE_LEARN_RATE_PER_M_S;
+                // While the box settles after the impact, its centre of pressure follows a
+                // change of the curve factor only partly (`COP_SETTLE_S`).
+                let cop_fraction = if self.since_entry_s < p.onset_holdoff_s + COP_SETTLE_S {
+                    COP_SETTLE_FRACTION
+                } else {
+                    1.0
+                };
                 let reseat_q_m2 = reseat * reseat * CURVE_RESEAT_CORR_S * dt_s;
                 if let Some(f) = self.track.update(
                     p,
@@ -414,6 +419,7 @@ impl ContactEstimator {
                     w_m * tau[R],
                     sum_nm,
                     track_lambda,
+                    cop_fraction,
                     learn_depth,
                     onset,
                     model_var,
@@ -549,17 +555,23 @@ const JACOBIAN_LAMBDA_TC_S: f64 = 0.1;
 /// The shift of the centre of pressure teaches the depth only while the path's curvature changes
 /// faster than this, 1/m per s (a deliberate turn-in; not the speed's jitter).
 const CURVE_LEARN_RATE_PER_M_S: f64 = 0.2;
-/// The depth learns from curvature changes only this long after the onset hold-off, s. An
-/// off-centre impact yaws the robot and its controller turns it back over about half a second:
-/// the curvature changes then, but the box is being struck, not carried round a curve, and the
-/// quasi-static centre-of-pressure model does not hold. Learnt from that, a deep box's depth
-/// moved the wrong way and its σ fell from 0.1 to 0.08 m on a constant arc, where nothing can
-/// teach it (arc_1m8_box28: ±2σ 31 % → 92 %). Tuned on the tuning set, kalman, pooled median /
-/// p95 mm, seeds 1, 2 (with the λ fix above): 0 → 1.89 / 18.01, 0.3 → 1.95 / 18.86,
-/// 0.5 → 1.90 / 18.53, 1.0 → 1.81 / 18.54 (but s_curve_2m_box20 3.7 → 6.5 mm); seeds 3, 4:
-/// 0 → 1.85 / 18.10, 0.5 → 1.81 / 18.59. field_left_arc_tuning 16.6 → 13.2 mm (±1σ 18 → 57 %),
-/// field_arc_tuning 3.3 → 4.1 (seeds 3, 4: 3.6 → 2.8), arc_1m8_box28 18.0 → 19.3 mm.
-const DEPTH_LEARN_SETTLE_S: f64 = 0.5;
+/// How long after the onset hold-off a box is still settling on the bumper, s. An off-centre
+/// impact yaws the robot and its controller turns it back over about half a second: the curve
+/// factor changes then, but the box is being struck and turned onto the bumper, not carried
+/// round a curve, and its centre of pressure follows the change only partly
+/// (`COP_SETTLE_FRACTION`; the box's yaw inertia, which the quasi-static model leaves out).
+/// With the full shift, a deep box's estimate was pushed the wrong way and its depth learnt
+/// from it, σ 0.10 → 0.08 m on a constant arc, where nothing can teach it (arc_1m8_box28: ±2σ
+/// 31 %); with none (no shift and no learning in the window), a shallow box lost the depth it
+/// had learnt there (arc_1m4_box10 0.8 → 3.2 mm). Tuned on the tuning set, kalman, with the λ
+/// fix (see `Tracker::update`), pooled median / p95 mm, seeds 1, 2 (seeds 3, 4), window 0.5 s:
+/// fraction 1 (no window) 1.80 / 17.95 (1.77 / 18.03), 0.7 → 1.79 / 17.59 (1.72 / 17.70, but
+/// arc_1m8_box28 ±2σ 89 / 88 %), 0.5 → 1.90 / 17.50 (1.81 / 17.61), 0.3 → 1.98 / 17.56
+/// (1.88 / 17.67), 0 → 2.09 / 18.07; at 0.5 the window 0.3 s → 1.89 / 17.65 (arc_1m8_box28
+/// ±2σ 92 %), 1 s → 1.94 / 17.49 (s_curve 2.3 → 2.9 mm).
+const COP_SETTLE_S: f64 = 0.5;
+/// See `COP_SETTLE_S`.
+const COP_SETTLE_FRACTION: f64 = 0.5;
 /// Below this forward speed the curve factor is held, m/s.
 const CURVE_MIN_SPEED_M_S: f64 = 0.05;
 /// Curvatures below this are straight, 1/m (a radius of 20 m).
@@ -653,7 +665,8 @@ impl Tracker {
 
     /// One sample: Δt and 1/Δt, `y` = W·τ_R, `s` = S, the curve factor λ (0 where the path is
     /// straight, NaN while the contact has not measured one; the moment arm per unit depth is
-    /// k = λ·d), whether the depth learns from the move of the centre of pressure, whether it is
+    /// k = λ·d), the fraction of the centre of pressure's modelled move that happens (1 once
+    /// the box has settled), whether the depth learns from that move, whether it is
     /// in the onset hold-off (then it weighs `ONSET_WEIGHT`), the variance of y's model error
     /// (N·m·m)², already scaled for its correlation, whether the robot moves at a steady speed
     /// (slides are looked for only then), the position's extra process noise for this sample
@@ -668,6 +681,7 @@ impl Tracker {
         y: f64,
         s: f64,
         lambda: f64,
+        cop_fraction: f64,
         learn_depth: bool,
         onset: bool,
         model_var: f64,
@@ -708,8 +722,10 @@ impl Tracker {
         // Predict. Where the curve factor changes, the centre of pressure moves with it by
         // Δλ·T(a): x ← x + Δλ·T(a), with the Jacobian [[1, Δλ·T'(a)], [0, 1]]. This couples the
         // position to the depth, which is how the depth is learnt where the curvature changes.
+        // While the box settles after the impact it moves by `cop_fraction` of that.
         if d_lambda != 0.0 && d_lambda.is_finite() {
             let (t, dt_da) = cop_shift(p.bumper_offset_m, self.a);
+            let d_lambda = d_lambda * cop_fraction;
             self.x += d_lambda * t;
             if learn_depth {
                 let g = d_lambda * dt_da;
