@@ -697,7 +697,7 @@ impl Tracker {
         // also moves when the estimate does (∂λ/∂y_c = λ²). That part is not the path's: the
         // box's centre of pressure moves with the true offset, which is still. It is taken out,
         // else the estimate converging after an onset on an arc moved itself and taught the
-        // depth (slide_1m 2.4 → 2.0 mm, seeds 1, 2; ESTIMATOR.md, "The depth on a constant arc").
+        // depth (slide_1m 2.4 → 2.0 mm, seeds 1, 2; ESTIMATOR.md, "No depth from the impact").
         let mut d_lambda = lambda - self.lambda_prev;
         if d_lambda != 0.0 && d_lambda.is_finite() {
             d_lambda += lambda * lambda * (self.x - self.x_lambda_m);
