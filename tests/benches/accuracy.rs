@@ -71,31 +71,9 @@ fn main() -> anyhow::Result<()> {
             _ => vec![1],
         })
     };
-    let known_box_mu: Option<f64> = match std::env::var("CPE_BENCH_KNOWN_BOX") {
-        Ok(v) => Some(
-            v.trim()
-                .parse()
-                .ok()
-                .filter(|mu: &f64| *mu > 0.0 && mu.is_finite())
-                .ok_or_else(|| {
-                    anyhow::anyhow!(
-                        "CPE_BENCH_KNOWN_BOX: a floor friction coefficient > 0, not {v:?}"
-                    )
-                })?,
-        ),
-        Err(_) => None,
-    };
-    let known_box_std_m: f64 = match std::env::var("CPE_BENCH_KNOWN_BOX_STD_M") {
-        Ok(v) => v
-            .trim()
-            .parse()
-            .ok()
-            .filter(|s: &f64| *s > 0.0 && s.is_finite())
-            .ok_or_else(|| {
-                anyhow::anyhow!("CPE_BENCH_KNOWN_BOX_STD_M: a depth σ > 0 in m, not {v:?}")
-            })?,
-        Err(_) => 0.01,
-    };
+    let known_box_mu = positive_env("CPE_BENCH_KNOWN_BOX", "a floor friction coefficient > 0")?;
+    let known_box_std_m =
+        positive_env("CPE_BENCH_KNOWN_BOX_STD_M", "a depth σ > 0 in m")?.unwrap_or(0.01);
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     if let Some(o) = only.as_deref() {
         if !REGISTRY
@@ -371,4 +349,19 @@ fn main() -> anyhow::Result<()> {
             "calibrated_pooled": {"runs": cal_pooled_rows.len(), "within_1std": cal_pooled.within_1std, "within_2std": cal_pooled.within_2std, "median_mm": cal_pooled.median_mm, "p95_mm": cal_pooled.p95_mm}})
     );
     Ok(())
+}
+
+/// The environment variable `name` as a finite number > 0 (`None` if unset); `what` names it in
+/// the error.
+fn positive_env(name: &str, what: &str) -> anyhow::Result<Option<f64>> {
+    match std::env::var(name) {
+        Ok(v) => v
+            .trim()
+            .parse()
+            .ok()
+            .filter(|x: &f64| *x > 0.0 && x.is_finite())
+            .map(Some)
+            .ok_or_else(|| anyhow::anyhow!("{name}: {what}, not {v:?}")),
+        Err(_) => Ok(None),
+    }
 }

@@ -693,17 +693,11 @@ impl Tracker {
             return None;
         }
         // λ is NaN until this contact has measured one: no curve yet, and no change of it.
-        // λ = ω/(v − ω·y_c) is formed at the last estimate's lateral offset y_c = W/2 − x, so it
-        // also moves when the estimate does (∂λ/∂y_c = λ²). That part is not the path's: the
-        // box's centre of pressure moves with the true offset, which is still. It is taken out,
-        // else the estimate converging after an onset on an arc moved itself and taught the
-        // depth (slide_1m 2.4 → 2.0 mm, seeds 1, 2; ESTIMATOR.md, "No depth from the impact").
-        let mut d_lambda = lambda - self.lambda_prev;
-        if d_lambda != 0.0 && d_lambda.is_finite() {
-            d_lambda += lambda * lambda * (self.x - self.x_lambda_m);
-        }
-        self.x_lambda_m = self.x;
+        let d_lambda = lambda - self.lambda_prev;
         self.lambda_prev = lambda;
+        // How far the estimate moved since the last λ was formed (see the prediction below).
+        let x_moved = self.x - self.x_lambda_m;
+        self.x_lambda_m = self.x;
         let lambda = if lambda.is_nan() { 0.0 } else { lambda };
         // The moment arm per unit depth k = λ·d predicts the measurement. Its Jacobian takes λ
         // smoothed once more, k_h = λ_h·d with the slope dk/dx_c = −k_h·λ_h (see the caller): on
@@ -723,9 +717,14 @@ impl Tracker {
         // Δλ·T(a): x ← x + Δλ·T(a), with the Jacobian [[1, Δλ·T'(a)], [0, 1]]. This couples the
         // position to the depth, which is how the depth is learnt where the curvature changes.
         // While the box settles after the impact it moves by `cop_fraction` of that.
+        // λ = ω/(v − ω·y_c) is formed at the last estimate's lateral offset y_c = W/2 − x, so it
+        // also moves when the estimate does (∂λ/∂y_c = λ²). That part is not the path's: the
+        // box's centre of pressure moves with the true offset, which is still. It is taken out,
+        // else the estimate converging after an onset on an arc moved itself and taught the
+        // depth (slide_1m 2.4 → 2.0 mm, seeds 1, 2; ESTIMATOR.md, "No depth from the impact").
         if d_lambda != 0.0 && d_lambda.is_finite() {
             let (t, dt_da) = cop_shift(p.bumper_offset_m, self.a);
-            let d_lambda = d_lambda * cop_fraction;
+            let d_lambda = (d_lambda + lambda * lambda * x_moved) * cop_fraction;
             self.x += d_lambda * t;
             if learn_depth {
                 let g = d_lambda * dt_da;
