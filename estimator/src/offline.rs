@@ -165,11 +165,12 @@ fn read_frames(
             Err(e) => return Err(e).context("reading the input"),
         };
         bytes += n as u64;
-        dec.extend(&buf[..n]);
-        // Decoded in batches, then handed on: faster than frame by frame (see
+        // Decoded in batches straight from the read (`LineDecoder::next_frames_from`: no copy
+        // into the decoder), then handed on: faster than frame by frame (see
         // `LineDecoder::next_frames`), and the same frames in the same order.
+        let mut input = &buf[..n];
         loop {
-            let got = dec.next_frames(&mut frames, FRAME_BATCH);
+            let got = dec.next_frames_from(&mut input, &mut frames, FRAME_BATCH);
             for frame in frames.drain(..) {
                 match frame {
                     Frame::Sample(s) => on_item(Item::Sample(&s))?,

@@ -511,6 +511,16 @@ impl BadLineCounts {
     }
 }
 
+/// The frame of one complete line (without its `\n`).
+fn frame_of(line: &[u8]) -> Frame {
+    match parse_line(line) {
+        Ok(Line::Sample(s)) => Frame::Sample(s),
+        Ok(Line::Text(t)) => Frame::Text(t.to_owned()),
+        Ok(Line::Blank) => Frame::Blank,
+        Err(e) => Frame::Bad(e),
+    }
+}
+
 /// A batch size for [`LineDecoder::next_frames`] (a quarter of the samples of a 64 KiB read).
 pub const FRAME_BATCH: usize = 256;
 
@@ -577,6 +587,55 @@ impl LineDecoder {
         out.len() - before
     }
 
+    /// [`next_frames`](Self::next_frames) straight from the bytes just read, without copying
+    /// them into the decoder first: the same frames, counters and [`pending`](Self::pending)
+    /// bytes as [`extend`](Self::extend)`(input)` and then pulling, for any split of the stream.
+    ///
+    /// Appends up to `max` frames to `out` and advances `input` past the bytes it used. Only a
+    /// line that `input` leaves unfinished is copied (to be completed by the next read), and a
+    /// buffered partial line is completed from `input` first. Fewer than `max` frames means
+    /// `input` is used up; `max` of them means call again with what is left of it.
+    pub fn next_frames_from(
+        &mut self,
+        input: &mut &[u8],
+        out: &mut Vec<Frame>,
+        max: usize,
+    ) -> usize {
+        let before = out.len();
+        while out.len() - before < max {
+            if self.start < self.buf.len() || self.skipping {
+                // What an earlier read left: its complete lines first, then its partial line
+                // (or the over-long one being skipped) completed from `input`.
+                if let Some(frame) = self.next_frame() {
+                    out.push(frame);
+                    continue;
+                }
+                if input.is_empty() {
+                    break;
+                }
+                let take = memchr::memchr(b'\n', input).map_or(input.len(), |nl| nl + 1);
+                self.extend(&input[..take]);
+                *input = &input[take..];
+                continue;
+            }
+            match memchr::memchr(b'\n', input) {
+                Some(nl) => {
+                    let frame = frame_of(&input[..nl]);
+                    *input = &input[nl + 1..];
+                    self.stats.record(&frame);
+                    out.push(frame);
+                }
+                None if input.is_empty() => break,
+                // A line this read leaves unfinished: buffered (and cut if over-long) above.
+                None => {
+                    self.extend(input);
+                    *input = &[];
+                }
+            }
+        }
+        out.len() - before
+    }
+
     /// The next complete frame, or `None` if more bytes are needed.
     pub fn next_frame(&mut self) -> Option<Frame> {
         loop {
@@ -589,13 +648,7 @@ impl LineDecoder {
                         self.skipping = false;
                         continue;
                     }
-                    let line = &self.buf[line_start..line_start + nl];
-                    let frame = match parse_line(line) {
-                        Ok(Line::Sample(s)) => Frame::Sample(s),
-                        Ok(Line::Text(t)) => Frame::Text(t.to_owned()),
-                        Ok(Line::Blank) => Frame::Blank,
-                        Err(e) => Frame::Bad(e),
-                    };
+                    let frame = frame_of(&self.buf[line_start..line_start + nl]);
                     self.stats.record(&frame);
                     return Some(frame);
                 }
@@ -1061,6 +1114,49 @@ mod tests {
             // Nothing is left: a short batch means the decoder needs more bytes.
             prop_assert_eq!(d.next_frame(), None);
             prop_assert_eq!(got, decode_all(&stream));
+        }
+
+        #[test]
+        fn prop_decoding_from_the_read_equals_extend_then_pull(
+            lines in proptest::collection::vec(stream_line(), 0..300),
+            cuts in proptest::collection::vec(1usize..3000, 1..40),
+            maxes in proptest::collection::vec(1usize..50, 1..40),
+            via_extend in proptest::collection::vec(any::<bool>(), 1..40),
+        ) {
+            // Reads of any size, batches of any size, some reads handed over with extend() and
+            // left partly pulled: the frames, their counters and the bytes still pending are
+            // those of one pass with extend() and next_frame().
+            let stream = lines.concat();
+            let mut d = LineDecoder::new();
+            let mut got = Vec::new();
+            let (mut at, mut k) = (0, 0);
+            while at < stream.len() {
+                let end = (at + cuts[k % cuts.len()]).min(stream.len());
+                let max = maxes[k % maxes.len()];
+                if via_extend[k % via_extend.len()] {
+                    d.extend(&stream[at..end]);
+                    got.extend(d.next_frame());
+                } else {
+                    let mut input = &stream[at..end];
+                    loop {
+                        let n = d.next_frames_from(&mut input, &mut got, max);
+                        prop_assert!(n <= max);
+                        if n < max {
+                            break;
+                        }
+                    }
+                    prop_assert!(input.is_empty(), "a short batch leaves no input behind");
+                }
+                at = end;
+                k += 1;
+            }
+            got.extend(std::iter::from_fn(|| d.next_frame()));
+            let mut one = LineDecoder::new();
+            one.extend(&stream);
+            let want: Vec<Frame> = std::iter::from_fn(|| one.next_frame()).collect();
+            prop_assert_eq!(&got, &want);
+            prop_assert_eq!(d.stats, one.stats);
+            prop_assert_eq!(d.pending(), one.pending());
         }
 
         #[test]

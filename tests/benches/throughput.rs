@@ -3,10 +3,11 @@
 //! `cargo bench -p cpe-tests --bench throughput`. A capture is generated in memory before any
 //! timing (simulated scenarios re-encoded back to back with continuous counters, firmware text
 //! and all), then timed through: the parser alone (the baseline), and parser + `Estimator::step`
-//! for every pipeline, as `cpe-estimator offline` runs them (frames decoded in batches of
-//! `FRAME_BATCH`, each batch then stepped; the target is judged on this), and frame by frame
-//! (each frame stepped as soon as it is decoded, reported beside it: about 15 % slower, the two
-//! loops' code evicting each other). Each figure is the best of several passes. Where valgrind is installed,
+//! for every pipeline, as `cpe-estimator offline` runs them (frames decoded straight from each
+//! read in batches of `FRAME_BATCH`, each batch then stepped; the target is judged on this), and
+//! frame by frame as the bridge decodes (each read copied into the decoder with `extend`, each
+//! frame stepped as soon as it is decoded, reported beside it: about 15 % slower, the two loops'
+//! code evicting each other). The parser alone decodes as the judged loop does. Each figure is the best of several passes. Where valgrind is installed,
 //! the bench then runs itself under `valgrind --tool=callgrind` on a 100 k-sample capture and
 //! counts the instructions per sample of parse + estimate (collected inside
 //! `parse_and_estimate` only), a figure that does not depend on the machine's load. The final
@@ -105,30 +106,38 @@ fn best_rate(mut f: impl FnMut() -> u64) -> (f64, u64) {
 #[inline(never)]
 fn parse_only(bytes: &[u8]) -> u64 {
     let mut dec = LineDecoder::new();
+    let mut frames = Vec::with_capacity(FRAME_BATCH);
     let mut n = 0u64;
     for chunk in bytes.chunks(CHUNK_BYTES) {
-        dec.extend(chunk);
-        while let Some(f) = dec.next_frame() {
-            if let Frame::Sample(s) = f {
-                black_box(&s);
-                n += 1;
+        let mut input = chunk;
+        loop {
+            let got = dec.next_frames_from(&mut input, &mut frames, FRAME_BATCH);
+            for f in frames.drain(..) {
+                if let Frame::Sample(s) = f {
+                    black_box(&s);
+                    n += 1;
+                }
+            }
+            if got < FRAME_BATCH {
+                break;
             }
         }
     }
     n
 }
 
-/// Parse + estimate as `cpe-estimator offline` runs them: each chunk decoded in batches of
-/// `FRAME_BATCH` frames, each batch then stepped through the estimator.
+/// Parse + estimate as `cpe-estimator offline` runs them: each chunk decoded straight from the
+/// read (`LineDecoder::next_frames_from`) in batches of `FRAME_BATCH` frames, each batch then
+/// stepped through the estimator.
 #[inline(never)]
 fn parse_and_estimate(bytes: &[u8], est: &mut Estimator) -> u64 {
     let mut dec = LineDecoder::new();
     let mut frames = Vec::with_capacity(FRAME_BATCH);
     let mut n = 0u64;
     for chunk in bytes.chunks(CHUNK_BYTES) {
-        dec.extend(chunk);
+        let mut input = chunk;
         loop {
-            let got = dec.next_frames(&mut frames, FRAME_BATCH);
+            let got = dec.next_frames_from(&mut input, &mut frames, FRAME_BATCH);
             for f in frames.drain(..) {
                 if let Frame::Sample(s) = f {
                     // By reference, as the parser's sample above: passing the 256-byte Output
