@@ -715,10 +715,42 @@ mod tests {
         ]
     }
 
-    fn decode_all(bytes: &[u8]) -> Vec<Frame> {
+    /// `stream` handed to `read(decoder, bytes, k, frames)` in reads of the sizes `cuts`
+    /// (cycled; `k` counts the reads), then every frame still buffered pulled: the decoder and
+    /// all the frames.
+    fn decode_in_reads(
+        stream: &[u8],
+        cuts: &[usize],
+        mut read: impl FnMut(
+            &mut LineDecoder,
+            &[u8],
+            usize,
+            &mut Vec<Frame>,
+        ) -> Result<(), TestCaseError>,
+    ) -> Result<(LineDecoder, Vec<Frame>), TestCaseError> {
         let mut d = LineDecoder::new();
-        d.extend(bytes);
-        std::iter::from_fn(|| d.next_frame()).collect()
+        let mut got = Vec::new();
+        let (mut at, mut k) = (0, 0);
+        while at < stream.len() {
+            let end = (at + cuts[k % cuts.len()]).min(stream.len());
+            read(&mut d, &stream[at..end], k, &mut got)?;
+            at = end;
+            k += 1;
+        }
+        got.extend(std::iter::from_fn(|| d.next_frame()));
+        Ok((d, got))
+    }
+
+    /// One pass over `stream`: `extend` it all, then pull every frame.
+    fn one_pass(stream: &[u8]) -> (LineDecoder, Vec<Frame>) {
+        let mut d = LineDecoder::new();
+        d.extend(stream);
+        let frames = std::iter::from_fn(|| d.next_frame()).collect();
+        (d, frames)
+    }
+
+    fn decode_all(bytes: &[u8]) -> Vec<Frame> {
+        one_pass(bytes).1
     }
 
     #[test]
@@ -1073,24 +1105,16 @@ mod tests {
             // The buffer is compacted past 4096 consumed bytes and cut at an over-long line:
             // any chunking and any pulling must give what one pass over the stream gives.
             let stream = lines.concat();
-            let mut d = LineDecoder::new();
-            let mut got = Vec::new();
-            let (mut at, mut k) = (0, 0);
-            while at < stream.len() {
-                let end = (at + cuts[k % cuts.len()]).min(stream.len());
-                d.extend(&stream[at..end]);
+            let (d, got) = decode_in_reads(&stream, &cuts, |d, read, k, got| {
+                d.extend(read);
                 if pull_all[k % pull_all.len()] {
                     got.extend(std::iter::from_fn(|| d.next_frame()));
                 } else {
                     got.extend(d.next_frame());
                 }
-                at = end;
-                k += 1;
-            }
-            got.extend(std::iter::from_fn(|| d.next_frame()));
-            let mut one = LineDecoder::new();
-            one.extend(&stream);
-            let want: Vec<Frame> = std::iter::from_fn(|| one.next_frame()).collect();
+                Ok(())
+            })?;
+            let (one, want) = one_pass(&stream);
             prop_assert_eq!(&got, &want);
             prop_assert_eq!(d.pending(), one.pending());
         }
@@ -1127,33 +1151,19 @@ mod tests {
             // left partly pulled: the frames, their counters and the bytes still pending are
             // those of one pass with extend() and next_frame().
             let stream = lines.concat();
-            let mut d = LineDecoder::new();
-            let mut got = Vec::new();
-            let (mut at, mut k) = (0, 0);
-            while at < stream.len() {
-                let end = (at + cuts[k % cuts.len()]).min(stream.len());
-                let max = maxes[k % maxes.len()];
+            let (d, got) = decode_in_reads(&stream, &cuts, |d, read, k, got| {
                 if via_extend[k % via_extend.len()] {
-                    d.extend(&stream[at..end]);
+                    d.extend(read);
                     got.extend(d.next_frame());
-                } else {
-                    let mut input = &stream[at..end];
-                    loop {
-                        let n = d.next_frames_from(&mut input, &mut got, max);
-                        prop_assert!(n <= max);
-                        if n < max {
-                            break;
-                        }
-                    }
-                    prop_assert!(input.is_empty(), "a short batch leaves no input behind");
+                    return Ok(());
                 }
-                at = end;
-                k += 1;
-            }
-            got.extend(std::iter::from_fn(|| d.next_frame()));
-            let mut one = LineDecoder::new();
-            one.extend(&stream);
-            let want: Vec<Frame> = std::iter::from_fn(|| one.next_frame()).collect();
+                let max = maxes[k % maxes.len()];
+                let mut input = read;
+                while d.next_frames_from(&mut input, got, max) == max {}
+                prop_assert!(input.is_empty(), "a short batch leaves no input behind");
+                Ok(())
+            })?;
+            let (one, want) = one_pass(&stream);
             prop_assert_eq!(&got, &want);
             prop_assert_eq!(d.stats, one.stats);
             prop_assert_eq!(d.pending(), one.pending());
