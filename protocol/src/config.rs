@@ -186,6 +186,19 @@ pub struct EstimatorConfig {
     /// centripetal force").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub object_floor_mu: Option<f64>,
+    /// Friction coefficient between the pushed objects and the bumper face. A box that needs
+    /// more lateral force than μ_b times the push (a deep box on a tight curve) slides along the
+    /// bumper, and the bumper then carries exactly μ_b of the push sideways: set, the curve
+    /// correction saturates there and the contact gets a velocity state, so that a slide is
+    /// followed without lag. Unset (the default), neither is modelled: the depth estimate
+    /// absorbs a slide instead, which works when the depth is free to move (ESTIMATOR.md, "A box
+    /// sliding along the bumper"). Set it with `object_depth_m` when the boxes are known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bumper_friction: Option<f64>,
+    /// Standard deviation of `bumper_friction`: while a box slides, it moves the estimate by
+    /// d·σ (d the bumper's offset ahead of the axle), and `std_m` carries that.
+    #[serde(default = "default_bumper_friction_std")]
+    pub bumper_friction_std: f64,
     /// How fast a contact may slide along the bumper: the random-walk intensity of its position
     /// in the tracking filter, m²/s (0 holds a contact still).
     #[serde(default = "default_slide_rw")]
@@ -247,6 +260,9 @@ fn default_object_depth() -> f64 {
 fn default_object_depth_std() -> f64 {
     0.10
 }
+fn default_bumper_friction_std() -> f64 {
+    0.05
+}
 fn default_slide_rw() -> f64 {
     1e-5
 }
@@ -277,6 +293,8 @@ impl Default for EstimatorConfig {
             object_depth_m: default_object_depth(),
             object_depth_std_m: default_object_depth_std(),
             object_floor_mu: None,
+            bumper_friction: None,
+            bumper_friction_std: default_bumper_friction_std(),
             contact_slide_rw_m2_s: default_slide_rw(),
             yaw_inertia_std_kg_m2: default_yaw_inertia_std(),
             torque_ratio_std: default_torque_ratio_std(),
@@ -421,6 +439,16 @@ impl RobotConfig {
         if let Some(mu) = e.object_floor_mu {
             positive("estimator.object_floor_mu", mu)?;
         }
+        if let Some(mu) = e.bumper_friction {
+            positive("estimator.bumper_friction", mu)?;
+            if mu > 2.0 {
+                return Err((
+                    "estimator.bumper_friction".into(),
+                    format!("is a friction coefficient (plastic about 0.25) and must be at most 2, got {mu}"),
+                ));
+            }
+        }
+        non_negative("estimator.bumper_friction_std", e.bumper_friction_std)?;
         non_negative("estimator.contact_slide_rw_m2_s", e.contact_slide_rw_m2_s)?;
         non_negative("estimator.yaw_inertia_std_kg_m2", e.yaw_inertia_std_kg_m2)?;
         non_negative("estimator.torque_ratio_std", e.torque_ratio_std)?;
@@ -510,6 +538,26 @@ viscous_nm_s = 0.002
         c.estimator.object_floor_mu = Some(0.35);
         let text = c.to_toml_string().expect("toml");
         assert_eq!(RobotConfig::from_toml_str(&text).expect("parse"), c);
+    }
+
+    #[test]
+    fn bumper_friction_is_a_friction_coefficient() {
+        for bad in ["0.0", "-0.3", "2.5", "nan"] {
+            let text = format!("{BASE}\n[estimator]\nbumper_friction = {bad}\n");
+            let err = RobotConfig::from_toml_str(&text)
+                .expect_err(bad)
+                .to_string();
+            assert!(err.contains("estimator.bumper_friction"), "{bad}: {err}");
+        }
+        let text = format!("{BASE}\n[estimator]\nbumper_friction_std = -0.1\n");
+        let err = RobotConfig::from_toml_str(&text)
+            .expect_err("negative std")
+            .to_string();
+        assert!(err.contains("estimator.bumper_friction_std"), "{err}");
+        let text = format!("{BASE}\n[estimator]\nbumper_friction = 0.25\n");
+        let c = RobotConfig::from_toml_str(&text).expect("parse");
+        assert_eq!(c.estimator.bumper_friction, Some(0.25));
+        assert_eq!(c.estimator.bumper_friction_std, 0.05);
     }
 
     #[test]

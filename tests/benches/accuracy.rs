@@ -15,7 +15,9 @@
 //! told the scenario's true box depth (`object_depth_m`, σ 10 mm) and `object_floor_mu` = MU
 //! (a guess; the boxes' own μ is 0.3–0.4). `CPE_BENCH_KNOWN_BOX_STD_M` sets the depth's σ
 //! instead (e.g. 0.1: the true depth as the prior's mean, with the default spread). A scenario
-//! whose boxes differ in depth keeps the prior (stderr says so).
+//! whose boxes differ in depth keeps the prior (stderr says so). `CPE_BENCH_KNOWN_BUMPER=SIGMA`
+//! also tells it the scenario's true bumper friction (`bumper_friction`, with
+//! `bumper_friction_std` = SIGMA): a lab that has measured its bumper.
 //!
 //! Every scenario whose robot has a calibration run (`ScenarioEntry::calibration`) is scored a
 //! second time through the default pipeline with the config that `cpe-estimator calibrate` finds
@@ -74,6 +76,7 @@ fn main() -> anyhow::Result<()> {
     let known_box_mu = positive_env("CPE_BENCH_KNOWN_BOX", "a floor friction coefficient > 0")?;
     let known_box_std_m =
         positive_env("CPE_BENCH_KNOWN_BOX_STD_M", "a depth σ > 0 in m")?.unwrap_or(0.01);
+    let known_bumper_std = positive_env("CPE_BENCH_KNOWN_BUMPER", "a bumper-friction σ > 0")?;
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     if let Some(o) = only.as_deref() {
         if !REGISTRY
@@ -104,9 +107,10 @@ fn main() -> anyhow::Result<()> {
         let mut cal_rows: Vec<Vec<Row>> = Vec::new();
         // The known box, if asked for: the scenario's one box depth (its build has no seed).
         let mut known_depth_m: Option<f64> = None;
+        let scenario = Scenario::by_name(e.name)
+            .ok_or_else(|| anyhow::anyhow!("{} is not registered", e.name))?;
+        let bumper_mu = scenario.contact.bumper_friction;
         if known_box_mu.is_some() {
-            let scenario = Scenario::by_name(e.name)
-                .ok_or_else(|| anyhow::anyhow!("{} is not registered", e.name))?;
             let depths: Vec<f64> = scenario.objects.iter().map(|o| o.depth_m).collect();
             match depths.first() {
                 Some(&a) if depths.iter().all(|&d| d == a) => known_depth_m = Some(a),
@@ -122,6 +126,10 @@ fn main() -> anyhow::Result<()> {
                 c.estimator.object_depth_m = a;
                 c.estimator.object_depth_std_m = known_box_std_m;
                 c.estimator.object_floor_mu = known_box_mu;
+            }
+            if let Some(std) = known_bumper_std {
+                c.estimator.bumper_friction = Some(bumper_mu);
+                c.estimator.bumper_friction_std = std;
             }
         };
         for seed in seeds_for(e.set) {
@@ -297,6 +305,8 @@ fn main() -> anyhow::Result<()> {
         "default pipeline: {def}; set {set}{}; {:.1} s; pooled: median {} mm, p95 {} mm, ±1σ {} %, ±2σ {} %",
         known_box_mu.map_or(String::new(), |mu| format!(
             "; boxes known (their depth ± {known_box_std_m} m, object_floor_mu {mu})"
+        )) + &known_bumper_std.map_or(String::new(), |std| format!(
+            "; bumper friction known (± {std})"
         )),
         started.elapsed().as_secs_f64(),
         fmt_opt(pooled.median_mm, 1.0, 1, "-"),
@@ -344,7 +354,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     println!(
         "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "known_box_std_m": known_box_mu.map(|_| known_box_std_m), "results": table, "targets": targets,
+        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "known_box_std_m": known_box_mu.map(|_| known_box_std_m), "known_bumper_std": known_bumper_std, "results": table, "targets": targets,
             "pooled": {"within_1std": c1, "within_2std": c2, "median_mm": pooled.median_mm, "p95_mm": pooled.p95_mm},
             "calibrated_pooled": {"runs": cal_pooled_rows.len(), "within_1std": cal_pooled.within_1std, "within_2std": cal_pooled.within_2std, "median_mm": cal_pooled.median_mm, "p95_mm": cal_pooled.p95_mm}})
     );

@@ -22,6 +22,8 @@ fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
             "object_depth_m" => e.object_depth_m = *v,
             "object_depth_std_m" => e.object_depth_std_m = *v,
             "object_floor_mu" => e.object_floor_mu = Some(*v),
+            "bumper_friction" => e.bumper_friction = Some(*v),
+            "bumper_friction_std" => e.bumper_friction_std = *v,
             "contact_slide_rw_m2_s" => e.contact_slide_rw_m2_s = *v,
             "yaw_inertia_std_kg_m2" => e.yaw_inertia_std_kg_m2 = *v,
             "torque_ratio_std" => e.torque_ratio_std = *v,

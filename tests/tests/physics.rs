@@ -451,6 +451,51 @@ fn a_steady_slide_is_followed_without_lag() {
 }
 
 #[test]
+fn a_told_depth_follows_a_slide_once_the_bumper_friction_is_told() {
+    // slide_1m (tuning set), its box's depth told (σ 10 mm). The box slides because it needs
+    // more lateral force than the bumper can carry, λ·(d + a) ≈ 0.3 against μ_b = 0.25: the
+    // bumper then carries exactly μ_b of the push. With the depth held tight and the bumper not
+    // modelled, the estimate is off by centimetres while std_m claims millimetres (the default
+    // free depth hides this by absorbing the slide). Told the bumper's friction (± 0.05), the
+    // lateral force saturates there and the contact has a velocity state: the slide is followed
+    // and std_m carries d·σ_μ.
+    let scenario = cpe_sim::scenario::Scenario::by_name("slide_1m").expect("registered");
+    let depth_m = scenario.objects[0].depth_m;
+    let mu_b = scenario.contact.bumper_friction;
+    let told = |bumper: bool| {
+        default_with("slide_1m", move |c| {
+            c.estimator.object_depth_m = depth_m;
+            c.estimator.object_depth_std_m = 0.01;
+            if bumper {
+                c.estimator.bumper_friction = Some(mu_b);
+                c.estimator.bumper_friction_std = 0.05;
+            }
+        })
+    };
+    let (without, with) = (told(false), told(true));
+    let (bias_without, bias_with) = (
+        mean_signed_error(&without, 1.0),
+        mean_signed_error(&with, 1.0),
+    );
+    let (s_without, s_with) = (score(&without), score(&with));
+    eprintln!(
+        "slide_1m, depth told: bias {bias_without} m, ±2σ {:?}; with the bumper's friction: \
+         bias {bias_with} m, median {:?} mm, ±1σ {:?}, ±2σ {:?}",
+        s_without.within_2std, s_with.median_mm, s_with.within_1std, s_with.within_2std
+    );
+    assert!(
+        bias_without.abs() > 0.015 && s_without.within_2std.expect("scored") < 0.5,
+        "the scenario does not show the failure: bias {bias_without} m"
+    );
+    assert!(
+        bias_with.abs() < 0.003,
+        "bias {bias_with} m with the bumper told"
+    );
+    assert!(s_with.median_mm.expect("scored") < 3.0, "{s_with:?}");
+    assert!(s_with.within_2std.expect("scored") >= 0.9, "{s_with:?}");
+}
+
+#[test]
 fn on_an_arc_the_force_magnitude_carries_the_lateral_friction() {
     // arc_1m5_box15 with its depth known: on the 1.5 m arc the box's floor friction pulls
     // sideways by about κ·(d + a) = (0.2 + 0.15)/1.5 = 0.23 of the push, so the contact force is

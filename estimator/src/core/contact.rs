@@ -85,6 +85,12 @@ pub struct ContactParams {
     /// The objects' centripetal force as a lever per unit v·(v − ω·y_c), 1/(μ·g) in s²/m; 0 where
     /// it is not modelled (`[estimator] object_floor_mu` unset).
     pub inertia_lever_per_v2: f64,
+    /// Friction coefficient between the objects and the bumper, where a slide saturates the
+    /// lateral force; 0 where it is not modelled (`[estimator] bumper_friction` unset: then the
+    /// contact has no velocity state either).
+    pub bumper_mu: f64,
+    /// Its standard deviation (`[estimator] bumper_friction_std`).
+    pub bumper_mu_std: f64,
     /// Random-walk intensity of the contact position (how fast it may slide), m²/s.
     pub slide_rw_m2_s: f64,
     /// Uncertainty of the yaw inertia the torques carry while turning, kg·m² (see
@@ -428,13 +434,27 @@ impl ContactEstimator {
                     inertia_lever_m,
                 ) {
                     out.from_left_m = Some(f.x_m);
-                    out.std_m = Some(with_ratio_error(p, f.x_m, f.var_m2));
+                    // A sliding box: the bumper's friction is one unknown for the whole slide,
+                    // and moves the estimate by d·Δμ_b (like the torque ratio: added, not fed).
+                    let var_m2 = if f.saturated {
+                        let e = p.bumper_offset_m * p.bumper_mu_std;
+                        f.var_m2 + e * e
+                    } else {
+                        f.var_m2
+                    };
+                    out.std_m = Some(with_ratio_error(p, f.x_m, var_m2));
                     // The push F̂ is the force along the heading; on a curve the contact force
-                    // also has the lateral part that the moment model carries.
+                    // also has the lateral part that the moment model carries (the bumper's
+                    // friction, where the box slides).
                     // (Off the curves the magnitude is F̂ itself, already set: no square root.)
                     if lateral_per_m != 0.0 {
                         let lateral =
                             lateral_per_m * (p.bumper_offset_m + f.depth_m + inertia_lever_m);
+                        let lateral = if f.saturated {
+                            p.bumper_mu.copysign(lateral)
+                        } else {
+                            lateral
+                        };
                         out.force_magnitude_n = Some(force_n * (1.0 + lateral * lateral).sqrt());
                     }
                     if lateral_per_m * p.bumper_offset_m != 0.0 || self.track.depth_learnt() {
@@ -473,6 +493,8 @@ pub struct TrackOutput {
     pub depth_m: f64,
     /// Its variance, m².
     pub depth_var_m2: f64,
+    /// Whether the lateral force is saturated at the bumper's friction (a sliding box).
+    pub saturated: bool,
 }
 
 /// The contact-position filter: a Kalman filter over θ = (x_c, a).
@@ -519,6 +541,15 @@ struct Tracker {
     lambda_h: f64,
     /// The estimate at which the last sample's λ was formed, m.
     x_lambda_m: f64,
+    /// Where `bumper_mu` is set: the contact's speed along the bumper, m/s, and its covariances
+    /// with x_c and a and its variance (all 0 otherwise).
+    u: f64,
+    pxu: f64,
+    pau: f64,
+    puu: f64,
+    /// Whether the last update had the lateral force saturated at the bumper's friction (the
+    /// box sliding).
+    saturated: bool,
     started: bool,
 }
 
@@ -539,6 +570,10 @@ fn cop_shift(d_m: f64, a_m: f64) -> (f64, f64) {
     (t, dt_da)
 }
 
+/// Random walk of a contact's speed along the bumper, m²/s³, where `bumper_mu` is set (tuned on
+/// the tuning set's slide_1m with its depth and bumper friction told, seeds 1, 2: 0 → 16.5 mm,
+/// 1e-6 → 12.6, 1e-5 → 1.3, 1e-4 → 0.5 mm; ESTIMATOR.md, "A box sliding along the bumper").
+const SLIDE_SPEED_RW_M2_S3: f64 = 1e-4;
 /// The weight of a sample in the onset hold-off (see [`ContactEstimator`]).
 const ONSET_WEIGHT: f64 = 0.02;
 /// Depth random walk, m²/s: a box turning on the bumper changes its lever arm slowly.
@@ -630,6 +665,11 @@ impl Tracker {
             lambda_prev: f64::NAN,
             lambda_h: f64::NAN,
             x_lambda_m: 0.0,
+            u: 0.0,
+            pxu: 0.0,
+            pau: 0.0,
+            puu: 0.0,
+            saturated: false,
             started: false,
         };
         t.start(p, 0.0);
@@ -656,6 +696,12 @@ impl Tracker {
         self.lambda_prev = f64::NAN;
         self.lambda_h = f64::NAN;
         self.x_lambda_m = self.x;
+        // A new contact stands still until the data say it slides.
+        self.u = 0.0;
+        self.pxu = 0.0;
+        self.pau = 0.0;
+        self.puu = 0.0;
+        self.saturated = false;
         self.started = true;
     }
 
@@ -730,7 +776,20 @@ impl Tracker {
                 let g = d_lambda * dt_da;
                 self.pxx += g * (2.0 * self.pxa + g * self.paa);
                 self.pxa += g * self.paa;
+                self.pxu += g * self.pau;
             }
+        }
+        let moving_contact = p.bumper_mu > 0.0;
+        if moving_contact {
+            // Constant velocity along the bumper: x ← x + u·Δt, u a random walk. A box sliding
+            // at a steady rate is then followed without the lag of a random walk in x, which
+            // trailed slide_1m by 16 mm at 24 mm/s (ESTIMATOR.md, "A box sliding along the
+            // bumper").
+            self.x += self.u * dt_s;
+            self.pxx += dt_s * (2.0 * self.pxu + dt_s * self.puu);
+            self.pxu += dt_s * self.puu;
+            self.pxa += dt_s * self.pau;
+            self.puu += SLIDE_SPEED_RW_M2_S3 * dt_s;
         }
         self.pxx += p.slide_rw_m2_s * dt_s + reseat_q_m2;
         self.paa += DEPTH_RW_M2_S * dt_s;
@@ -746,7 +805,22 @@ impl Tracker {
         // a_i the box's inertia as a lever (`inertia_lever_m`).
         let inv_s = 1.0 / s;
         let lever_m = p.bumper_offset_m + self.a + inertia_lever_m;
-        let resid_z = y - s * (self.x + k * lever_m);
+        // The lateral force per unit push is λ·(d + a + a_i), unless that is more than the
+        // bumper can carry: then the box slides, the bumper carries ±μ_b, and the depth is not
+        // in the measurement (H = [1, 0]).
+        if moving_contact {
+            self.saturated = (lambda * lever_m).abs() > p.bumper_mu;
+        }
+        let (moment_arm_m, k_h, dk_dx) = if self.saturated {
+            (
+                p.bumper_offset_m * p.bumper_mu.copysign(lambda * lever_m),
+                0.0,
+                0.0,
+            )
+        } else {
+            (k * lever_m, k_h, dk_dx)
+        };
+        let resid_z = y - s * (self.x + moment_arm_m);
         let beta = (dt_s * (1.0 / RESIDUAL_TC_S)).min(1.0) * weight;
         self.var_z += (resid_z * resid_z - self.var_z) * beta;
         let n_corr = (2.0 * p.noise_corr_s * inv_dt).max(1.0);
@@ -789,6 +863,9 @@ impl Tracker {
             let ph_x_add = q * hx;
             s_innov += hx * ph_x_add;
             let inv_s_innov = 1.0 / s_innov;
+            if moving_contact {
+                self.update_speed(innov, ph_x + ph_x_add, hx, k_h, ph_a, inv_s_innov);
+            }
             return Some(self.finish_update(
                 innov,
                 ph_x + ph_x_add,
@@ -797,6 +874,9 @@ impl Tracker {
                 k_h,
                 weight,
             ));
+        }
+        if moving_contact {
+            self.update_speed(innov, ph_x, hx, k_h, ph_a, inv_s_innov);
         }
         Some(self.finish_update(innov, ph_x, ph_a, inv_s_innov, k_h, weight))
     }
@@ -826,12 +906,25 @@ impl Tracker {
         self.output()
     }
 
+    /// The speed's part of the Kalman update (before [`Self::finish_update`], which changes the
+    /// terms it reads), H = [`hx`, 0, `k_h`] over (x_c, u, a) and P·Hᵀ's other terms `ph_x`,
+    /// `ph_a`.
+    #[inline]
+    fn update_speed(&mut self, innov: f64, ph_x: f64, hx: f64, k_h: f64, ph_a: f64, inv_s: f64) {
+        let ph_u = self.pxu * hx + self.pau * k_h;
+        self.u += ph_u * inv_s * innov;
+        self.pxu -= ph_x * ph_u * inv_s;
+        self.pau -= ph_u * ph_a * inv_s;
+        self.puu -= ph_u * ph_u * inv_s;
+    }
+
     fn output(&self) -> TrackOutput {
         TrackOutput {
             x_m: self.x,
             var_m2: self.pxx.max(0.0),
             depth_m: self.a,
             depth_var_m2: self.paa.max(0.0),
+            saturated: self.saturated,
         }
     }
 }
@@ -856,6 +949,8 @@ mod tests {
             object_depth_m: 0.15,
             object_depth_std_m: 0.1,
             inertia_lever_per_v2: 0.0,
+            bumper_mu: 0.0,
+            bumper_mu_std: 0.0,
             slide_rw_m2_s: 1e-6,
             yaw_inertia_std_kg_m2: 0.0,
             torque_ratio_std: 0.0,

@@ -160,6 +160,8 @@ impl Estimator {
             inertia_lever_per_v2: e
                 .object_floor_mu
                 .map_or(0.0, |mu| 1.0 / (mu * GRAVITY_M_S2)),
+            bumper_mu: e.bumper_friction.unwrap_or(0.0),
+            bumper_mu_std: e.bumper_friction_std,
             slide_rw_m2_s: e.contact_slide_rw_m2_s,
             yaw_inertia_std_kg_m2: e.yaw_inertia_std_kg_m2,
             torque_ratio_std: e.torque_ratio_std,
