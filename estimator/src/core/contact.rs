@@ -857,24 +857,15 @@ impl Tracker {
         // (s_innov already counts the samples' correlation: r carries n_corr.)
         let mean_var = self.innov_var_m2 * slide_beta * 0.5;
         let excess = self.innov_mean_m * self.innov_mean_m - SLIDE_SIGMAS2 * mean_var;
-        if excess > 0.0 && !onset && steady {
+        let (ph_x, inv_s_innov) = if excess > 0.0 && !onset && steady {
             let q = excess * dt_s * (1.0 / SLIDE_Q_TC_S);
             self.pxx += q;
             let ph_x_add = q * hx;
             s_innov += hx * ph_x_add;
-            let inv_s_innov = 1.0 / s_innov;
-            if moving_contact {
-                self.update_speed(innov, ph_x + ph_x_add, hx, k_h, ph_a, inv_s_innov);
-            }
-            return Some(self.finish_update(
-                innov,
-                ph_x + ph_x_add,
-                ph_a,
-                inv_s_innov,
-                k_h,
-                weight,
-            ));
-        }
+            (ph_x + ph_x_add, 1.0 / s_innov)
+        } else {
+            (ph_x, inv_s_innov)
+        };
         if moving_contact {
             self.update_speed(innov, ph_x, hx, k_h, ph_a, inv_s_innov);
         }
