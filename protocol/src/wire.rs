@@ -13,8 +13,16 @@
 //!   `None` means *incomplete*: wait for more bytes. Malformed input is a distinct outcome
 //!   ([`Frame::Bad`]) and never a panic; the decoder resynchronises at the next `\n`.
 //! * [`encode`] writes a sample back as a wire line, checksum and `\r\n` included.
+//!
+//! On x86_64 the decoder reads a plain valid sample line with SSE2 (`wire/sse2.rs`): its
+//! newline, checksum, commas and digits in one pass over 16-byte blocks. Every other line, and
+//! every line on other targets, goes through memchr and [`parse_line`]; the two read every line
+//! the same (tests and the `wire` fuzz target).
 
 use std::fmt;
+
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+mod sse2;
 
 /// Longest accepted line in bytes, excluding the `\n` (docs/interface.md §1).
 pub const MAX_LINE_BYTES: usize = 256;
@@ -618,6 +626,16 @@ impl LineDecoder {
                 *input = &input[take..];
                 continue;
             }
+            // A plain valid sample line, read in one pass where SSE2 is there; any other line
+            // (and every line elsewhere) by memchr and `parse_line`.
+            #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+            if let Some((s, used)) = sse2::sample_line(input) {
+                *input = &input[used..];
+                let frame = Frame::Sample(s);
+                self.stats.record(&frame);
+                out.push(frame);
+                continue;
+            }
             match memchr::memchr(b'\n', input) {
                 Some(nl) => {
                     let frame = frame_of(&input[..nl]);
@@ -640,6 +658,15 @@ impl LineDecoder {
     pub fn next_frame(&mut self) -> Option<Frame> {
         loop {
             let rest = &self.buf[self.start..];
+            #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+            if !self.skipping {
+                if let Some((s, used)) = sse2::sample_line(rest) {
+                    self.start += used;
+                    let frame = Frame::Sample(s);
+                    self.stats.record(&frame);
+                    return Some(frame);
+                }
+            }
             match memchr::memchr(b'\n', rest) {
                 Some(nl) => {
                     let line_start = self.start;
@@ -1215,6 +1242,185 @@ mod tests {
             let st = d.stats;
             prop_assert_eq!(n, st.samples + st.text_lines + st.blank_lines + st.bad_lines);
             prop_assert_eq!(st.bad_lines, st.bad_by_kind.total());
+        }
+    }
+
+    /// A line near a valid sample line, and what follows it in the read: fields with signs and
+    /// leading zeros (some past ten digits, some lines past 64 bytes of fields), up to two bytes
+    /// replaced by ones that matter to the parser, the payload's own checksum three times in
+    /// four, `\r\n` or `\n`, and 0–24 bytes after.
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    fn near_valid_line() -> impl Strategy<Value = Vec<u8>> {
+        let edges = [
+            1 << 31,
+            (1 << 31) - 1,
+            (1 << 31) + 1,
+            1 << 32,
+            (1 << 32) - 1,
+        ];
+        let magnitude = prop_oneof![
+            20 => 0u64..100_000,
+            1 => 0u64..(1 << 33),
+            1 => prop::sample::select(edges.to_vec()),
+        ];
+        let zeros = prop_oneof![16 => Just(0usize), 1 => 1usize..12];
+        let sign = prop_oneof![8 => Just(""), 1 => Just("+"), 1 => Just("-")];
+        let count = prop_oneof![8 => Just(8usize), 1 => 6usize..10];
+        let edit = (any::<prop::sample::Index>(), 0usize..21);
+        let edits = prop_oneof![
+            2 => Just(Vec::new()),
+            2 => proptest::collection::vec(edit, 1..3),
+        ];
+        let fields = count.prop_flat_map(move |n| {
+            proptest::collection::vec((zeros.clone(), sign.clone(), magnitude.clone()), n)
+        });
+        (
+            fields,
+            edits,
+            any::<u8>(),
+            0u8..4,
+            any::<bool>(),
+            proptest::collection::vec(any::<u8>(), 0..40),
+        )
+            .prop_map(|(vals, edits, cs, own, cr, after)| {
+                let fields = vals
+                    .iter()
+                    .map(|(z, sign, v)| format!("{sign}{}{v}", "0".repeat(*z)))
+                    .collect::<Vec<_>>()
+                    .join(",");
+                let payload = format!("CPE1,{fields}");
+                let cs = if own > 0 {
+                    checksum(payload.as_bytes())
+                } else {
+                    cs
+                };
+                let end = if cr { "\r\n" } else { "\n" };
+                let mut line = format!("${payload}*{cs:02X}{end}").into_bytes();
+                for (at, b) in edits {
+                    let i = at.index(line.len());
+                    line[i] = b"0123456789,+-\r* x\x80\xffC\n"[b];
+                }
+                line.extend(after);
+                line
+            })
+    }
+
+    /// `sse2::sample_line` of `line` followed by a block of anything: the SSE2 path needs
+    /// bytes after the line (a read's last line goes the portable way).
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    fn sse2_line(line: &[u8]) -> Option<(Sample, usize)> {
+        let mut input = line.to_vec();
+        input.extend_from_slice(b"$CPE1,0,0,0,0,0");
+        sse2::sample_line(&input)
+    }
+
+    /// Each near miss is left to the portable parser, and each plain valid line is read.
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[test]
+    fn sse2_leaves_every_near_miss_to_the_portable_parser() {
+        let line = |fields: &str| {
+            let p = format!("CPE1,{fields}");
+            format!("${p}*{:02x}\r\n", checksum(p.as_bytes()))
+        };
+        let read = |fields: &str| sse2_line(line(fields).as_bytes()).map(|(s, _)| s);
+        let max = "4294967295,4294967295,2147483647,-2147483648,+1,-0,007,0";
+        let want = Sample {
+            seq: u32::MAX,
+            t_us: u32::MAX,
+            enc_l: i32::MAX,
+            enc_r: i32::MIN,
+            i_l_ma: 1,
+            i_r_ma: 0,
+            iref_l_ma: 7,
+            iref_r_ma: 0,
+        };
+        assert_eq!(
+            sse2_line(line(max).as_bytes()),
+            Some((want, line(max).len()))
+        );
+        for miss in [
+            "4294967296,0,0,0,0,0,0,0",  // past u32
+            "0,0,2147483648,0,0,0,0,0",  // past i32
+            "0,0,0,-2147483649,0,0,0,0", // below i32
+            "-1,0,0,0,0,0,0,0",          // a sign that seq may not have
+            "0,0,-,0,0,0,0,0",           // a sign alone
+            "0,0,+-1,0,0,0,0,0",         // two signs
+            "0,0,1-,0,0,0,0,0",          // a sign after the digits
+            "0,,0,0,0,0,0,0",            // an empty field
+            "0,0,0,0,0,0,0",             // seven fields
+            "0,0,0,0,0,0,0,0,0",         // nine
+            "0,0,0,0,0,0,0,0,",          // a trailing comma
+            "0,0,0,0,0,0,0,0\r",         // a stray '\r'
+            "0,0,0,0,0,0,0,1 ",          // a space
+            "0,0,0,0,0,0,0,\u{e9}",      // not ASCII
+            "00000000001,0,0,0,0,0,0,0", // eleven digits: valid, read the portable way
+            "0,0,0,0,0,0,0,0000000000000000000000000000000000000000000000000000001", // long
+        ] {
+            assert_eq!(read(miss), None, "{miss:?}");
+        }
+        let ok = line("0,0,0,0,0,0,0,0");
+        assert!(sse2_line(ok.as_bytes()).is_some());
+        // Each with the checksum its own payload has (so that only the one fault is there).
+        let p = "CPE1,0,0,0,0,0,0,0,0";
+        let cs = checksum(p.as_bytes());
+        let no_star = format!("${p}0{:02X}\r\n", cs ^ b'0' ^ b'*');
+        for (what, bad) in [
+            ("a wrong checksum", format!("${p}*{:02X}\r\n", cs ^ 1)),
+            ("no '*', the checksum taking the byte for one", no_star),
+            (
+                "another tag",
+                line("0,0,0,0,0,0,0,0")
+                    .replace("CPE1", "CPE2")
+                    .replace(&format!("{cs:02x}"), &format!("{:02x}", cs ^ b'1' ^ b'2')),
+            ),
+            (
+                "no comma after the tag",
+                format!("${}*{:02X}\r\n", p.replacen(',', ";", 1), cs ^ b',' ^ b';'),
+            ),
+            ("no '$'", ok.replace('$', "")),
+            ("a stray '\\r'", ok.replace("\r\n", "\r\r\n")),
+        ] {
+            let portable = parse_line(bad.trim_end_matches('\n').as_bytes());
+            assert!(!matches!(portable, Ok(Line::Sample(_))), "{what}: {bad:?}");
+            assert_eq!(sse2_line(bad.as_bytes()), None, "{what}: {bad:?}");
+        }
+        // A line not finished yet; and the last line of a read, nothing after it to load a block
+        // from.
+        assert_eq!(sse2_line(ok.replace("\r\n", "\r").as_bytes()), None);
+        assert_eq!(sse2::sample_line(ok.as_bytes()), None);
+    }
+
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4096))]
+
+        /// The SSE2 path reads a line only if `parse_line` reads it the same, up to its '\n'.
+        #[test]
+        fn sse2_equals_the_portable_parser(input in near_valid_line()) {
+            if let Some((s, used)) = sse2::sample_line(&input) {
+                let nl = memchr::memchr(b'\n', &input);
+                prop_assert_eq!(nl.map(|nl| nl + 1), Some(used));
+                prop_assert_eq!(
+                    parse_line(&input[..used - 1]),
+                    Ok(Line::Sample(s)),
+                    "{:?}",
+                    String::from_utf8_lossy(&input)
+                );
+            }
+        }
+
+        /// And it reads every encoded sample whose fields fit in it (so the throughput bench
+        /// measures it, and the test above is not vacuous).
+        #[test]
+        fn sse2_reads_every_encoded_sample_that_fits(
+            seq: u32, t_us: u32, enc_l: i32, enc_r: i32,
+            i_l_ma: i32, i_r_ma: i32, iref_l_ma: i32, iref_r_ma: i32,
+        ) {
+            let s = Sample { seq, t_us, enc_l, enc_r, i_l_ma, i_r_ma, iref_l_ma, iref_r_ma };
+            let line = encode(&s);
+            let fields = line.len() - "$CPE1,*HH\r\n".len();
+            let want = (fields <= 64).then_some((s, line.len()));
+            prop_assert_eq!(sse2_line(line.as_bytes()), want);
         }
     }
 }
