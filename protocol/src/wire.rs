@@ -1091,13 +1091,25 @@ mod tests {
         }
     }
 
+    /// Any sample: every field over its whole range.
+    fn any_sample() -> impl Strategy<Value = Sample> {
+        (any::<[u32; 2]>(), any::<[i32; 6]>()).prop_map(|([seq, t_us], [a, b, c, d, e, f])| {
+            Sample {
+                seq,
+                t_us,
+                enc_l: a,
+                enc_r: b,
+                i_l_ma: c,
+                i_r_ma: d,
+                iref_l_ma: e,
+                iref_r_ma: f,
+            }
+        })
+    }
+
     proptest! {
         #[test]
-        fn prop_encode_parse_round_trip(
-            seq: u32, t_us: u32, enc_l: i32, enc_r: i32,
-            i_l_ma: i32, i_r_ma: i32, iref_l_ma: i32, iref_r_ma: i32,
-        ) {
-            let s = Sample { seq, t_us, enc_l, enc_r, i_l_ma, i_r_ma, iref_l_ma, iref_r_ma };
+        fn prop_encode_parse_round_trip(s in any_sample()) {
             let line = encode(&s);
             prop_assert!(line.len() <= MAX_LINE_BYTES + 2);
             let frames = decode_all(line.as_bytes());
@@ -1412,11 +1424,7 @@ mod tests {
         /// And it reads every encoded sample whose fields fit in it (so the throughput bench
         /// measures it, and the test above is not vacuous).
         #[test]
-        fn sse2_reads_every_encoded_sample_that_fits(
-            seq: u32, t_us: u32, enc_l: i32, enc_r: i32,
-            i_l_ma: i32, i_r_ma: i32, iref_l_ma: i32, iref_r_ma: i32,
-        ) {
-            let s = Sample { seq, t_us, enc_l, enc_r, i_l_ma, i_r_ma, iref_l_ma, iref_r_ma };
+        fn sse2_reads_every_encoded_sample_that_fits(s in any_sample()) {
             let line = encode(&s);
             let fields = line.len() - "$CPE1,*HH\r\n".len();
             let want = (fields <= 64).then_some((s, line.len()));
