@@ -10,9 +10,12 @@
 //! code evicting each other). The parser alone decodes as the judged loop does. Each figure is the best of several passes. Where valgrind is installed,
 //! the bench then runs itself under `valgrind --tool=callgrind` on a 100 k-sample capture and
 //! counts the instructions per sample of parse + estimate (collected inside
-//! `parse_and_estimate` only), a figure that does not depend on the machine's load. The final
-//! line is JSON with `samples_per_s` (the default pipeline's), the per-pipeline figures and
-//! `instructions_per_sample`.
+//! `parse_and_estimate` only), a figure that does not depend on the machine's load. The
+//! capture's counters start at 0, as they always have (the figures' history); the parser alone
+//! and the default pipeline are then timed and counted again on a capture whose counters are
+//! where a robot's are after an hour (longer lines). The final line is JSON with
+//! `samples_per_s` (the default pipeline's), the per-pipeline figures,
+//! `instructions_per_sample` and `an_hour`.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -31,8 +34,39 @@ const COUNT_SAMPLES: usize = 100_000;
 /// The environment variable that makes the bench the counted child (its value: a pipeline).
 const COUNT_ENV: &str = "CPE_THROUGHPUT_CALLGRIND";
 
+/// Where the capture's counters start: at 0 (the figures' history), or where a robot's are
+/// after an hour at 1 kHz (its lines are longer: seq 3.6·10⁶, t_us 3.6·10⁹, and the encoders
+/// ±1.2·10⁷ counts, about 900 m driven).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Counters {
+    Zero,
+    AnHour,
+}
+
+impl Counters {
+    /// The value of [`COUNTERS_ENV`] that selects it in the counted child.
+    fn name(self) -> &'static str {
+        match self {
+            Counters::Zero => "zero",
+            Counters::AnHour => "an-hour",
+        }
+    }
+
+    /// seq, t_us, enc_l, enc_r at the start.
+    fn start(self) -> (u32, u32, i32, i32) {
+        match self {
+            Counters::Zero => (0, 0, 0, 0),
+            Counters::AnHour => (3_600_000, 3_600_000_000, -11_700_000, 11_650_000),
+        }
+    }
+}
+
+/// The environment variable that tells the counted child which capture to count over.
+const COUNTERS_ENV: &str = "CPE_THROUGHPUT_COUNTERS";
+
 fn build_capture(
     target_samples: usize,
+    counters: Counters,
 ) -> anyhow::Result<(cpe_protocol::config::RobotConfig, Vec<u8>, usize)> {
     let mut cfg = None;
     let mut base: Vec<Sample> = Vec::new();
@@ -49,7 +83,7 @@ fn build_capture(
     }
     let cfg = cfg.ok_or_else(|| anyhow::anyhow!("no scenario"))?;
     let mut bytes = Vec::with_capacity(target_samples * 64);
-    let (mut seq, mut t_us, mut enc_l, mut enc_r) = (0u32, 0u32, 0i32, 0i32);
+    let (mut seq, mut t_us, mut enc_l, mut enc_r) = counters.start();
     let mut prev: Option<Sample> = None;
     let mut n = 0usize;
     'outer: loop {
@@ -183,8 +217,13 @@ fn estimate_only(samples: &[Sample], est: &mut Estimator) -> u64 {
 
 /// Under callgrind: parse + estimate once over a small capture with `pipeline`.
 fn counted_child(pipeline: &str) -> anyhow::Result<()> {
+    let counters = match std::env::var(COUNTERS_ENV).as_deref() {
+        Ok("an-hour") => Counters::AnHour,
+        Ok("zero") | Err(_) => Counters::Zero,
+        Ok(other) => anyhow::bail!("{COUNTERS_ENV}: no capture {other:?} (zero or an-hour)"),
+    };
     if pipeline == "parse-only" {
-        let (_, bytes, n) = build_capture(COUNT_SAMPLES)?;
+        let (_, bytes, n) = build_capture(COUNT_SAMPLES, counters)?;
         anyhow::ensure!(parse_only(&bytes) as usize == n, "parser lost samples");
         println!("{n}");
         return Ok(());
@@ -194,7 +233,7 @@ fn counted_child(pipeline: &str) -> anyhow::Result<()> {
         .copied()
         .find(|p| p.name() == pipeline)
         .ok_or_else(|| anyhow::anyhow!("{COUNT_ENV}: no pipeline {pipeline:?}"))?;
-    let (cfg, bytes, n) = build_capture(COUNT_SAMPLES)?;
+    let (cfg, bytes, n) = build_capture(COUNT_SAMPLES, counters)?;
     let count = parse_and_estimate(&bytes, &mut Estimator::new(&cfg, p));
     anyhow::ensure!(count as usize == n, "parser lost samples");
     println!("{n}");
@@ -203,7 +242,7 @@ fn counted_child(pipeline: &str) -> anyhow::Result<()> {
 
 /// Instructions per sample of parse + estimate with `pipeline` (`parse-only`: the parser
 /// alone), by callgrind; `None` (with a message) where valgrind is not installed.
-fn instructions_per_sample(pipeline: &str) -> anyhow::Result<Option<f64>> {
+fn instructions_per_sample(pipeline: &str, counters: Counters) -> anyhow::Result<Option<f64>> {
     let exe = std::env::current_exe()?;
     let out = match std::process::Command::new("valgrind")
         .args([
@@ -217,6 +256,7 @@ fn instructions_per_sample(pipeline: &str) -> anyhow::Result<Option<f64>> {
         ])
         .arg(&exe)
         .env(COUNT_ENV, pipeline)
+        .env(COUNTERS_ENV, counters.name())
         .output()
     {
         Ok(o) => o,
@@ -244,7 +284,7 @@ fn main() -> anyhow::Result<()> {
     if let Ok(p) = std::env::var(COUNT_ENV) {
         return counted_child(&p);
     }
-    let (cfg, bytes, n) = build_capture(TARGET_SAMPLES)?;
+    let (cfg, bytes, n) = build_capture(TARGET_SAMPLES, Counters::Zero)?;
     let mut samples = Vec::with_capacity(n);
     let mut dec = LineDecoder::new();
     dec.extend(&bytes);
@@ -311,13 +351,46 @@ fn main() -> anyhow::Result<()> {
     let mut instructions = serde_json::Map::new();
     let names = std::iter::once("parse-only").chain(PipelineKind::ALL.iter().map(|p| p.name()));
     for name in names {
-        if let Some(i) = instructions_per_sample(name)? {
+        if let Some(i) = instructions_per_sample(name, Counters::Zero)? {
             println!(
                 "{name:<10} {i:.0} instructions per sample (callgrind, {COUNT_SAMPLES} samples)"
             );
             instructions.insert(name.into(), json!(i));
         }
     }
+    // The same for the default pipeline on a capture whose counters are an hour on: a robot's
+    // lines are longer than the zero-start capture's (the SSE2 reader takes fields of up to 64
+    // bytes; an hour's are about 60).
+    drop(samples);
+    let (_, hour_bytes, hour_n) = build_capture(TARGET_SAMPLES, Counters::AnHour)?;
+    let (hour_parse_rate, parsed) = best_rate(|| parse_only(&hour_bytes));
+    anyhow::ensure!(
+        parsed as usize == hour_n,
+        "parser lost samples: {parsed} of {hour_n}"
+    );
+    let (hour_rate, count) = best_rate(|| {
+        parse_and_estimate(
+            &hour_bytes,
+            &mut Estimator::new(&cfg, PipelineKind::DEFAULT),
+        )
+    });
+    anyhow::ensure!(count as usize == hour_n);
+    let hour_parse_i = instructions_per_sample("parse-only", Counters::AnHour)?;
+    let hour_i = instructions_per_sample(PipelineKind::DEFAULT.name(), Counters::AnHour)?;
+    let count_text = |i: Option<f64>| i.map_or("-".to_owned(), |i| format!("{i:.0}"));
+    println!(
+        "an hour's counters ({:.1} MB): parse-only {:.2} M/s, {} {:.2} M/s ({}; target ≥ {:.0} M); \
+         instructions per sample: parse-only {}, {} {}",
+        hour_bytes.len() as f64 / 1e6,
+        hour_parse_rate / 1e6,
+        PipelineKind::DEFAULT,
+        hour_rate / 1e6,
+        if hour_rate >= target { "PASS" } else { "FAIL" },
+        target / 1e6,
+        count_text(hour_parse_i),
+        PipelineKind::DEFAULT,
+        count_text(hour_i),
+    );
     println!(
         "{}",
         json!({
@@ -325,6 +398,10 @@ fn main() -> anyhow::Result<()> {
             "samples_per_s": default_rate, "parse_only_samples_per_s": parse_rate,
             "pipelines": per, "target_samples_per_s": target, "pass": default_rate >= target,
             "instructions_per_sample": instructions,
+            "an_hour": {"samples_per_s": hour_rate, "parse_only_samples_per_s": hour_parse_rate,
+                        "pass": hour_rate >= target,
+                        "instructions_per_sample": {"parse-only": hour_parse_i,
+                                                    PipelineKind::DEFAULT.name(): hour_i}},
         })
     );
     Ok(())
