@@ -16,8 +16,8 @@
 //! Measured by callgrind on the throughput bench's capture (instructions per sample): the
 //! parser alone 995 → 723, parse + estimate (kalman) 1877 → 1604. Tried on the way and not
 //! kept: the same scan over a zero-padded copy of the payload inside `parse_line` (784: the
-//! copy, memchr and `parse_line`'s own checks stay), a hex-digit table (+14), and counting the
-//! commas with `count_ones` (+10: `popcnt` is not in the x86_64 baseline, and its emulation
+//! copy, memchr and `parse_line`'s own checks stay), a hex-digit table (+41), and counting the
+//! commas with `count_ones` (+15: `popcnt` is not in the x86_64 baseline, and its emulation
 //! costs more than checking the last field).
 
 use std::arch::x86_64::{
