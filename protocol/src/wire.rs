@@ -1260,7 +1260,7 @@ mod tests {
     /// A line near a valid sample line, and what follows it in the read: fields with signs and
     /// leading zeros (some past ten digits, some lines past 64 bytes of fields), up to two bytes
     /// replaced by ones that matter to the parser, the payload's own checksum three times in
-    /// four, `\r\n` or `\n`, and 0–24 bytes after.
+    /// four, `\r\n` or `\n`, and 0–39 bytes after.
     #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
     fn near_valid_line() -> impl Strategy<Value = Vec<u8>> {
         let edges = [
