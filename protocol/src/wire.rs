@@ -629,11 +629,9 @@ impl LineDecoder {
             // A plain valid sample line, read in one pass where SSE2 is there; any other line
             // (and every line elsewhere) by memchr and `parse_line`.
             #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-            if let Some((s, used)) = sse2::sample_line(input) {
+            if let Some((s, used)) = fast_sample(&mut self.stats, input) {
                 *input = &input[used..];
-                let frame = Frame::Sample(s);
-                self.stats.record(&frame);
-                out.push(frame);
+                out.push(Frame::Sample(s));
                 continue;
             }
             match memchr::memchr(b'\n', input) {
@@ -660,11 +658,9 @@ impl LineDecoder {
             let rest = &self.buf[self.start..];
             #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
             if !self.skipping {
-                if let Some((s, used)) = sse2::sample_line(rest) {
+                if let Some((s, used)) = fast_sample(&mut self.stats, rest) {
                     self.start += used;
-                    let frame = Frame::Sample(s);
-                    self.stats.record(&frame);
-                    return Some(frame);
+                    return Some(Frame::Sample(s));
                 }
             }
             match memchr::memchr(b'\n', rest) {
@@ -696,6 +692,19 @@ impl LineDecoder {
             }
         }
     }
+}
+
+/// The plain valid sample line at the start of `input`, read by SSE2 ([`sse2::sample_line`])
+/// and counted in `stats` (as [`DecodeStats::record`] counts a sample), with the bytes it
+/// takes; `None` leaves the line to memchr and [`parse_line`]. It takes the counters alone so
+/// that the decoder can call it on a slice of its own buffer, and returns the sample, not its
+/// [`Frame`]: building the frame here cost 4 instructions per line more (callgrind).
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+#[inline(always)]
+fn fast_sample(stats: &mut DecodeStats, input: &[u8]) -> Option<(Sample, usize)> {
+    let line = sse2::sample_line(input)?;
+    stats.samples += 1;
+    Some(line)
 }
 
 #[cfg(test)]
