@@ -18,6 +18,9 @@
 //! whose boxes differ in depth keeps the prior (stderr says so). `CPE_BENCH_KNOWN_BUMPER=SIGMA`
 //! also tells it the scenario's true bumper friction (`bumper_friction`, with
 //! `bumper_friction_std` = SIGMA): a lab that has measured its bumper.
+//! `CPE_BENCH_DEPTH_STD_M=SIGMA` widens (or narrows) the depth prior of every run that is not
+//! told its box: `object_depth_std_m` = SIGMA, its mean `object_depth_m` unchanged (a lab
+//! whose boxes may be deeper than the default prior allows).
 //!
 //! Every scenario whose robot has a calibration run (`ScenarioEntry::calibration`) is scored a
 //! second time through the default pipeline with the config that `cpe-estimator calibrate` finds
@@ -77,6 +80,7 @@ fn main() -> anyhow::Result<()> {
     let known_box_std_m =
         positive_env("CPE_BENCH_KNOWN_BOX_STD_M", "a depth σ > 0 in m")?.unwrap_or(0.01);
     let known_bumper_std = positive_env("CPE_BENCH_KNOWN_BUMPER", "a bumper-friction σ > 0")?;
+    let depth_std_m = positive_env("CPE_BENCH_DEPTH_STD_M", "a depth σ > 0 in m")?;
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
     if let Some(o) = only.as_deref() {
         if !REGISTRY
@@ -122,6 +126,9 @@ fn main() -> anyhow::Result<()> {
             }
         }
         let tell = |c: &mut RobotConfig| {
+            if let Some(std) = depth_std_m {
+                c.estimator.object_depth_std_m = std;
+            }
             if let Some(a) = known_depth_m {
                 c.estimator.object_depth_m = a;
                 c.estimator.object_depth_std_m = known_box_std_m;
@@ -307,6 +314,8 @@ fn main() -> anyhow::Result<()> {
             "; boxes known (their depth ± {known_box_std_m} m, object_floor_mu {mu})"
         )) + &known_bumper_std.map_or(String::new(), |std| format!(
             "; bumper friction known (± {std})"
+        )) + &depth_std_m.map_or(String::new(), |std| format!(
+            "; depth prior σ {std} m"
         )),
         started.elapsed().as_secs_f64(),
         fmt_opt(pooled.median_mm, 1.0, 1, "-"),
@@ -354,7 +363,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     println!(
         "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "known_box_std_m": known_box_mu.map(|_| known_box_std_m), "known_bumper_std": known_bumper_std, "results": table, "targets": targets,
+        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "known_box_std_m": known_box_mu.map(|_| known_box_std_m), "known_bumper_std": known_bumper_std, "depth_std_m": depth_std_m, "results": table, "targets": targets,
             "pooled": {"within_1std": c1, "within_2std": c2, "median_mm": pooled.median_mm, "p95_mm": pooled.p95_mm},
             "calibrated_pooled": {"runs": cal_pooled_rows.len(), "within_1std": cal_pooled.within_1std, "within_2std": cal_pooled.within_2std, "median_mm": cal_pooled.median_mm, "p95_mm": cal_pooled.p95_mm}})
     );
