@@ -7,7 +7,9 @@
 //! (`CPE_TUNE_SEEDS=1,2,3` picks the seeds, default `1,2`; they must lie in `TUNING_SEEDS`;
 //! `CPE_TUNE_PIPELINE=coupled` tunes another pipeline than the default;
 //! `CPE_TUNE_TRUE_FRICTION=1` gives the config the true robot's Coulomb and viscous friction,
-//! the bound on what an online friction adaptation could gain: ESTIMATOR.md, "Re-zeroing").
+//! the bound on what an online friction adaptation could gain: ESTIMATOR.md, "Re-zeroing";
+//! `CPE_TRACE=<scenario>` prints that scenario's truth, estimate, `std_m` and depth on the first
+//! seed, every `CPE_TRACE_STEP` rows, default 250, i.e. every 0.25 s).
 
 use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
@@ -78,7 +80,9 @@ fn main() {
             })
             .expect("run");
             if std::env::var("CPE_TRACE").ok().as_deref() == Some(e.name) && seed == seeds[0] {
-                for r in run[0].rows.iter().step_by(250) {
+                let step = std::env::var("CPE_TRACE_STEP")
+                    .map_or(250, |s| s.parse().expect("CPE_TRACE_STEP: rows"));
+                for r in run[0].rows.iter().step_by(step) {
                     println!(
                         "  t {:5.2} truth {:?} est {:?} std {:?} depth {:?}±{:?} (true {:?}) F {:.2} est {:.2}",
                         r.t_s,
