@@ -496,6 +496,44 @@ fn a_told_depth_follows_a_slide_once_the_bumper_friction_is_told() {
 }
 
 #[test]
+fn a_still_contact_stays_still_when_the_bumper_friction_is_told() {
+    // arc_2m (tuning set), its box told (depth and floor friction): the box needs a lateral
+    // force of about κ·(d + a) = (0.2 + 0.15)/2 = 0.18 of the push, under what its bumper
+    // carries, so it does not slide. Told the bumper's friction, the contact gets a speed along
+    // the bumper, but that speed may only walk while the lateral force is saturated: here it
+    // never is, and the estimate is as steady as without the bumper told (p95 3.65 mm both).
+    // With the speed walking at every sample, as before 2026-12-24, the p95 was 5.31 mm.
+    let scenario = cpe_sim::scenario::Scenario::by_name("arc_2m").expect("registered");
+    let depth_m = scenario.objects[0].depth_m;
+    let mu_b = scenario.contact.bumper_friction;
+    let told = |bumper: bool| {
+        default_with("arc_2m", move |c| {
+            c.estimator.object_depth_m = depth_m;
+            c.estimator.object_depth_std_m = 0.01;
+            c.estimator.object_floor_mu = Some(0.4);
+            if bumper {
+                c.estimator.bumper_friction = Some(mu_b);
+                c.estimator.bumper_friction_std = 0.05;
+            }
+        })
+    };
+    let (without, with) = (score(&told(false)), score(&told(true)));
+    eprintln!("arc_2m, depth told: {without:?}; with the bumper's friction: {with:?}");
+    let (p95_without, p95_with) = (
+        without.p95_mm.expect("scored"),
+        with.p95_mm.expect("scored"),
+    );
+    assert!(
+        p95_with <= 1.1 * p95_without + 0.2,
+        "p95 {p95_with} mm with the bumper told, {p95_without} mm without"
+    );
+    assert!(
+        with.median_mm.expect("scored") <= 1.1 * without.median_mm.expect("scored") + 0.2,
+        "{with:?} against {without:?}"
+    );
+}
+
+#[test]
 fn on_an_arc_the_force_magnitude_carries_the_lateral_friction() {
     // arc_1m5_box15 with its depth known: on the 1.5 m arc the box's floor friction pulls
     // sideways by about κ·(d + a) = (0.2 + 0.15)/1.5 = 0.23 of the push, so the contact force is

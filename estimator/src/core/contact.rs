@@ -570,7 +570,8 @@ fn cop_shift(d_m: f64, a_m: f64) -> (f64, f64) {
     (t, dt_da)
 }
 
-/// Random walk of a contact's speed along the bumper, m²/s³, where `bumper_mu` is set (tuned on
+/// Random walk of a contact's speed along the bumper, m²/s³, while the lateral force is
+/// saturated at `bumper_mu` (only where that is set; see [`Tracker::update`]; tuned on
 /// the tuning set's slide_1m with its depth and bumper friction told, seeds 1, 2: 0 → 16.5 mm,
 /// 1e-6 → 12.6, 1e-5 → 1.3, 1e-4 → 0.5 mm; ESTIMATOR.md, "A box sliding along the bumper").
 const SLIDE_SPEED_RW_M2_S3: f64 = 1e-4;
@@ -789,7 +790,16 @@ impl Tracker {
             self.pxx += dt_s * (2.0 * self.pxu + dt_s * self.puu);
             self.pxu += dt_s * self.puu;
             self.pxa += dt_s * self.pau;
-            self.puu += SLIDE_SPEED_RW_M2_S3 * dt_s;
+            // The speed walks only while the lateral force is saturated: a box that the
+            // bumper can hold does not slide along it, and a speed let walk there made still
+            // contacts wander (tuning set, boxes and bumpers told, seeds 1, 2: p95 arc_2m
+            // 5.1 → 3.6 mm, mismatch 4.1 → 2.4, slide_1m unchanged). Out of saturation the speed
+            // keeps its value and covariance, so the measurements still correct it; decaying
+            // it there instead (τ 0.2 s) broke the slide where μ_b is told too high and the
+            // saturation comes and goes (0.3 for 0.25: p95 16.6 → 20.5 mm, ±2σ 91 → 74 %).
+            if self.saturated {
+                self.puu += SLIDE_SPEED_RW_M2_S3 * dt_s;
+            }
         }
         self.pxx += p.slide_rw_m2_s * dt_s + reseat_q_m2;
         self.paa += DEPTH_RW_M2_S * dt_s;
