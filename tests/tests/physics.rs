@@ -288,6 +288,23 @@ fn default_with(name: &str, tweak: impl Fn(&mut RobotConfig)) -> Run {
         .remove(0)
 }
 
+/// The default pipeline on `name` (seed 1) told its box's true depth (σ 10 mm) and
+/// `object_floor_mu` = `floor_mu`, and with `bumper` its bumper's true friction (± 0.05).
+fn box_told(name: &str, floor_mu: Option<f64>, bumper: bool) -> Run {
+    let scenario = cpe_sim::scenario::Scenario::by_name(name).expect("registered");
+    let depth_m = scenario.objects[0].depth_m;
+    let mu_b = scenario.contact.bumper_friction;
+    default_with(name, move |c| {
+        c.estimator.object_depth_m = depth_m;
+        c.estimator.object_depth_std_m = 0.01;
+        c.estimator.object_floor_mu = floor_mu;
+        if bumper {
+            c.estimator.bumper_friction = Some(mu_b);
+            c.estimator.bumper_friction_std = 0.05;
+        }
+    })
+}
+
 /// Mean signed error (estimate − truth) of the contact positions past `from_s` after the onset.
 fn mean_signed_error(run: &Run, from_s: f64) -> f64 {
     let e = signed_errors(run, from_s);
@@ -459,20 +476,10 @@ fn a_told_depth_follows_a_slide_once_the_bumper_friction_is_told() {
     // free depth hides this by absorbing the slide). Told the bumper's friction (± 0.05), the
     // lateral force saturates there and the contact has a velocity state: the slide is followed
     // and std_m carries d·σ_μ.
-    let scenario = cpe_sim::scenario::Scenario::by_name("slide_1m").expect("registered");
-    let depth_m = scenario.objects[0].depth_m;
-    let mu_b = scenario.contact.bumper_friction;
-    let told = |bumper: bool| {
-        default_with("slide_1m", move |c| {
-            c.estimator.object_depth_m = depth_m;
-            c.estimator.object_depth_std_m = 0.01;
-            if bumper {
-                c.estimator.bumper_friction = Some(mu_b);
-                c.estimator.bumper_friction_std = 0.05;
-            }
-        })
-    };
-    let (without, with) = (told(false), told(true));
+    let (without, with) = (
+        box_told("slide_1m", None, false),
+        box_told("slide_1m", None, true),
+    );
     let (bias_without, bias_with) = (
         mean_signed_error(&without, 1.0),
         mean_signed_error(&with, 1.0),
@@ -503,21 +510,10 @@ fn a_still_contact_stays_still_when_the_bumper_friction_is_told() {
     // the bumper, but that speed may only walk while the lateral force is saturated: here it
     // never is, and the estimate is as steady as without the bumper told (p95 3.65 mm both).
     // With the speed walking at every sample, as before 2026-12-24, the p95 was 5.31 mm.
-    let scenario = cpe_sim::scenario::Scenario::by_name("arc_2m").expect("registered");
-    let depth_m = scenario.objects[0].depth_m;
-    let mu_b = scenario.contact.bumper_friction;
-    let told = |bumper: bool| {
-        default_with("arc_2m", move |c| {
-            c.estimator.object_depth_m = depth_m;
-            c.estimator.object_depth_std_m = 0.01;
-            c.estimator.object_floor_mu = Some(0.4);
-            if bumper {
-                c.estimator.bumper_friction = Some(mu_b);
-                c.estimator.bumper_friction_std = 0.05;
-            }
-        })
-    };
-    let (without, with) = (score(&told(false)), score(&told(true)));
+    let (without, with) = (
+        score(&box_told("arc_2m", Some(0.4), false)),
+        score(&box_told("arc_2m", Some(0.4), true)),
+    );
     eprintln!("arc_2m, depth told: {without:?}; with the bumper's friction: {with:?}");
     let (p95_without, p95_with) = (
         without.p95_mm.expect("scored"),
