@@ -553,6 +553,30 @@ fn on_an_arc_the_force_magnitude_carries_the_lateral_friction() {
 }
 
 #[test]
+fn on_a_fast_arc_std_m_carries_the_unmodelled_centripetal_lever() {
+    // arc_2m5_box30 (tuning set): a 0.3 m deep box, 1.5σ off the depth prior, pushed at 0.3 m/s
+    // round a 2.5 m arc, with the config that `calibrate` finds for its robot. The depth cannot
+    // be seen on a constant arc, so the error is the lever's: the depth's, and the box's
+    // centripetal force m·v·ω, which the default config does not model and which lengthens
+    // the lever by v²/(μ·g) ≈ 23 mm. With std_m carrying the depth's σ alone, 64 % of the
+    // errors were within ±2σ (seed 1); with the centripetal lever in it, 95 %.
+    let cfg = cpe_tests::offline::calibrated_config("arc_2m5_box30", 1)
+        .expect("calibrate")
+        .expect("a calibration run");
+    let run = default_with("arc_2m5_box30", |c| *c = cfg.clone());
+    let s = score(&run);
+    eprintln!(
+        "arc_2m5_box30, calibrated: median {:?} mm, ±1σ {:?}, ±2σ {:?}",
+        s.median_mm, s.within_1std, s.within_2std
+    );
+    assert!(
+        s.median_mm.expect("scored") > 10.0,
+        "the scenario no longer shows an unobservable depth: {s:?}"
+    );
+    assert!(s.within_2std.expect("scored") >= 0.9, "{s:?}");
+}
+
+#[test]
 fn a_torque_ratio_error_is_carried_into_the_std() {
     // kt_push_tuning (tuning set): the kt robot's torque constants differ from its config by
     // several percent, in opposite directions, which moves the estimate at x by x(W − x)/W·Δε,

@@ -20,7 +20,8 @@
 //!   x_c − d·f_y/F. On a constant arc only x_c + k·a is measured (k = ω·d/(v − ω·y_c)): the depth
 //!   comes from its prior (`object_depth_m` ± `object_depth_std_m`) and is learnt where the
 //!   curvature changes (at half weight in the impact's first half second, `COP_SETTLE_S`),
-//!   and its spread is carried into `std_m`.
+//!   and its spread is carried into `std_m`, with the box's centripetal force where that is not
+//!   modelled (`UNMODELLED_INERTIA_PER_V2`).
 //! * **The box on a curve.** The bumper turns the box by that lateral force, a lever a behind its
 //!   centre, and holds its floor friction torque F̂·ρ²·λ (λ = ω/(v − ω·y_c)): so the contact
 //!   itself sits λ·T(a) = λ·(a·(d + a) + ρ²) from the box's centre line and moves when λ changes.
@@ -361,6 +362,8 @@ impl ContactEstimator {
                 // arc of known depth by 1–2 mm.
                 let mut lateral_per_m = 0.0;
                 let mut inertia_lever_m = 0.0;
+                // The same lever where it is not modelled, for `std_m` only.
+                let mut unmodelled_lever_m = 0.0;
                 // The curve factor as the tracker sees it: NaN while this contact has not
                 // measured one yet (then the first one measured is its baseline, not a change).
                 let mut track_lambda = 0.0;
@@ -381,6 +384,10 @@ impl ContactEstimator {
                             // a straight push the yaw-rate noise must not let the depth in.
                             lateral_per_m = self.w_smooth / denom;
                             inertia_lever_m = self.v_smooth * denom * p.inertia_lever_per_v2;
+                            if p.inertia_lever_per_v2 == 0.0 {
+                                unmodelled_lever_m =
+                                    (self.v_smooth * denom).abs() * UNMODELLED_INERTIA_PER_V2;
+                            }
                         }
                         track_lambda = lateral_per_m;
                     }
@@ -439,6 +446,14 @@ impl ContactEstimator {
                     let var_m2 = if f.saturated {
                         let e = p.bumper_offset_m * p.bumper_mu_std;
                         f.var_m2 + e * e
+                    } else if unmodelled_lever_m > 0.0 {
+                        // The box's centripetal force, where it is not modelled, lengthens the
+                        // lever by a one-signed a_i: the lever's σ is taken as σ_a + a_i, and
+                        // the position moves by k = λ·d per metre of lever
+                        // (`UNMODELLED_INERTIA_PER_V2`).
+                        let k = lateral_per_m * p.bumper_offset_m;
+                        let sa = f.depth_var_m2.sqrt();
+                        f.var_m2 + k * k * unmodelled_lever_m * (2.0 * sa + unmodelled_lever_m)
                     } else {
                         f.var_m2
                     };
@@ -575,6 +590,16 @@ fn cop_shift(d_m: f64, a_m: f64) -> (f64, f64) {
 /// the tuning set's slide_1m with its depth and bumper friction told, seeds 1, 2: 0 → 16.5 mm,
 /// 1e-6 → 12.6, 1e-5 → 1.3, 1e-4 → 0.5 mm; ESTIMATOR.md, "A box sliding along the bumper").
 const SLIDE_SPEED_RW_M2_S3: f64 = 1e-4;
+/// Where `object_floor_mu` is unset, the box's centripetal force m·v·ω is not modelled: it
+/// lengthens the lever by a_i = v·(v − ω·y_c)/(μ·g) for the box's own μ (16 mm at 0.25 m/s and
+/// μ 0.4), always the same way and one value for a whole push. `std_m` carries it with the
+/// depth's σ, linearly, σ_a + a_i, at μ = 0.4 (the middle of the 0.3–0.5 a lab's boxes have):
+/// this, 1/(0.4·g) in s²/m. Chosen on the tuning set (seeds 1, 2): arc_2m5_box30 (0.3 m/s, a
+/// 0.3 m box) with its calibrated config had 64 % of its errors within ±2σ, and 95 % with the
+/// term (seeds 3, 4: 64 → 95 %); μ 0.3 / 0.5 / 0.6 gave 95 / 94 / 93 %, pooled ±1σ 81 → 83 / 82
+/// / 82 %. (Modelling a_i instead, as `object_floor_mu` does, hurts where the box is shallower
+/// than the prior: ESTIMATOR.md, "The box's centripetal force".)
+const UNMODELLED_INERTIA_PER_V2: f64 = 1.0 / (0.4 * super::GRAVITY_M_S2);
 /// The weight of a sample in the onset hold-off (see [`ContactEstimator`]).
 const ONSET_WEIGHT: f64 = 0.02;
 /// Depth random walk, m²/s: a box turning on the bumper changes its lever arm slowly.
