@@ -126,7 +126,7 @@ fn zenoh_end_to_end(
             cancel.clone(),
         ));
         let timeout = std::time::Duration::from_secs(60);
-        cpe_tests::viewer::wait_subscribed(&pub_session, &msgs[0].0, timeout)
+        cpe_tests::viewer::wait_subscribed_all(&pub_session, msgs, timeout)
             .await
             .expect("the logger subscribes");
         let t0 = Instant::now();

@@ -236,6 +236,28 @@ pub async fn wait_subscribed(
     }
 }
 
+/// Wait until every distinct key among `msgs` has a subscriber known to `session`.
+///
+/// Waiting for the first key alone races: a logger declares its subscribers one after the
+/// other (the advanced `contact`, `pose` and `torque` ones, then the plain one that takes
+/// `truth`), so the first key can match while a later one still has nobody, and that key's
+/// first messages are lost. (CI saw this once: the logger never counted every message.)
+pub async fn wait_subscribed_all(
+    session: &zenoh::Session,
+    msgs: &[Msg],
+    timeout: Duration,
+) -> anyhow::Result<()> {
+    let deadline = Instant::now() + timeout;
+    let mut keys: Vec<&str> = msgs.iter().map(|(key, _)| key.as_str()).collect();
+    keys.sort_unstable();
+    keys.dedup();
+    for key in keys {
+        let left = deadline.saturating_duration_since(Instant::now());
+        wait_subscribed(session, key, left).await?;
+    }
+    Ok(())
+}
+
 /// Wait until a logger's status (on `cpe/*/status`, seen from `session`) counts `per_sample`
 /// per-sample messages received: then everything published before has arrived.
 pub async fn wait_logged(

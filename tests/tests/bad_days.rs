@@ -276,9 +276,16 @@ async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
     let publisher = open_peer(None, &[port]).await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
-    cpe_tests::viewer::wait_subscribed(&publisher, "cpe/r1/pose", Duration::from_secs(15))
-        .await
-        .expect("the logger subscribes");
+    // The logger's liveliness token is declared after all its subscribers. (A subscriber on
+    // `pose` alone could be the observer's, or the logger's first of several.)
+    cpe_viewer::demo::wait_until_alive(
+        &publisher,
+        &cpe_tests::net::robot("r1"),
+        &["viewer"],
+        &tokio_util::sync::CancellationToken::new(),
+    )
+    .await
+    .expect("the logger subscribes");
 
     let mut run = simulate("straight_paper", SEED);
     // Stamped as a bridge reading the port in real time would (the simulation stamps them all
@@ -464,7 +471,7 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
         60_000,
         cpe_tests::viewer::SyntheticContact::default(),
     );
-    cpe_tests::viewer::wait_subscribed(&pub_session, &msgs[0].0, Duration::from_secs(15))
+    cpe_tests::viewer::wait_subscribed_all(&pub_session, &msgs, Duration::from_secs(15))
         .await
         .unwrap_or_else(|e| panic!("{e}: {}", logger.stderr()));
     cpe_tests::viewer::publish(&pub_session, &msgs, 40)

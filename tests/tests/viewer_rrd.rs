@@ -16,7 +16,7 @@ use cpe_protocol::RobotPattern;
 use cpe_tests::net::{free_port, open_peer, robot};
 use cpe_tests::viewer::{
     check_rrd, per_sample_count, publish, synthetic_fleet, synthetic_robot, wait_logged,
-    wait_subscribed, SyntheticContact,
+    wait_subscribed_all, SyntheticContact,
 };
 use cpe_viewer::logger::{self, LogOptions};
 use cpe_viewer::sinks::Rotation;
@@ -99,8 +99,7 @@ async fn run_logger_with(
     let pub_session = open_peer(None, &[port]).await;
     let cancel = CancellationToken::new();
     let task = tokio::spawn(logger::run(logger_session, opts, cancel.clone()));
-    let first_key = &msgs.first().expect("messages").0;
-    wait_subscribed(&pub_session, first_key, Duration::from_secs(15))
+    wait_subscribed_all(&pub_session, &msgs, Duration::from_secs(15))
         .await
         .expect("the logger subscribes");
     publish(&pub_session, &msgs, per_ms).await.expect("publish");
