@@ -383,10 +383,12 @@ impl ContactEstimator {
                             // A dead band on the curvature |ω/v| (radius > 1/CURVE_DEADBAND): on
                             // a straight push the yaw-rate noise must not let the depth in.
                             lateral_per_m = self.w_smooth / denom;
-                            inertia_lever_m = self.v_smooth * denom * p.inertia_lever_per_v2;
+                            // v·(v − ω·y_c): the lever per 1/(μ·g), modelled or not.
+                            let v_denom = self.v_smooth * denom;
                             if p.inertia_lever_per_v2 == 0.0 {
-                                unmodelled_lever_m =
-                                    (self.v_smooth * denom).abs() * UNMODELLED_INERTIA_PER_V2;
+                                unmodelled_lever_m = v_denom.abs() * UNMODELLED_INERTIA_PER_V2;
+                            } else {
+                                inertia_lever_m = v_denom * p.inertia_lever_per_v2;
                             }
                         }
                         track_lambda = lateral_per_m;
@@ -441,6 +443,7 @@ impl ContactEstimator {
                     inertia_lever_m,
                 ) {
                     out.from_left_m = Some(f.x_m);
+                    let depth_std_m = f.depth_var_m2.sqrt();
                     // A sliding box: the bumper's friction is one unknown for the whole slide,
                     // and moves the estimate by d·Δμ_b (like the torque ratio: added, not fed).
                     let var_m2 = if f.saturated {
@@ -452,8 +455,8 @@ impl ContactEstimator {
                         // the position moves by k = λ·d per metre of lever
                         // (`UNMODELLED_INERTIA_PER_V2`).
                         let k = lateral_per_m * p.bumper_offset_m;
-                        let sa = f.depth_var_m2.sqrt();
-                        f.var_m2 + k * k * unmodelled_lever_m * (2.0 * sa + unmodelled_lever_m)
+                        f.var_m2
+                            + k * k * unmodelled_lever_m * (2.0 * depth_std_m + unmodelled_lever_m)
                     } else {
                         f.var_m2
                     };
@@ -474,7 +477,7 @@ impl ContactEstimator {
                     }
                     if lateral_per_m * p.bumper_offset_m != 0.0 || self.track.depth_learnt() {
                         out.object_depth_m = Some(f.depth_m);
-                        out.object_depth_std_m = Some(f.depth_var_m2.sqrt());
+                        out.object_depth_std_m = Some(depth_std_m);
                     }
                     self.estimate_m = Some(f.x_m);
                 }
