@@ -12,6 +12,7 @@ use cpe_estimator::core::{Estimator, Output, PipelineKind, Stats};
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample};
 use cpe_protocol::RobotId;
+use cpe_sim::scenario::Scenario;
 use cpe_sim::score::{self, Row, Score};
 use cpe_sim::{SimError, Simulator};
 
@@ -53,7 +54,35 @@ pub fn run_pipelines(
     pipelines: &[PipelineKind],
     tweak: impl Fn(&mut RobotConfig),
 ) -> Result<Vec<Run>, SimError> {
-    let mut sim = Simulator::new(name, seed)?;
+    let sim = Simulator::new(name, seed)?;
+    Ok(run_simulator(sim, name, seed, pipelines, tweak))
+}
+
+/// [`run_pipelines`] on a scenario built or changed by the caller (a registered one with
+/// another profile, say), on `seed`.
+pub fn run_scenario_value(
+    scenario: Scenario,
+    seed: u64,
+    pipelines: &[PipelineKind],
+    tweak: impl Fn(&mut RobotConfig),
+) -> Vec<Run> {
+    let name = scenario.name;
+    run_simulator(
+        Simulator::from_scenario(scenario, seed),
+        name,
+        seed,
+        pipelines,
+        tweak,
+    )
+}
+
+fn run_simulator(
+    mut sim: Simulator,
+    name: &str,
+    seed: u64,
+    pipelines: &[PipelineKind],
+    tweak: impl Fn(&mut RobotConfig),
+) -> Vec<Run> {
     let mut cfg = nominal_config(&sim);
     tweak(&mut cfg);
     let mut ests: Vec<Estimator> = pipelines.iter().map(|&p| Estimator::new(&cfg, p)).collect();
@@ -73,7 +102,7 @@ pub fn run_pipelines(
             r.push(Row::new(&out.truth, Some(&l.contact)));
         }
     }
-    Ok(pipelines
+    pipelines
         .iter()
         .zip(ests)
         .zip(rows)
@@ -86,7 +115,7 @@ pub fn run_pipelines(
             stats: e.stats(),
             decode: dec.stats,
         })
-        .collect())
+        .collect()
 }
 
 /// Every sample of a scenario as delivered intact (for the throughput bench and fixtures).

@@ -652,3 +652,96 @@ fn on_a_constant_arc_the_impact_teaches_no_depth() {
     let within_2std = s.within_2std.expect("scored");
     assert!(within_2std >= 0.9, "only {within_2std} within ±2 std");
 }
+
+#[test]
+fn a_slide_that_stops_is_held_still_once_the_bumper_friction_is_told() {
+    // slide_1m (tuning set) with its arc cut short: on the R 1 m arc (3.5–7 s) the box slides
+    // along the bumper, the path then straightens (7–8 s) and the box is pushed straight, held
+    // by the bumper. Told the box and the bumper's friction, the contact has a speed along the
+    // bumper that walks only while the lateral force is saturated; out of saturation it keeps
+    // its value and covariance, so the measurements must bring it back to zero. Measured
+    // 2026-12-24, seed 1: the estimate undershoots by about 5 mm at 8.5–9.5 s and is back by
+    // 10 s (10–12 s: mean error −1.0 mm, drift 1.4 mm, all within ±2σ). With the speed held
+    // out of saturation and never corrected (its covariance zeroed), −14 mm and 22 %.
+    use cpe_sim::scenario::{Profile, Scenario};
+    let mut s = Scenario::by_name("slide_1m").expect("registered");
+    let (v, w) = (0.25, -0.25);
+    s.profile = Profile::new(&[
+        (0.0, 0.0, 0.0),
+        (0.5, 0.0, 0.0),
+        (2.0, v, 0.0),
+        (2.5, v, 0.0),
+        (3.5, v, w),
+        (7.0, v, w),
+        (8.0, v, 0.0),
+        (12.0, v, 0.0),
+        (13.0, 0.0, 0.0),
+        (13.3, 0.0, 0.0),
+        (14.0, -0.1, 0.0),
+        (14.8, 0.0, 0.0),
+    ]);
+    let (depth_m, mu_b) = (s.objects[0].depth_m, s.contact.bumper_friction);
+    let run = cpe_tests::offline::run_scenario_value(s, 1, &[PipelineKind::DEFAULT], |c| {
+        c.estimator.object_depth_m = depth_m;
+        c.estimator.object_depth_std_m = 0.01;
+        c.estimator.bumper_friction = Some(mu_b);
+        c.estimator.bumper_friction_std = 0.05;
+    })
+    .remove(0);
+    let window = |from_s: f64, to_s: f64| {
+        run.rows
+            .iter()
+            .filter(move |r| r.truth_in_contact && r.t_s >= from_s && r.t_s < to_s)
+    };
+    let span = |xs: Vec<f64>| {
+        let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        hi - lo
+    };
+    // The scenario: the box slides on the arc, and is still once the path is straight.
+    let slid = span(
+        window(5.5, 7.0)
+            .filter_map(|r| r.truth_from_left_m)
+            .collect(),
+    );
+    let still = span(
+        window(9.0, 12.0)
+            .filter_map(|r| r.truth_from_left_m)
+            .collect(),
+    );
+    let (errors, within_2std): (Vec<f64>, Vec<bool>) = window(10.0, 12.0)
+        .filter_map(|r| {
+            let e = r.from_left_m? - r.truth_from_left_m?;
+            Some((e, e.abs() <= 2.0 * r.std_m?))
+        })
+        .unzip();
+    let est = |t_s: f64| {
+        window(t_s, t_s + 0.1)
+            .find_map(|r| r.from_left_m)
+            .expect("an estimate")
+    };
+    let drift = est(12.0 - 0.1) - est(10.0);
+    let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+    let covered = within_2std.iter().filter(|&&c| c).count() as f64 / within_2std.len() as f64;
+    eprintln!(
+        "slide then stick: truth slid {slid} m, then moved {still} m; after the stop mean \
+         error {mean} m, drift {drift} m, ±2σ {covered}"
+    );
+    assert!(
+        slid > 0.025 && still < 0.005,
+        "the scenario: slid {slid} m, then {still} m"
+    );
+    assert!(errors.len() > 1500, "only {} estimates", errors.len());
+    assert!(
+        mean.abs() < 0.002,
+        "mean error {mean} m after the slide stopped"
+    );
+    assert!(
+        drift.abs() < 0.003,
+        "the estimate drifts {drift} m on a still contact"
+    );
+    assert!(
+        covered >= 0.95,
+        "only {covered} within ±2σ after the slide stopped"
+    );
+}
