@@ -220,7 +220,6 @@ fn scan_payload(bytes: &[u8]) -> (u8, u8, bool) {
     const ONES: u64 = 0x0101_0101_0101_0101;
     const HIGH: u64 = 0x8080_8080_8080_8080;
     const CRS: u64 = 0x0d0d_0d0d_0d0d_0d0d;
-    let load = |w: &[u8]| u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
     let (mut x, mut hi, mut cr) = (0u64, 0u64, 0u64);
     let mut add = |v: u64| {
         x ^= v;
@@ -232,16 +231,16 @@ fn scan_payload(bytes: &[u8]) -> (u8, u8, bool) {
     let n = bytes.len();
     let mut words = bytes.chunks_exact(8);
     for w in &mut words {
-        add(load(w));
+        add(le_word(w));
     }
     let rest = words.remainder().len();
     if rest > 0 {
         if n >= 8 {
-            add(load(&bytes[n - 8..]) >> (8 * (8 - rest)));
+            add(le_word(&bytes[n - 8..]) >> (8 * (8 - rest)));
         } else {
             let mut t = [0u8; 8];
             t[..n].copy_from_slice(bytes);
-            add(load(&t));
+            add(le_word(&t));
         }
     }
     // (c − 1…) & !c & 0x80… is non-zero exactly when c has a zero byte: a borrow only starts at
@@ -253,14 +252,18 @@ fn scan_payload(bytes: &[u8]) -> (u8, u8, bool) {
     (x as u8, if hi & HIGH != 0 { 0x80 } else { 0 }, has_cr)
 }
 
+/// The first eight bytes of `w` (which has at least eight) as a little-endian word: the one
+/// load of the parser's word-at-a-time paths.
+#[inline(always)]
+fn le_word(w: &[u8]) -> u64 {
+    u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]])
+}
+
 /// The bytes `b[i..i + 8]` as a little-endian word; past the end of `b` the bytes are 0 (not a
 /// digit, so a digit run stops there).
 #[inline(always)]
 fn word_at(b: &[u8], i: usize) -> u64 {
-    let load = |j: usize| {
-        let w = &b[j..j + 8];
-        u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]])
-    };
+    let load = |j: usize| le_word(&b[j..j + 8]);
     let n = b.len();
     if i + 8 <= n {
         load(i)

@@ -26,7 +26,7 @@ use std::arch::x86_64::{
     _mm_sub_epi8, _mm_unpackhi_epi64, _mm_xor_si128,
 };
 
-use super::{digits_value, hex_val, Sample, POW10, TAG};
+use super::{digits_value, hex_val, le_word, Sample, POW10, TAG};
 
 /// The longest field text (after `CPE1,`) read here: its bytes are bits of a u64. A valid
 /// line's is 15–93 bytes, and 40–60 from a robot; a longer one goes the portable way.
@@ -115,10 +115,7 @@ struct Scan {
 /// The eight bytes of `b` at `i` as a little-endian word, if `b` has them.
 #[inline(always)]
 fn word(b: &[u8], i: usize) -> Option<u64> {
-    let w = b.get(i..i + 8)?;
-    Some(u64::from_le_bytes([
-        w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
-    ]))
+    b.get(i..i + 8).map(le_word)
 }
 
 /// One pass over the blocks of `input` to the first `\n`; `None` if there is none in the first
@@ -139,8 +136,7 @@ fn scan(input: &[u8]) -> Option<Scan> {
     for j in 0..BLOCKS {
         let at = 16 * j;
         let b = input.get(at..at + 16)?;
-        let lo = u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
-        let hi = u64::from_le_bytes([b[8], b[9], b[10], b[11], b[12], b[13], b[14], b[15]]);
+        let (lo, hi) = (le_word(b), le_word(&b[8..]));
         let v: __m128i = _mm_set_epi64x(hi as i64, lo as i64);
         commas[j] = _mm_movemask_epi8(_mm_cmpeq_epi8(v, comma)) as u16;
         // b − '0' ≤ 9, unsigned.
