@@ -740,6 +740,15 @@ pub const REGISTRY: &[ScenarioEntry] = &[
         },
     },
     ScenarioEntry {
+        name: "arc_1m8_box30_fast",
+        about: "a deep 3 kg box (half-depth 0.3 m, 0.3 m wide, mu 0.4) met at 0.12 m on a right arc of radius 1.8 m at 0.28 m/s, worn robot: its loaded corner near the bumper's friction limit",
+        set: Tuning,
+        kind: K::Arc,
+        robot: "worn",
+        calibration: Some("calibration"),
+        build: |n| arc(n, 0.28, -1.8, boxed(0.12, 5.0, 3.0, 0.4, 0.3, 0.3)).with_robot(Robot::worn()),
+    },
+    ScenarioEntry {
         name: "arc_1m4_box10",
         about: "a 3.5 kg box (half-depth 0.1 m, 0.22 m wide) on a left arc of radius 1.4 m at 0.22 m, 0.22 m/s, worn robot, a lossy link",
         set: Tuning,
