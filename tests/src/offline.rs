@@ -54,8 +54,12 @@ pub fn run_pipelines(
     pipelines: &[PipelineKind],
     tweak: impl Fn(&mut RobotConfig),
 ) -> Result<Vec<Run>, SimError> {
-    let sim = Simulator::new(name, seed)?;
-    Ok(run_simulator(sim, name, seed, pipelines, tweak))
+    Ok(run_simulator(
+        Simulator::new(name, seed)?,
+        seed,
+        pipelines,
+        tweak,
+    ))
 }
 
 /// [`run_pipelines`] on a scenario built or changed by the caller (a registered one with
@@ -66,10 +70,8 @@ pub fn run_scenario_value(
     pipelines: &[PipelineKind],
     tweak: impl Fn(&mut RobotConfig),
 ) -> Vec<Run> {
-    let name = scenario.name;
     run_simulator(
         Simulator::from_scenario(scenario, seed),
-        name,
         seed,
         pipelines,
         tweak,
@@ -78,11 +80,11 @@ pub fn run_scenario_value(
 
 fn run_simulator(
     mut sim: Simulator,
-    name: &str,
     seed: u64,
     pipelines: &[PipelineKind],
     tweak: impl Fn(&mut RobotConfig),
 ) -> Vec<Run> {
+    let name = sim.scenario().name;
     let mut cfg = nominal_config(&sim);
     tweak(&mut cfg);
     let mut ests: Vec<Estimator> = pipelines.iter().map(|&p| Estimator::new(&cfg, p)).collect();
