@@ -381,6 +381,32 @@ fn on_an_arc_with_a_known_depth_the_estimate_is_unbiased() {
 }
 
 #[test]
+fn through_an_s_curves_change_of_direction_the_box_inertia_is_carried() {
+    // s_curve_2m_box20 (tuning set): an R 2 m S-curve whose yaw rate goes from +v/R to −v/R over
+    // 8–9.5 s, ω̇ = −0.1 rad/s², with a 4 kg box of half-depth 0.2 m (μ 0.4). The true contact
+    // moves by 0.1 m along the bumper as the curve factor changes sign. Told the box, so that
+    // the depth is not what is measured, the quasi-static model misses its inertia there: its
+    // centre is accelerated sideways by (d + a)·ω̇ against a push of μ·m·g, a curve factor
+    // ω̇/(μ·g) = −0.025 1/m more (λ' in `box_lambda`), which moves the torques' moment by about
+    // (d·(d + a) + T(a))·0.025 ≈ 4 mm. Measured 2026-12-24, seed 1, 8–10 s: mean |error|
+    // 4.1 mm with it, 7.1 mm without (λ' = λ), peaks 9 and 13 mm.
+    let run = box_told("s_curve_2m_box20", Some(0.4), false);
+    let turn: Vec<f64> = run
+        .rows
+        .iter()
+        .filter(|r| r.truth_in_contact && r.t_s >= 8.0 && r.t_s < 10.0)
+        .filter_map(|r| Some(r.from_left_m? - r.truth_from_left_m?))
+        .collect();
+    assert!(turn.len() > 1500, "only {} positions", turn.len());
+    let mean_abs = turn.iter().map(|e| e.abs()).sum::<f64>() / turn.len() as f64;
+    eprintln!("change of direction (8–10 s): mean |error| {mean_abs} m");
+    assert!(
+        mean_abs < 0.005,
+        "mean |error| {mean_abs} m through the change of direction"
+    );
+}
+
+#[test]
 fn on_a_constant_arc_the_std_grows_with_the_depth_spread() {
     // Late in a constant arc only x_c + k·a is measured; std_m must carry d·σ_a·|κ|.
     let late_std = |sigma_a: f64| {

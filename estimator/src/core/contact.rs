@@ -27,6 +27,12 @@
 //!   itself sits λ·T(a) = λ·(a·(d + a) + ρ²) from the box's centre line and moves when λ changes.
 //!   The filter predicts that move (see [`cop_shift`]); while the curvature changes fast it is
 //!   what teaches the depth.
+//! * **The box's inertia.** Its centre accelerates sideways by (d + a)·ω̇ as well as by v·ω, and
+//!   the push that it takes is m·(μ·g + v̇), not μ·m·g: per unit push the lateral force and the
+//!   centre of pressure's offset go with λ' = (λ + ω̇/(μ·g))/(1 + v̇/(μ·g)) in place of λ (where
+//!   the box has settled on the bumper). On a constant radius λ' = λ while braking; through an
+//!   S-curve's change of direction λ' leads λ. The depth is learnt from λ alone (see
+//!   `box_lambda`).
 //! * The paper's method ([`PositionMethod::Instant`]) instead applies eq. (7) to each sample, with
 //!   a fixed threshold and no re-zeroing or curve correction.
 
@@ -367,6 +373,9 @@ impl ContactEstimator {
                 // The curve factor as the tracker sees it: NaN while this contact has not
                 // measured one yet (then the first one measured is its baseline, not a change).
                 let mut track_lambda = 0.0;
+                // The path's own λ where the box's inertia is added to it (for the Jacobian).
+                let mut path_lambda = None;
+                let settling = self.since_entry_s < p.onset_holdoff_s + COP_SETTLE_S;
                 if p.curve_correction {
                     let y_c = w_m / 2.0 - self.estimate_m.unwrap_or(w_m / 2.0);
                     let denom = self.v_smooth - self.w_smooth * y_c;
@@ -385,10 +394,17 @@ impl ContactEstimator {
                             lateral_per_m = self.w_smooth / denom;
                             // v·(v − ω·y_c): the lever per 1/(μ·g), modelled or not.
                             let v_denom = self.v_smooth * denom;
-                            if p.inertia_lever_per_v2 == 0.0 {
+                            let per_mu_g = if p.inertia_lever_per_v2 == 0.0 {
                                 unmodelled_lever_m = v_denom.abs() * UNMODELLED_INERTIA_PER_V2;
+                                UNMODELLED_INERTIA_PER_V2
                             } else {
                                 inertia_lever_m = v_denom * p.inertia_lever_per_v2;
+                                p.inertia_lever_per_v2
+                            };
+                            if !settling {
+                                path_lambda = Some(lateral_per_m);
+                                lateral_per_m =
+                                    box_lambda(lateral_per_m, self.w_dot, self.v_dot, per_mu_g);
                             }
                         }
                         track_lambda = lateral_per_m;
@@ -421,11 +437,7 @@ impl ContactEstimator {
                 let learn_depth = kappa_rate.abs() > CURVE_LEARN_RATE_PER_M_S;
                 // While the box settles after the impact, its centre of pressure follows a
                 // change of the curve factor only partly (`COP_SETTLE_S`).
-                let cop_fraction = if self.since_entry_s < p.onset_holdoff_s + COP_SETTLE_S {
-                    COP_SETTLE_FRACTION
-                } else {
-                    1.0
-                };
+                let cop_fraction = if settling { COP_SETTLE_FRACTION } else { 1.0 };
                 let reseat_q_m2 = reseat * reseat * CURVE_RESEAT_CORR_S * dt_s;
                 if let Some(f) = self.track.update(
                     p,
@@ -434,6 +446,7 @@ impl ContactEstimator {
                     w_m * tau[R],
                     sum_nm,
                     track_lambda,
+                    path_lambda.unwrap_or(track_lambda),
                     cop_fraction,
                     learn_depth,
                     onset,
@@ -588,6 +601,30 @@ fn cop_shift(d_m: f64, a_m: f64) -> (f64, f64) {
     (t, dt_da)
 }
 
+/// The curve factor with the box's inertia, λ' = (λ + ω̇/(μ·g))/(1 + v̇/(μ·g)), from the path's
+/// λ, the yaw and forward accelerations ω̇ (rad/s²) and v̇ (m/s²) and 1/(μ·g) (s²/m; `μ` the
+/// box's floor friction, `object_floor_mu` or 0.4). A box that follows the robot round a curve
+/// has its centre accelerated sideways by (d + a)·ω̇ besides v·ω, and takes a push of
+/// m·(μ·g + v̇): per unit push the lateral force is λ'·(d + a) (+ the centripetal lever), and its
+/// centre of pressure sits λ'·T(a) off its centre line (its yaw inertia m·ρ²·ω̇ beside the floor
+/// friction torque μ·m·g·ρ²·λ; [`cop_shift`]). On a constant radius ω̇ = λ·v̇ and λ' = λ: braking
+/// along an arc changes nothing, and ω̇ without v̇ made the arcs' braking worse (arc_1m5_box15
+/// p95 6.6 → 8.8 mm). The measurement's Jacobian keeps the path's λ: a depth learnt from ω̇, a
+/// derivative of the encoders, walked on the field robot's constant arc (field_left_arc_tuning
+/// p95 23.6 → 26.5 mm, its depth 151 → 70 mm for a true 150). Used once the box has settled
+/// (`COP_SETTLE_S`), where the quasi-static model holds. Tuning set, seeds 1–4, kalman, median /
+/// p95 mm: s_curve 2.2 / 13.4 → 1.4 / 9.0, s_curve_2m_box20 3.7 / 12.0 → 3.8 / 7.6, demo
+/// 0.9 / 10.2 → 0.7 / 6.7, realistic 3.5 / 9.9 → 3.2 / 9.2, no scenario worse by more than
+/// 0.1 mm; pooled 2.03 / 19.36 → 1.90 / 19.31 (ESTIMATOR.md, "The box's inertia").
+#[inline]
+fn box_lambda(lambda: f64, w_dot: f64, v_dot: f64, per_mu_g: f64) -> f64 {
+    (lambda + w_dot * per_mu_g) / (1.0 + v_dot * per_mu_g).max(BOX_PUSH_MIN_FRACTION)
+}
+
+/// Where the robot brakes harder than half what the box's floor friction can stop
+/// (v̇ < −μ·g/2), the box is leaving the bumper: [`box_lambda`] holds the push's share at this.
+const BOX_PUSH_MIN_FRACTION: f64 = 0.5;
+
 /// Random walk of a contact's speed along the bumper, m²/s³, while the lateral force is
 /// saturated at `bumper_mu` (only where that is set; see [`Tracker::update`]; tuned on
 /// the tuning set's slide_1m with its depth and bumper friction told, seeds 1, 2: 0 → 16.5 mm,
@@ -740,8 +777,9 @@ impl Tracker {
 
     /// One sample: Δt and 1/Δt, `y` = W·τ_R, `s` = S, the curve factor λ (0 where the path is
     /// straight, NaN while the contact has not measured one; the moment arm per unit depth is
-    /// k = λ·d), the fraction of the centre of pressure's modelled move that happens (1 once
-    /// the box has settled), whether the depth learns from that move, whether it is
+    /// k = λ·d), the path's own λ for the measurement's Jacobian (λ without the box's inertia,
+    /// [`box_lambda`]; NaN as λ is), the fraction of the centre of pressure's modelled move that
+    /// happens (1 once the box has settled), whether the depth learns from that move, whether it is
     /// in the onset hold-off (then it weighs `ONSET_WEIGHT`), the variance of y's model error
     /// (N·m·m)², already scaled for its correlation, whether the robot moves at a steady speed
     /// (slides are looked for only then), the position's extra process noise for this sample
@@ -756,6 +794,7 @@ impl Tracker {
         y: f64,
         s: f64,
         lambda: f64,
+        jacobian_lambda: f64,
         cop_fraction: f64,
         learn_depth: bool,
         onset: bool,
@@ -774,18 +813,25 @@ impl Tracker {
         let x_moved = self.x - self.x_lambda_m;
         self.x_lambda_m = self.x;
         let lambda = if lambda.is_nan() { 0.0 } else { lambda };
+        let jacobian_lambda = if jacobian_lambda.is_nan() {
+            lambda
+        } else {
+            jacobian_lambda
+        };
         // The moment arm per unit depth k = λ·d predicts the measurement. Its Jacobian takes λ
         // smoothed once more, k_h = λ_h·d with the slope dk/dx_c = −k_h·λ_h (see the caller): on
         // a constant arc the speeds' jitter moves k by a few per cent, in step with the torques'
         // own disturbances (stiction, the floor), and an H that follows it learnt a depth from
         // that noise (a field robot's box: 118 → 69 mm for a true 150 mm over 6 s, and 10 mm of
         // position with it). A real change of the curvature still reaches H within the
-        // smoothing time.
+        // smoothing time. For the same reason H takes the path's λ without the box's inertia
+        // (`jacobian_lambda`; see [`box_lambda`]).
         let k = lambda * p.bumper_offset_m;
         if self.lambda_h.is_nan() {
-            self.lambda_h = lambda;
+            self.lambda_h = jacobian_lambda;
         }
-        self.lambda_h += (lambda - self.lambda_h) * (dt_s * (1.0 / JACOBIAN_LAMBDA_TC_S)).min(1.0);
+        self.lambda_h +=
+            (jacobian_lambda - self.lambda_h) * (dt_s * (1.0 / JACOBIAN_LAMBDA_TC_S)).min(1.0);
         let k_h = self.lambda_h * p.bumper_offset_m;
         let dk_dx = -k_h * self.lambda_h;
         // Predict. Where the curve factor changes, the centre of pressure moves with it by
