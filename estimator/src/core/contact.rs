@@ -618,8 +618,16 @@ fn cop_shift(d_m: f64, a_m: f64) -> (f64, f64) {
 /// 0.1 mm; pooled 2.03 / 19.36 → 1.90 / 19.31 (ESTIMATOR.md, "The box's inertia").
 #[inline]
 fn box_lambda(lambda: f64, w_dot: f64, v_dot: f64, per_mu_g: f64) -> f64 {
-    (lambda + w_dot * per_mu_g) / (1.0 + v_dot * per_mu_g).max(BOX_PUSH_MIN_FRACTION)
+    let swing = (w_dot * per_mu_g).clamp(-BOX_SWING_MAX_PER_M, BOX_SWING_MAX_PER_M);
+    (lambda + swing) / (1.0 + v_dot * per_mu_g).max(BOX_PUSH_MIN_FRACTION)
 }
+
+/// The most that [`box_lambda`] adds for the yaw acceleration, ω̇/(μ·g) in 1/m: a box swung
+/// harder (3.9 rad/s² at μ 0.4) needs a lateral force of more than (d + a) times this of the
+/// push, beyond what a bumper's friction holds, so it slides instead of following (an S-curve's
+/// reversal is 0.03–0.06 1/m). It also bounds what a garbled encoder stream can feed in: without
+/// it, the estimator fuzz target drove `std_m` to infinity with yaw accelerations of 10⁶ rad/s².
+const BOX_SWING_MAX_PER_M: f64 = 1.0;
 
 /// Where the robot brakes harder than half what the box's floor friction can stop
 /// (v̇ < −μ·g/2), the box is leaving the bumper: [`box_lambda`] holds the push's share at this.
