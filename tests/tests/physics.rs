@@ -16,6 +16,17 @@ fn contact_rows(run: &Run, from_s: f64) -> impl Iterator<Item = &cpe_sim::score:
         .filter(move |r| r.truth_in_contact && r.truth_force_n > 2.0 && r.t_s >= onset + from_s)
 }
 
+/// The rows in true contact with `from_s ≤ t < to_s` (absolute times).
+fn in_contact_between(
+    run: &Run,
+    from_s: f64,
+    to_s: f64,
+) -> impl Iterator<Item = &cpe_sim::score::Row> {
+    run.rows
+        .iter()
+        .filter(move |r| r.truth_in_contact && r.t_s >= from_s && r.t_s < to_s)
+}
+
 fn mean_from_left(run: &Run, from_s: f64) -> f64 {
     let xs: Vec<f64> = contact_rows(run, from_s)
         .filter_map(|r| r.from_left_m)
@@ -391,10 +402,7 @@ fn through_an_s_curves_change_of_direction_the_box_inertia_is_carried() {
     // (d·(d + a) + T(a))·0.025 ≈ 4 mm. Measured 2026-12-24, seed 1, 8–10 s: mean |error|
     // 4.1 mm with it, 7.1 mm without (λ' = λ), peaks 9 and 13 mm.
     let run = box_told("s_curve_2m_box20", Some(0.4), false);
-    let turn: Vec<f64> = run
-        .rows
-        .iter()
-        .filter(|r| r.truth_in_contact && r.t_s >= 8.0 && r.t_s < 10.0)
+    let turn: Vec<f64> = in_contact_between(&run, 8.0, 10.0)
         .filter_map(|r| Some(r.from_left_m? - r.truth_from_left_m?))
         .collect();
     assert!(turn.len() > 1500, "only {} positions", turn.len());
@@ -413,10 +421,7 @@ fn on_a_constant_arc_the_std_grows_with_the_depth_spread() {
         let run = default_with("arc_2m5_box30", |c| {
             c.estimator.object_depth_std_m = sigma_a;
         });
-        let mut s: Vec<f64> = run
-            .rows
-            .iter()
-            .filter(|r| r.truth_in_contact && r.t_s > 8.0 && r.t_s < 11.5)
+        let mut s: Vec<f64> = in_contact_between(&run, 8.0, 11.5)
             .filter_map(|r| r.std_m)
             .collect();
         assert!(s.len() > 1000, "only {} stds", s.len());
@@ -714,11 +719,7 @@ fn a_slide_that_stops_is_held_still_once_the_bumper_friction_is_told() {
         c.estimator.bumper_friction_std = 0.05;
     })
     .remove(0);
-    let window = |from_s: f64, to_s: f64| {
-        run.rows
-            .iter()
-            .filter(move |r| r.truth_in_contact && r.t_s >= from_s && r.t_s < to_s)
-    };
+    let window = |from_s, to_s| in_contact_between(&run, from_s, to_s);
     let span = |xs: Vec<f64>| {
         let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
