@@ -18,7 +18,8 @@
 //   the active recording and the range of its `mbed_time` timeline, polled until it grows
 //   (live data is arriving) and then until it reaches --baseline-mbed-s and --until-mbed-s;
 // - pixel statistics of the contact plot's region (and of a torque plot's) in a screenshot at
-//   --baseline-mbed-s (before the first contact: the baseline) and in two at --until-mbed-s
+//   --baseline-mbed-s (before the first contact: the baseline; `baseline_shot_mbed_s` is the
+//   viewer's range just after it, which bounds what it shows) and in two at --until-mbed-s
 //   (in contact), the last of which is saved.
 
 import { inflateSync } from "node:zlib";
@@ -309,16 +310,19 @@ async function main() {
     // `liveS` apart.
     let first = null;
     let lastProgress = 0;
+    // The viewer's state: a panic, or the active recording and its `mbed_time` range (ns).
+    const viewerState = () =>
+      page.evaluate(() => {
+        const h = window.__cpe_handle;
+        if (h.has_panicked()) return { panicked: h.panic_message() };
+        const rec = h.get_active_recording_id();
+        if (!rec) return { rec: null };
+        const range = h.get_timeline_time_range(rec, "mbed_time");
+        return { rec, range: range ? { min: Number(range.min), max: Number(range.max) } : null };
+      });
     const waitMbed = async (untilS) => {
       for (;;) {
-        const st = await page.evaluate(() => {
-          const h = window.__cpe_handle;
-          if (h.has_panicked()) return { panicked: h.panic_message() };
-          const rec = h.get_active_recording_id();
-          if (!rec) return { rec: null };
-          const range = h.get_timeline_time_range(rec, "mbed_time");
-          return { rec, range: range ? { min: Number(range.min), max: Number(range.max) } : null };
-        });
+        const st = await viewerState();
         if (st.panicked) {
           report.panicked = st.panicked;
           throw new Error(`the viewer panicked: ${st.panicked}`);
@@ -363,6 +367,10 @@ async function main() {
       const { b } = await shoot(args.screenshot.replace(/(\.png)?$/, "-baseline.png"));
       report.contact_baseline = regionStats(b, CONTACT_REGION);
       report.torque_baseline = regionStats(b, TORQUE_REGION);
+      // Live data kept coming while the shots were taken: the viewer's range just after them
+      // bounds what the baseline shows (the test checks that it is still before the contact).
+      const after = await viewerState();
+      report.baseline_shot_mbed_s = after.range ? after.range.max / 1e9 : null;
     }
     // In contact: the contact plot has series in it, and it moves between two shots.
     report.shot_mbed_s = await waitMbed(args.untilMbedS);

@@ -36,9 +36,13 @@ const BROWSER_TIMEOUT_S: u64 = 420;
 /// The demo's default scenario: free motion first, then a long push.
 const SCENARIO: &str = "demo";
 
-/// The baseline screenshot is taken this long before the first contact, and the checked one this
-/// long after it, MBED seconds.
-const BEFORE_S: f64 = 2.0;
+/// The baseline screenshot is asked for this long before the first contact, and the checked one
+/// this long after it, MBED seconds. Live data keeps coming while a shot is taken: `shoot` in
+/// check.mjs takes 4.5 s, 2.25 MBED s at the demo's half speed, and the viewer may be a second or
+/// two behind the demo when its wait ends. With 2 s here a quiet machine's baseline already held
+/// the contact's first 0.25 s (its range reached 9.27 s for an onset at 9.04 s); the test now
+/// also checks the range after the baseline shot.
+const BEFORE_S: f64 = 5.0;
 const AFTER_S: f64 = 3.0;
 
 fn playwright_installed(dir: &std::path::Path) -> bool {
@@ -89,7 +93,7 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
         .map(|o| o.contact_t_s)
         .fold(f64::INFINITY, f64::min);
     assert!(
-        onset_s.is_finite() && onset_s > 3.0,
+        onset_s.is_finite() && onset_s > BEFORE_S + 1.0,
         "{SCENARIO} has a contact late enough for a baseline: {onset_s}"
     );
     let web = WebOptions {
@@ -226,6 +230,18 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
             format!("{what}; (the screenshots could not be kept)")
         }
     };
+    // The baseline is what it claims to be: the viewer had no data from the contact yet.
+    let baseline_upto_s = report["baseline_shot_mbed_s"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no baseline range: {}", report["baseline_shot_mbed_s"]));
+    assert!(
+        baseline_upto_s < onset_s,
+        "{}",
+        keep_shots(format!(
+            "the baseline shot came too late: the viewer had data up to {baseline_upto_s} s, the \
+             contact begins at {onset_s} s (BEFORE_S is too short for this machine)"
+        ))
+    );
     let (before, torque_before) = (fraction("contact_baseline"), fraction("torque_baseline"));
     let (after, torque_after) = (fraction("contact"), fraction("torque"));
     eprintln!(
