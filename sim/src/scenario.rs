@@ -569,7 +569,7 @@ fn straight_profile(v: f64, stop_t: f64) -> Profile {
 
 /// Speed `v` straight, then an arc of signed radius `radius_m` (positive turns left) from 3.5 s
 /// to 12 s, stop, back off: 16 s.
-fn arc_profile(v: f64, radius_m: f64) -> Profile {
+pub fn arc_profile(v: f64, radius_m: f64) -> Profile {
     let w = v / radius_m;
     Profile::new(&[
         (0.0, 0.0, 0.0),
