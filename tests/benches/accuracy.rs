@@ -31,13 +31,9 @@ use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
 use cpe_sim::scenario::{Scenario, ScenarioKind, ScenarioSet, HELD_OUT_SEEDS, REGISTRY};
 use cpe_sim::score::{score_runs, Row, Score};
-use cpe_tests::offline::{calibrated_config, run_pipelines};
+use cpe_tests::offline::{calibrated_config, fmt_opt, run_pipelines};
 use serde_json::json;
 use std::collections::HashMap;
-
-fn fmt_opt(v: Option<f64>, scale: f64, prec: usize, none: &str) -> String {
-    v.map_or_else(|| none.to_owned(), |x| format!("{:.*}", prec, x * scale))
-}
 
 struct Scored {
     name: &'static str,

@@ -24,15 +24,13 @@
 //! also prints that run's truth, estimate, `std_m` and depth every 0.25 s (both configs).
 
 use cpe_estimator::core::PipelineKind;
+use cpe_protocol::config::EstimatorConfig;
 use cpe_sim::rng::Rng;
 use cpe_sim::scenario::{arc_profile, Scenario};
 use cpe_sim::score::{score_runs, Row, Score};
-use cpe_tests::offline::run_scenario_value;
+use cpe_tests::offline::{fmt_opt, run_scenario_value};
 use serde_json::json;
 
-/// The estimator's default depth prior (docs/interface.md, `[estimator]`).
-const PRIOR_DEPTH_M: f64 = 0.15;
-const PRIOR_DEPTH_STD_M: f64 = 0.1;
 /// The depths a lab's boxes have (issue 7), m.
 const DEPTH_RANGE_M: (f64, f64) = (0.05, 0.3);
 /// The first seed: above the tuning seeds (1–99) and the held-out ones (101–103).
@@ -46,6 +44,20 @@ struct Drawn {
     v_m_s: f64,
 }
 
+/// The estimator's default depth prior (docs/interface.md, `[estimator]`): mean and σ, m.
+fn prior() -> (f64, f64) {
+    let e = EstimatorConfig::default();
+    (e.object_depth_m, e.object_depth_std_m)
+}
+
+impl Drawn {
+    /// How far the box's depth is from the prior's mean, in prior σ.
+    fn z(&self) -> f64 {
+        let (mean, std) = prior();
+        (self.depth_m - mean) / std
+    }
+}
+
 /// One run's scenario, drawn from `seed`.
 fn draw(seed: u64, uniform_depth: bool) -> anyhow::Result<(Scenario, Drawn)> {
     let mut rng = Rng::new(seed, 0xE5E3B1E);
@@ -54,8 +66,9 @@ fn draw(seed: u64, uniform_depth: bool) -> anyhow::Result<(Scenario, Drawn)> {
         lo + (hi - lo) * rng.uniform()
     } else {
         // The prior, truncated to the boxes that exist (rejection: P(inside) ≈ 0.77).
+        let (mean, std) = prior();
         loop {
-            let a = PRIOR_DEPTH_M + PRIOR_DEPTH_STD_M * rng.normal();
+            let a = mean + std * rng.normal();
             if (lo..=hi).contains(&a) {
                 break a;
             }
@@ -89,7 +102,7 @@ fn draw(seed: u64, uniform_depth: bool) -> anyhow::Result<(Scenario, Drawn)> {
 }
 
 fn fmt(v: Option<f64>, scale: f64, prec: usize) -> String {
-    v.map_or_else(|| "-".to_owned(), |x| format!("{:.*}", prec, x * scale))
+    fmt_opt(v, scale, prec, "-")
 }
 
 /// Truth and both estimates every 0.25 s while either sees a contact, mm.
@@ -188,7 +201,7 @@ fn main() -> anyhow::Result<()> {
             d.radius_m,
             d.v_m_s,
             d.depth_m * 1e3,
-            (d.depth_m - PRIOR_DEPTH_M) / PRIOR_DEPTH_STD_M,
+            d.z(),
             fmt(u.median_mm, 1.0, 1),
             fmt(u.p95_mm, 1.0, 1),
             fmt(u.within_1std, 100.0, 0),
@@ -227,10 +240,7 @@ fn main() -> anyhow::Result<()> {
         let inside: Vec<&Vec<Row>> = drawn
             .iter()
             .zip(&unknown_rows)
-            .filter(|(d, _)| {
-                let z = ((d.depth_m - PRIOR_DEPTH_M) / PRIOR_DEPTH_STD_M).abs();
-                z >= lo && z < hi
-            })
+            .filter(|(d, _)| (lo..hi).contains(&d.z().abs()))
             .map(|(_, r)| r)
             .collect();
         if inside.is_empty() {

@@ -173,6 +173,12 @@ pub fn calibrated_config(name: &str, seed: u64) -> anyhow::Result<Option<RobotCo
     Ok(Some(calibrate(cal, seed)?.config))
 }
 
+/// A benchmark table's cell: `v` × `scale` with `prec` decimals, or `none` where there is no
+/// figure.
+pub fn fmt_opt(v: Option<f64>, scale: f64, prec: usize, none: &str) -> String {
+    v.map_or_else(|| none.to_owned(), |x| format!("{:.*}", prec, x * scale))
+}
+
 /// Score a run with the one scorer the demo and the tests share ([`cpe_sim::score`]).
 pub fn score(run: &Run) -> Score {
     score::score(&run.rows)
