@@ -1,6 +1,6 @@
 //! # cpe-runtime: what every cpe service does the same way
 //!
-//! The plumbing shared by `cpe-bridge`, `cpe-estimator` and `cpe-viewer`, so that each service
+//! The plumbing shared by `cpe-bridge`, `cpe-estimator`, `cpe-viewer` and the demo, so that each service
 //! is only its own data flow:
 //!
 //! * [`zenoh_args`]: the Zenoh flags of every networked command ([`ZenohArgs`]): multicast
@@ -10,12 +10,15 @@
 //! * [`error`]: zenoh errors as `anyhow` causes that keep their chain ([`ZenohContext`]).
 //! * [`flags`]: the other shared flags (`--status-interval-s`) and value parsers.
 //! * [`app`]: logging set-up, Ctrl-C/SIGTERM, and the process exit status.
-//! * [`io`]: the transient-I/O check, the host clock, a free loopback port, cancellable sleeps.
+//! * [`io`]: the transient-I/O check, the host clock, cancellable sleeps.
+//! * [`presence`]: the endpoints a session really listens on, and waiting for services'
+//!   liveliness tokens.
 
 pub mod app;
 pub mod error;
 pub mod flags;
 pub mod io;
+pub mod presence;
 pub mod publish;
 pub mod zenoh_args;
 

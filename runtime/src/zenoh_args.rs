@@ -198,14 +198,24 @@ impl ZenohArgs {
         let opened = rx
             .await
             .context("the thread opening the zenoh session ended without a result")?;
-        opened.zenoh_context(|| {
+        let session = opened.zenoh_context(|| {
             format!(
                 "cannot open zenoh session (mode {}, listen {:?}, connect {:?})",
                 self.mode.unwrap_or(Mode::Peer).as_str(),
                 self.listen,
                 self.connect,
             )
-        })
+        })?;
+        // The addresses really bound (a `:0` listener's port, a router's default 7447), not
+        // the flags: what another process on this host or the lab must connect to.
+        let listening = crate::presence::listening_endpoints(&session).await;
+        tracing::info!(
+            mode = self.mode.unwrap_or(Mode::Peer).as_str(),
+            listening = ?listening,
+            connect = ?self.connect,
+            "zenoh session open"
+        );
+        Ok(session)
     }
 
     /// [`ZenohArgs::open`], unless `cancel` fires first (Ctrl-C while a client waits for its
