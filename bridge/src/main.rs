@@ -3,8 +3,8 @@
 //! Thin main: set up tracing, parse the args, open the Zenoh session (racing Ctrl-C/SIGTERM),
 //! and call the library's `run(…, cancel)`: [`cpe_bridge::serial::run_connecting`] (which
 //! reads and records the port while the session is still opening),
-//! [`cpe_bridge::replay::run`] or [`cpe_bridge::live::run_summary`]. `sim --output` writes a
-//! capture file and needs no network.
+//! [`cpe_bridge::replay::run`] or `cpe_bridge::live::run_summary`. `sim --output` writes a
+//! capture file and needs no network; `sim` is there only with the default feature `sim`.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -39,6 +39,7 @@ enum Command {
     Replay(ReplayArgs),
     /// The simulated robot: live on Zenoh (or to a serial device with --serial-out), or, with
     /// --output, write a capture file and exit.
+    #[cfg(feature = "sim")]
     Sim(SimArgs),
 }
 
@@ -90,6 +91,7 @@ struct ReplayArgs {
     zenoh: ZenohArgs,
 }
 
+#[cfg(feature = "sim")]
 #[derive(Debug, clap::Args)]
 struct SimArgs {
     /// Scenario name (see --list).
@@ -139,6 +141,7 @@ fn main() -> std::process::ExitCode {
 }
 
 fn real_main(cli: Cli) -> anyhow::Result<()> {
+    #[cfg(feature = "sim")]
     if let Command::Sim(args) = &cli.command {
         if sim_files(args)? {
             return Ok(());
@@ -157,6 +160,7 @@ async fn serve(command: Command) -> anyhow::Result<()> {
     let zenoh = match &command {
         Command::Serial(a) => &a.zenoh,
         Command::Replay(a) => &a.zenoh,
+        #[cfg(feature = "sim")]
         Command::Sim(a) => &a.zenoh,
     };
     tracing::info!(
@@ -194,6 +198,7 @@ async fn serve(command: Command) -> anyhow::Result<()> {
             })
             .await
         }
+        #[cfg(feature = "sim")]
         Command::Sim(a) => {
             let opts = cpe_bridge::live::LiveSimOptions {
                 serial_out: a.serial_out,
@@ -242,6 +247,7 @@ fn print_json(value: &impl serde::Serialize) {
     }
 }
 
+#[cfg(feature = "sim")]
 /// The file side of `sim`: `--list`, `--config-out` and `--output`. True if nothing is left to
 /// do (no live run).
 fn sim_files(args: &SimArgs) -> anyhow::Result<bool> {
