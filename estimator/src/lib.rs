@@ -6,7 +6,8 @@
 //!   [`cpe_protocol::wire::Sample`] and returns torque, pose and contact. No I/O, no clock; it
 //!   depends on `cpe-protocol` and `nalgebra` only (build with `default-features = false`).
 //!
-//! With the `app` feature (on by default), the adapters around that one `step()`:
+//! With the `app` feature (on by default), the adapters around that one `step()` (`offline`
+//! and `contact_log` alone with the lighter `offline` feature, which has no network):
 //! * `offline`: over a recorded capture, one JSON line per sample (`cpe-estimator offline`).
 //! * `service`: as a Zenoh service for many robots (`cpe-estimator run`).
 //! * `query`: ask a running service for `cpe/<robot>/latest` (`cpe-estimator query`).
@@ -22,9 +23,9 @@ pub mod core;
 
 #[cfg(feature = "app")]
 pub mod calibrate;
-#[cfg(feature = "app")]
+#[cfg(feature = "offline")]
 pub mod contact_log;
-#[cfg(feature = "app")]
+#[cfg(feature = "offline")]
 pub mod offline;
 #[cfg(feature = "app")]
 pub mod query;
