@@ -278,10 +278,11 @@ async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
     feeder.wait_matched().await;
     // The logger's liveliness token is declared after all its subscribers. (A subscriber on
     // `pose` alone could be the observer's, or the logger's first of several.)
-    cpe_viewer::demo::wait_until_alive(
+    cpe_runtime::presence::wait_until_alive(
         &publisher,
         &cpe_tests::net::robot("r1"),
         &["viewer"],
+        std::time::Duration::from_secs(60),
         &tokio_util::sync::CancellationToken::new(),
     )
     .await

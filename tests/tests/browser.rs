@@ -1,7 +1,7 @@
 //! The web viewer (`cpe-viewer demo --web`) in a real browser: Debian's chromium, headless,
 //! driven by playwright-core (`tests/browser/check.mjs`; `npm ci --prefix tests/browser`).
 //!
-//! The demo runs in-process (`cpe_viewer::demo::run`, the code behind `cpe-viewer demo --web`:
+//! The demo runs in-process (`cpe_demo::demo::run`, the code behind `cpe-viewer demo --web`:
 //! sim → pty → bridge → estimator → logger → gRPC server, and the page beside it) on free
 //! loopback ports. The browser has its background networking off, resolves only loopback
 //! names, and aborts every request that is not to loopback; the script records them, and the
@@ -102,17 +102,17 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
         ..WebOptions::default()
     };
     assert_eq!(web.bind_ip, "127.0.0.1", "loopback by default");
-    let opts = cpe_viewer::demo::DemoOptions {
+    let opts = cpe_demo::demo::DemoOptions {
         scenario: Some(SCENARIO.into()),
         save: tmp.path().join("demo.rrd"),
         print: false,
         // Half speed: the robot is still moving while the browser compiles the Wasm.
         speed: 0.5,
         web: Some(web.clone()),
-        ..cpe_viewer::demo::DemoOptions::default()
+        ..cpe_demo::demo::DemoOptions::default()
     };
     let cancel = CancellationToken::new();
-    let demo = tokio::spawn(cpe_viewer::demo::run(opts, cancel.clone()));
+    let demo = tokio::spawn(cpe_demo::demo::run(opts, cancel.clone()));
 
     // The page is served before the pipeline starts.
     let page = format!("http://127.0.0.1:{}/", web.web_port);

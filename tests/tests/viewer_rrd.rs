@@ -2,7 +2,7 @@
 //! (`tests/python/check_rrd.py`; `$CPE_PYTHON` or `python3`). A missing rerun-sdk FAILS the
 //! test with the install hint.
 //!
-//! * `demo_recording_reads_back_in_python`: the real pipeline (`cpe_viewer::demo::run`: sim →
+//! * `demo_recording_reads_back_in_python`: the real pipeline (`cpe_demo::demo::run`: sim →
 //!   pty → bridge → estimator → logger) for a few seconds; entities, blueprint, and the
 //!   contact series ends near the truth.
 //! * `logger_takes_every_robot_under_its_own_root`: `--robot '*'` with two synthetic robots.
@@ -32,16 +32,16 @@ async fn demo_recording_reads_back_in_python() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let rrd = dir.join("demo.rrd");
-    let opts = cpe_viewer::demo::DemoOptions {
+    let opts = cpe_demo::demo::DemoOptions {
         seconds: None, // the whole scenario: approach, push, stop
         scenario: Some("straight_paper".into()),
         save: rrd.clone(),
         print: false,
-        ..cpe_viewer::demo::DemoOptions::default()
+        ..cpe_demo::demo::DemoOptions::default()
     };
     let report = tokio::time::timeout(
         Duration::from_secs(120),
-        cpe_viewer::demo::run(opts, CancellationToken::new()),
+        cpe_demo::demo::run(opts, CancellationToken::new()),
     )
     .await
     .expect("demo finishes")

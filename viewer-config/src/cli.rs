@@ -1,39 +1,79 @@
-//! Command-line arguments of `cpe-viewer` (clap derive) and their mapping to the library's
-//! option structs. `--connect` is shared between Zenoh and Rerun: a value with a `rerun` or
-//! `http(s)` scheme is a viewer URL, anything else (`tcp/…`, `udp/…`, …) a Zenoh endpoint.
+//! The logger's own subcommands of `cpe-viewer` (clap derive), their mapping to the library's
+//! option structs, and [`run`], which carries one out. The `cpe-viewer` binary (the app crate
+//! `cpe-demo`) flattens [`ViewerCommand`] beside its `demo` subcommand. `--connect` is shared
+//! between Zenoh and Rerun: a value with a `rerun` or `http(s)` scheme is a viewer URL,
+//! anything else (`tcp/…`, `udp/…`, …) a Zenoh endpoint.
 
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand};
+use anyhow::Context;
+use clap::{Args, Subcommand};
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::{RobotId, RobotPattern};
 use cpe_runtime::{StatusArgs, ZenohArgs};
+use tokio_util::sync::CancellationToken;
 
 use crate::logger::LogOptions;
 use crate::sinks::{Rotation, ServeSpec};
 use crate::web::{WebOptions, DEFAULT_WEB_PORT};
 use crate::writer::{Geometry, WriterOptions};
 
-/// Rerun logger, viewer layout and one-command demo for cpe.
-#[derive(Debug, Parser)]
-#[command(name = "cpe-viewer", version, about)]
-pub struct Cli {
-    /// What to do.
-    #[command(subcommand)]
-    pub command: Command,
-}
-
-/// Subcommands.
+/// The logger's subcommands.
 #[derive(Debug, Subcommand)]
-pub enum Command {
+pub enum ViewerCommand {
     /// Stream cpe/<robot>/** into Rerun (file, remote viewer and/or gRPC server).
     Log(LogArgs),
     /// Write the viewer layout as a .rbl file.
     Blueprint(BlueprintArgs),
-    /// The whole pipeline on a simulated robot, in one process; saves cpe-demo.rrd.
-    Demo(DemoArgs),
     /// A recorded capture (and its truth) straight to a .rrd: the estimator in-process, no Zenoh.
     Offline(crate::offline::OfflineArgs),
+}
+
+/// Carry out one of the logger's subcommands. `log` runs until `cancel` (the binary wires
+/// Ctrl-C/SIGTERM to it).
+pub async fn run(command: ViewerCommand, cancel: CancellationToken) -> anyhow::Result<()> {
+    match command {
+        ViewerCommand::Log(args) => {
+            let mut opts = args.options()?;
+            // The web viewer first: a busy port is an error before anything else starts.
+            let web = match args.web_options() {
+                Some(w) => {
+                    let viewer = crate::web::WebViewer::start(&w).await.context("--web")?;
+                    opts.connect.push(viewer.grpc_url());
+                    tracing::info!(grpc = %viewer.grpc_url(), "{}", viewer.invitation());
+                    Some(viewer)
+                }
+                None => None,
+            };
+            // A client waits here for its router; Ctrl-C/SIGTERM still ends it.
+            let Some(session) = args.zenoh().open_until_cancelled(&cancel).await? else {
+                return Ok(());
+            };
+            let report = crate::logger::run(session, opts, cancel).await?;
+            tracing::info!(
+                received = report.counts.received,
+                dropped = report.dropped(),
+                decode_errors = report.counts.decode_errors,
+                missed = report.counts.missed,
+                out_of_order = report.counts.out_of_order,
+                files = ?report.files(),
+                "logger stopped"
+            );
+            if let Some(web) = web {
+                web.stop().await;
+            }
+        }
+        ViewerCommand::Blueprint(args) => {
+            let n = crate::blueprint_file::write(&args.out, &args.robots)?;
+            println!("wrote {} ({n} blueprint messages)", args.out.display());
+        }
+        ViewerCommand::Offline(args) => {
+            tokio::task::spawn_blocking(move || crate::offline::run_cli(&args))
+                .await
+                .context("the offline run panicked")??;
+        }
+    }
+    Ok(())
 }
 
 /// `cpe-viewer log`.
@@ -93,7 +133,7 @@ pub struct LogArgs {
     pub status: StatusArgs,
 }
 
-/// `--web-port` and `--web-bind`, shared by `log` and `demo`.
+/// `--web-port` and `--web-bind`, shared by `log` and the demo.
 #[derive(Debug, Args)]
 pub struct WebFlags {
     /// Port of the --web page.
@@ -224,47 +264,19 @@ pub struct BlueprintArgs {
     pub robots: Vec<RobotId>,
 }
 
-/// `cpe-viewer demo`.
-#[derive(Debug, Args)]
-pub struct DemoArgs {
-    /// Stop after N seconds (default: when the scenario ends).
-    #[arg(long, value_parser = cpe_runtime::flags::positive_number, allow_negative_numbers = true)]
-    pub seconds: Option<f64>,
-    /// Simulator scenario (default: `demo`, else `straight_paper`).
-    #[arg(long)]
-    pub scenario: Option<String>,
-    /// Output recording.
-    #[arg(long, default_value = "cpe-demo.rrd")]
-    pub save: PathBuf,
-    /// Also stream live to a Rerun viewer (rerun+http://HOST:9876/proxy).
-    #[arg(long, value_name = "URL")]
-    pub connect: Option<String>,
-    /// Simulator seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Serve the Rerun web viewer: open http://127.0.0.1:9090 in a browser to watch the robot,
-    /// with nothing installed. After the scenario the page stays up until Ctrl-C.
-    #[arg(long)]
-    pub web: bool,
-    /// Where the --web page listens.
-    #[command(flatten)]
-    pub web_flags: WebFlags,
-    /// Port of the gRPC server the --web page reads.
-    #[arg(long, default_value_t = 9876, requires = "web")]
-    pub serve_port: u16,
-}
-
-impl DemoArgs {
-    /// The `--web` viewer's options (`None` without `--web`).
-    pub fn web_options(&self) -> Option<WebOptions> {
-        self.web
-            .then(|| self.web_flags.options(self.serve_port, 1024 * 1_000_000))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    /// The logger's subcommands as a command line of their own.
+    #[derive(Debug, Parser)]
+    #[command(name = "cpe-viewer")]
+    struct Cli {
+        #[command(subcommand)]
+        command: ViewerCommand,
+    }
+    use ViewerCommand as Command;
 
     #[test]
     fn connect_splits_between_rerun_and_zenoh() {
@@ -345,26 +357,9 @@ mod tests {
             "one gRPC server"
         );
 
-        let cli = Cli::try_parse_from([
-            "cpe-viewer",
-            "demo",
-            "--web",
-            "--web-bind",
-            "0.0.0.0",
-            "--web-port",
-            "8080",
-        ])
-        .expect("parse");
-        let Command::Demo(args) = cli.command else {
-            panic!("not demo")
-        };
-        let web = args.web_options().expect("--web");
-        assert_eq!((web.bind_ip.as_str(), web.web_port), ("0.0.0.0", 8080));
-
         for bad in [
             vec!["log", "--robot", "r1", "--web-port", "8080"],
             vec!["log", "--robot", "r1", "--web", "--serve-bind", "0.0.0.0"],
-            vec!["demo", "--serve-port", "9000"],
         ] {
             let argv = std::iter::once("cpe-viewer").chain(bad.iter().copied());
             assert!(Cli::try_parse_from(argv).is_err(), "{bad:?} accepted");

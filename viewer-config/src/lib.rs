@@ -1,4 +1,4 @@
-//! # cpe-viewer: the Rerun logger, the viewer layout and the one-command demo.
+//! # cpe-viewer: the Rerun logger and the viewer layout.
 //!
 //! Data flow of `cpe-viewer log`:
 //!
@@ -14,13 +14,14 @@
 //! * [`layout`]: entity paths and the blueprint (torque, contact, world, text log, status).
 //! * [`logger`]: `cpe-viewer log`, [`logger::run`].
 //! * [`offline`]: `cpe-viewer offline`, [`offline::run`]: a capture → estimator core → `.rrd`.
-//! * [`demo`]: `cpe-viewer demo`, [`demo::run`]: sim → pty → bridge → estimator → logger.
 //! * [`web`]: `--web`, the Rerun web viewer served with a `Content-Security-Policy`.
 //! * [`blueprint_file`]: `cpe-viewer blueprint --out FILE.rbl`.
-//! * [`cli`]: the command line.
+//! * [`cli`]: the logger's subcommands (`log`, `offline`, `blueprint`) and [`cli::run`].
+//!
+//! The `cpe-viewer` binary is built by the app crate `cpe-demo` (`demo/`), which adds the
+//! whole-pipeline `demo` subcommand; this crate depends on no bridge and no simulator.
 
 pub mod cli;
-pub mod demo;
 pub mod event;
 pub mod layout;
 pub mod logger;

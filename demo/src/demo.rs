@@ -8,8 +8,8 @@
 //!
 //! The simulator writes to the slave of pseudo-terminal A (a path, as on real hardware); a
 //! relay thread copies A's master to B's master, and the bridge reads B's slave as its serial
-//! port. The estimator's session listens on a free loopback port; every other session connects
-//! to it explicitly (no scouting). A monitor subscribes to `contact` and `truth`, prints
+//! port. The estimator's session listens on a loopback port that the OS picks; every other
+//! session connects to the endpoint it reports (no scouting). A monitor subscribes to `contact` and `truth`, prints
 //! progress once a second, and at the end [`summarize`] matches estimates to truth by sample
 //! sequence number to give, per contact, the true and estimated position, the error and the
 //! detection latency.
@@ -21,19 +21,20 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_protocol::keys::{self, Topic};
+use cpe_protocol::keys::Topic;
 use cpe_protocol::msg::{ContactMsg, TruthMsg};
 use cpe_protocol::status::StatusMsg;
 use cpe_protocol::{RobotId, RobotPattern};
-use cpe_runtime::io::{free_loopback_port, is_transient};
+use cpe_runtime::io::is_transient;
+use cpe_runtime::presence::wait_until_alive;
 use cpe_runtime::{ZenohArgs, ZenohContext};
 use cpe_sim::score::{self, ContactScore};
 use cpe_sim::Simulator;
 use serialport::SerialPort as _;
 use tokio_util::sync::CancellationToken;
 
-use crate::logger::{self, LogOptions, LogReport};
-use crate::writer::{Geometry, WriterOptions};
+use cpe_viewer::logger::{self, LogOptions, LogReport};
+use cpe_viewer::writer::{Geometry, WriterOptions};
 
 /// Baud rate of the demo's pseudo-terminals (a pty ignores it; 1 kHz of lines needs > 500 kbit/s
 /// on a real UART).
@@ -59,7 +60,7 @@ pub struct DemoOptions {
     /// Print progress once a second and the summary table.
     pub print: bool,
     /// Serve the web viewer too (`--web`); it stays up after the scenario until `cancel`.
-    pub web: Option<crate::web::WebOptions>,
+    pub web: Option<cpe_viewer::web::WebOptions>,
 }
 
 impl Default for DemoOptions {
@@ -154,106 +155,183 @@ fn relay(mut from: serialport::TTYPort, mut to: serialport::TTYPort, stop: Arc<A
     total
 }
 
-async fn session(listen: Option<u16>, connect: Option<u16>) -> anyhow::Result<zenoh::Session> {
-    let args = ZenohArgs {
-        listen: listen
-            .map(|p| format!("tcp/127.0.0.1:{p}"))
-            .into_iter()
-            .collect(),
-        connect: connect
-            .map(|p| format!("tcp/127.0.0.1:{p}"))
-            .into_iter()
-            .collect(),
-        ..ZenohArgs::default()
-    };
-    args.open().await
+/// Two pseudo-terminals and the relay between their masters: the simulator writes to
+/// `sim_path` (A's slave), the bridge reads `bridge_path` (B's slave), as it would a serial port.
+struct Ptys {
+    sim_path: PathBuf,
+    bridge_path: PathBuf,
+    stop: Arc<AtomicBool>,
+    relay: std::thread::JoinHandle<u64>,
+    slaves: (serialport::TTYPort, serialport::TTYPort),
 }
 
-fn fmt_opt_m(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:7.3} m"))
-        .unwrap_or_else(|| "    —    ".into())
+impl Ptys {
+    fn open() -> anyhow::Result<Self> {
+        let (master_a, slave_a) =
+            serialport::TTYPort::pair().context("cannot create pseudo-terminal A")?;
+        let (master_b, slave_b) =
+            serialport::TTYPort::pair().context("cannot create pseudo-terminal B")?;
+        let sim_path = PathBuf::from(slave_a.name().context("pty A has no path")?);
+        let bridge_path = PathBuf::from(slave_b.name().context("pty B has no path")?);
+        let stop = Arc::new(AtomicBool::new(false));
+        let relay = {
+            let stop = Arc::clone(&stop);
+            std::thread::Builder::new()
+                .name("cpe-demo-pty-relay".into())
+                .spawn(move || relay(master_a, master_b, stop))
+                .context("cannot start the pty relay")?
+        };
+        tracing::info!(sim_writes = %sim_path.display(), bridge_reads = %bridge_path.display(), "pseudo-terminals ready");
+        Ok(Self {
+            sim_path,
+            bridge_path,
+            stop,
+            relay,
+            slaves: (slave_a, slave_b),
+        })
+    }
+
+    fn close(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = self.relay.join();
+        drop(self.slaves);
+    }
 }
 
-/// Run the demo until the scenario ends, `--seconds` pass, or `cancel` fires.
-pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result<DemoReport> {
-    let scenario = opts.scenario.clone().unwrap_or_else(default_scenario);
-    let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
-    crate::sinks::check_writable(&opts.save)?;
-    let web = match &opts.web {
-        Some(w) => Some(crate::web::WebViewer::start(w).await.context("--web")?),
-        None => None,
-    };
+/// The demo's Zenoh sessions: the estimator's listens on a loopback port the OS picks, and
+/// every other session connects to the endpoint it reports (no scouting, no port guessed).
+struct Sessions {
+    estimator: zenoh::Session,
+    bridge: zenoh::Session,
+    sim: zenoh::Session,
+    logger: zenoh::Session,
+    monitor: zenoh::Session,
+}
 
-    // Two pseudo-terminals and a relay: the sim writes to A's slave, the bridge reads B's slave.
-    let (master_a, slave_a) =
-        serialport::TTYPort::pair().context("cannot create pseudo-terminal A")?;
-    let (master_b, slave_b) =
-        serialport::TTYPort::pair().context("cannot create pseudo-terminal B")?;
-    let path_a = PathBuf::from(slave_a.name().context("pty A has no path")?);
-    let path_b = PathBuf::from(slave_b.name().context("pty B has no path")?);
-    let stop_relay = Arc::new(AtomicBool::new(false));
-    let relay_thread = {
-        let stop = Arc::clone(&stop_relay);
-        std::thread::Builder::new()
-            .name("cpe-demo-pty-relay".into())
-            .spawn(move || relay(master_a, master_b, stop))
-            .context("cannot start the pty relay")?
-    };
-    tracing::info!(sim_writes = %path_a.display(), bridge_reads = %path_b.display(), "pseudo-terminals ready");
+impl Sessions {
+    async fn open() -> anyhow::Result<Self> {
+        let estimator = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
+            .open()
+            .await
+            .context("estimator session")?;
+        let endpoint = cpe_runtime::presence::tcp_endpoint(&estimator).await?;
+        let client = |what: &'static str| {
+            let args = ZenohArgs::loopback(&[], &[endpoint.as_str()]);
+            async move { args.open().await.context(what) }
+        };
+        Ok(Self {
+            bridge: client("bridge session").await?,
+            sim: client("simulator session").await?,
+            logger: client("logger session").await?,
+            monitor: client("monitor session").await?,
+            estimator,
+        })
+    }
+}
 
-    let port = free_loopback_port().context("no free loopback port")?;
-    let est_session = session(Some(port), None)
-        .await
-        .context("estimator session")?;
-    let bridge_session = session(None, Some(port)).await.context("bridge session")?;
-    let sim_session = session(None, Some(port))
-        .await
-        .context("simulator session")?;
-    let log_session = session(None, Some(port)).await.context("logger session")?;
-    let mon_session = session(None, Some(port)).await.context("monitor session")?;
+/// The services of the pipeline, each a task that runs until `stop` is cancelled.
+struct Services {
+    stop: CancellationToken,
+    logger: tokio::task::JoinHandle<anyhow::Result<LogReport>>,
+    estimator: tokio::task::JoinHandle<anyhow::Result<()>>,
+    bridge: tokio::task::JoinHandle<anyhow::Result<cpe_bridge::serial::SerialStats>>,
+}
 
-    let services = CancellationToken::new();
-    let sim_cancel = CancellationToken::new();
+impl Services {
+    fn spawn(
+        sessions: &Sessions,
+        opts: &DemoOptions,
+        config: &cpe_protocol::config::RobotConfig,
+        bridge_port: PathBuf,
+        web: Option<&cpe_viewer::web::WebViewer>,
+    ) -> Self {
+        let stop = CancellationToken::new();
+        let log_opts = LogOptions {
+            robot: RobotPattern::One(opts.robot.clone()),
+            save: Some(opts.save.clone()),
+            connect: opts
+                .connect
+                .clone()
+                .into_iter()
+                .chain(web.map(cpe_viewer::web::WebViewer::grpc_url))
+                .collect(),
+            writer: WriterOptions {
+                geometry: Geometry::from_config(config),
+                ..WriterOptions::default()
+            },
+            ..LogOptions::default()
+        };
+        let logger = tokio::spawn(logger::run(sessions.logger.clone(), log_opts, stop.clone()));
+        let estimator = tokio::spawn(cpe_estimator::service::run(
+            sessions.estimator.clone(),
+            vec![config.clone()],
+            cpe_estimator::service::ServiceOptions {
+                // The simulated firmware drops samples on purpose; the status line counts them.
+                warn_lost: false,
+                ..cpe_estimator::service::ServiceOptions::default()
+            },
+            stop.clone(),
+        ));
+        let bridge = tokio::spawn(cpe_bridge::serial::run(
+            sessions.bridge.clone(),
+            cpe_bridge::serial::SerialOptions::new(bridge_port, DEMO_BAUD, opts.robot.clone()),
+            stop.clone(),
+        ));
+        Self {
+            stop,
+            logger,
+            estimator,
+            bridge,
+        }
+    }
 
-    let log_opts = LogOptions {
-        robot: RobotPattern::One(opts.robot.clone()),
-        save: Some(opts.save.clone()),
-        connect: opts
-            .connect
-            .clone()
-            .into_iter()
-            .chain(web.as_ref().map(crate::web::WebViewer::grpc_url))
-            .collect(),
-        writer: WriterOptions {
-            geometry: Geometry::from_config(&config),
-            ..WriterOptions::default()
-        },
-        ..LogOptions::default()
-    };
-    let logger_task = tokio::spawn(logger::run(log_session, log_opts, services.clone()));
-    let est_task = tokio::spawn(cpe_estimator::service::run(
-        est_session,
-        vec![config.clone()],
-        cpe_estimator::service::ServiceOptions {
-            // The simulated firmware drops samples on purpose; the status line counts them.
-            warn_lost: false,
-            ..cpe_estimator::service::ServiceOptions::default()
-        },
-        services.clone(),
-    ));
-    let bridge_task = tokio::spawn(cpe_bridge::serial::run(
-        bridge_session,
-        cpe_bridge::serial::SerialOptions::new(path_b.clone(), DEMO_BAUD, opts.robot.clone()),
-        services.clone(),
-    ));
+    fn any_finished(&self) -> bool {
+        self.estimator.is_finished() || self.bridge.is_finished() || self.logger.is_finished()
+    }
 
-    // The monitor: contact + truth (+ the viewer's status for its drop counter).
-    let monitor = Arc::new(Mutex::new(Monitor::default()));
+    /// Stop the services (they drain) and return the logger's report, or the first failure.
+    async fn stop(self) -> anyhow::Result<LogReport> {
+        self.stop.cancel();
+        let wait = Duration::from_secs(60);
+        let bridge = check(
+            "serial bridge (cpe_bridge::serial)",
+            tokio::time::timeout(wait, self.bridge).await,
+        );
+        let estimator = check(
+            "estimator (cpe_estimator::service)",
+            tokio::time::timeout(wait, self.estimator).await,
+        );
+        let log = check("rerun logger", tokio::time::timeout(wait, self.logger).await)?;
+        bridge?;
+        estimator?;
+        Ok(log)
+    }
+}
+
+/// A task's outcome, awaited with a timeout, as one error that names it.
+fn check<T>(
+    what: &str,
+    r: Result<Result<anyhow::Result<T>, tokio::task::JoinError>, tokio::time::error::Elapsed>,
+) -> anyhow::Result<T> {
+    match r {
+        Ok(Ok(Ok(v))) => Ok(v),
+        Ok(Ok(Err(e))) => Err(e.context(format!("{what} failed"))),
+        Ok(Err(e)) => Err(anyhow::anyhow!("{what} panicked: {e}")),
+        Err(_) => Err(anyhow::anyhow!("{what} did not stop in time")),
+    }
+}
+
+/// Subscribe the monitor to `contact`, `truth` and `status` (the viewer's drop counter).
+async fn subscribe_monitor(
+    session: &zenoh::Session,
+    robot: &RobotId,
+    monitor: &Arc<Mutex<Monitor>>,
+) -> anyhow::Result<Vec<zenoh::pubsub::Subscriber<()>>> {
     let mut subs = Vec::new();
     for topic in [Topic::Contact, Topic::Truth, Topic::Status] {
-        let m = Arc::clone(&monitor);
-        let key = topic.key(&opts.robot);
-        let sub = mon_session
+        let m = Arc::clone(monitor);
+        let key = topic.key(robot);
+        let sub = session
             .declare_subscriber(key.clone())
             .callback(move |sample| {
                 let bytes = sample.payload().to_bytes();
@@ -280,19 +358,73 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
             .zenoh_context(|| format!("cannot subscribe to {key}"))?;
         subs.push(sub);
     }
+    Ok(subs)
+}
+
+fn fmt_opt_m(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:7.3} m"))
+        .unwrap_or_else(|| "    —    ".into())
+}
+
+/// The once-a-second progress line: the newest estimate beside the truth.
+fn print_progress(st: &Monitor) {
+    let c = st.est.last().copied();
+    let t = st.truth.last().copied();
+    let est = c.filter(|c| c.in_contact).and_then(|c| c.from_left_m);
+    let std_mm = c
+        .and_then(|c| c.std_m)
+        .filter(|_| est.is_some())
+        .map(|s| format!("±{:4.1} mm", s * 1e3))
+        .unwrap_or_else(|| "         ".into());
+    println!(
+        "t={:6.1} s  est {} {}  truth {}  force {:6.1} N (truth {:6.1} N)  samples {:7}  lost on the wire {:4}  viewer dropped {}",
+        c.map(|c| c.t_s).unwrap_or(0.0),
+        fmt_opt_m(est),
+        std_mm,
+        fmt_opt_m(t.filter(|t| t.in_contact).and_then(|t| t.from_left_m)),
+        c.map(|c| c.force_n).unwrap_or(0.0),
+        t.map(|t| t.force_n).unwrap_or(0.0),
+        st.samples,
+        st.lost,
+        st.viewer_dropped,
+    );
+}
+
+/// Run the demo until the scenario ends, `--seconds` pass, or `cancel` fires.
+pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result<DemoReport> {
+    let scenario = opts.scenario.clone().unwrap_or_else(default_scenario);
+    let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
+    cpe_viewer::sinks::check_writable(&opts.save)?;
+    let web = match &opts.web {
+        Some(w) => Some(cpe_viewer::web::WebViewer::start(w).await.context("--web")?),
+        None => None,
+    };
+    let ptys = Ptys::open()?;
+    let sessions = Sessions::open().await?;
+    let services = Services::spawn(
+        &sessions,
+        &opts,
+        &config,
+        ptys.bridge_path.clone(),
+        web.as_ref(),
+    );
+    let monitor = Arc::new(Mutex::new(Monitor::default()));
+    let subs = subscribe_monitor(&sessions.monitor, &opts.robot, &monitor).await?;
 
     // The robot starts moving once the bridge, the estimator and the logger say they are up.
     wait_until_alive(
-        &mon_session,
+        &sessions.monitor,
         &opts.robot,
         &["bridge", "estimator", "viewer"],
+        Duration::from_secs(60),
         &cancel,
     )
     .await?;
+    let sim_cancel = CancellationToken::new();
     let sim_task = tokio::spawn(cpe_bridge::live::run(
-        sim_session,
+        sessions.sim.clone(),
         cpe_bridge::live::LiveSimOptions {
-            serial_out: Some(path_a.clone()),
+            serial_out: Some(ptys.sim_path.clone()),
             speed: opts.speed,
             baud: DEMO_BAUD,
             ..cpe_bridge::live::LiveSimOptions::new(&scenario, opts.seed, opts.robot.clone())
@@ -310,6 +442,7 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
         }
     }
 
+    // Watch until the scenario ends, the time is up, or something stops.
     let started = Instant::now();
     let limit = opts.seconds.map(Duration::from_secs_f64);
     let mut tick = tokio::time::interval(Duration::from_secs(1));
@@ -323,32 +456,13 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
         if sim_task.is_finished() {
             break;
         }
-        if est_task.is_finished() || bridge_task.is_finished() || logger_task.is_finished() {
+        if services.any_finished() {
             failure = Some(anyhow::anyhow!("a pipeline service stopped early"));
             break;
         }
         if opts.print {
             if let Ok(st) = monitor.lock() {
-                let c = st.est.last().copied();
-                let t = st.truth.last().copied();
-                let est = c.filter(|c| c.in_contact).and_then(|c| c.from_left_m);
-                let std_mm = c
-                    .and_then(|c| c.std_m)
-                    .filter(|_| est.is_some())
-                    .map(|s| format!("±{:4.1} mm", s * 1e3))
-                    .unwrap_or_else(|| "         ".into());
-                println!(
-                    "t={:6.1} s  est {} {}  truth {}  force {:6.1} N (truth {:6.1} N)  samples {:7}  lost on the wire {:4}  viewer dropped {}",
-                    c.map(|c| c.t_s).unwrap_or(0.0),
-                    fmt_opt_m(est),
-                    std_mm,
-                    fmt_opt_m(t.filter(|t| t.in_contact).and_then(|t| t.from_left_m)),
-                    c.map(|c| c.force_n).unwrap_or(0.0),
-                    t.map(|t| t.force_n).unwrap_or(0.0),
-                    st.samples,
-                    st.lost,
-                    st.viewer_dropped,
-                );
+                print_progress(&st);
             }
         }
         if limit.is_some_and(|l| started.elapsed() >= l) {
@@ -358,60 +472,34 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
 
     // Stop the robot, let the last samples through, then stop the services (they drain).
     sim_cancel.cancel();
-    let sim_result = tokio::time::timeout(Duration::from_secs(10), sim_task).await;
+    let sim_result = check(
+        "simulated robot (cpe_bridge::live)",
+        tokio::time::timeout(Duration::from_secs(10), sim_task).await,
+    );
     tokio::time::sleep(Duration::from_millis(500)).await;
-    services.cancel();
-    let wait = Duration::from_secs(60);
-    let bridge_result = tokio::time::timeout(wait, bridge_task).await;
-    let est_result = tokio::time::timeout(wait, est_task).await;
-    let log_result = tokio::time::timeout(wait, logger_task).await;
+    let log = services.stop().await;
     drop(subs);
-    stop_relay.store(true, Ordering::Relaxed);
-    let _ = relay_thread.join();
-    drop((slave_a, slave_b));
-
-    fn check<T>(
-        what: &str,
-        r: Result<Result<anyhow::Result<T>, tokio::task::JoinError>, tokio::time::error::Elapsed>,
-    ) -> anyhow::Result<T> {
-        match r {
-            Ok(Ok(Ok(v))) => Ok(v),
-            Ok(Ok(Err(e))) => Err(e.context(format!("{what} failed"))),
-            Ok(Err(e)) => Err(anyhow::anyhow!("{what} panicked: {e}")),
-            Err(_) => Err(anyhow::anyhow!("{what} did not stop in time")),
-        }
-    }
-    let sim_r = check("simulated robot (cpe_bridge::live)", sim_result);
-    let bridge_r = check("serial bridge (cpe_bridge::serial)", bridge_result);
-    let est_r = check("estimator (cpe_estimator::service)", est_result);
-    let log = check("rerun logger", log_result)?;
-    sim_r?;
-    bridge_r?;
-    est_r?;
+    ptys.close();
+    let log = log?;
+    sim_result?;
     if let Some(f) = failure {
         return Err(f);
     }
 
-    let (samples, lost, truth_samples, contacts) = {
+    let report = {
         let st = monitor
             .lock()
             .map_err(|_| anyhow::anyhow!("monitor poisoned"))?;
-        (
-            st.samples,
-            st.lost,
-            st.truth.len() as u64,
-            score::score(&score::join_by_seq(&st.truth, &st.est)).contacts,
-        )
-    };
-    let report = DemoReport {
-        scenario,
-        wall_s: started.elapsed().as_secs_f64(),
-        samples,
-        lost,
-        truth_samples,
-        contacts,
-        file: opts.save.clone(),
-        log,
+        DemoReport {
+            scenario,
+            wall_s: started.elapsed().as_secs_f64(),
+            samples: st.samples,
+            lost: st.lost,
+            truth_samples: st.truth.len() as u64,
+            contacts: score::score(&score::join_by_seq(&st.truth, &st.est)).contacts,
+            file: opts.save.clone(),
+            log,
+        }
     };
     if opts.print {
         print_summary(&report);
@@ -474,47 +562,5 @@ pub fn print_summary(r: &DemoReport) {
             f.display(),
             f.display()
         );
-    }
-}
-
-/// Wait until every `services` of `robot` holds its liveliness token (`cpe/<robot>/alive/…`),
-/// or fail after a minute naming the missing ones.
-pub async fn wait_until_alive(
-    session: &zenoh::Session,
-    robot: &RobotId,
-    services: &[&str],
-    cancel: &CancellationToken,
-) -> anyhow::Result<()> {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let key = keys::alive_pattern(&RobotPattern::One(robot.clone()));
-    loop {
-        let replies = session
-            .liveliness()
-            .get(&key)
-            .timeout(Duration::from_millis(500))
-            .await
-            .zenoh_context(|| format!("cannot query {key}"))?;
-        let mut alive = Vec::new();
-        while let Ok(reply) = replies.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                alive.push(sample.key_expr().to_string());
-            }
-        }
-        let missing: Vec<&str> = services
-            .iter()
-            .copied()
-            .filter(|s| !alive.contains(&keys::alive(robot, s)))
-            .collect();
-        if missing.is_empty() {
-            return Ok(());
-        }
-        anyhow::ensure!(
-            Instant::now() < deadline,
-            "these services did not come up within 60 s: {missing:?}"
-        );
-        if cancel.is_cancelled() {
-            anyhow::bail!("cancelled while waiting for {missing:?}");
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
     }
 }
