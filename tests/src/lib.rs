@@ -1,7 +1,8 @@
 //! # cpe-tests: end-to-end tests and benchmarks against the simulated robot.
 //!
 //! Helpers shared by the tests in `tests/` and the benches in `benches/`:
-//! * [`offline`]: run a scenario through the core and score it against truth.
+//! * [`offline`]: run a scenario through the core and score it against truth (re-exported
+//!   from `cpe-tools`, which the tuning programs share).
 //! * [`env`]: which tools the machine has, and when a test may skip without them.
 //! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
 //! * [`netns`]: two hosts in network namespaces joined by a veth pair, to congest or cut.
@@ -14,7 +15,7 @@
 pub mod env;
 pub mod net;
 pub mod netns;
-pub mod offline;
+pub use cpe_tools::offline;
 pub mod process;
 pub mod pty;
 pub mod secure;

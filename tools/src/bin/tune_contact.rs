@@ -3,7 +3,7 @@
 //! arguments. Prints median / p95 error, ±1σ / ±2σ coverage and the depth error per scenario,
 //! and the pooled figures.
 //!
-//! `cargo run --release -p cpe-tests --example tune_contact -- contact_slide_rw_m2_s=1e-4`
+//! `cargo run --release -p cpe-tools --bin tune_contact -- contact_slide_rw_m2_s=1e-4`
 //! (`CPE_TUNE_SEEDS=1,2,3` picks the seeds, default `1,2`; they must lie in `TUNING_SEEDS`;
 //! `CPE_TUNE_PIPELINE=coupled` tunes another pipeline than the default;
 //! `CPE_TUNE_TRUE_FRICTION=1` gives the config the true robot's Coulomb and viscous friction,
@@ -15,7 +15,7 @@ use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
 use cpe_sim::scenario::{Scenario, ScenarioSet, REGISTRY, TUNING_SEEDS};
 use cpe_sim::score::{score_runs, Row};
-use cpe_tests::offline::run_pipelines;
+use cpe_tools::offline::run_pipelines;
 
 fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
     for (k, v) in settings {

@@ -1,9 +1,9 @@
 //! Print one scenario's truth beside the estimate, every 20 ms in contact, and its score.
 //!
-//! `cargo run --release -p cpe-tests --example diag -- SCENARIO PIPELINE [SEED]`
+//! `cargo run --release -p cpe-tools --bin diag -- SCENARIO PIPELINE [SEED]`
 //! (default `straight_center coupled 1`).
 
-use cpe_tests::offline::{run_scenario, score};
+use cpe_tools::offline::{run_scenario, score};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -1,9 +1,9 @@
 //! The 3 × 3 scan of observer bandwidths that chose the `paper` and `coupled` defaults.
 //!
-//! `cargo run --release -p cpe-tests --example tuning_scan -- paper|coupled`
+//! `cargo run --release -p cpe-tools --bin tuning_scan -- paper|coupled`
 
 use cpe_estimator::core::PipelineKind;
-use cpe_tests::offline::{run_pipelines, score};
+use cpe_tools::offline::{run_pipelines, score};
 
 fn main() {
     let p: PipelineKind = std::env::args()

@@ -1,10 +1,10 @@
 //! What each part of the contact estimator is worth: every variant (as configured, without the
 //! onset hold-off, without the curve correction) on the tuning scenarios.
 //!
-//! `cargo run --release -p cpe-tests --example ablation`
+//! `cargo run --release -p cpe-tools --bin ablation`
 
 use cpe_estimator::core::PipelineKind;
-use cpe_tests::offline::{run_pipelines, score};
+use cpe_tools::offline::{run_pipelines, score};
 
 fn main() {
     type Tweak = fn(&mut cpe_protocol::config::RobotConfig);
