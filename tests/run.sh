@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
-# The project's test command: installs the official Python clients that the end-to-end tests
-# drive (eclipse-zenoh, rerun-sdk), turns off rerun's usage analytics, and runs every test of
-# the workspace in the one build profile the project uses (release).
+# The project's test command (the README's second command; .ci/run calls it).
+#
+# 1. tests/setup.sh installs what the tests drive, where the machine lets it: the Debian
+#    packages (as root), the browser driver, the official Python clients (eclipse-zenoh,
+#    rerun-sdk), and turns off rerun's usage analytics.
+# 2. Every test of the workspace, in the one build profile the project uses (release).
+#    `--no-fail-fast`: one failing test binary does not keep the others from running, so a
+#    run always reports every failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r tests/python/requirements.txt
-# rerun-sdk's CLI collects usage analytics unless it is told not to.
-python3 -m rerun analytics disable >/dev/null
-
-cargo test --release --workspace "$@"
+bash tests/setup.sh
+cargo test --release --workspace --no-fail-fast "$@"

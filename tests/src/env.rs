@@ -1,8 +1,8 @@
 //! What the machine has: tools a test needs, and whether the test may skip without them.
 //!
-//! CI runs as root and installs every system package the tests use (`.ci/run`), so there a
-//! missing tool is a failure that names the package. Only where the machine truly cannot install
-//! it (not root) does a test skip, and it says so.
+//! The test command (`tests/run.sh`) installs every system package the tests use when it runs
+//! as root (`tests/setup.sh`), so there a missing tool is a failure that names the package.
+//! Only where the machine truly cannot install it (not root) does a test skip, and it says so.
 
 use std::process::Command;
 
@@ -34,7 +34,7 @@ pub fn require(programs: &[&str], apt_package: &str) -> bool {
     assert!(
         !is_root(),
         "{missing:?} not found: install them with `apt-get install -y {apt_package}` \
-         (.ci/run does)"
+         (tests/setup.sh does)"
     );
     eprintln!(
         "SKIPPED: {missing:?} not found and this is not root, so `apt-get install -y \
