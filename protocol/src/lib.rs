@@ -6,6 +6,8 @@
 //!
 //! * [`wire`]: the MBED serial line format v1 (`$CPE1,…*CS\r\n`): [`wire::Sample`], the
 //!   sans-IO [`wire::LineDecoder`] and [`wire::encode`]. Start here.
+//! * [`downlink`]: the host → MBED lines (`$CMD1,…*CS`, `$STOP*CS`): [`downlink::Command`], the
+//!   sans-IO [`downlink::CommandDecoder`] and [`downlink::encode`].
 //! * [`keys`]: the validated [`keys::RobotId`] and the Zenoh keys `cpe/<robot>/…`.
 //! * [`msg`]: the JSON payloads of those keys ([`msg::RawMsg`], [`msg::ContactMsg`], …).
 //! * [`status`]: the `cpe/<robot>/status` payloads of every service, as one tagged enum.
@@ -21,6 +23,7 @@
 
 pub mod config;
 pub mod decode;
+pub mod downlink;
 pub mod keys;
 pub mod msg;
 pub mod status;
