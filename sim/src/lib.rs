@@ -12,7 +12,8 @@
 //!    carries jitter;
 //! 2. the firmware samples the noisy, mA-quantized currents (in some scenarios up to 1 ms
 //!    before the encoders) and the quantized encoders;
-//! 3. the [`control`] loop computes the next current references from the counts;
+//! 3. the [`control`] loop computes the next current references from the counts (the firmware's
+//!    own speed loop, driven by `$CMD1` commands, is modelled in [`speed_loop`]);
 //! 4. the sample is encoded as a wire line ([`cpe_protocol::wire::encode`]), unless it is lost (a seq
 //!    gap) or corrupted (bad checksum or truncated), with firmware text lines around it;
 //! 5. ground truth ([`TruthMsg`]) is taken at the same instant.
@@ -27,6 +28,7 @@ pub mod plant;
 pub mod rng;
 pub mod scenario;
 pub mod score;
+pub mod speed_loop;
 
 /// What can go wrong running the simulator.
 #[derive(Debug, thiserror::Error)]
