@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Cross-compiles the C core for the LPC1768 (Cortex-M3, Thumb-2) with the flags the firmware
-# build uses, warnings as errors, and prints the object's size.
+# Cross-compiles the C core (cpe_wire.c, cpe_cmd.c, cpe_drive.c) for the LPC1768 (Cortex-M3,
+# Thumb-2) with the flags the firmware build uses, warnings as errors, and prints the objects'
+# sizes.
 #
 # Exit status: 0 if it compiled (or if arm-none-eabi-gcc is absent: then it says so and skips),
 # non-zero if the compiler is there and the core does not build cleanly.
@@ -19,8 +20,13 @@ fi
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT
 
-"$cc" -mcpu=cortex-m3 -mthumb -Os -ffreestanding -std=c99 -pedantic \
-    -Wall -Wextra -Werror -Wconversion -Wsign-conversion \
-    -I"$here" -c "$here/cpe_wire.c" -o "$out/cpe_wire.o"
-"$size" "$out/cpe_wire.o"
-echo "check-arm: OK: cpe_wire.c builds for cortex-m3 with $("$cc" -dumpversion)"
+core=(cpe_wire cpe_cmd cpe_drive)
+for name in "${core[@]}"; do
+    "$cc" -mcpu=cortex-m3 -mthumb -Os -ffreestanding -std=c99 -pedantic \
+        -Wall -Wextra -Werror -Wconversion -Wsign-conversion \
+        -I"$here" -c "$here/$name.c" -o "$out/$name.o"
+done
+objs=()
+for name in "${core[@]}"; do objs+=("$out/$name.o"); done
+"$size" "${objs[@]}"
+echo "check-arm: OK: ${core[*]/%/.c} build for cortex-m3 with $("$cc" -dumpversion)"

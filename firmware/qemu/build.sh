@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Builds cpe-qemu.elf: the C core plus a synthetic CPE1 stream, bare metal for QEMU's
-# lm3s6965evb (Cortex-M3). Usage: build.sh [OUT_DIR]   (default: firmware/qemu/build)
+# Builds cpe-qemu.elf: the C core (line encoder, command decoder, speed loop) plus a synthetic
+# CPE1 stream that answers command lines, bare metal for QEMU's lm3s6965evb (Cortex-M3). Usage: build.sh [OUT_DIR]   (default: firmware/qemu/build)
 #
 # Needs arm-none-eabi-gcc (apt-get install -y gcc-arm-none-eabi); exits non-zero without it
 # or on any warning. Run the result with run.sh, or directly:
@@ -20,7 +20,7 @@ mkdir -p "$out"
 "$cc" -mcpu=cortex-m3 -mthumb -Os -g -ffreestanding -nostdlib -std=c99 -pedantic \
     -Wall -Wextra -Werror -ffunction-sections -fdata-sections \
     -I"$here/.." \
-    "$here/startup.c" "$here/main.c" "$here/../cpe_wire.c" \
+    "$here/startup.c" "$here/main.c" "$here/../cpe_wire.c" "$here/../cpe_cmd.c" "$here/../cpe_drive.c" \
     -T "$here/lm3s6965.ld" -Wl,--gc-sections -lgcc \
     -o "$out/cpe-qemu.elf"
 "${ARM_SIZE:-arm-none-eabi-size}" "$out/cpe-qemu.elf"

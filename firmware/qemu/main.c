@@ -10,13 +10,27 @@
  *     the 16-bit wrap) through cpe_counter16_update, as a timer-based encoder would;
  *   - currents follow a sine (period 2.048 s, 1.5 A), the right wheel a quarter period
  *     behind; measured = reference + deterministic noise of -16..15 mA.
- * Firmware text (not starting with '$'): two boot lines, then a status line every 1000 samples.
+ * Firmware text (not starting with '$'): three boot lines, then a status line every 1000 samples.
+ *
+ * It also reads the host's command lines ($CMD1, $STOP) from UART0 with the firmware's decoder
+ * (cpe_cmd.c) and runs them through its speed loop and watchdog (cpe_drive.c), on the synthetic
+ * encoder counts and the stream's clock (t_us). It answers every line but a blank one with the
+ * firmware's report, and reports the watchdog:
+ *     cpe-fw: cmd accepted seq=<seq> wl=<wl_mrad_s> wr=<wr_mrad_s>
+ *     cpe-fw: cmd stop
+ *     cpe-fw: cmd refused <kind>[ <field>]: "<line>"
+ *     cpe-fw: watchdog: no valid command for <us> us: ramping down at <decel> mrad/s^2
+ *     cpe-fw: stopped: zero current
+ * The synthetic encoders do not follow the commands, and the stream's current fields stay the
+ * sine; check_commands.py checks the answers.
  *
  * This targets QEMU only: its UART model ignores baud rate and clocks, and a line is written as
  * fast as the host reads the pseudo-terminal, paced to 1 kHz by the SysTick timer.
  */
 #include <stdint.h>
 
+#include "cpe_cmd.h"
+#include "cpe_drive.h"
 #include "cpe_wire.h"
 
 #define REG(addr) (*(volatile uint32_t *)(addr))
@@ -29,6 +43,7 @@
 #define UART0_LCRH REG(0x4000C02Cu)
 #define UART0_CTL REG(0x4000C030u)
 #define UART_FR_TXFF (1u << 5)
+#define UART_FR_RXFE (1u << 4)
 
 /* System control: run-mode clock gating, as real silicon needs before touching UART0. */
 #define SYSCTL_RCGC1 REG(0x400FE104u)
@@ -103,6 +118,52 @@ static void uart_put_i32(int32_t v)
     }
 }
 
+/* The reference robot's speed loop, as in firmware/mbed/pins.h (and cpe_sim::speed_loop's
+ * default). */
+static const cpe_drive_params_t drive_params = {
+    4096,     /* counts_per_rev */
+    20000,    /* max_speed_mrad_s */
+    20000,    /* max_accel_mrad_s2 */
+    40000,    /* max_decel_mrad_s2 */
+    3000,     /* max_current_ma */
+    500000u,  /* timeout_us */
+    666667,   /* kp_ua_per_rad_s */
+    10000000, /* ki_ua_per_rad */
+    3333,     /* kv_ua_per_rad_s */
+    23333,    /* ka_ua_per_rad_s2 */
+    83333,    /* coulomb_ua */
+    10,       /* speed_window */
+};
+
+/* One firmware text line: "cpe-fw: " + text + "\r\n". */
+static void fw_line(const char *text, uint32_t n)
+{
+    uart_puts("cpe-fw: ");
+    uart_write(text, n);
+    uart_puts("\r\n");
+}
+
+/* Read every byte the host has sent; act on and answer each complete line. */
+static void poll_commands(cpe_cmd_reader_t *r, cpe_drive_t *d, uint32_t now_us)
+{
+    char report[CPE_CMD_REPORT_MAX];
+    while ((UART0_FR & UART_FR_RXFE) == 0u) {
+        cpe_cmd_t cmd;
+        cpe_cmd_status_t st = cpe_cmd_reader_feed(r, (uint8_t)(UART0_DR & 0xFFu),
+                                                  drive_params.max_speed_mrad_s, &cmd);
+        uint32_t n;
+        if (st == CPE_CMD_WHEELS) {
+            st = cpe_drive_wheels(d, &cmd, now_us);
+        } else if (st == CPE_CMD_STOP) {
+            cpe_drive_stop(d);
+        }
+        n = (uint32_t)cpe_cmd_report(report, sizeof report, st, &cmd, r->line, r->len);
+        if (n > 0u) {
+            fw_line(report, n);
+        }
+    }
+}
+
 /* 1000 * sin(2 pi k / 64) for k = 0..16; the other quadrants by symmetry. */
 static const int16_t quarter_sine[17] = {
     0, 98, 195, 290, 383, 471, 556, 634, 707, 773, 831, 882, 924, 957, 981, 995, 1000,
@@ -162,10 +223,16 @@ int main(void)
     uint32_t rng = 1u;
     uint32_t n;
     char line[CPE_WIRE_MAX_LINE];
+    cpe_cmd_reader_t reader;
+    cpe_drive_t drive;
+    int bad_params;
 
     uart_init();
     cpe_counter16_init(&enc_l, raw_l, INT32_MAX - 6999);
     cpe_counter16_init(&enc_r, raw_r, INT32_MIN + 6999);
+    cpe_cmd_reader_init(&reader);
+    bad_params = cpe_drive_init(&drive, &drive_params, T0_US, cpe_count_to_i32(enc_l.count),
+                                cpe_count_to_i32(enc_r.count));
 
     SYST_RVR = CPU_HZ / SAMPLE_HZ - 1u;
     SYST_CVR = 0;
@@ -173,9 +240,18 @@ int main(void)
 
     uart_puts("cpe-qemu: boot, QEMU lm3s6965evb (Cortex-M3), synthetic CPE1 stream at 1 kHz\r\n");
     uart_puts("cpe-qemu: wraps: enc_l/enc_r at sample ~1000, t_us at 2500, seq at 3000\r\n");
+    uart_puts("cpe-qemu: commands: $CMD1,<seq>,<wl_mrad_s>,<wr_mrad_s>*CS | $STOP*CS, limit ");
+    uart_put_i32(drive_params.max_speed_mrad_s);
+    uart_puts(" mrad/s, timeout ");
+    uart_put_u32(drive_params.timeout_us);
+    uart_puts(" us\r\n");
+    if (bad_params != 0) {
+        uart_puts("cpe-qemu: ERROR: speed loop parameter out of range\r\n");
+    }
 
     for (n = 0;; n++) {
         cpe_sample_t s;
+        cpe_drive_out_t out;
         uint32_t len;
         uint16_t step = (n / ENC_HALF_PERIOD) % 2u == 0u ? ENC_STEP : (uint16_t)(0x10000u - ENC_STEP);
 
@@ -192,8 +268,22 @@ int main(void)
         s.i_l_ma = s.iref_l_ma + noise(&rng);
         s.i_r_ma = s.iref_r_ma + noise(&rng);
 
+        out = cpe_drive_step(&drive, s.enc_l, s.enc_r, s.t_us);
+
         len = (uint32_t)cpe_wire_encode(&s, line, sizeof line);
         uart_write(line, len);
+
+        if ((out.events & CPE_DRIVE_EV_TIMEOUT) != 0u) {
+            uart_puts("cpe-fw: watchdog: no valid command for ");
+            uart_put_u32(out.timeout_after_us);
+            uart_puts(" us: ramping down at ");
+            uart_put_i32(drive_params.max_decel_mrad_s2);
+            uart_puts(" mrad/s^2\r\n");
+        }
+        if ((out.events & CPE_DRIVE_EV_STOPPED) != 0u) {
+            uart_puts("cpe-fw: stopped: zero current\r\n");
+        }
+        poll_commands(&reader, &drive, s.t_us);
 
         if ((n + 1u) % STATUS_EVERY == 0u) {
             uart_puts("cpe-qemu: status samples=");
