@@ -2,7 +2,8 @@
 # checked out in ./mbed-os:
 #   * Mbed OS 6 (mbed-os.lib) with Mbed CLI 2:   mbed-tools deploy && mbed-tools compile -m LPC1768 -t GCC_ARM
 #   * Mbed CE (community edition, a git clone):  cmake -B build -GNinja -DMBED_TARGET=LPC1768 && ninja -C build cpe-fw
-# The portable C core (cpe_wire.c/.h) lives one directory up, shared with the host tests.
+# The portable C core (cpe_wire, cpe_cmd, cpe_drive .c/.h) lives one directory up, shared with
+# the host tests.
 cmake_minimum_required(VERSION 3.19.0)
 
 set(MBED_PATH ${CMAKE_CURRENT_SOURCE_DIR}/mbed-os CACHE INTERNAL "")
@@ -27,6 +28,8 @@ target_sources(${APP_TARGET}
     PRIVATE
         main.cpp
         ${CPE_CORE_DIR}/cpe_wire.c
+        ${CPE_CORE_DIR}/cpe_cmd.c
+        ${CPE_CORE_DIR}/cpe_drive.c
 )
 target_include_directories(${APP_TARGET} PRIVATE ${CPE_CORE_DIR})
 target_link_libraries(${APP_TARGET} PRIVATE mbed-os)

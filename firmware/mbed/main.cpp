@@ -1,13 +1,19 @@
 // cpe firmware for the mbed LPC1768 (Mbed OS 6): samples both wheels' encoders and motor
 // currents at 1 kHz, runs one PI current loop per motor, and streams one CPE1 wire line per
-// sample to the host. Pins, signs, scaling and gains: pins.h. Wiring and checks: README.md.
+// sample to the host. The host may drive the wheels with $CMD1 (wheel speeds) and $STOP lines:
+// a wheel-speed PI per wheel (cpe_drive.c) then sets the current references, with its own
+// limits and its own 500 ms watchdog. Pins, signs, scaling and gains: pins.h. Wiring and
+// checks: README.md.
 //
 // Who runs what:
 //   * GPIO interrupt (EINT3), highest priority: x4 quadrature decoding, one call per edge.
-//   * Ticker interrupt (the us ticker's TIMER3) every 1 ms: read encoders and currents, run the
-//     current loops, set the PWM, push one sample into a ring. No formatting, no I/O, no locks.
+//   * Ticker interrupt (the us ticker's TIMER3) every 1 ms: read encoders and currents, step
+//     the speed loop and watchdog (cpe_drive_step), run the current loops, set the PWM, push
+//     one sample into a ring. No formatting, no I/O, no locks.
 //   * main thread: drain the ring, format lines with the C core (cpe_wire_encode), write them
-//     through BufferedSerial; read host commands; print boot and status text.
+//     through BufferedSerial; read host lines (cpe_cmd_reader_feed): $CMD1/$STOP go to the
+//     speed loop inside a critical section, I/D/S/? are the bring-up commands; report every
+//     refused line; print boot, status and watchdog text.
 //
 // Every text line starts with "cpe-fw: ", never with '$', so the host logs it as firmware text.
 // If the serial link falls behind, the ring fills and samples are dropped in the interrupt:
@@ -24,8 +30,11 @@
 #include <cstdarg>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <initializer_list>
 
+#include "cpe_cmd.h"
+#include "cpe_drive.h"
 #include "cpe_wire.h"
 #include "pins.h"
 
@@ -195,12 +204,22 @@ private:
 
 // What the host asked for. Written by the main thread inside a critical section, read by the
 // ticker interrupt, which therefore always sees a consistent triple.
-enum class Mode : uint8_t { Current, Duty };
+//   Current: I, S (and the boot state): the current references l, r.
+//   Duty:    D: open-loop duty.
+//   Speed:   $CMD1/$STOP: the speed loop's current references (zero once it is idle).
+enum class Mode : uint8_t { Current, Duty, Speed };
 struct Command {
     Mode mode;
-    int32_t l;  // mA (Current) or per mille duty (Duty), forward positive
+    int32_t l;  // mA (Current) or per mille duty (Duty), forward positive; unused in Speed
     int32_t r;
 };
+
+constexpr cpe_drive_params_t DRIVE_PARAMS = {
+    ENC_COUNTS_PER_REV,    SPEED_LIMIT_MRAD_S,    SPEED_ACCEL_MRAD_S2,    SPEED_DECEL_MRAD_S2,
+    SPEED_CURRENT_LIMIT_MA, SPEED_TIMEOUT_US,     SPEED_KP_UA_PER_RAD_S,  SPEED_KI_UA_PER_RAD,
+    SPEED_KV_UA_PER_RAD_S, SPEED_KA_UA_PER_RAD_S2, SPEED_COULOMB_UA,      SPEED_WINDOW_SAMPLES,
+};
+static_assert(SPEED_CURRENT_LIMIT_MA <= IREF_LIMIT_MA, "the speed loop stays within the current limit");
 
 Encoder enc_l(ENC_L_A, ENC_L_B, ENC_L_SIGN);
 Encoder enc_r(ENC_R_A, ENC_R_B, ENC_R_SIGN);
@@ -218,10 +237,18 @@ constexpr uint32_t FLAG_SAMPLE = 1;
 SampleRing<64> ring;  // 64 ms of slack for the serial link
 
 Command command{Mode::Current, 0, 0};
+// The speed loop: stepped by the ticker interrupt, commanded by the main thread inside a
+// critical section.
+cpe_drive_t drive;
 // Interrupt-side state; the main thread reads the counters for its status line only.
 uint32_t seq;
 uint32_t dropped;
 Mode last_mode = Mode::Current;
+// The speed loop's events since the main thread last looked (CPE_DRIVE_EV_*), and the
+// watchdog's last "no command for" time; the main thread reads and clears them in a critical
+// section.
+uint8_t drive_events;
+uint32_t drive_timeout_after_us;
 
 void on_tick()
 {
@@ -235,13 +262,24 @@ void on_tick()
     s.i_l_ma = round_to_i32(il);
     s.i_r_ma = round_to_i32(ir);
 
+    // Stepped in every mode, so that its speed window is current when a command comes.
+    cpe_drive_out_t d = cpe_drive_step(&drive, s.enc_l, s.enc_r, s.t_us);
+    drive_events = static_cast<uint8_t>(drive_events | d.events);
+    if ((d.events & CPE_DRIVE_EV_TIMEOUT) != 0u) {
+        drive_timeout_after_us = d.timeout_after_us;
+    }
+
     Command c = command;
     if (c.mode != last_mode) {
         loop_l.reset();
         loop_r.reset();
         last_mode = c.mode;
     }
-    if (c.mode == Mode::Current) {
+    if (c.mode == Mode::Speed) {
+        c.l = d.iref_l_ma;
+        c.r = d.iref_r_ma;
+    }
+    if (c.mode != Mode::Duty) {
         s.iref_l_ma = c.l;
         s.iref_r_ma = c.r;
         motor_l.set(loop_l.step(static_cast<float>(c.l), il));
@@ -277,11 +315,39 @@ void text(const char *fmt, ...)
     serial.write(buf, len);
 }
 
+// A bring-up command (I, D, S) takes the motors over from the speed loop at once.
 void set_command(Mode mode, int32_t l, int32_t r)
 {
     CriticalSectionLock lock;
+    if (mode != Mode::Speed) {
+        cpe_drive_release(&drive);
+    }
     command = Command{mode, l, r};
 }
+
+const char *mode_name(Mode m, uint8_t drive_mode)
+{
+    switch (m) {
+    case Mode::Current:
+        return "current_ma";
+    case Mode::Duty:
+        return "duty_permille";
+    case Mode::Speed:
+        break;
+    }
+    switch (drive_mode) {
+    case CPE_DRIVE_RUNNING:
+        return "speed";
+    case CPE_DRIVE_STOPPING:
+        return "speed_stopping";
+    default:
+        return "speed_idle";
+    }
+}
+
+// Counters of the host's lines, for the status line (main thread only).
+uint32_t cmds_taken;
+uint32_t cmds_refused;
 
 int32_t clamp_i32(long v, int32_t limit)
 {
@@ -292,20 +358,44 @@ void print_status()
 {
     Command c;
     uint32_t s, d;
+    uint8_t dm;
     {
         CriticalSectionLock lock;
         c = command;
         s = seq;
         d = dropped;
+        dm = drive.mode;
     }
     text("status seq=%" PRIu32 " dropped=%" PRIu32 " enc_err_l=%" PRIu32 " enc_err_r=%" PRIu32
-         " mode=%s cmd=%" PRId32 ",%" PRId32,
-         s, d, enc_l.errors(), enc_r.errors(), c.mode == Mode::Current ? "current_ma" : "duty_permille",
-         c.l, c.r);
+         " mode=%s cmd=%" PRId32 ",%" PRId32 " cmds_taken=%" PRIu32 " cmds_refused=%" PRIu32,
+         s, d, enc_l.errors(), enc_r.errors(), mode_name(c.mode, dm), c.l, c.r, cmds_taken,
+         cmds_refused);
+}
+
+// The speed loop's events, as text (the formats of firmware/README.md, as the QEMU build's).
+void report_drive_events()
+{
+    uint8_t ev;
+    uint32_t after_us;
+    {
+        CriticalSectionLock lock;
+        ev = drive_events;
+        after_us = drive_timeout_after_us;
+        drive_events = 0;
+    }
+    if ((ev & CPE_DRIVE_EV_TIMEOUT) != 0u) {
+        text("watchdog: no valid command for %" PRIu32 " us: ramping down at %" PRId32 " mrad/s^2",
+             after_us, DRIVE_PARAMS.max_decel_mrad_s2);
+    }
+    if ((ev & CPE_DRIVE_EV_STOPPED) != 0u) {
+        text("stopped: zero current");
+    }
 }
 
 class CommandReader {
 public:
+    CommandReader() { cpe_cmd_reader_init(&reader_); }
+
     // Consume whatever the host sent; act on each complete line.
     void poll()
     {
@@ -316,12 +406,18 @@ public:
                 return;
             }
             for (ssize_t k = 0; k < n; k++) {
-                feed(chunk[k]);
+                cpe_cmd_t cmd;
+                cpe_cmd_status_t st = cpe_cmd_reader_feed(&reader_, static_cast<uint8_t>(chunk[k]),
+                                                          DRIVE_PARAMS.max_speed_mrad_s, &cmd);
+                if (st != CPE_CMD_NONE) {
+                    line(st, cmd);
+                }
             }
         }
     }
 
-    // Non-zero commands fall back to zero current if the host stops refreshing them.
+    // Non-zero I/D commands fall back to zero current if the host stops refreshing them (the
+    // speed loop has its own watchdog, in cpe_drive_step).
     void check_timeout()
     {
         if (engaged_ && Kernel::Clock::now() - last_ > COMMAND_TIMEOUT) {
@@ -332,26 +428,89 @@ public:
         }
     }
 
-private:
-    void feed(char ch)
+    // Once a second: how many refusals were not shown one by one.
+    void report_suppressed()
     {
-        if (ch == '\n' || ch == '\r') {
-            if (len_ > 0 && !overflow_) {
-                line_[len_] = '\0';
-                execute();
+        if (suppressed_ > 0) {
+            text("cmd refused %" PRIu32 " more lines in the last second (not shown)", suppressed_);
+        }
+        suppressed_ = 0;
+        shown_ = 0;
+    }
+
+private:
+    // One complete line's verdict from the decoder.
+    void line(cpe_cmd_status_t st, const cpe_cmd_t &cmd)
+    {
+        switch (st) {
+        case CPE_CMD_BLANK:
+            return;
+        case CPE_CMD_NOT_A_SENTENCE:
+            bring_up();
+            return;
+        case CPE_CMD_WHEELS: {
+            {
+                CriticalSectionLock lock;
+                st = cpe_drive_wheels(&drive, &cmd, us_ticker_read());
+                if (st == CPE_CMD_WHEELS) {
+                    command = Command{Mode::Speed, 0, 0};
+                }
             }
-            len_ = 0;
-            overflow_ = false;
-        } else if (len_ + 1 < sizeof line_) {
-            line_[len_++] = ch;
+            if (st == CPE_CMD_WHEELS) {
+                cmds_taken++;
+                engaged_ = false;  // the I/D timeout no longer applies
+                if (!speed_engaged_) {
+                    speed_engaged_ = true;
+                    text("speed commands from the host (limit %" PRId32 " mrad/s, timeout %" PRIu32
+                         " us)", DRIVE_PARAMS.max_speed_mrad_s, DRIVE_PARAMS.timeout_us);
+                }
+                return;
+            }
+            break;
+        }
+        case CPE_CMD_STOP:
+            stop_speed();
+            cmds_taken++;
+            speed_engaged_ = false;
+            report(st, cmd);
+            return;
+        default:
+            break;
+        }
+        cmds_refused++;
+        if (shown_ < REFUSAL_REPORTS_PER_S) {
+            shown_++;
+            report(st, cmd);
         } else {
-            overflow_ = true;
+            suppressed_++;
         }
     }
 
-    // "I <l_ma> <r_ma>" | "D <l_permille> <r_permille>" | "S" | "?"
-    void execute()
+    // $STOP: the speed loop ramps down at its deceleration limit, then frees the wheels.
+    static void stop_speed()
     {
+        CriticalSectionLock lock;
+        cpe_drive_stop(&drive);
+    }
+
+    void report(cpe_cmd_status_t st, const cpe_cmd_t &cmd)
+    {
+        char buf[CPE_CMD_REPORT_MAX + 1];
+        size_t n = cpe_cmd_report(buf, CPE_CMD_REPORT_MAX, st, &cmd, reader_.line, reader_.len);
+        buf[n] = '\0';
+        text("%s", buf);
+    }
+
+    // "I <l_ma> <r_ma>" | "D <l_permille> <r_permille>" | "S" | "?" (reader_.line, printable
+    // ASCII, not starting with '$').
+    void bring_up()
+    {
+        size_t len = reader_.len;
+        if (len > 0 && reader_.line[len - 1] == '\r') {
+            len--;
+        }
+        std::memcpy(line_, reader_.line, len);
+        line_[len] = '\0';
         char *p = line_ + 1;
         char *end = nullptr;
         long l = strtol(p, &end, 10);
@@ -379,6 +538,7 @@ private:
         case 'S':
             set_command(Mode::Current, 0, 0);
             engaged_ = false;
+            speed_engaged_ = false;
             text("stop: references set to zero");
             return;
         case '?':
@@ -387,18 +547,16 @@ private:
         default:
             break;
         }
-        for (size_t k = 0; k < len_; k++) {
-            if (line_[k] < ' ' || line_[k] > '~') {
-                line_[k] = '?';
-            }
-        }
-        text("unknown command \"%s\" (I <l_ma> <r_ma> | D <l_permille> <r_permille> | S | ?)", line_);
+        cmds_refused++;
+        text("unknown command \"%s\" (I <l_ma> <r_ma> | D <l_permille> <r_permille> | S | ? | $CMD1 | $STOP)",
+             line_);
     }
 
     // Acknowledge only the first command of a run, not every refresh of a host's control loop.
     void engage(const char *what)
     {
         last_ = Kernel::Clock::now();
+        speed_engaged_ = false;
         if (!engaged_) {
             engaged_ = true;
             text("%s commands from the host (timeout %d ms)", what,
@@ -406,10 +564,12 @@ private:
         }
     }
 
-    char line_[48] = {};
-    size_t len_ = 0;
-    bool overflow_ = false;
+    cpe_cmd_reader_t reader_{};
+    char line_[CPE_CMD_MAX_LINE + 2] = {};
     bool engaged_ = false;
+    bool speed_engaged_ = false;
+    int shown_ = 0;          // refusals shown one by one this second
+    uint32_t suppressed_ = 0; // and not shown
     Kernel::Clock::time_point last_{};
 };
 
@@ -428,7 +588,15 @@ int main()
 {
     text("boot: cpe firmware, wire format CPE1 v1, %d Hz, %d baud, built " __DATE__ " " __TIME__,
          static_cast<int>(1000000 / SAMPLE_PERIOD.count()), SERIAL_BAUD);
-    text("commands: I <l_ma> <r_ma> | D <l_permille> <r_permille> | S | ?");
+    text("commands: $CMD1,<seq>,<wl_mrad_s>,<wr_mrad_s>*CS | $STOP*CS | I <l_ma> <r_ma> | "
+         "D <l_permille> <r_permille> | S | ?");
+    if (int bad = cpe_drive_init(&drive, &DRIVE_PARAMS, us_ticker_read(), 0, 0)) {
+        // A wrong constant in pins.h: never enable the motors.
+        for (;;) {
+            text("ERROR: speed loop parameter %d (of cpe_drive_params_t) out of range: fix pins.h", bad);
+            ThisThread::sleep_for(1s);
+        }
+    }
 
     motor_l.period_us(PWM_PERIOD_US);  // one period for all PWM channels
     motor_l.set(0.0f);
@@ -477,8 +645,10 @@ int main()
 
         commands.poll();
         commands.check_timeout();
+        report_drive_events();
         if (Kernel::Clock::now() >= next_status) {
             next_status += STATUS_PERIOD;
+            commands.report_suppressed();
             print_status();
         }
     }

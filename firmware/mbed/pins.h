@@ -102,11 +102,34 @@ constexpr float CURRENT_KI = 5.0e-2f;  // duty per (mA * s)
 constexpr int32_t IREF_LIMIT_MA = 3000;
 
 // ---------------------------------------------------------------------------------------------
+// Wheel-speed loop ($CMD1 / $STOP from the host; cpe_drive.c), on top of the current loop: a PI
+// per wheel on wheel speed, with feed-forward, giving the current reference. Integers, as the
+// C core wants them (uA gains). The values are the reference robot's (protocol/configs/r1.toml:
+// 5 cm wheels, 8 kg, 0.6 N m/A at the wheel) and cpe_sim::speed_loop's defaults; for another
+// robot scale the gains by (its wheel's inertia share, its friction) / its torque constant.
+constexpr uint32_t ENC_COUNTS_PER_REV = 4096;         // x4 counts per wheel revolution
+constexpr int32_t SPEED_LIMIT_MRAD_S = 20000;         // $CMD1 beyond this is refused (1 m/s)
+constexpr int32_t SPEED_ACCEL_MRAD_S2 = 20000;        // ramp while a wheel speeds up (1 m/s^2)
+constexpr int32_t SPEED_DECEL_MRAD_S2 = 40000;        // ramp while it slows down, stops (2 m/s^2)
+constexpr int32_t SPEED_CURRENT_LIMIT_MA = 3000;      // the speed loop's current reference limit
+constexpr uint32_t SPEED_TIMEOUT_US = 500000;         // no valid $CMD1 for this long: stop
+constexpr int32_t SPEED_KP_UA_PER_RAD_S = 666667;     // 0.4 N m s/rad / 0.6 N m/A
+constexpr int32_t SPEED_KI_UA_PER_RAD = 10000000;     // 6 N m/rad / 0.6 N m/A
+constexpr int32_t SPEED_KV_UA_PER_RAD_S = 3333;       // viscous friction 0.002 N m s/rad
+constexpr int32_t SPEED_KA_UA_PER_RAD_S2 = 23333;     // inertia 0.014 kg m^2 per wheel
+constexpr int32_t SPEED_COULOMB_UA = 83333;           // Coulomb friction 0.05 N m
+constexpr uint8_t SPEED_WINDOW_SAMPLES = 10;          // measured speed over 10 ms
+// Refused command lines reported one by one, at most this many a second (the rest are counted
+// in a summary line once a second: the text shares the link with the 1 kHz samples).
+constexpr int REFUSAL_REPORTS_PER_S = 10;
+
+// ---------------------------------------------------------------------------------------------
 // Timing and host commands.
 constexpr auto SAMPLE_PERIOD = std::chrono::microseconds(1000);  // 1 kHz, the wire format's rate
 constexpr float SAMPLE_DT_S = 1.0e-3f;
-// Non-zero references or duties from the host fall back to zero current if no command refreshes
-// them for this long (the host died or the cable was pulled).
+// Non-zero I/D references or duties from the host fall back to zero current if no command
+// refreshes them for this long (the host died or the cable was pulled). The speed loop has its
+// own, SPEED_TIMEOUT_US.
 constexpr auto COMMAND_TIMEOUT = std::chrono::milliseconds(500);
 // How often a status text line is printed.
 constexpr auto STATUS_PERIOD = std::chrono::seconds(1);
