@@ -23,9 +23,10 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
     cargo install cargo-fuzz --version "$CARGO_FUZZ_VERSION" --locked --quiet
 fi
 
-targets=(wire config payloads estimator_step)
+targets=(wire command config payloads estimator_step)
 declare -A opts=(
     [wire]="-max_len=8192 -dict=fuzz/dict/wire.dict"
+    [command]="-max_len=4096 -dict=fuzz/dict/command.dict"
     [config]="-dict=fuzz/dict/config.dict"
     [payloads]="-dict=fuzz/dict/json.dict"
     [estimator_step]=""

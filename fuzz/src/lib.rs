@@ -1,6 +1,8 @@
-//! Helpers shared by the fuzz targets: a reference wire decoder written from the spec, the
-//! input splitter of the `wire` target and the checks on published estimates.
+//! Helpers shared by the fuzz targets: reference decoders of the wire (uplink and downlink)
+//! written from the spec, the input splitter of the `wire` and `command` targets and the checks
+//! on published estimates.
 
+pub mod downlink_reference;
 pub mod reference;
 
 use cpe_protocol::msg::{ContactMsg, PoseMsg, TorqueMsg};

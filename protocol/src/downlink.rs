@@ -729,6 +729,8 @@ mod tests {
             // Field by field: the first bad field decides, syntax before range.
             (with_cs("CMD1,99999999999,x,3"), OutOfRange(Field::Seq)),
             (with_cs("CMD1,1,x,100001"), NotANumber(Field::Left)),
+            // Within a field too: a stray character after a value already past the range.
+            (with_cs("CMD1,42949672960+,2,3"), NotANumber(Field::Seq)),
             (with_cs("CMD2,1,2,3"), UnknownSentence),
             (with_cs("cmd1,1,2,3"), UnknownSentence),
             (with_cs("STOPX"), UnknownSentence),
