@@ -1,6 +1,7 @@
 // This crate exists to call the firmware's C core from Rust tests, which needs FFI; the
 // workspace denies `unsafe_code` everywhere else. Each `unsafe` block below is a single call
-// into the C core and states why its pointer arguments are valid.
+// into the C core (or the reading of a static name string it returned) and states why its
+// pointer arguments are valid.
 #![allow(unsafe_code)]
 //! The MBED firmware's portable C core (`cpe_wire.c`, `cpe_cmd.c`, `cpe_drive.c`), compiled for
 //! the host by `build.rs` and wrapped safely, so that tests can hold it against the Rust
