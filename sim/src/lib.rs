@@ -63,7 +63,7 @@ use cpe_protocol::RobotId;
 use control::{Controller, ControllerGains};
 use plant::Plant;
 use rng::Rng;
-use scenario::Scenario;
+use scenario::{Scenario, StreamNoise};
 
 /// What happened to a period's sample on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -409,42 +409,70 @@ impl Simulator {
         }
         let stream = self.scenario.stream.clone();
         if self.period > 0 {
-            let jitter = self
-                .rng_jitter
-                .range_i64(-stream.jitter_us, stream.jitter_us);
-            let scheduled =
-                self.t0_us as i64 + self.period as i64 * i64::from(stream.period_us) + jitter;
-            let next_us = scheduled.max(self.t_us as i64 + 1) as u64;
-            let dt_s = (next_us - self.t_us) as f64 * 1e-6 / f64::from(self.scenario.substeps);
-            let (il, ir) = (
-                f64::from(self.iref_ma.0) * 1e-3,
-                f64::from(self.iref_ma.1) * 1e-3,
-            );
-            let record = self.scenario.realism.current_read_age_s > 0.0;
-            let keep = 2 * self.scenario.substeps as usize + 2;
-            for k in 0..self.scenario.substeps {
-                self.plant.step(dt_s, il, ir);
-                if record {
-                    let st = &self.plant.state;
-                    let t = self.t_us as f64 + f64::from(k + 1) * dt_s * 1e6;
-                    self.current_history
-                        .push_back((t, st.current_l_a, st.current_r_a));
-                    while self.current_history.len() > keep {
-                        self.current_history.pop_front();
-                    }
-                }
-            }
-            self.t_us = next_us;
+            self.integrate_period(&stream);
         }
         let t_s = (self.t_us - self.t0_us) as f64 * 1e-6;
+        self.lift_objects(t_s);
+        let (sample, current_read_a) = self.run_firmware(t_s, &stream);
+        let (wire, fate) = self.transmit(&sample, &stream);
+        self.summary.wire_bytes += wire.len() as u64;
+        self.summary.periods += 1;
+        self.summary.duration_s = t_s;
+        let (truth, detail) = self.observe_truth(t_s, sample, fate, current_read_a);
+        self.period += 1;
+        Some(SimOutput {
+            wire,
+            sample: (fate == SampleFate::Sent).then_some(sample),
+            truth,
+            detail,
+        })
+    }
+
+    /// The plant, integrated with `substeps` steps from the previous sample instant to this
+    /// period's, whose timestamp carries jitter (and the true currents of each substep recorded
+    /// where the firmware reads them early).
+    fn integrate_period(&mut self, stream: &StreamNoise) {
+        let jitter = self
+            .rng_jitter
+            .range_i64(-stream.jitter_us, stream.jitter_us);
+        let scheduled =
+            self.t0_us as i64 + self.period as i64 * i64::from(stream.period_us) + jitter;
+        let next_us = scheduled.max(self.t_us as i64 + 1) as u64;
+        let dt_s = (next_us - self.t_us) as f64 * 1e-6 / f64::from(self.scenario.substeps);
+        let (il, ir) = (
+            f64::from(self.iref_ma.0) * 1e-3,
+            f64::from(self.iref_ma.1) * 1e-3,
+        );
+        let record = self.scenario.realism.current_read_age_s > 0.0;
+        let keep = 2 * self.scenario.substeps as usize + 2;
+        for k in 0..self.scenario.substeps {
+            self.plant.step(dt_s, il, ir);
+            if record {
+                let st = &self.plant.state;
+                let t = self.t_us as f64 + f64::from(k + 1) * dt_s * 1e6;
+                self.current_history
+                    .push_back((t, st.current_l_a, st.current_r_a));
+                while self.current_history.len() > keep {
+                    self.current_history.pop_front();
+                }
+            }
+        }
+        self.t_us = next_us;
+    }
+
+    /// Lift away the boxes whose lift time has come.
+    fn lift_objects(&mut self, t_s: f64) {
         for (i, plan) in self.scenario.objects.iter().enumerate() {
             if !self.lifted[i] && plan.lift_t_s.is_some_and(|t| t_s >= t) {
                 self.lifted[i] = true;
                 self.plant.lift(i);
             }
         }
+    }
 
-        // Firmware: sample the sensors, then run the control loop.
+    /// Firmware: sample the sensors, then run the control loop. The sample, and the true
+    /// currents `(left, right)` at the instant they were read, A.
+    fn run_firmware(&mut self, t_s: f64, stream: &StreamNoise) -> (Sample, (f64, f64)) {
         let st = self.plant.state;
         let cpr = (
             self.plant.params().left.counts_per_rev,
@@ -474,10 +502,19 @@ impl Simulator {
             iref_l_ma: self.iref_ma.0,
             iref_r_ma: self.iref_ma.1,
         };
+        (sample, current_read_a)
+    }
 
-        // The serial stream: text lines, then the sample (or its loss or corruption).
+    /// The serial stream: text lines, then the sample (or its loss or corruption). The period's
+    /// bytes and what happened to its sample.
+    fn transmit(&mut self, sample: &Sample, stream: &StreamNoise) -> (Vec<u8>, SampleFate) {
+        let seq = sample.seq;
         let mut wire = Vec::with_capacity(80);
         if self.period == 0 {
+            let cpr = (
+                self.plant.params().left.counts_per_rev,
+                self.plant.params().right.counts_per_rev,
+            );
             for line in [
                 "MBED CPE firmware 1.4.2 boot".to_owned(),
                 format!(
@@ -511,7 +548,7 @@ impl Simulator {
         } else {
             SampleFate::Sent
         };
-        let line = encode(&sample);
+        let line = encode(sample);
         match fate {
             SampleFate::Sent => {
                 wire.extend_from_slice(line.as_bytes());
@@ -523,11 +560,20 @@ impl Simulator {
                 self.summary.corrupted_lines += 1;
             }
         }
-        self.summary.wire_bytes += wire.len() as u64;
-        self.summary.periods += 1;
-        self.summary.duration_s = t_s;
+        (wire, fate)
+    }
 
-        // Truth at this instant.
+    /// Truth at this instant: the message, the period's detail, and the contact it continues or
+    /// starts ([`Self::track_contact`]).
+    fn observe_truth(
+        &mut self,
+        t_s: f64,
+        sample: Sample,
+        fate: SampleFate,
+        current_read_a: (f64, f64),
+    ) -> (TruthMsg, SimDetail) {
+        let st = self.plant.state;
+        let seq = sample.seq;
         let p = self.plant.params();
         let half_w = 0.5 * p.track_width_m;
         let d = p.bumper_offset_m;
@@ -605,13 +651,7 @@ impl Simulator {
             object_yaw_rel_rad: pose.map(|(_, y)| y),
             sliding,
         };
-        self.period += 1;
-        Some(SimOutput {
-            wire,
-            sample: (fate == SampleFate::Sent).then_some(sample),
-            truth,
-            detail,
-        })
+        (truth, detail)
     }
 
     fn push_text(&mut self, wire: &mut Vec<u8>, line: &str) {
