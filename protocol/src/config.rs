@@ -321,6 +321,9 @@ pub struct RobotConfig {
     /// `[estimator]` (optional).
     #[serde(default)]
     pub estimator: EstimatorConfig,
+    /// `[limits]` (optional): what the bridge lets through to the wheels.
+    #[serde(default)]
+    pub limits: crate::command::LimitsConfig,
 }
 
 /// The reference robot (the paper's platform), as shipped in `protocol/configs/r1.toml`.
@@ -472,6 +475,7 @@ impl RobotConfig {
             "estimator.paper_output_filter_rad_s",
             e.paper_output_filter_rad_s,
         )?;
+        self.limits.validate()?;
         Ok(())
     }
 }

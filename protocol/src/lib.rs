@@ -12,6 +12,9 @@
 //! * [`msg`]: the JSON payloads of those keys ([`msg::RawMsg`], [`msg::ContactMsg`], …).
 //! * [`status`]: the `cpe/<robot>/status` payloads of every service, as one tagged enum.
 //! * [`decode`]: a received key and its bytes → a typed [`decode::Payload`], check-first.
+//! * [`command`]: commands over Zenoh ([`command::CmdMsg`] on `cpe/<robot>/cmd`,
+//!   [`command::EstopMsg`] on `cpe/<robot>/estop`), the `[limits]` they are held to, and a
+//!   twist's wheel speeds.
 //! * [`config`]: the robot configuration file ([`config::RobotConfig`]) and
 //!   [`config::PipelineKind`].
 //!
@@ -21,6 +24,7 @@
 //! `cpe/<robot>/latest` queryable. The full description of each surface is in
 //! `docs/interface.md`.
 
+pub mod command;
 pub mod config;
 pub mod decode;
 pub mod downlink;

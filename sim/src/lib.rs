@@ -34,7 +34,8 @@ pub mod speed_loop;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// No scenario has this name.
-    #[error("unknown scenario {name:?}; valid scenarios: {}", scenario_names().join(", "))]
+    #[error("unknown scenario {name:?}; valid scenarios: {}; commanded: {}",
+        scenario_names().join(", "), commanded_names().join(", "))]
     UnknownScenario {
         /// The name asked for.
         name: String,
@@ -50,9 +51,25 @@ pub enum SimError {
     },
 }
 
-/// Every scenario name, in the registry's order.
+/// Every scripted scenario name, in the registry's order.
 pub fn scenario_names() -> Vec<&'static str> {
     scenario::REGISTRY.iter().map(|e| e.name).collect()
+}
+
+/// Every commanded scenario name ([`scenario::COMMANDED`]).
+pub fn commanded_names() -> Vec<&'static str> {
+    scenario::COMMANDED.iter().map(|e| e.name).collect()
+}
+
+/// Why [`Simulator::command`] did not take a command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum CommandError {
+    /// The scenario is scripted: its robot follows its profile, not commands.
+    #[error("the scenario is scripted; only a commanded scenario takes commands")]
+    Scripted,
+    /// The firmware's speed loop refused it (over its speed limit, or a stale seq).
+    #[error("the firmware refused the command: {}", .0.name())]
+    Refused(speed_loop::Refusal),
 }
 
 use std::io::Write;
@@ -235,12 +252,21 @@ struct OpenContact {
     recent: std::collections::VecDeque<(f64, f64, f64)>,
 }
 
+/// The firmware's control of the wheels: a scripted scenario's reference through the
+/// simulator's wheel-speed controller, or a commanded scenario's `$CMD1` commands through the
+/// firmware's own speed loop and watchdog (created at the first sample, from its counts).
+#[derive(Debug)]
+enum Drive {
+    Scripted(Controller),
+    Commanded(Option<speed_loop::SpeedLoop>, speed_loop::SpeedLoopParams),
+}
+
 /// A seeded, deterministic simulated robot running one scenario.
 #[derive(Debug)]
 pub struct Simulator {
     scenario: Scenario,
     plant: Plant,
-    controller: Controller,
+    drive: Drive,
     rng_jitter: Rng,
     rng_current: Rng,
     rng_loss: Rng,
@@ -259,6 +285,8 @@ pub struct Simulator {
     current_history: std::collections::VecDeque<(f64, f64, f64)>,
     summary: SimSummary,
     open: Option<OpenContact>,
+    /// Firmware text lines to send before the next sample (the commanded firmware's reports).
+    fw_text: Vec<String>,
 }
 
 impl Simulator {
@@ -294,13 +322,24 @@ impl Simulator {
             }
             plant = plant.with_imperfections(imperfections);
         }
-        let controller = Controller::new(scenario.nominal.clone(), ControllerGains::default());
+        let drive = if scenario.commanded {
+            let params = speed_loop::SpeedLoopParams {
+                counts_per_rev: scenario.nominal.left.counts_per_rev,
+                ..speed_loop::SpeedLoopParams::default()
+            };
+            Drive::Commanded(None, params)
+        } else {
+            Drive::Scripted(Controller::new(
+                scenario.nominal.clone(),
+                ControllerGains::default(),
+            ))
+        };
         let periods_total =
             (scenario.duration_s * 1e6 / f64::from(scenario.stream.period_us)).round() as u64;
         let lifted = vec![false; scenario.objects.len()];
         Self {
             plant,
-            controller,
+            drive,
             rng_jitter: Rng::new(seed, 1),
             rng_current: Rng::new(seed, 2),
             rng_loss: Rng::new(seed, 3),
@@ -316,6 +355,7 @@ impl Simulator {
             current_history: std::collections::VecDeque::new(),
             summary: SimSummary::default(),
             open: None,
+            fw_text: Vec::new(),
             scenario,
         }
     }
@@ -323,6 +363,45 @@ impl Simulator {
     /// The scenario being run.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
+    }
+
+    /// Take a command line's [`Command`](cpe_protocol::downlink::Command) (`$CMD1`, `$STOP`), as
+    /// the firmware does when the line arrives: at its clock now, the instant of the last sample.
+    /// The sans-IO downlink: what a bridge writes down the serial line, without the line. Only a
+    /// commanded scenario takes commands.
+    pub fn command(&mut self, cmd: &cpe_protocol::downlink::Command) -> Result<(), CommandError> {
+        let now_us = self.t_us as u32;
+        let Drive::Commanded(speed_loop, params) = &mut self.drive else {
+            return Err(CommandError::Scripted);
+        };
+        let Some(speed_loop) = speed_loop else {
+            // Before the first sample the firmware has not started: check the command alone.
+            return match cmd {
+                cpe_protocol::downlink::Command::Wheels(w) => {
+                    speed_loop::check_limit(w, params.max_speed_mrad_s)
+                        .map_err(CommandError::Refused)?;
+                    let mut fresh = speed_loop::SpeedLoop::new(params.clone(), now_us, 0, 0)
+                        .unwrap_or_else(|_| unreachable!("the reference robot's parameters"));
+                    fresh.command(cmd, now_us).map_err(CommandError::Refused)
+                }
+                cpe_protocol::downlink::Command::Stop => Ok(()),
+            };
+        };
+        let taken = speed_loop.command(cmd, now_us);
+        if let Err(refusal) = taken {
+            self.fw_text
+                .push(format!("cpe-fw: refused command: {}", refusal.name()));
+        }
+        taken.map_err(CommandError::Refused)
+    }
+
+    /// The firmware's speed-loop mode of a commanded scenario (`None` for a scripted one, or
+    /// before the first sample).
+    pub fn drive_mode(&self) -> Option<speed_loop::Mode> {
+        match &self.drive {
+            Drive::Commanded(Some(l), _) => Some(l.mode()),
+            _ => None,
+        }
     }
 
     /// The physical plant (true state, objects).
@@ -491,8 +570,26 @@ impl Simulator {
         };
         let i_l_ma = self.measured_ma(current_read_a.0, true);
         let i_r_ma = self.measured_ma(current_read_a.1, false);
-        let twist = self.scenario.profile.at(t_s);
-        self.iref_ma = self.controller.step(t_s, enc_l, enc_r, twist);
+        self.iref_ma = match &mut self.drive {
+            Drive::Scripted(controller) => {
+                controller.step(t_s, enc_l, enc_r, self.scenario.profile.at(t_s))
+            }
+            Drive::Commanded(speed_loop, params) => {
+                let now_us = self.t_us as u32;
+                let speed_loop = speed_loop.get_or_insert_with(|| {
+                    speed_loop::SpeedLoop::new(params.clone(), now_us, enc_l, enc_r)
+                        .unwrap_or_else(|_| unreachable!("the reference robot's parameters"))
+                });
+                let out = speed_loop.step(enc_l, enc_r, now_us);
+                if let Some(after_us) = out.timed_out_after_us {
+                    self.fw_text.push(format!(
+                        "cpe-fw: watchdog: no command for {} ms, stopping",
+                        after_us / 1000
+                    ));
+                }
+                (out.iref_l_ma, out.iref_r_ma)
+            }
+        };
         let seq = stream.seq_start.wrapping_add(self.period as u32);
         let sample = Sample {
             seq,
@@ -534,6 +631,9 @@ impl Simulator {
                 "dbg: seq={seq} vbat={vbat:.2}V loop_us={}",
                 60 + self.rng_text.range_i64(0, 25)
             );
+            self.push_text(&mut wire, &line);
+        }
+        for line in std::mem::take(&mut self.fw_text) {
             self.push_text(&mut wire, &line);
         }
         let fate = if self.drop_left > 0 {

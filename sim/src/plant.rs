@@ -158,6 +158,7 @@ impl RobotParams {
             left: self.left.to_config(),
             right: self.right.to_config(),
             estimator: EstimatorConfig::default(),
+            limits: Default::default(),
         }
     }
 }

@@ -21,16 +21,21 @@
 //! the same kind with other geometry); `Calibration` runs are free motion for identifying a
 //! robot. Seeds: tune on [`TUNING_SEEDS`]; the benchmark scores [`HELD_OUT_SEEDS`].
 //!
+//! **Commanded scenarios** ([`COMMANDED`], apart from the registry) have no script: the robot
+//! stands still until `$CMD1` commands come, and runs until stopped.
+//!
 //! Its files follow those parts: `model` holds the scenario types, `robots` the named robots,
 //! `profiles` the motion profiles, and `registry` the named scenarios, their sets and seeds,
 //! each built by a function of `builders`. Every item is re-exported here.
 
 mod builders;
+mod commanded;
 mod model;
 mod profiles;
 mod registry;
 mod robots;
 
+pub use self::commanded::{CommandedEntry, COMMANDED, PLACEMENT_SPEED_M_S};
 pub use self::model::{ObjectPlan, Scenario, ScenarioKind, ScenarioSet, StreamNoise};
 pub use self::profiles::{arc_profile, calibration_profile, Key, Profile};
 pub use self::registry::{ScenarioEntry, HELD_OUT_SEEDS, REGISTRY, TUNING_SEEDS};

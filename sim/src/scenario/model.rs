@@ -97,6 +97,10 @@ pub struct Scenario {
     pub stream: StreamNoise,
     /// Physics substeps per sample.
     pub substeps: u32,
+    /// Driven by commands (`$CMD1`/`$STOP`, [`crate::Simulator::command`]) through the
+    /// firmware's speed loop instead of following [`Scenario::profile`], which then only places
+    /// the boxes ([`super::COMMANDED`]).
+    pub commanded: bool,
 }
 
 /// Which use a scenario is for.
@@ -163,6 +167,7 @@ impl Scenario {
             contact: ContactParams::default(),
             stream: StreamNoise::default(),
             substeps: 20,
+            commanded: false,
         }
     }
 

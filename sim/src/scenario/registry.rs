@@ -587,9 +587,12 @@ impl Scenario {
             .find(|e| e.name == name && e.kind == ScenarioKind::CentredPush)
     }
 
-    /// The scenario called `name`, if there is one (see [`REGISTRY`]).
+    /// The scenario called `name`, if there is one: in [`REGISTRY`], or a commanded one
+    /// ([`super::COMMANDED`]).
     pub fn by_name(name: &str) -> Option<Self> {
-        Self::entry(name).map(|e| (e.build)(e.name))
+        Self::entry(name)
+            .map(|e| (e.build)(e.name))
+            .or_else(|| Self::commanded_by_name(name))
     }
 
     /// The registry entry called `name`.
