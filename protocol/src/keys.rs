@@ -270,6 +270,14 @@ pub fn truth(robot: &RobotId) -> String {
 pub fn log(robot: &RobotId) -> String {
     Topic::Log.key(robot)
 }
+/// `cpe/<robot>/cmd`: a commander's body twist ([`crate::command::CmdMsg`]).
+pub fn cmd(robot: &RobotId) -> String {
+    format!("{PREFIX}/{robot}/cmd")
+}
+/// `cpe/<robot>/estop`: engage or release the e-stop ([`crate::command::EstopMsg`]).
+pub fn estop(robot: &RobotId) -> String {
+    format!("{PREFIX}/{robot}/estop")
+}
 /// `cpe/<robot>/alive/<service>`: liveliness token of a running service.
 pub fn alive(robot: &RobotId, service: &str) -> String {
     format!("{PREFIX}/{robot}/alive/{service}")

@@ -104,6 +104,73 @@ pub struct BridgeStatus {
     pub bytes_per_s: f64,
     /// Seconds since the service started.
     pub uptime_s: f64,
+    /// The downlink's counters (`cpe-bridge serial --config`, the live simulator); absent where
+    /// the service takes no commands.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub commands: Option<CommandStats>,
+}
+
+/// Commands refused, by why (each refused command is counted once, under the first reason that
+/// applies, in this order).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CommandRefusals {
+    /// Not a JSON `CmdMsg` / `EstopMsg`.
+    pub malformed: u64,
+    /// `v_m_s` or `omega_rad_s` NaN or infinite.
+    pub non_finite: u64,
+    /// A `source` that is not one of the bridge's `--commander` names.
+    pub unknown_source: u64,
+    /// While the e-stop is engaged.
+    pub estop: u64,
+    /// A `seq` not newer than the last one taken from its source (a replay, or out of order).
+    pub stale: u64,
+    /// `|v_m_s|` or `|omega_rad_s|` beyond `[limits]`.
+    pub over_limit: u64,
+}
+
+impl CommandRefusals {
+    /// Sum over every reason.
+    pub fn total(&self) -> u64 {
+        self.malformed
+            + self.non_finite
+            + self.unknown_source
+            + self.estop
+            + self.stale
+            + self.over_limit
+    }
+}
+
+/// The downlink's counters and state: what came on `cpe/<robot>/cmd` and `estop`, and what went
+/// down to the wheels.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CommandStats {
+    /// `cmd` messages received: `forwarded + preempted + refused.total()`.
+    pub received: u64,
+    /// Commands taken and sent down as wheel speeds.
+    pub forwarded: u64,
+    /// Commands refused, by why.
+    pub refused: CommandRefusals,
+    /// Commands from a source of lower priority while a higher one drives: not sent down.
+    pub preempted: u64,
+    /// Times the bridge's watchdog stopped the wheels (no fresh command within the timeout).
+    pub watchdog_stops: u64,
+    /// Times the dead-man switch engaged the e-stop (the driving commander's liveliness token
+    /// disappeared while it commanded motion).
+    pub deadman_stops: u64,
+    /// `estop` messages received (engage or release).
+    pub estop_messages: u64,
+    /// Whether the e-stop is engaged now (latched until an explicit release).
+    pub estop_engaged: bool,
+    /// Why it was engaged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estop_reason: Option<String>,
+    /// The source whose commands drive the wheels now.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub driver: Option<String>,
+    /// `$CMD1` and `$STOP` lines sent down.
+    pub lines_written: u64,
+    /// Lines that could not be sent down (the port was closed or the write failed).
+    pub lines_not_written: u64,
 }
 
 /// Messages the estimator dropped, by reason. Every one of them is also logged at ERROR.
@@ -239,6 +306,7 @@ mod tests {
             rate_hz: 1000.0,
             bytes_per_s: 65_000.0,
             uptime_s: 1.5,
+            commands: None,
         }
     }
 

@@ -287,6 +287,8 @@ pub struct Simulator {
     open: Option<OpenContact>,
     /// Firmware text lines to send before the next sample (the commanded firmware's reports).
     fw_text: Vec<String>,
+    /// The firmware's decoder of the host's lines ([`Simulator::receive_serial`]).
+    rx_decoder: cpe_protocol::downlink::CommandDecoder,
 }
 
 impl Simulator {
@@ -356,6 +358,7 @@ impl Simulator {
             summary: SimSummary::default(),
             open: None,
             fw_text: Vec::new(),
+            rx_decoder: cpe_protocol::downlink::CommandDecoder::new(),
             scenario,
         }
     }
@@ -390,9 +393,35 @@ impl Simulator {
         let taken = speed_loop.command(cmd, now_us);
         if let Err(refusal) = taken {
             self.fw_text
-                .push(format!("cpe-fw: refused command: {}", refusal.name()));
+                .push(format!("cpe-fw: cmd refused {}", refusal.name()));
         }
         taken.map_err(CommandError::Refused)
+    }
+
+    /// Bytes the firmware's serial port received (the host's `$CMD1` / `$STOP` lines, or
+    /// garbage), as the firmware takes them: each complete line is decoded
+    /// ([`cpe_protocol::downlink::CommandDecoder`]) and its command taken
+    /// ([`Simulator::command`]); a refused line, or a command the speed loop refuses, is reported
+    /// in a `cpe-fw:` text line before the next sample. The commands taken.
+    pub fn receive_serial(&mut self, bytes: &[u8]) -> u64 {
+        use cpe_protocol::downlink::Verdict;
+        self.rx_decoder.extend(bytes);
+        let mut taken = 0;
+        while let Some(verdict) = self.rx_decoder.next_verdict() {
+            match verdict {
+                Verdict::Command(cmd) => {
+                    // The speed loop's own refusals are reported by `command`.
+                    if self.command(&cmd).is_ok() {
+                        taken += 1;
+                    }
+                }
+                Verdict::Blank => {}
+                Verdict::Refused(why) => self
+                    .fw_text
+                    .push(format!("cpe-fw: cmd refused {}", why.name())),
+            }
+        }
+        taken
     }
 
     /// The firmware's speed-loop mode of a commanded scenario (`None` for a scripted one, or
