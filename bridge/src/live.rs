@@ -13,6 +13,12 @@
 //!
 //! Truth is always published on `cpe/<robot>/truth`. The simulator shares no code with the
 //! estimator.
+//!
+//! A **commanded scenario** (`commanded`, `commanded_box`) stands still until commands come:
+//! with `serial_out`, the `$CMD1`/`$STOP` lines a bridge writes down that device (read before
+//! each sample, as the firmware's UART would); without it, `cpe/<robot>/cmd` and `estop` from
+//! Zenoh through the serial bridge's own gate ([`crate::gate`], [`crate::downlink`]), with the
+//! scenario's nominal config and its `[limits]`.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -50,6 +56,11 @@ pub struct LiveSimOptions {
     pub baud: u32,
     /// Period of `cpe/<robot>/status`.
     pub status_interval: Duration,
+    /// Commanders allowed to drive a commanded scenario, highest priority first (the gate's
+    /// `--commander`); empty: any.
+    pub commanders: Vec<String>,
+    /// The gate's `[limits]` (default: the scenario's nominal config's).
+    pub limits: Option<cpe_protocol::command::LimitsConfig>,
 }
 
 impl LiveSimOptions {
@@ -63,6 +74,8 @@ impl LiveSimOptions {
             speed: 1.0,
             baud: crate::serial::DEFAULT_BAUD,
             status_interval: Duration::from_secs(1),
+            commanders: Vec::new(),
+            limits: None,
         }
     }
 }
@@ -102,8 +115,17 @@ pub async fn run_summary(
         opts.speed
     );
     // Fail early on an unknown scenario, before declaring anything.
-    Simulator::new(&opts.scenario, opts.seed)?;
+    let probe = Simulator::new(&opts.scenario, opts.seed)?;
     let serial_out = opts.serial_out.is_some();
+    // A commanded scenario takes commands: from the serial device it writes (a bridge's
+    // downlink), or, without one, from Zenoh through the same gate the serial bridge runs.
+    let gate = (probe.scenario().commanded && !serial_out).then(|| {
+        let mut config = probe.nominal_config(opts.robot.clone());
+        if let Some(limits) = opts.limits {
+            config.limits = limits;
+        }
+        crate::gate::GateConfig::new(&config, opts.commanders.clone())
+    });
     let outlet = Outlet::declare(
         &session,
         OutletConfig {
@@ -118,13 +140,34 @@ pub async fn run_summary(
     let counters = Arc::new(Counters::new());
     let (tx, rx) = mpsc::channel(1024);
     let stop = cancel.child_token();
+    let (commands, command_rx) = match gate {
+        Some(cfg) => {
+            let (line_tx, line_rx) = std::sync::mpsc::sync_channel(1024);
+            let (session, robot, counters, stop) = (
+                session.clone(),
+                opts.robot.clone(),
+                counters.clone(),
+                stop.clone(),
+            );
+            let task = tokio::spawn(async move {
+                crate::downlink::run(&session, &robot, cfg, line_tx, counters, stop).await
+            });
+            (Some(task), Some(line_rx))
+        }
+        None => (None, None),
+    };
     let stepper = {
         let (counters, stop, opts) = (counters.clone(), stop.clone(), opts.clone());
-        tokio::task::spawn_blocking(move || step_real_time(&opts, &counters, &tx, &stop))
+        tokio::task::spawn_blocking(move || {
+            step_real_time(&opts, &counters, &tx, command_rx.as_ref(), &stop)
+        })
     };
     let published = outlet.run(rx, counters.clone()).await;
     stop.cancel();
     let stepped = stepper.await.context("simulator thread join")?;
+    if let Some(commands) = commands {
+        commands.await.context("downlink task join")??;
+    }
     published?;
     let mut summary = stepped?;
     summary.stats = counters.snapshot();
@@ -144,6 +187,7 @@ fn step_real_time(
     opts: &LiveSimOptions,
     counters: &Counters,
     tx: &mpsc::Sender<Event>,
+    commands: Option<&std::sync::mpsc::Receiver<cpe_protocol::downlink::Command>>,
     cancel: &CancellationToken,
 ) -> anyhow::Result<LiveSummary> {
     let mut sim = Simulator::new(&opts.scenario, opts.seed)?;
@@ -166,7 +210,26 @@ fn step_real_time(
     let mut seq = SeqTracker::new();
     let mut summary = LiveSummary::default();
     let start = Instant::now();
-    while let Some(output) = sim.next_sample() {
+    let mut rx_buf = [0u8; 1024];
+    loop {
+        // What the firmware received since the last sample: the gate's lines, or the bytes a
+        // bridge wrote down the serial device.
+        if let Some(commands) = commands {
+            while let Ok(cmd) = commands.try_recv() {
+                // A refusal is the firmware's to report (a cpe-fw text line).
+                let _ = sim.command(&cmd);
+            }
+        }
+        if let Some(port) = &mut out {
+            if sim.scenario().commanded {
+                read_available(port, &mut rx_buf, |bytes| {
+                    sim.receive_serial(bytes);
+                });
+            }
+        }
+        let Some(output) = sim.next_sample() else {
+            break;
+        };
         let due = start + Duration::from_secs_f64(summary.periods as f64 * period_s);
         summary.periods += 1;
         if !sleep_until(due, cancel) {
@@ -217,6 +280,19 @@ fn step_real_time(
     }
     summary.complete = true;
     Ok(summary)
+}
+
+/// Hand `f` every byte the device holds now, without waiting for more.
+fn read_available(port: &mut serialport::TTYPort, buf: &mut [u8], mut f: impl FnMut(&[u8])) {
+    use serialport::SerialPort as _;
+    use std::io::Read as _;
+    while port.bytes_to_read().is_ok_and(|n| n > 0) {
+        match port.read(buf) {
+            Ok(0) => return,
+            Ok(n) => f(&buf[..n]),
+            Err(_) => return,
+        }
+    }
 }
 
 /// Write all of `bytes`, waiting (with one WARN) while the reader of the device is not keeping

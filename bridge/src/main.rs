@@ -65,9 +65,52 @@ struct SerialArgs {
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
     #[command(flatten)]
+    commands: CommandArgs,
+    #[command(flatten)]
     status: StatusArgs,
     #[command(flatten)]
     zenoh: ZenohArgs,
+}
+
+/// The downlink's flags, shared by `serial` and `sim`.
+#[derive(Debug, clap::Args)]
+struct CommandArgs {
+    /// The robot config (TOML): with it, commands on cpe/<ID>/cmd and cpe/<ID>/estop go down to
+    /// the wheels within its [limits], with the bridge's own watchdog; without it the bridge
+    /// only listens. Its robot.id must be --robot.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// A commander allowed to drive (the `source` of its commands and the name of its liveliness
+    /// token cpe/<ID>/alive/<NAME>), highest priority first (repeatable). Without any, every
+    /// source may drive, at one priority.
+    #[arg(long = "commander", value_name = "NAME", requires = "config")]
+    commanders: Vec<String>,
+}
+
+impl CommandArgs {
+    /// The gate of `--config` for `robot`, if given.
+    fn gate(&self, robot: &RobotId) -> anyhow::Result<Option<cpe_bridge::gate::GateConfig>> {
+        let Some(path) = &self.config else {
+            return Ok(None);
+        };
+        let config = cpe_protocol::config::RobotConfig::load(path)?;
+        anyhow::ensure!(
+            &config.robot.id == robot,
+            "--config {} is robot {:?}, not --robot {robot}",
+            path.display(),
+            config.robot.id.as_str()
+        );
+        for name in &self.commanders {
+            anyhow::ensure!(
+                RobotId::new(name.clone()).is_ok(),
+                "--commander {name:?}: a liveliness token name (letters, digits, '-', '_')"
+            );
+        }
+        Ok(Some(cpe_bridge::gate::GateConfig::new(
+            &config,
+            self.commanders.clone(),
+        )))
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -125,6 +168,10 @@ struct SimArgs {
     /// Live: baud rate set on --serial-out.
     #[arg(long, default_value_t = DEFAULT_BAUD)]
     baud: u32,
+    /// Live, a commanded scenario: a commander allowed to drive, highest priority first
+    /// (repeatable; as `serial --commander`). Without any, every source may drive.
+    #[arg(long = "commander", value_name = "NAME")]
+    commanders: Vec<String>,
     /// Live: real-time factor (2 = twice as fast).
     #[arg(long, value_name = "X", default_value = "1", value_parser = positive_number,
           allow_negative_numbers = true)]
@@ -176,6 +223,7 @@ async fn serve(command: Command) -> anyhow::Result<()> {
             let opts = cpe_bridge::serial::SerialOptions {
                 record: a.record,
                 status_interval: a.status.status_interval,
+                downlink: a.commands.gate(&a.robot)?,
                 ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
             };
             let stats = cpe_bridge::serial::run_connecting(a.zenoh.open(), opts, cancel).await?;
@@ -205,6 +253,7 @@ async fn serve(command: Command) -> anyhow::Result<()> {
                 speed: a.speed,
                 baud: a.baud,
                 status_interval: a.status.status_interval,
+                commanders: a.commanders,
                 ..cpe_bridge::live::LiveSimOptions::new(a.scenario, a.seed, a.robot)
             };
             on_session(&a.zenoh, &cancel, |session| {

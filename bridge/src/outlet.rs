@@ -208,6 +208,7 @@ impl Outlet {
             rate_hz,
             bytes_per_s,
             uptime_s: now.duration_since(self.started).as_secs_f64(),
+            commands: counters.commands(),
         };
         tracing::debug!(
             robot = %self.cfg.robot,

@@ -64,6 +64,9 @@ pub struct SerialOptions {
     pub read_timeout: Duration,
     /// Capacity of the queue from the reader thread to the publisher, in events.
     pub queue_capacity: usize,
+    /// Forward `cpe/<robot>/cmd` and `estop` down the port through this gate (`--config`);
+    /// `None`: the bridge only listens.
+    pub downlink: Option<crate::gate::GateConfig>,
 }
 
 impl SerialOptions {
@@ -79,6 +82,7 @@ impl SerialOptions {
             backoff_max: Duration::from_secs(2),
             read_timeout: Duration::from_millis(100),
             queue_capacity: 16_384,
+            downlink: None,
         }
     }
 }
@@ -144,6 +148,8 @@ struct Reading {
     robot: RobotId,
     baud: u32,
     status_interval: Duration,
+    downlink: Option<crate::gate::GateConfig>,
+    port: PortSlot,
     counters: Arc<Counters>,
     rx: mpsc::Receiver<Event>,
     stop: CancellationToken,
@@ -167,17 +173,21 @@ impl Reading {
         let (tx, rx) = mpsc::channel(opts.queue_capacity);
         let stop = cancel.child_token();
         let (robot, baud, status_interval) = (opts.robot.clone(), opts.baud, opts.status_interval);
+        let downlink = opts.downlink.clone();
+        let port = PortSlot::default();
         let thread = {
-            let (counters, stop) = (counters.clone(), stop.clone());
+            let (counters, stop, port) = (counters.clone(), stop.clone(), port.clone());
             std::thread::Builder::new()
                 .name(format!("serial-{}", opts.robot))
-                .spawn(move || Reader::new(opts, counters, tx, recorder).run(&stop))
+                .spawn(move || Reader::new(opts, counters, tx, recorder, port).run(&stop))
                 .context("cannot start the serial reader thread")?
         };
         Ok(Self {
             robot,
             baud,
             status_interval,
+            downlink,
+            port,
             counters,
             rx,
             stop,
@@ -207,13 +217,27 @@ impl Reading {
             }
         };
         let Self {
+            robot,
+            downlink,
+            port,
             counters,
             rx,
             stop,
             thread,
             ..
         } = self;
+        let commands = downlink.map(|cfg| {
+            let (session, counters, stop) = (session.clone(), counters.clone(), stop.clone());
+            tokio::spawn(async move {
+                crate::downlink::run(&session, &robot, cfg, port, counters, stop).await
+            })
+        });
         let published = outlet.run(rx, counters.clone()).await;
+        if let Some(commands) = commands {
+            // The downlink stops the wheels as it leaves.
+            stop.cancel();
+            commands.await.context("downlink task join")??;
+        }
         // The outlet only ends early on a publish error: stop the reader then.
         stop.cancel();
         join(thread).await?;
@@ -355,6 +379,52 @@ impl Recorder {
     }
 }
 
+/// The write side of the open port, for the downlink: a second handle of the port the reader
+/// opened, replaced when it reopens, empty while it is closed.
+#[derive(Clone, Default)]
+struct PortSlot(Arc<std::sync::Mutex<Option<serialport::TTYPort>>>);
+
+impl PortSlot {
+    fn open(&self, port: &serialport::TTYPort, robot: &str) {
+        let clone = port.try_clone_native();
+        if let Err(e) = &clone {
+            tracing::warn!(robot, cause = %e, "cannot open the serial port for writing: commands are not sent down");
+        }
+        if let Ok(mut slot) = self.0.lock() {
+            *slot = clone.ok();
+        }
+    }
+
+    fn close(&self) {
+        if let Ok(mut slot) = self.0.lock() {
+            *slot = None;
+        }
+    }
+}
+
+impl crate::downlink::LineSink for PortSlot {
+    /// Write the line down the port now (a line is at most 37 bytes; the port's write waits at
+    /// most its timeout). `false` while the port is closed or when the write fails.
+    fn send(&self, cmd: &cpe_protocol::downlink::Command) -> bool {
+        let Ok(line) = cpe_protocol::downlink::EncodedCommand::new(cmd) else {
+            return false;
+        };
+        let Ok(mut slot) = self.0.lock() else {
+            return false;
+        };
+        let Some(port) = slot.as_mut() else {
+            return false;
+        };
+        match port.write_all(line.as_bytes()) {
+            Ok(()) => true,
+            Err(e) => {
+                tracing::debug!(cause = %e, "cannot write a command line to the serial port");
+                false
+            }
+        }
+    }
+}
+
 /// Why the port was closed.
 enum Closed {
     Cancelled,
@@ -364,6 +434,7 @@ enum Closed {
 /// The blocking reader: owns the port, the decoder and the recorder.
 struct Reader {
     opts: SerialOptions,
+    port: PortSlot,
     counters: Arc<Counters>,
     tx: mpsc::Sender<Event>,
     recorder: Option<Recorder>,
@@ -378,9 +449,11 @@ impl Reader {
         counters: Arc<Counters>,
         tx: mpsc::Sender<Event>,
         recorder: Option<Recorder>,
+        port: PortSlot,
     ) -> Self {
         Self {
             opts,
+            port,
             counters,
             tx,
             recorder,
@@ -440,7 +513,9 @@ impl Reader {
                 r.forget_partial();
             }
             self.counters.set_port_connected(true);
+            self.port.open(&port, &robot);
             let closed = self.read_until_closed(&mut port, cancel);
+            self.port.close();
             self.counters.set_port_connected(false);
             drop(port);
             match closed {

@@ -66,6 +66,8 @@ pub struct Counters {
     reconnects: AtomicU64,
     bytes: AtomicU64,
     port_connected: AtomicBool,
+    /// The downlink's counters, where the service takes commands.
+    commands: std::sync::Mutex<Option<cpe_protocol::status::CommandStats>>,
 }
 
 impl Counters {
@@ -124,6 +126,17 @@ impl Counters {
     /// Whether the port is open now.
     pub fn port_connected(&self) -> bool {
         self.port_connected.load(Ordering::Relaxed)
+    }
+
+    /// Publish the downlink's counters with the next status.
+    pub fn set_commands(&self, stats: cpe_protocol::status::CommandStats) {
+        if let Ok(mut slot) = self.commands.lock() {
+            *slot = Some(stats);
+        }
+    }
+    /// The downlink's counters (`None` where the service takes no commands).
+    pub fn commands(&self) -> Option<cpe_protocol::status::CommandStats> {
+        self.commands.lock().ok().and_then(|slot| slot.clone())
     }
 
     /// The counters now.
