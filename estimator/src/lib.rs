@@ -4,14 +4,16 @@
 //!
 //! * [`core`]: the pure estimation core. [`core::Estimator::step`] takes one
 //!   [`cpe_protocol::wire::Sample`] and returns torque, pose and contact. No I/O, no clock; it
-//!   depends on `cpe-protocol` and `nalgebra` only (build with `default-features = false`).
+//!   depends on `cpe-protocol`, `nalgebra`, `serde` and `thiserror` only (build with
+//!   `default-features = false`).
+//!   [`core::identify`] fits a robot's drive parameters to a free-motion capture's samples.
 //!
 //! With the `app` feature (on by default), the adapters around that one `step()`:
 //! * `offline`: over a recorded capture, one JSON line per sample (`cpe-estimator offline`).
 //! * `service`: as a Zenoh service for many robots (`cpe-estimator run`).
 //! * `query`: ask a running service for `cpe/<robot>/latest` (`cpe-estimator query`).
-//! * `calibrate`: identify a robot's drive parameters from a free-motion capture
-//!   (`cpe-estimator calibrate`).
+//! * `calibrate`: read a free-motion capture, identify the robot's drive parameters with
+//!   [`core::identify`] and write the calibrated config (`cpe-estimator calibrate`).
 //! * `contact_log`: one INFO line when a contact starts and when it ends.
 //!
 //! Data flows: `Sample` → counter unwrapping → observer pipeline (paper, coupled or kalman) →

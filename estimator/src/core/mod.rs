@@ -11,10 +11,14 @@
 //! 4. [`contact::ContactEstimator`]: re-zeroing, gate, least squares, curve correction →
 //!    [`ContactMsg`].
 //!
+//! [`identify`] is the core's other pure part: the drive-parameter fit behind
+//! `cpe-estimator calibrate`, from a capture's samples and the nominal config.
+//!
 //! Wheel order inside the core is [R, L]; the messages speak left/right.
 
 pub mod contact;
 pub mod dynamics;
+pub mod identify;
 pub mod kinematics;
 pub mod observer;
 pub mod unwrap;
