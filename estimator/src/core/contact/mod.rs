@@ -25,8 +25,8 @@
 //! * **The box on a curve.** The bumper turns the box by that lateral force, a lever a behind its
 //!   centre, and holds its floor friction torque F̂·ρ²·λ (λ = ω/(v − ω·y_c)): so the contact
 //!   itself sits λ·T(a) = λ·(a·(d + a) + ρ²) from the box's centre line and moves when λ changes.
-//!   The filter predicts that move (see [`cop_shift`](curve::cop_shift)); while the curvature changes fast it is
-//!   what teaches the depth.
+//!   The filter predicts that move (see [`cop_shift`](curve::cop_shift)); while the curvature
+//!   changes fast it is what teaches the depth.
 //! * **The box's inertia.** Its centre accelerates sideways by (d + a)·ω̇ as well as by v·ω, and
 //!   the push that it takes is m·(μ·g + v̇), not μ·m·g: per unit push the lateral force and the
 //!   centre of pressure's offset go with λ' = (λ + ω̇/(μ·g))/(1 + v̇/(μ·g)) in place of λ (where

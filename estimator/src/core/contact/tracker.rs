@@ -131,7 +131,8 @@ pub(super) struct Tracker {
 /// the tuning set's slide_1m with its depth and bumper friction told, seeds 1, 2: 0 → 16.5 mm,
 /// 1e-6 → 12.6, 1e-5 → 1.3, 1e-4 → 0.5 mm; ESTIMATOR.md, "A box sliding along the bumper").
 const SLIDE_SPEED_RW_M2_S3: f64 = 1e-4;
-/// The weight of a sample in the onset hold-off (see [`ContactEstimator`](super::ContactEstimator)).
+/// The weight of a sample in the onset hold-off (see
+/// [`ContactEstimator`](super::ContactEstimator)).
 const ONSET_WEIGHT: f64 = 0.02;
 /// Depth random walk, m²/s: a box turning on the bumper changes its lever arm slowly.
 const DEPTH_RW_M2_S: f64 = 1e-6;
