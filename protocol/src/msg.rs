@@ -149,6 +149,27 @@ pub struct TruthMsg {
     /// (`null` outside contact and in captures from before it was recorded).
     #[serde(default)]
     pub object_depth_m: Option<f64>,
+    /// True forward speed, m/s.
+    #[serde(default)]
+    pub v_m_s: f64,
+    /// True yaw rate, rad/s.
+    #[serde(default)]
+    pub omega_rad_s: f64,
+    /// The first box still in the world: its centre and heading, world frame (`null` without
+    /// one, and in captures from before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_pose: Option<ObjectPose>,
+}
+
+/// A box's pose in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ObjectPose {
+    /// World X of its centre, m.
+    pub x_m: f64,
+    /// World Y of its centre, m.
+    pub y_m: f64,
+    /// World heading of its depth axis, rad.
+    pub heading_rad: f64,
 }
 
 /// `cpe/<robot>/log`: one firmware text line.

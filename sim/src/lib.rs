@@ -75,7 +75,7 @@ pub enum CommandError {
 use std::io::Write;
 
 use cpe_protocol::config::RobotConfig;
-use cpe_protocol::msg::TruthMsg;
+use cpe_protocol::msg::{ObjectPose, TruthMsg};
 use cpe_protocol::wire::{encode, Sample};
 use cpe_protocol::RobotId;
 
@@ -743,6 +743,18 @@ impl Simulator {
             y_m: st.y_m,
             heading_rad: st.heading_rad,
             object_depth_m: engaged.map(|(_, o)| o.spec.half_depth_m),
+            v_m_s: st.v_m_s,
+            omega_rad_s: st.omega_rad_s,
+            object_pose: self
+                .plant
+                .objects
+                .iter()
+                .find(|o| o.present)
+                .map(|o| ObjectPose {
+                    x_m: o.pos_m[0],
+                    y_m: o.pos_m[1],
+                    heading_rad: o.heading_rad,
+                }),
         };
         let sliding = engaged.is_some_and(|(_, o)| o.sliding());
         let pose = object.and_then(|i| self.plant.object_in_body(i));

@@ -106,6 +106,8 @@ pub fn synthetic_robot(robot: &str, samples: u64, contact: SyntheticContact) -> 
             y_m: 0.0,
             heading_rad: 0.0,
             object_depth_m: in_contact.then_some(0.1),
+            v_m_s,
+            ..TruthMsg::default()
         };
         let json = |v: &dyn erased::Ser| v.to_vec();
         out.push((k_torque.clone(), json(&torque)));
