@@ -126,6 +126,23 @@ pub async fn run_summary(
         }
         crate::gate::GateConfig::new(&config, opts.commanders.clone())
     });
+    let counters = Arc::new(Counters::new());
+    // The downlink's subscribers before the outlet's liveliness token (docs/interface.md).
+    let (downlink, command_rx) = match gate {
+        Some(cfg) => {
+            let (line_tx, line_rx) = std::sync::mpsc::sync_channel(1024);
+            let d = crate::downlink::Downlink::declare(
+                &session,
+                &opts.robot,
+                cfg,
+                line_tx,
+                counters.clone(),
+            )
+            .await?;
+            (Some(d), Some(line_rx))
+        }
+        None => (None, None),
+    };
     let outlet = Outlet::declare(
         &session,
         OutletConfig {
@@ -137,25 +154,9 @@ pub async fn run_summary(
         },
     )
     .await?;
-    let counters = Arc::new(Counters::new());
     let (tx, rx) = mpsc::channel(1024);
     let stop = cancel.child_token();
-    let (commands, command_rx) = match gate {
-        Some(cfg) => {
-            let (line_tx, line_rx) = std::sync::mpsc::sync_channel(1024);
-            let (session, robot, counters, stop) = (
-                session.clone(),
-                opts.robot.clone(),
-                counters.clone(),
-                stop.clone(),
-            );
-            let task = tokio::spawn(async move {
-                crate::downlink::run(&session, &robot, cfg, line_tx, counters, stop).await
-            });
-            (Some(task), Some(line_rx))
-        }
-        None => (None, None),
-    };
+    let commands = downlink.map(|d| tokio::spawn(d.run(stop.clone())));
     let stepper = {
         let (counters, stop, opts) = (counters.clone(), stop.clone(), opts.clone());
         tokio::task::spawn_blocking(move || {

@@ -195,8 +195,31 @@ impl Reading {
         })
     }
 
-    /// Declare the outlet on `session` and publish until cancelled (or a publish error).
+    /// Declare the downlink (with `--config`) and the outlet on `session`, and publish until
+    /// cancelled (or a publish error).
     async fn publish(self, session: &zenoh::Session) -> anyhow::Result<SerialStats> {
+        // The downlink's subscribers before the outlet's liveliness token (docs/interface.md:
+        // a commander waits for the token).
+        let downlink = match &self.downlink {
+            Some(cfg) => {
+                let declared = crate::downlink::Downlink::declare(
+                    session,
+                    &self.robot,
+                    cfg.clone(),
+                    self.port.clone(),
+                    self.counters.clone(),
+                )
+                .await;
+                match declared {
+                    Ok(d) => Some(d),
+                    Err(e) => {
+                        self.stop().await?;
+                        return Err(e);
+                    }
+                }
+            }
+            None => None,
+        };
         let outlet = Outlet::declare(
             session,
             OutletConfig {
@@ -217,29 +240,20 @@ impl Reading {
             }
         };
         let Self {
-            robot,
-            downlink,
-            port,
             counters,
             rx,
             stop,
             thread,
             ..
         } = self;
-        let commands = downlink.map(|cfg| {
-            let (session, counters, stop) = (session.clone(), counters.clone(), stop.clone());
-            tokio::spawn(async move {
-                crate::downlink::run(&session, &robot, cfg, port, counters, stop).await
-            })
-        });
+        let commands = downlink.map(|d| tokio::spawn(d.run(stop.clone())));
         let published = outlet.run(rx, counters.clone()).await;
+        // The outlet only ends early on a publish error: stop the reader (and the downlink,
+        // which stops the wheels as it leaves) then.
+        stop.cancel();
         if let Some(commands) = commands {
-            // The downlink stops the wheels as it leaves.
-            stop.cancel();
             commands.await.context("downlink task join")??;
         }
-        // The outlet only ends early on a publish error: stop the reader then.
-        stop.cancel();
         join(thread).await?;
         published?;
         Ok(counters.snapshot())
@@ -634,7 +648,7 @@ mod tests {
     ) -> (Option<String>, Vec<Event>, BridgeStatsView) {
         let counters = Arc::new(Counters::new());
         let (tx, mut rx) = mpsc::channel(64);
-        let mut reader = Reader::new(options(), counters.clone(), tx, None);
+        let mut reader = Reader::new(options(), counters.clone(), tx, None, PortSlot::default());
         let closed =
             reader.read_until_closed(&mut Script(script.into()), &CancellationToken::new());
         let mut events = Vec::new();
@@ -694,7 +708,7 @@ mod tests {
     fn a_full_queue_counts_every_dropped_sample() {
         let counters = Arc::new(Counters::new());
         let (tx, _rx) = mpsc::channel(2);
-        let mut reader = Reader::new(options(), counters.clone(), tx, None);
+        let mut reader = Reader::new(options(), counters.clone(), tx, None, PortSlot::default());
         let bytes: Vec<u8> = (0..5).flat_map(line).collect();
         reader.ingest(&bytes);
         assert_eq!(counters.snapshot().dropped, 3);
