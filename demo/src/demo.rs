@@ -6,17 +6,14 @@
 //!                                                   logger (.rrd) ◀── torque/pose/contact
 //! ```
 //!
-//! The simulator writes to the slave of pseudo-terminal A (a path, as on real hardware); a
-//! relay thread copies A's master to B's master, and the bridge reads B's slave as its serial
-//! port. The estimator's session listens on a loopback port that the OS picks; every other
-//! session connects to the endpoint it reports (no scouting). A monitor subscribes to `contact` and `truth`, prints
-//! progress once a second, and at the end [`summarize`] matches estimates to truth by sample
-//! sequence number to give, per contact, the true and estimated position, the error and the
-//! detection latency.
+//! The simulator and the bridge open the two ends of a pseudo-terminal cable
+//! ([`crate::pty::Link`]) by path, as on real hardware. The estimator's session listens on a
+//! loopback port that the OS picks; every other session connects to the endpoint it reports
+//! (no scouting). A monitor subscribes to `contact` and `truth`, prints progress once a second,
+//! and at the end the scorer matches estimates to truth by sample sequence number to give, per
+//! contact, the true and estimated position, the error and the detection latency.
 
-use std::io::{Read, Write};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -25,12 +22,10 @@ use cpe_protocol::keys::Topic;
 use cpe_protocol::msg::{ContactMsg, TruthMsg};
 use cpe_protocol::status::StatusMsg;
 use cpe_protocol::{RobotId, RobotPattern};
-use cpe_runtime::io::is_transient;
 use cpe_runtime::presence::wait_until_alive;
 use cpe_runtime::{ZenohArgs, ZenohContext};
 use cpe_sim::score::{self, ContactScore};
 use cpe_sim::Simulator;
-use serialport::SerialPort as _;
 use tokio_util::sync::CancellationToken;
 
 use cpe_viewer::logger::{self, LogOptions, LogReport};
@@ -127,74 +122,6 @@ pub fn default_scenario() -> String {
         "demo".into()
     } else {
         "straight_paper".into()
-    }
-}
-
-/// Copies pty A's master to pty B's master until `stop`. Returns bytes copied.
-fn relay(mut from: serialport::TTYPort, mut to: serialport::TTYPort, stop: Arc<AtomicBool>) -> u64 {
-    let mut buf = [0u8; 4096];
-    let mut total = 0u64;
-    while !stop.load(Ordering::Relaxed) {
-        match from.read(&mut buf) {
-            Ok(0) => std::thread::sleep(Duration::from_millis(5)),
-            Ok(n) => {
-                if let Err(err) = to.write_all(&buf[..n]) {
-                    tracing::warn!(cause = %err, "pty relay write failed");
-                    std::thread::sleep(Duration::from_millis(5));
-                } else {
-                    total += n as u64;
-                }
-            }
-            Err(e) if is_transient(&e) => {}
-            Err(e) => {
-                tracing::warn!(cause = %e, "pty relay read failed");
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        }
-    }
-    total
-}
-
-/// Two pseudo-terminals and the relay between their masters: the simulator writes to
-/// `sim_path` (A's slave), the bridge reads `bridge_path` (B's slave), as it would a serial port.
-struct Ptys {
-    sim_path: PathBuf,
-    bridge_path: PathBuf,
-    stop: Arc<AtomicBool>,
-    relay: std::thread::JoinHandle<u64>,
-    slaves: (serialport::TTYPort, serialport::TTYPort),
-}
-
-impl Ptys {
-    fn open() -> anyhow::Result<Self> {
-        let (master_a, slave_a) =
-            serialport::TTYPort::pair().context("cannot create pseudo-terminal A")?;
-        let (master_b, slave_b) =
-            serialport::TTYPort::pair().context("cannot create pseudo-terminal B")?;
-        let sim_path = PathBuf::from(slave_a.name().context("pty A has no path")?);
-        let bridge_path = PathBuf::from(slave_b.name().context("pty B has no path")?);
-        let stop = Arc::new(AtomicBool::new(false));
-        let relay = {
-            let stop = Arc::clone(&stop);
-            std::thread::Builder::new()
-                .name("cpe-demo-pty-relay".into())
-                .spawn(move || relay(master_a, master_b, stop))
-                .context("cannot start the pty relay")?
-        };
-        tracing::info!(sim_writes = %sim_path.display(), bridge_reads = %bridge_path.display(), "pseudo-terminals ready");
-        Ok(Self {
-            sim_path,
-            bridge_path,
-            stop,
-            relay,
-            slaves: (slave_a, slave_b),
-        })
-    }
-
-    fn close(self) {
-        self.stop.store(true, Ordering::Relaxed);
-        let _ = self.relay.join();
-        drop(self.slaves);
     }
 }
 
@@ -406,7 +333,7 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
         ),
         None => None,
     };
-    let ptys = Ptys::open()?;
+    let ptys = crate::pty::Link::open()?;
     let sessions = Sessions::open().await?;
     let services = Services::spawn(
         &sessions,

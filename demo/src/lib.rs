@@ -9,6 +9,7 @@
 //! ```
 //!
 //! * [`demo`]: [`demo::run`], the pipeline, its monitor and the per-contact summary.
+//! * [`pty`]: a serial cable of two pseudo-terminals ([`pty::Link`]), both ways.
 //! * [`cli`]: the command line ([`cli::Cli`]) and [`cli::run`].
 //!
 //! Only this crate depends on the simulator, the bridge, the estimator service and the logger
@@ -16,3 +17,4 @@
 
 pub mod cli;
 pub mod demo;
+pub mod pty;
