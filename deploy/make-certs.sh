@@ -12,6 +12,9 @@
 #   ca.pem, ca.key                  the test CA (keep ca.key off the robot and the lab PCs)
 #   <ROBOT_ID>.pem, <ROBOT_ID>.key  the robot: server (router listener) and client (its services)
 #   lab-<NAME>.pem, lab-<NAME>.key  each lab client
+#   commander-<NAME>.pem, .key      each commander (the pusher, a teleop program): the only
+#                                   identities the router lets put on cmd and estop; one per
+#                                   name in COMMANDERS (default "pc")
 #   stranger.pem, stranger.key      a client signed by another CA (stranger-ca.pem): the router
 #                                   must refuse it (the tests use it)
 #
@@ -86,9 +89,20 @@ for lab in "${labs[@]}"; do
     leaf "lab-$lab" "lab-$lab" ca "$base
 extendedKeyUsage=clientAuth"
 done
+read -r -a commanders <<<"${COMMANDERS:-pc}"
+for c in "${commanders[@]}"; do
+    case "$c" in
+        "" | *[!A-Za-z0-9_-]*)
+            echo "make-certs.sh: commander name '$c': use only letters, digits, '-' and '_'" >&2
+            exit 2
+            ;;
+    esac
+    leaf "commander-$c" "commander-$c" ca "$base
+extendedKeyUsage=clientAuth"
+done
 ca stranger-ca "not the cpe CA"
 leaf stranger stranger stranger-ca "$base
 extendedKeyUsage=clientAuth"
 rm -f stranger-ca.key
 
-echo "certificates in $(pwd): ca.pem, $robot.pem (CN=$robot; $sans), $(printf 'lab-%s.pem ' "${labs[@]}")(clients), stranger.pem (another CA)"
+echo "certificates in $(pwd): ca.pem, $robot.pem (CN=$robot; $sans), $(printf 'lab-%s.pem ' "${labs[@]}")(clients), $(printf 'commander-%s.pem ' "${commanders[@]}")(commanders), stranger.pem (another CA)"
