@@ -411,7 +411,21 @@ async fn the_bridge_stops_the_robot_when_its_commander_hangs_or_is_killed() {
     // Its token goes now, after the stop: the dead-man latches (it last asked for motion);
     // release it for the next commander.
     hung.stop().await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    let status = |f: fn(&CommandStats) -> bool| {
+        let seen = Arc::clone(&seen);
+        move || {
+            let st = seen.lock().expect("seen");
+            st.commands.as_ref().is_some_and(f)
+        }
+    };
+    assert!(
+        wait_for(
+            Duration::from_secs(10),
+            status(|c| c.deadman_stops == 1 && c.estop_engaged)
+        )
+        .await,
+        "the hung commander's token went while it last asked for motion: e-stop latched"
+    );
     let releaser = peer(&rig.endpoint).await;
     releaser
         .put(
@@ -424,6 +438,10 @@ async fn the_bridge_stops_the_robot_when_its_commander_hangs_or_is_killed() {
         )
         .await
         .expect("release");
+    assert!(
+        wait_for(Duration::from_secs(10), status(|c| !c.estop_engaged)).await,
+        "released"
+    );
 
     // The README's teleop program, SIGKILLed 0.7 s into its forward leg: its token goes at
     // once, and the dead-man switch stops the robot before the watchdog would.
@@ -457,7 +475,7 @@ async fn the_bridge_stops_the_robot_when_its_commander_hangs_or_is_killed() {
     let (braking_s, rest_s) = assert_stopped_in_time(&st, last_cmd, 0.2, "a killed commander");
     let c = st.commands.clone().expect("counters");
     assert!(
-        c.estop_engaged && c.deadman_stops == 2 && c.watchdog_stops == 1,
+        c.estop_engaged && c.deadman_stops == 2 && c.watchdog_stops == 1 && c.estop_messages == 1,
         "the dead-man switch stopped it and latched the e-stop: {c:?}"
     );
     assert!(
