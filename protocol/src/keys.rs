@@ -278,6 +278,14 @@ pub fn cmd(robot: &RobotId) -> String {
 pub fn estop(robot: &RobotId) -> String {
     format!("{PREFIX}/{robot}/estop")
 }
+/// `cpe/<robot>/path`: the path for the pusher (`push::PathMsg`, put by the lab).
+pub fn path(robot: &RobotId) -> String {
+    format!("{PREFIX}/{robot}/path")
+}
+/// `cpe/<robot>/push`: the pusher's state, one per control tick (`push::PushMsg`).
+pub fn push(robot: &RobotId) -> String {
+    format!("{PREFIX}/{robot}/push")
+}
 /// `cpe/<robot>/alive/<service>`: liveliness token of a running service.
 pub fn alive(robot: &RobotId, service: &str) -> String {
     format!("{PREFIX}/{robot}/alive/{service}")

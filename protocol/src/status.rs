@@ -10,6 +10,7 @@
 //! | `sim` | `cpe-bridge sim --serial-out` (writes a serial device) | [`BridgeStatus`] |
 //! | `estimator` | `cpe-estimator run` | [`EstimatorStatus`] |
 //! | `viewer` | `cpe-viewer log` | [`ViewerStatus`] |
+//! | `pusher` | `cpe-pusher run` | [`PusherStatus`] |
 //!
 //! Counters only grow while a service runs. Rates are over the last status interval.
 
@@ -31,6 +32,8 @@ pub enum StatusMsg {
     Estimator(EstimatorStatus),
     /// The Rerun logger.
     Viewer(ViewerStatus),
+    /// The pushing controller (`cpe-pusher run`).
+    Pusher(PusherStatus),
 }
 
 impl StatusMsg {
@@ -41,6 +44,7 @@ impl StatusMsg {
             Self::Sim(_) => "sim",
             Self::Estimator(_) => "estimator",
             Self::Viewer(_) => "viewer",
+            Self::Pusher(_) => "pusher",
         }
     }
 }
@@ -171,6 +175,28 @@ pub struct CommandStats {
     pub lines_written: u64,
     /// Lines that could not be sent down (the port was closed or the write failed).
     pub lines_not_written: u64,
+}
+
+/// `cpe/<robot>/status` of the pusher (`"service": "pusher"`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PusherStatus {
+    /// The mode of the push in progress (`null` before the first path), as on `push`:
+    /// `approach`, `push`, `recover`, `done`, `failed`.
+    pub mode: Option<String>,
+    /// Commands put on `cmd` so far.
+    pub commands: u64,
+    /// Paths received on `cpe/<robot>/path`.
+    pub paths_received: u64,
+    /// Paths refused (not a path, or one that does not validate).
+    pub paths_refused: u64,
+    /// Pose estimates received.
+    pub estimates: u64,
+    /// Pushes that ended done.
+    pub done: u64,
+    /// Pushes that ended failed.
+    pub failed: u64,
+    /// Seconds since the service started.
+    pub uptime_s: f64,
 }
 
 /// Messages the estimator dropped, by reason. Every one of them is also logged at ERROR.
