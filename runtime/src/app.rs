@@ -36,34 +36,57 @@ pub fn init_logging_with(default_filter: &str) {
 }
 
 /// Cancel `cancel` on the first Ctrl-C or SIGTERM. Call from inside a tokio runtime.
+///
+/// The handlers are in place when this returns (not once a task gets to run): a signal that
+/// comes after the process's first log line is always a clean shutdown, never the default
+/// "terminate at once".
 pub fn cancel_on_signals(cancel: CancellationToken) {
+    let signalled = install_signal_handlers();
     tokio::spawn(async move {
-        wait_for_signal().await;
+        signalled.await;
         tracing::info!("shutdown requested");
         cancel.cancel();
     });
 }
 
-async fn wait_for_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
+/// Register the Ctrl-C and SIGTERM handlers now; the future resolves on the first of them.
+#[cfg(unix)]
+fn install_signal_handlers() -> impl std::future::Future<Output = ()> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let interrupt = signal(SignalKind::interrupt());
+    let terminate = signal(SignalKind::terminate());
+    async move {
+        match (interrupt, terminate) {
+            (Ok(mut interrupt), Ok(mut terminate)) => {
                 tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
+                    _ = interrupt.recv() => {}
+                    _ = terminate.recv() => {}
                 }
-                return;
             }
-            Err(e) => {
+            (Ok(mut interrupt), Err(e)) => {
                 tracing::warn!(cause = %e, "cannot watch SIGTERM; only Ctrl-C stops the service");
+                interrupt.recv().await;
+            }
+            (Err(e), Ok(mut terminate)) => {
+                tracing::warn!(cause = %e, "cannot watch Ctrl-C; SIGTERM stops the service");
+                terminate.recv().await;
+            }
+            (Err(e), Err(_)) => {
+                tracing::warn!(cause = %e, "cannot watch Ctrl-C; stop the process with a signal");
+                std::future::pending::<()>().await;
             }
         }
     }
-    if let Err(e) = tokio::signal::ctrl_c().await {
-        tracing::warn!(cause = %e, "cannot watch Ctrl-C; stop the process with a signal");
-        std::future::pending::<()>().await;
+}
+
+/// Register the Ctrl-C handler (on its first poll); the future resolves on Ctrl-C.
+#[cfg(not(unix))]
+fn install_signal_handlers() -> impl std::future::Future<Output = ()> {
+    async {
+        if let Err(e) = tokio::signal::ctrl_c().await {
+            tracing::warn!(cause = %e, "cannot watch Ctrl-C; stop the process with a signal");
+            std::future::pending::<()>().await;
+        }
     }
 }
 
