@@ -532,6 +532,12 @@ pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result
         timestamps: true,
         ..args.zenoh.clone()
     };
+    info!(
+        mode = zenoh.mode.map_or("peer", |m| m.as_str()),
+        listen = ?zenoh.listen,
+        connect = ?zenoh.connect,
+        "opening zenoh session"
+    );
     // A client waits here for its router (retrying forever); Ctrl-C/SIGTERM still ends it.
     let Some(session) = zenoh.open_until_cancelled(&cancel).await? else {
         return Ok(());
