@@ -13,6 +13,8 @@
 //! * [`io`]: the transient-I/O check, the host clock, cancellable sleeps.
 //! * [`presence`]: the endpoints a session really listens on, and waiting for services'
 //!   liveliness tokens.
+//! * [`testing`]: for the services' tests: ports held so that no other test takes them, and
+//!   the endpoints a child process reports in its log.
 
 pub mod app;
 pub mod error;
@@ -20,6 +22,7 @@ pub mod flags;
 pub mod io;
 pub mod presence;
 pub mod publish;
+pub mod testing;
 pub mod zenoh_args;
 
 pub use error::ZenohContext;
