@@ -19,6 +19,9 @@
 //! Both listeners bind to loopback unless told otherwise ([`WebOptions::bind_ip`]). The gRPC
 //! server keeps [`WebOptions::memory_limit_bytes`] of history, so a browser that opens the page
 //! late still gets the layout (the blueprint the logger sends) and the data from the start.
+//!
+//! Port 0 for either listener lets the OS pick a free port; [`WebViewer::web_port`] and
+//! [`WebViewer::grpc_port`] say which ones it got (tests run many viewers side by side).
 
 use std::io::Cursor;
 use std::net::{IpAddr, SocketAddr};
@@ -42,9 +45,10 @@ pub struct WebOptions {
     /// Address of both listeners (the page and its gRPC server). `127.0.0.1` keeps them on this
     /// machine; `0.0.0.0` opens them to the lab.
     pub bind_ip: String,
-    /// Port of the web page.
+    /// Port of the web page (0: one the OS picks, see [`WebViewer::web_port`]).
     pub web_port: u16,
-    /// Port of the gRPC server the page reads.
+    /// Port of the gRPC server the page reads (0: one the OS picks, see
+    /// [`WebViewer::grpc_port`]).
     pub grpc_port: u16,
     /// History the gRPC server keeps for browsers that connect late, bytes.
     pub memory_limit_bytes: u64,
@@ -361,6 +365,7 @@ pub struct WebViewer {
     http_thread: Option<JoinHandle<()>>,
     grpc_stop: re_grpc_server::shutdown::Signal,
     grpc_task: Option<tokio::task::JoinHandle<anyhow::Result<()>>>,
+    /// The options, with the ports really bound in place of any 0.
     opts: WebOptions,
 }
 
@@ -374,9 +379,37 @@ fn local_host(bind: IpAddr) -> String {
     }
 }
 
+/// A port for the gRPC server when it is asked for port 0, and what holds it.
+///
+/// rerun's server (`re_grpc_server::serve`) binds the address it is given and does not report
+/// the port the OS picked for a `:0`, so the port is picked here: a socket bound to port 0 with
+/// `SO_REUSEADDR`, never listening, holds it. On Linux the server's own bind (tokio sets
+/// `SO_REUSEADDR` too) succeeds beside such a socket (`socket(7)`), so the hold is kept until the
+/// server accepts connections and no other program can take the port in between. Other systems
+/// refuse a second bind of a held port; there the hold is released just before the server binds:
+/// the one moment when another program could take the port (the start then fails, naming it).
+fn pick_grpc_port(ip: IpAddr) -> anyhow::Result<(u16, Option<socket2::Socket>)> {
+    let hold = socket2::Socket::new(
+        socket2::Domain::for_address(SocketAddr::new(ip, 0)),
+        socket2::Type::STREAM,
+        Some(socket2::Protocol::TCP),
+    )?;
+    hold.set_reuse_address(true)?;
+    hold.bind(&SocketAddr::new(ip, 0).into())
+        .with_context(|| format!("cannot pick a port for gRPC on {ip}"))?;
+    let port = hold
+        .local_addr()?
+        .as_socket()
+        .map(|a| a.port())
+        .context("a TCP socket without an IP address")?;
+    let keep = cfg!(target_os = "linux").then_some(hold);
+    Ok((port, keep))
+}
+
 impl WebViewer {
     /// Start the gRPC server and the page's HTTP server; returns once both accept connections.
-    /// A busy port or a bad address is an error naming the flag's value.
+    /// A busy port or a bad address is an error naming the flag's value. A port of 0 is one the
+    /// OS picks ([`WebViewer::web_port`], [`WebViewer::grpc_port`]).
     pub async fn start(opts: &WebOptions) -> anyhow::Result<Self> {
         let ip: IpAddr = opts.bind_ip.parse().with_context(|| {
             format!(
@@ -385,7 +418,6 @@ impl WebViewer {
             )
         })?;
         viewer_data()?;
-        let grpc_addr = SocketAddr::new(ip, opts.grpc_port);
         let web_addr = SocketAddr::new(ip, opts.web_port);
 
         let http = tiny_http::Server::http(web_addr)
@@ -393,25 +425,37 @@ impl WebViewer {
             .with_context(|| {
                 format!("cannot serve the web viewer on http://{web_addr} (--web-port)")
             })?;
+        let web_port = http
+            .server_addr()
+            .to_ip()
+            .map(|a| a.port())
+            .context("the web viewer's HTTP server has no IP address")?;
         let http = Arc::new(http);
+        let (grpc_port, grpc_hold) = match opts.grpc_port {
+            0 => pick_grpc_port(ip)?,
+            port => (port, None),
+        };
+        let grpc_addr = SocketAddr::new(ip, grpc_port);
 
         let server_options = re_grpc_server::ServerOptions {
             playback_behavior: re_grpc_server::PlaybackBehavior::OldestFirst,
             memory_limit: rerun::MemoryLimit::from_bytes(opts.memory_limit_bytes),
             // localhost and 127.0.0.1 are allowed already; a lab browser's origin is the
             // robot's name or address on the page's port.
-            cors_allowed_origins: vec![format!("http://*:{}", opts.web_port)],
+            cors_allowed_origins: vec![format!("http://*:{web_port}")],
         };
         // A busy port is said plainly here (the server itself would only fail later, inside
         // its task, and our readiness probe could reach whoever holds the port).
-        std::net::TcpListener::bind(grpc_addr).with_context(|| {
-            format!("cannot serve gRPC for the web viewer on {grpc_addr} (--serve-port)")
-        })?;
+        if opts.grpc_port != 0 {
+            std::net::TcpListener::bind(grpc_addr).with_context(|| {
+                format!("cannot serve gRPC for the web viewer on {grpc_addr} (--serve-port)")
+            })?;
+        }
         let (grpc_stop, shutdown) = re_grpc_server::shutdown::shutdown();
         let mut grpc_task =
             tokio::spawn(re_grpc_server::serve(grpc_addr, server_options, shutdown));
         // Ready once it accepts a connection (or failed if the task ended: a busy port).
-        let probe = format!("{}:{}", local_host(ip), opts.grpc_port);
+        let probe = format!("{}:{grpc_port}", local_host(ip));
         let deadline = Instant::now() + GRPC_READY_TIMEOUT;
         loop {
             if grpc_task.is_finished() {
@@ -440,9 +484,11 @@ impl WebViewer {
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
+        // The server listens: the port is its own now.
+        drop(grpc_hold);
 
         let cfg = PageConfig {
-            grpc_port: opts.grpc_port,
+            grpc_port,
             fallback_host: local_host(ip),
         };
         let http_thread = {
@@ -457,9 +503,23 @@ impl WebViewer {
             http_thread: Some(http_thread),
             grpc_stop,
             grpc_task: Some(grpc_task),
-            opts: opts.clone(),
+            opts: WebOptions {
+                web_port,
+                grpc_port,
+                ..opts.clone()
+            },
         };
         Ok(viewer)
+    }
+
+    /// The port the page is served on (the one the OS picked if asked for 0).
+    pub fn web_port(&self) -> u16 {
+        self.opts.web_port
+    }
+
+    /// The port of the gRPC server (the one the OS picked if asked for 0).
+    pub fn grpc_port(&self) -> u16 {
+        self.opts.grpc_port
     }
 
     /// The page's address from this machine (`http://127.0.0.1:9090` when bound to loopback or
@@ -659,17 +719,28 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn it_serves_on_loopback_and_a_busy_port_is_a_clear_error() {
-        let port = |_| cpe_runtime::io::free_loopback_port().expect("port");
+        // Ports the OS picks, and the viewer says which.
+        let viewer = WebViewer::start(&WebOptions {
+            web_port: 0,
+            grpc_port: 0,
+            ..WebOptions::default()
+        })
+        .await
+        .expect("start");
         let opts = WebOptions {
-            web_port: port(0),
-            grpc_port: port(1),
+            web_port: viewer.web_port(),
+            grpc_port: viewer.grpc_port(),
             ..WebOptions::default()
         };
-        let viewer = WebViewer::start(&opts).await.expect("start");
+        assert!(opts.web_port != 0 && opts.grpc_port != 0, "{opts:?}");
         assert!(!viewer.is_open_to_network());
         assert_eq!(
             viewer.page_url(),
             format!("http://127.0.0.1:{}", opts.web_port)
+        );
+        assert_eq!(
+            viewer.grpc_url(),
+            format!("rerun+http://127.0.0.1:{}/proxy", opts.grpc_port)
         );
         // A plain HTTP/1.0 request over a socket: the redirect, with the policy.
         let reply = tokio::task::spawn_blocking(move || {
@@ -699,7 +770,7 @@ mod tests {
             "{again:#}"
         );
         let grpc_busy = WebOptions {
-            web_port: port(2),
+            web_port: 0,
             ..opts.clone()
         };
         let err = WebViewer::start(&grpc_busy)
