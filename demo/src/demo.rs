@@ -301,7 +301,10 @@ impl Services {
             "estimator (cpe_estimator::service)",
             tokio::time::timeout(wait, self.estimator).await,
         );
-        let log = check("rerun logger", tokio::time::timeout(wait, self.logger).await)?;
+        let log = check(
+            "rerun logger",
+            tokio::time::timeout(wait, self.logger).await,
+        )?;
         bridge?;
         estimator?;
         Ok(log)
@@ -392,12 +395,36 @@ fn print_progress(st: &Monitor) {
 
 /// Run the demo until the scenario ends, `--seconds` pass, or `cancel` fires.
 pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result<DemoReport> {
+    run_serving(opts, None, cancel).await
+}
+
+/// [`run`], serving `web`, a web viewer the caller started, instead of one started from
+/// `opts.web`: a caller that asked for port 0 reads the ports it got
+/// ([`cpe_viewer::web::WebViewer::web_port`]) before the demo runs.
+pub async fn run_with_web(
+    opts: DemoOptions,
+    web: cpe_viewer::web::WebViewer,
+    cancel: CancellationToken,
+) -> anyhow::Result<DemoReport> {
+    run_serving(opts, Some(web), cancel).await
+}
+
+async fn run_serving(
+    opts: DemoOptions,
+    started: Option<cpe_viewer::web::WebViewer>,
+    cancel: CancellationToken,
+) -> anyhow::Result<DemoReport> {
     let scenario = opts.scenario.clone().unwrap_or_else(default_scenario);
     let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
     cpe_viewer::sinks::check_writable(&opts.save)?;
-    let web = match &opts.web {
-        Some(w) => Some(cpe_viewer::web::WebViewer::start(w).await.context("--web")?),
-        None => None,
+    let web = match (started, &opts.web) {
+        (Some(w), _) => Some(w),
+        (None, Some(w)) => Some(
+            cpe_viewer::web::WebViewer::start(w)
+                .await
+                .context("--web")?,
+        ),
+        (None, None) => None,
     };
     let ptys = Ptys::open()?;
     let sessions = Sessions::open().await?;
