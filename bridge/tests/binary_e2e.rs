@@ -4,7 +4,6 @@
 //! still reads and records the port, and publishes what it queued once the router appears.
 
 use std::io::Write;
-use std::net::TcpListener;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -14,12 +13,9 @@ use cpe_protocol::msg::RawMsg;
 use cpe_protocol::status::BridgeStatus;
 use cpe_protocol::wire::{self, Sample};
 use cpe_protocol::RobotId;
+use cpe_runtime::testing::ReservedPort;
 use cpe_runtime::{Mode, ZenohArgs};
 use serialport::{SerialPort, TTYPort};
-
-fn free_port() -> u16 {
-    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
-}
 
 async fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
     let deadline = Instant::now() + timeout;
@@ -130,8 +126,14 @@ async fn the_serial_binary_publishes_records_and_stops_on_sigterm() {
         .set_timeout(Duration::from_millis(200))
         .expect("timeout");
     let slave_path = slave.name().expect("slave name");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    // The test's session listens on a port the OS picks; the bridge connects to it.
+    let session = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
+        .open()
+        .await
+        .expect("session");
+    let ep = cpe_runtime::presence::tcp_endpoint(&session)
+        .await
+        .expect("the session listens on tcp");
     let child = Command::new(env!("CARGO_BIN_EXE_cpe-bridge"))
         .args([
             "serial",
@@ -148,17 +150,13 @@ async fn the_serial_binary_publishes_records_and_stops_on_sigterm() {
             "--status-interval-s",
             "0.1",
         ])
-        .args(["--listen", &ep])
+        .args(["--connect", &ep])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn cpe-bridge");
 
-    let session = ZenohArgs::loopback(&[], &[&ep])
-        .open()
-        .await
-        .expect("session");
     let (_raw_sub, raw) = collect_raw(&session, "rbin").await;
     let status: Arc<Mutex<Option<BridgeStatus>>> = Arc::default();
     let _status_sub = {
@@ -223,9 +221,9 @@ async fn the_serial_binary_publishes_records_and_stops_on_sigterm() {
     let _ = session.close().await;
 }
 
-/// Forward TCP connections on 127.0.0.1:`from` to 127.0.0.1:`to`, from now on.
-fn forward(from: u16, to: u16) {
-    let listener = TcpListener::bind(("127.0.0.1", from)).expect("bind the forwarder");
+/// Forward TCP connections on the port `from` reserved to 127.0.0.1:`to`, from now on.
+fn forward(from: ReservedPort, to: u16) {
+    let listener = from.listen().expect("the forwarder listens");
     std::thread::spawn(move || {
         for conn in listener.incoming() {
             let Ok(a) = conn else { continue };
@@ -257,13 +255,14 @@ async fn a_client_records_while_its_router_is_down_and_publishes_the_queue_once_
         .set_timeout(Duration::from_millis(200))
         .expect("timeout");
     let slave_path = slave.name().expect("slave name");
-    let (front, router_port) = (free_port(), free_port());
+    // The bridge's endpoint: held (connections are refused) until the forwarder listens there.
+    let front = ReservedPort::new().expect("reserve a port");
     let mut child = Running(Some(
         Command::new(env!("CARGO_BIN_EXE_cpe-bridge"))
             .args(["serial", "--port", &slave_path, "--robot", "rq"])
             .args(["--record", record.to_str().expect("utf8")])
             .args(["--mode", "client", "--connect"])
-            .arg(format!("tcp/127.0.0.1:{front}"))
+            .arg(front.endpoint())
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(&log).expect("stderr file"))
@@ -298,11 +297,15 @@ async fn a_client_records_while_its_router_is_down_and_publishes_the_queue_once_
 
     // The router comes up with its subscriber declared before any route to it exists; only then
     // does the bridge's endpoint start to answer.
-    let router = ZenohArgs::loopback(&[&format!("tcp/127.0.0.1:{router_port}")], &[])
+    let router = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
         .with_mode(Mode::Router)
         .open()
         .await
         .expect("router");
+    let router_ep = cpe_runtime::presence::tcp_endpoint(&router)
+        .await
+        .expect("the router listens on tcp");
+    let router_port = cpe_runtime::testing::port_of(&router_ep).expect("a port");
     let (_raw_sub, raw) = collect_raw(&router, "rq").await;
     forward(front, router_port);
     assert!(

@@ -5,15 +5,8 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use cpe_runtime::testing::ReservedPort;
 use cpe_runtime::{Mode, ZenohArgs};
-
-fn free_port() -> u16 {
-    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
-}
-
-fn ep(port: u16) -> String {
-    format!("tcp/127.0.0.1:{port}")
-}
 
 type Inbox = Arc<Mutex<Vec<String>>>;
 
@@ -66,20 +59,24 @@ async fn publish_until_received(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn peer_subscriber_started_before_its_publisher_receives() {
-    let port = free_port();
+    // Held for the whole test: refused until the publisher listens there, and no other test can
+    // take it while the publisher restarts.
+    let port = ReservedPort::new().expect("reserve a port");
     // The subscriber connects to an endpoint nobody listens on yet: open must still succeed.
     let sub_session = ZenohArgs {
-        connect: vec![ep(port)],
+        connect: vec![port.endpoint()],
         ..ZenohArgs::default()
     }
     .open()
     .await
     .expect("a peer opens even though its connect endpoint is down");
     let (_sub, inbox) = subscribe(&sub_session, "cpe/boot/peer").await;
+    // The scenario's timing (wall clock on purpose): the subscriber is refused for 1.5 s, a few
+    // retries, before its publisher comes up.
     tokio::time::sleep(Duration::from_millis(1500)).await;
 
     let pub_args = ZenohArgs {
-        listen: vec![ep(port)],
+        listen: vec![port.endpoint()],
         ..ZenohArgs::default()
     };
     let publisher = pub_args.open().await.expect("publisher");
@@ -97,6 +94,7 @@ async fn peer_subscriber_started_before_its_publisher_receives() {
 
     // The publisher restarts on the same port: the subscriber reconnects by itself.
     publisher.close().await.expect("close");
+    // Down for half a second (wall clock on purpose), then back on the same port.
     tokio::time::sleep(Duration::from_millis(500)).await;
     let publisher = pub_args.open().await.expect("publisher again");
     assert!(
@@ -116,14 +114,16 @@ async fn peer_subscriber_started_before_its_publisher_receives() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn client_started_before_its_router_keeps_retrying_and_receives() {
-    let port = free_port();
+    // Refused until the router listens there.
+    let port = ReservedPort::new().expect("reserve a port");
     let client_args = ZenohArgs {
-        connect: vec![ep(port)],
+        connect: vec![port.endpoint()],
         ..ZenohArgs::default()
     }
     .with_mode(Mode::Client);
     // Zenoh's default would fail at once here; ours waits for the router.
     let opening = tokio::spawn(async move { client_args.open().await });
+    // Wall clock on purpose: the claim is that the client still waits after 1.5 s of refusals.
     tokio::time::sleep(Duration::from_millis(1500)).await;
     assert!(
         !opening.is_finished(),
@@ -131,7 +131,7 @@ async fn client_started_before_its_router_keeps_retrying_and_receives() {
     );
 
     let router = ZenohArgs {
-        listen: vec![ep(port)],
+        listen: vec![port.endpoint()],
         ..ZenohArgs::default()
     }
     .with_mode(Mode::Router)
@@ -145,7 +145,7 @@ async fn client_started_before_its_router_keeps_retrying_and_receives() {
         .expect("client session");
     let (_sub, inbox) = subscribe(&client, "cpe/boot/client").await;
     let publisher = ZenohArgs {
-        connect: vec![ep(port)],
+        connect: vec![port.endpoint()],
         ..ZenohArgs::default()
     }
     .with_mode(Mode::Client)

@@ -2,14 +2,14 @@
 //! for, session errors are one clear error and a non-zero exit, `sim --output` is deterministic.
 
 use std::io::Read;
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_cpe-bridge");
-
-fn free_port() -> u16 {
-    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
-}
+/// A listener on a port the OS picks (nothing in these tests connects to it, or the test reads
+/// the port the bridge got from its log).
+const ANY_PORT: &str = "tcp/127.0.0.1:0";
 
 fn bridge(args: &[&str]) -> Command {
     let mut c = Command::new(BIN);
@@ -33,6 +33,26 @@ fn wait_exit(mut child: Child, timeout: Duration) -> Output {
             }
             None => std::thread::sleep(Duration::from_millis(20)),
         }
+    }
+}
+
+/// Wait until the log file `log` of `child` holds `text` `times` times; panics if the child
+/// exits first or within 30 s it does not.
+fn wait_logged(child: &mut Child, log: &Path, text: &str, times: usize) -> String {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let err = std::fs::read_to_string(log).unwrap_or_default();
+        if err.matches(text).count() >= times {
+            return err;
+        }
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            panic!("exited ({status}) before logging {text:?} {times} times:\n{err}");
+        }
+        assert!(
+            Instant::now() < deadline,
+            "did not log {text:?} {times} times within 30 s:\n{err}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
@@ -89,28 +109,31 @@ fn help_lists_the_subcommands_and_flags() {
 /// A port that does not exist (robot not plugged in yet) is waited for, not an exit.
 #[test]
 fn serial_with_a_missing_port_keeps_retrying_until_killed() {
-    let port = free_port();
-    let child = bridge(&[
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let log = tmp.path().join("stderr.txt");
+    let mut child = bridge(&[
         "serial",
         "--port",
         "/dev/cpe-no-such-port",
         "--robot",
         "r1",
         "--listen",
-        &format!("tcp/127.0.0.1:{port}"),
+        ANY_PORT,
     ])
-    .stderr(Stdio::piped())
+    // Each retry after the first is a DEBUG line: wait for the attempts, not for the clock.
+    .env("RUST_LOG", "info,cpe_bridge=debug")
+    .stderr(std::fs::File::create(&log).expect("stderr file"))
     .stdout(Stdio::null())
     .spawn()
     .expect("spawn");
-    let mut child = child;
-    std::thread::sleep(Duration::from_millis(2500));
+    wait_logged(&mut child, &log, "serial port still unavailable", 4);
     assert!(
         child.try_wait().expect("try_wait").is_none(),
         "serial exited on a missing port"
     );
-    let err = kill_and_stderr(child);
-    // One WARN for the outage, not one per retry (2.5 s is ~5 attempts).
+    let _ = kill_and_stderr(child);
+    let err = std::fs::read_to_string(&log).expect("stderr");
+    // One WARN for the outage, not one per retry (5 attempts and more by now).
     assert_eq!(
         err.matches("cannot open serial port").count(),
         1,
@@ -145,8 +168,8 @@ fn a_malformed_endpoint_is_one_clear_error() {
 
 #[test]
 fn a_port_already_in_use_is_one_clear_error() {
-    let port = free_port();
-    let listen = format!("tcp/127.0.0.1:{port}");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let log = tmp.path().join("first.stderr");
     let first = bridge(&[
         "serial",
         "--port",
@@ -154,18 +177,15 @@ fn a_port_already_in_use_is_one_clear_error() {
         "--robot",
         "r1",
         "--listen",
-        &listen,
+        ANY_PORT,
     ])
-    .stderr(Stdio::null())
+    .stderr(std::fs::File::create(&log).expect("stderr file"))
     .stdout(Stdio::null())
     .spawn()
     .expect("spawn first");
-    // Wait until the first one listens.
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(Instant::now() < deadline, "the first bridge never listened");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    // The first one listens once it says where.
+    let listen = cpe_runtime::testing::wait_reported_endpoint(&log, "tcp", Duration::from_secs(20))
+        .unwrap_or_else(|e| panic!("the first bridge never listened: {e:#}"));
     let second = bridge(&[
         "serial",
         "--port",
@@ -193,7 +213,6 @@ fn a_port_already_in_use_is_one_clear_error() {
 
 #[test]
 fn replay_of_a_missing_file_is_one_clear_error() {
-    let port = free_port();
     let out = bridge(&[
         "replay",
         "--input",
@@ -201,7 +220,7 @@ fn replay_of_a_missing_file_is_one_clear_error() {
         "--robot",
         "r1",
         "--listen",
-        &format!("tcp/127.0.0.1:{port}"),
+        ANY_PORT,
     ])
     .output()
     .expect("run");
@@ -258,19 +277,29 @@ fn sim_output_is_deterministic() {
     assert_ne!(a.0, c.0, "a different seed gave the same bytes");
 }
 
-/// `serial` on a port that does not exist, with `zenoh` flags: still running after `wait`, then
-/// SIGTERM ends it within 10 s, successfully, with no error line and a JSON summary on stdout.
-fn serial_until_sigterm(zenoh: &[&str], wait: Duration) -> serde_json::Value {
+/// `serial` on a port that does not exist, with `zenoh` flags: once it has logged each of
+/// `ready` and at least `at_least` has passed, still running; then SIGTERM ends it within 10 s,
+/// successfully, with no error line and a JSON summary on stdout.
+fn serial_until_sigterm(zenoh: &[&str], ready: &[&str], at_least: Duration) -> serde_json::Value {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let log = tmp.path().join("stderr.txt");
     let mut args = vec!["serial", "--port", "/dev/cpe-no-such-port", "--robot", "r1"];
     args.extend_from_slice(zenoh);
+    let started = Instant::now();
     let mut child = bridge(&args)
-        .stderr(Stdio::piped())
+        .stderr(std::fs::File::create(&log).expect("stderr file"))
         .stdout(Stdio::piped())
         .spawn()
         .expect("spawn");
-    std::thread::sleep(wait);
+    for text in ready {
+        wait_logged(&mut child, &log, text, 1);
+    }
+    if let Some(rest) = at_least.checked_sub(started.elapsed()) {
+        std::thread::sleep(rest);
+    }
     if child.try_wait().expect("try_wait").is_some() {
-        let err = kill_and_stderr(child);
+        let _ = kill_and_stderr(child);
+        let err = std::fs::read_to_string(&log).unwrap_or_default();
         panic!("{zenoh:?}: exited before SIGTERM:\n{err}");
     }
     let killed = Command::new("kill")
@@ -279,7 +308,7 @@ fn serial_until_sigterm(zenoh: &[&str], wait: Duration) -> serde_json::Value {
         .expect("kill");
     assert!(killed.success());
     let out = wait_exit(child, Duration::from_secs(10));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = std::fs::read_to_string(&log).expect("stderr");
     assert!(
         out.status.success(),
         "exit after SIGTERM {:?}:\n{err}",
@@ -292,8 +321,12 @@ fn serial_until_sigterm(zenoh: &[&str], wait: Duration) -> serde_json::Value {
 
 #[test]
 fn sigterm_shuts_down_gracefully_with_a_summary() {
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let summary = serial_until_sigterm(&["--listen", &listen], Duration::from_millis(1500));
+    // Up once its session is open and its serial loop has tried the port.
+    let summary = serial_until_sigterm(
+        &["--listen", ANY_PORT],
+        &["zenoh session open", "cannot open serial port"],
+        Duration::ZERO,
+    );
     assert_eq!(summary["samples"], 0);
     assert_eq!(summary["reconnects"], 0);
 }
@@ -302,10 +335,14 @@ fn sigterm_shuts_down_gracefully_with_a_summary() {
 /// SIGTERM still stops them cleanly while they wait.
 #[test]
 fn a_client_whose_router_is_down_keeps_waiting_and_stops_on_sigterm() {
-    let connect = format!("tcp/127.0.0.1:{}", free_port());
+    // Nothing listens there (connections are refused), and no other test can start to.
+    let router = cpe_runtime::testing::ReservedPort::new().expect("reserve a port");
+    // It says it waits; and 3 s on it still does (wall clock on purpose: the claim is that it
+    // keeps waiting, where zenoh's default client gives up at once).
     let summary = serial_until_sigterm(
-        &["--mode", "client", "--connect", &connect],
-        Duration::from_millis(3000),
+        &["--mode", "client", "--connect", &router.endpoint()],
+        &["zenoh is not connected yet"],
+        Duration::from_secs(3),
     );
     assert_eq!(summary["samples"], 0);
 }

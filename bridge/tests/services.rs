@@ -18,22 +18,19 @@ use cpe_sim::Simulator;
 use serialport::{SerialPort, TTYPort};
 use tokio_util::sync::CancellationToken;
 
-fn free_port() -> u16 {
-    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
-}
-
 fn id(robot: &str) -> RobotId {
     RobotId::new(robot).expect("robot id")
 }
 
-/// A service session listening on a fresh port and a test session connected to it.
+/// A service session listening on a port the OS picks and a test session connected to it.
 async fn pair() -> (zenoh::Session, zenoh::Session) {
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let service = ZenohArgs::loopback(&[&ep], &[])
+    let service = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
         .open()
         .await
         .expect("service session");
+    let ep = cpe_runtime::presence::tcp_endpoint(&service)
+        .await
+        .expect("the service session listens on tcp");
     let test = ZenohArgs::loopback(&[], &[&ep])
         .open()
         .await
@@ -59,6 +56,22 @@ async fn collect<T: serde::de::DeserializeOwned + Send + 'static>(
         .await
         .expect("subscriber");
     (sub, store)
+}
+
+/// Wait (10 s at most) until `arrived` holds: what the service published has reached us.
+async fn until(mut arrived: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !arrived() && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// Whether the newest status in `status` is a bridge's counting `samples`.
+fn last_counts(status: &Store<StatusMsg>, samples: usize) -> bool {
+    matches!(
+        status.lock().expect("status").last(),
+        Some(StatusMsg::Bridge(s)) if s.stats.samples == samples as u64
+    )
 }
 
 /// Wait until the service session knows our subscribers.
@@ -140,7 +153,8 @@ async fn replay_publishes_every_sample_in_order_with_its_timing() {
         summary.wall_s
     );
 
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    until(|| raw.lock().expect("raw").len() >= want.len() && last_counts(&status, want.len()))
+        .await;
     let got: Vec<Sample> = raw.lock().expect("raw").iter().map(|r| r.sample).collect();
     assert!(
         got == want,
@@ -216,6 +230,7 @@ async fn replay_cancel_stops_a_long_capture_early() {
     let cancel = CancellationToken::new();
     let stopper = cancel.clone();
     tokio::spawn(async move {
+        // Wall clock on purpose: cancelled half a second into a 20 s replay.
         tokio::time::sleep(Duration::from_millis(500)).await;
         stopper.cancel();
     });
@@ -299,7 +314,12 @@ async fn live_sim_publishes_the_simulator_samples_and_truth_in_real_time() {
         scenario_s / speed,
         summary.max_late_s * 1e3
     );
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    until(|| {
+        raw.lock().expect("raw").len() >= want_samples.len()
+            && truth.lock().expect("truth").len() >= want_truth.len()
+            && last_counts(&status, want_samples.len())
+    })
+    .await;
     let got: Vec<Sample> = raw.lock().expect("raw").iter().map(|r| r.sample).collect();
     assert!(
         got == want_samples,
@@ -369,7 +389,8 @@ async fn live_sim_serial_out_writes_the_exact_wire_bytes_to_the_device() {
         got == want_wire,
         "the device got different bytes than the simulator's wire"
     );
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    // Every truth message has arrived, so would any raw put before it.
+    until(|| truth.lock().expect("truth").len() >= want_truth.len()).await;
     assert!(
         raw.lock().expect("raw").is_empty(),
         "--serial-out must not publish raw"
