@@ -1,12 +1,12 @@
 //! The `cpe-estimator run` and `query` command lines, as a user meets them.
 //!
-//! Each test starts the real binary on loopback (explicit endpoints, free ports) and checks what
+//! Each test starts the real binary on loopback (explicit endpoints; ports the OS picks, or held
+//! for the test with `ReservedPort` where nothing may answer yet) and checks what
 //! it prints and how it exits: a query nobody answers, a bad config, a port in use, and boot
 //! order (an estimator started before its router or its bridge keeps running, estimates once the
 //! other side appears, answers a `query` process that reaches it only through the router, and
 //! stops cleanly on SIGTERM).
 
-use std::io::Read;
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -15,13 +15,12 @@ use std::time::{Duration, Instant};
 use cpe_protocol::config::REFERENCE_TOML;
 use cpe_protocol::keys;
 use cpe_protocol::msg::{RawMsg, ENCODING_JSON};
+use cpe_runtime::testing::ReservedPort;
 use cpe_runtime::{Mode, ZenohArgs};
 
 const BIN: &str = env!("CARGO_BIN_EXE_cpe-estimator");
-
-fn free_port() -> u16 {
-    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
-}
+/// A listener on a port the OS picks (these tests never connect to it).
+const ANY_PORT: &str = "tcp/127.0.0.1:0";
 
 fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
@@ -83,7 +82,9 @@ fn failing_query(zenoh: &[&str]) -> String {
 
 #[test]
 fn query_with_nothing_answering_fails_clearly_within_the_timeout() {
-    let err = failing_query(&["--connect", &endpoint(free_port())]);
+    // Nothing listens there (connections are refused), and no other test can start to.
+    let nobody = ReservedPort::new().expect("reserve a port");
+    let err = failing_query(&["--connect", &nobody.endpoint()]);
     assert!(
         err.contains("no estimator answered cpe/r1/latest within 700 ms"),
         "stderr: {err}"
@@ -92,7 +93,6 @@ fn query_with_nothing_answering_fails_clearly_within_the_timeout() {
 
 #[test]
 fn a_bad_config_names_the_key_and_does_not_start() {
-    let port = free_port();
     let cases = [
         (
             "negative-mass",
@@ -123,7 +123,7 @@ fn a_bad_config_names_the_key_and_does_not_start() {
                 "--config",
                 path.to_str().expect("utf-8 path"),
                 "--listen",
-                &endpoint(port),
+                ANY_PORT,
             ],
             Duration::from_secs(20),
         );
@@ -135,19 +135,10 @@ fn a_bad_config_names_the_key_and_does_not_start() {
 
 #[test]
 fn duplicate_robot_ids_are_an_error() {
-    let port = free_port();
     let path = write_config("dup", REFERENCE_TOML);
     let p = path.to_str().expect("utf-8 path");
     let (out, _) = run_bounded(
-        &[
-            "run",
-            "--config",
-            p,
-            "--config",
-            p,
-            "--listen",
-            &endpoint(port),
-        ],
+        &["run", "--config", p, "--config", p, "--listen", ANY_PORT],
         Duration::from_secs(20),
     );
     let err = stderr_of(&out);
@@ -185,19 +176,39 @@ fn a_port_in_use_is_one_clear_error() {
     drop(busy);
 }
 
-/// Start `cpe-estimator run` in the background.
-fn spawn_run(config: &Path, zenoh: &[&str]) -> Child {
+/// Start `cpe-estimator run` in the background, its stderr into `log`.
+fn spawn_run(config: &Path, zenoh: &[&str], log: &Path) -> Child {
     Command::new(BIN)
         .args(["run", "--config", config.to_str().expect("utf-8 path")])
         .args(zenoh)
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(std::fs::File::create(log).expect("stderr file"))
         .spawn()
         .expect("start cpe-estimator run")
 }
 
-/// SIGTERM the child and expect a clean exit within 10 s.
-fn terminate(mut child: Child) {
+/// Wait until `child` has logged `text` into `log` (its signal handlers are in place before
+/// its first line); panics if it exits first or within 20 s it does not.
+fn wait_logged(child: &mut Child, log: &Path, text: &str) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let err = std::fs::read_to_string(log).unwrap_or_default();
+        if err.contains(text) {
+            return;
+        }
+        if let Some(exit) = child.try_wait().expect("wait") {
+            panic!("cpe-estimator exited ({exit}) before logging {text:?}: {err}");
+        }
+        assert!(
+            Instant::now() < deadline,
+            "cpe-estimator did not log {text:?} within 20 s: {err}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// SIGTERM the child (its stderr in `log`) and expect a clean exit within 10 s.
+fn terminate(mut child: Child, log: &Path) {
     let status = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
@@ -214,10 +225,7 @@ fn terminate(mut child: Child) {
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    let mut err = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        e.read_to_string(&mut err).ok();
-    }
+    let err = std::fs::read_to_string(log).unwrap_or_default();
     assert!(exit.success(), "clean exit on SIGTERM ({exit}): {err}");
 }
 
@@ -269,8 +277,7 @@ async fn late_side_gets_estimates(other: ZenohArgs) -> zenoh::Session {
 
 /// `cpe-estimator query r1 --connect <router>`, as the README's lab PC runs it: a separate
 /// process whose query reaches the estimator only through the router.
-async fn query_through(port: u16) -> serde_json::Value {
-    let ep = endpoint(port);
+async fn query_through(ep: String) -> serde_json::Value {
     let (out, _) = tokio::task::spawn_blocking(move || {
         run_bounded(
             &["query", "r1", "--timeout-ms", "3000", "--connect", &ep],
@@ -295,21 +302,35 @@ async fn query_through(port: u16) -> serde_json::Value {
 async fn boot_order_does_not_matter_and_sigterm_stops_cleanly() {
     let path = write_config("boot", REFERENCE_TOML);
     for mode in [Mode::Client, Mode::Peer] {
-        let port = free_port();
-        let mut zenoh_flags = vec!["--connect".to_owned(), endpoint(port)];
+        // Refused until the other side listens there; no other test can take it meanwhile.
+        let port = ReservedPort::new().expect("reserve a port");
+        let mut zenoh_flags = vec!["--connect".to_owned(), port.endpoint()];
         if mode == Mode::Client {
             zenoh_flags.extend(["--mode".to_owned(), "client".to_owned()]);
         }
         let flags: Vec<&str> = zenoh_flags.iter().map(String::as_str).collect();
-        let mut child = spawn_run(&path, &flags);
-        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let log = path.with_file_name(format!("boot-{}.stderr", mode.as_str()));
+        let started = Instant::now();
+        let mut child = spawn_run(&path, &flags, &log);
+        // Up: a client waits for its router from here on, a peer serves and connects in the
+        // background.
+        let ready = match mode {
+            Mode::Client => "opening zenoh session",
+            _ => "estimator service running",
+        };
+        wait_logged(&mut child, &log, ready);
+        // Wall clock on purpose: the claim is that it keeps running while nothing is up.
+        if let Some(rest) = Duration::from_millis(1500).checked_sub(started.elapsed()) {
+            tokio::time::sleep(rest).await;
+        }
         assert!(
             child.try_wait().expect("wait").is_none(),
-            "{mode:?}: the estimator keeps running while nothing is up at {port}"
+            "{mode:?}: the estimator keeps running while nothing is up at {}",
+            port.endpoint()
         );
         // Now the router (for a client) or the bridge peer comes up on that port.
         let other = ZenohArgs {
-            listen: vec![endpoint(port)],
+            listen: vec![port.endpoint()],
             mode: Some(if mode == Mode::Client {
                 Mode::Router
             } else {
@@ -321,7 +342,7 @@ async fn boot_order_does_not_matter_and_sigterm_stops_cleanly() {
         if mode == Mode::Client {
             // The README's deployment: bridge as router, estimator as its client, the lab PC's
             // query a third process connected to the router.
-            let latest = query_through(port).await;
+            let latest = query_through(port.endpoint()).await;
             assert!(
                 latest["contact"]["seq"].is_u64() && latest["pose"]["seq"].is_u64(),
                 "latest has the estimator's contact and pose: {latest}"
@@ -332,7 +353,7 @@ async fn boot_order_does_not_matter_and_sigterm_stops_cleanly() {
             );
         }
         session.close().await.expect("close");
-        terminate(child);
+        terminate(child, &log);
     }
 }
 
@@ -340,16 +361,23 @@ async fn boot_order_does_not_matter_and_sigterm_stops_cleanly() {
 #[test]
 fn a_client_waiting_for_its_router_stops_on_sigterm() {
     let path = write_config("waiting", REFERENCE_TOML);
-    let port = free_port();
-    let child = spawn_run(&path, &["--mode", "client", "--connect", &endpoint(port)]);
-    std::thread::sleep(Duration::from_millis(1500));
-    terminate(child);
+    let router = ReservedPort::new().expect("reserve a port");
+    let log = path.with_file_name("waiting.stderr");
+    let mut child = spawn_run(
+        &path,
+        &["--mode", "client", "--connect", &router.endpoint()],
+        &log,
+    );
+    // From this line on it waits for its router (and handles SIGTERM).
+    wait_logged(&mut child, &log, "opening zenoh session");
+    terminate(child, &log);
 }
 
 /// A client query whose router is down fails within its timeout instead of waiting forever.
 #[test]
 fn a_client_query_without_its_router_fails_within_the_timeout() {
-    let err = failing_query(&["--mode", "client", "--connect", &endpoint(free_port())]);
+    let router = ReservedPort::new().expect("reserve a port");
+    let err = failing_query(&["--mode", "client", "--connect", &router.endpoint()]);
     assert!(
         err.contains("no zenoh router answered") && err.contains("700 ms"),
         "stderr: {err}"
