@@ -2,7 +2,8 @@
 //! rerun-sdk reads, up to the last few hundred ms of what it received; one stopped with
 //! SIGTERM leaves a complete file (footer) with everything.
 //!
-//! The test listens on a free loopback port, starts the real binary connected to it, publishes
+//! The test listens on a loopback port the OS picks, starts the real binary connected to it,
+//! waits for the logger's liveliness token (it is declared after all its subscribers), publishes
 //! synthetic torque/pose/contact messages at 1 kHz for ~3 s, waits 0.8 s, sends SIGKILL, and
 //! reads the file with `tests/python/check_rrd.py` (`$CPE_PYTHON` or `python3`; a missing
 //! rerun-sdk fails the test with the install hint).
@@ -13,13 +14,58 @@ use std::time::{Duration, Instant};
 
 use cpe_protocol::keys;
 use cpe_protocol::msg::{ContactMsg, PoseMsg, TorqueMsg, ENCODING_JSON};
+use cpe_protocol::status::StatusMsg;
 use cpe_runtime::ZenohArgs;
+use tokio_util::sync::CancellationToken;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("free port")
+/// A session listening on a loopback port the OS picks, and its endpoint for the logger.
+async fn listen() -> (zenoh::Session, String) {
+    let session = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
+        .open()
+        .await
+        .expect("zenoh");
+    let endpoint = cpe_runtime::presence::tcp_endpoint(&session)
+        .await
+        .expect("the session listens on tcp");
+    (session, endpoint)
+}
+
+/// Wait until the logger for r1 holds its liveliness token: all its subscribers are declared
+/// and have reached `session`.
+async fn wait_logger(session: &zenoh::Session) {
+    cpe_runtime::presence::wait_until_alive(
+        session,
+        &cpe_protocol::RobotId::new("r1").expect("robot id"),
+        &["viewer"],
+        Duration::from_secs(60),
+        &CancellationToken::new(),
+    )
+    .await
+    .expect("the logger subscribes");
+}
+
+/// Wait until a viewer's status (on `cpe/*/status`) counts `per_sample` messages received.
+async fn wait_received(session: &zenoh::Session, per_sample: u64) {
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let _sub = session
+        .declare_subscriber("cpe/*/status")
+        .callback(move |s| {
+            if let Ok(StatusMsg::Viewer(v)) = serde_json::from_slice(&s.payload().to_bytes()) {
+                let _ = tx.send(v.counts.per_sample);
+            }
+        })
+        .await
+        .expect("status subscriber");
+    let all = async {
+        while let Some(n) = rx.recv().await {
+            if n >= per_sample {
+                return;
+            }
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(30), all)
+        .await
+        .unwrap_or_else(|_| panic!("the logger did not count {per_sample} messages within 30 s"));
 }
 
 async fn publish_for(session: &zenoh::Session, samples: u64) -> f64 {
@@ -74,11 +120,11 @@ async fn publish_for(session: &zenoh::Session, samples: u64) -> f64 {
     last_t_s
 }
 
-fn spawn_logger(rrd: &std::path::Path, port: u16) -> std::process::Child {
+fn spawn_logger(rrd: &std::path::Path, endpoint: &str) -> std::process::Child {
     Command::new(env!("CARGO_BIN_EXE_cpe-viewer"))
         .args(["log", "--robot", "r1", "--save"])
         .arg(rrd)
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .args(["--connect", endpoint, "--status-interval-s", "0.1"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -112,15 +158,12 @@ async fn sigterm_closes_a_complete_file() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let rrd = dir.join("term.rrd");
-    let port = free_port();
-    let session = ZenohArgs::loopback(&[&format!("tcp/127.0.0.1:{port}")], &[])
-        .open()
-        .await
-        .expect("zenoh");
-    let mut child = spawn_logger(&rrd, port);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let (session, endpoint) = listen().await;
+    let mut child = spawn_logger(&rrd, &endpoint);
+    wait_logger(&session).await;
     let last_t_s = publish_for(&session, 1500).await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    // Everything has arrived (torque, pose and contact of each sample) before the SIGTERM.
+    wait_received(&session, 3 * 1500).await;
     let status = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
@@ -148,21 +191,17 @@ async fn sigkilled_logger_leaves_a_readable_file() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let rrd = dir.join("killed.rrd");
-    let port = free_port();
-    let session = ZenohArgs::loopback(&[&format!("tcp/127.0.0.1:{port}")], &[])
-        .open()
-        .await
-        .expect("zenoh");
+    let (session, endpoint) = listen().await;
 
     let mut child = Command::new(env!("CARGO_BIN_EXE_cpe-viewer"))
         .args(["log", "--robot", "r1", "--save"])
         .arg(&rrd)
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .args(["--connect", &endpoint])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn cpe-viewer");
-    tokio::time::sleep(Duration::from_millis(1500)).await; // connect + subscribe
+    wait_logger(&session).await;
 
     let start = Instant::now();
     let mut last_t_s = 0.0;
@@ -212,6 +251,7 @@ async fn sigkilled_logger_leaves_a_readable_file() {
             tokio::time::sleep(wait).await;
         }
     }
+    // Wall clock on purpose: the claim is what the file holds 0.8 s after the last publication.
     tokio::time::sleep(Duration::from_millis(800)).await;
     child.kill().expect("SIGKILL"); // std's kill() is SIGKILL on Unix
     let _ = child.wait();
