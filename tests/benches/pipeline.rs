@@ -40,7 +40,7 @@ use cpe_protocol::status::{EstimatorStatus, StatusMsg};
 use cpe_protocol::RobotId;
 use cpe_runtime::{Mode, ZenohArgs, ZenohContext};
 use cpe_sim::Simulator;
-use cpe_tests::net::{endpoint, free_port, open_peer, robot, workspace_root};
+use cpe_tests::net::{open_listener, open_peer, robot, workspace_root};
 use cpe_tests::secure::{self, Deployment, Role};
 use tokio_util::sync::CancellationToken;
 use zenoh::qos::CongestionControl;
@@ -207,9 +207,8 @@ async fn latencies(
     let (max_seq, seqs) = seq_order(samples);
 
     // (a) bare: two sessions, one hop.
-    let bare_port = free_port();
-    let bare_rx = open_peer(Some(bare_port), &[]).await;
-    let bare_tx = open_peer(None, &[bare_port]).await;
+    let (bare_rx, bare_port) = open_listener().await;
+    let bare_tx = open_peer(&[bare_port]).await;
     let bare_clocks = Clocks::new(max_seq + 1);
     let c = Arc::clone(&bare_clocks);
     let _bare_sub = bare_rx
@@ -224,10 +223,9 @@ async fn latencies(
     let bare_pub = raw_publisher(&bare_tx, "bench/bare/raw".into()).await?;
 
     // (b) pipeline: bridge session → estimator session (service::run) → client session.
-    let port = free_port();
-    let est = open_peer(Some(port), &[]).await;
-    let client = open_peer(None, &[port]).await;
-    let bridge = open_peer(None, &[port]).await;
+    let (est, port) = open_listener().await;
+    let client = open_peer(&[port]).await;
+    let bridge = open_peer(&[port]).await;
     let pipe = ContactPath::start(vec![est, client, bridge], "bench", max_seq).await?;
     wait_matched(&bare_pub).await?;
     pipe.ready().await?;
@@ -236,6 +234,8 @@ async fn latencies(
         paced_puts(&bare_pub, chunk, &bare_clocks).await?;
         paced_puts(&pipe.publisher, chunk, &pipe.clocks).await?;
     }
+    // A wall-clock bound on purpose: a sample not there 300 ms after the last put counts as
+    // missing.
     tokio::time::sleep(Duration::from_millis(300)).await;
     let (bare_lat, bare_missing) = bare_clocks.latencies(&seqs);
     let pipe_result = pipe.finish(&seqs).await?;
@@ -302,8 +302,12 @@ impl ContactPath {
     /// Wait until the estimator subscribes to raw, and the contact subscription reaches it.
     async fn ready(&self) -> anyhow::Result<()> {
         wait_matched(&self.publisher).await?;
-        tokio::time::sleep(Duration::from_millis(500)).await;
-        Ok(())
+        cpe_runtime::publish::wait_declarations_reach(
+            &self.sessions[1],
+            &self.sessions[0],
+            Duration::from_secs(10),
+        )
+        .await
     }
 
     /// Stop the estimator, close the sessions, and return the latencies of `seqs`.
@@ -328,13 +332,12 @@ async fn tls_vs_tcp(samples: &[RawMsg]) -> anyhow::Result<Option<(Latency, Laten
         return Ok(None);
     };
     let (max_seq, seqs) = seq_order(samples);
-    let tcp_port = free_port();
-    let tcp_router = ZenohArgs::loopback(&[endpoint(tcp_port).as_str()], &[])
+    let tcp_router = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
         .with_mode(Mode::Router)
         .open()
         .await?;
-    let tcp_client =
-        ZenohArgs::loopback(&[], &[endpoint(tcp_port).as_str()]).with_mode(Mode::Client);
+    let tcp_endpoint = cpe_runtime::presence::tcp_endpoint(&tcp_router).await?;
+    let tcp_client = ZenohArgs::loopback(&[], &[tcp_endpoint.as_str()]).with_mode(Mode::Client);
     let tcp_sessions = vec![
         tcp_client.open().await?,
         tcp_client.open().await?,
@@ -343,8 +346,7 @@ async fn tls_vs_tcp(samples: &[RawMsg]) -> anyhow::Result<Option<(Latency, Laten
     ];
     let tcp = ContactPath::start(tcp_sessions, secure::ROBOT, max_seq).await?;
 
-    let tls_port = free_port();
-    let tls_router = deployment.open_router(tls_port, true).await;
+    let (tls_router, tls_port) = deployment.open_router(true).await;
     let tls_sessions = vec![
         deployment.open_client(Role::RobotService, tls_port).await,
         deployment.open_client(Role::Lab, tls_port).await,
@@ -360,6 +362,7 @@ async fn tls_vs_tcp(samples: &[RawMsg]) -> anyhow::Result<Option<(Latency, Laten
         paced_puts(&tcp.publisher, chunk, &tcp.clocks).await?;
         paced_puts(&tls.publisher, chunk, &tls.clocks).await?;
     }
+    // As in (a) and (b): a sample not there 300 ms after the last put counts as missing.
     tokio::time::sleep(Duration::from_millis(300)).await;
     Ok(Some((tcp.finish(&seqs).await?, tls.finish(&seqs).await?)))
 }
@@ -432,19 +435,34 @@ async fn capacity_step(
         cfg.robot.id = id.clone();
         std::fs::write(dir.join(format!("{id}.toml")), cfg.to_toml_string()?)?;
     }
-    let port = free_port();
+    // It listens on a port the OS picks and says which in its log (the one INFO line kept).
+    let log = dir.with_extension("stderr");
     let child = Command::new(bin)
         .args(["run", "--config"])
         .arg(&dir)
-        .args(["--listen", &endpoint(port), "--status-interval-s", "0.25"])
-        .env("RUST_LOG", "warn")
+        .args(["--listen", "tcp/127.0.0.1:0", "--status-interval-s", "0.25"])
+        .env("RUST_LOG", "warn,cpe_runtime=info")
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(std::fs::File::create(&log)?)
         .spawn()
         .with_context(|| format!("cannot start {}", bin.display()))?;
     let pid = child.id();
     let result = async {
-        let monitor = open_peer(None, &[port]).await;
+        let log = log.clone();
+        let listening = tokio::task::spawn_blocking(move || {
+            cpe_runtime::testing::wait_reported_endpoint(&log, "tcp", Duration::from_secs(30))
+        })
+        .await
+        .context("join")??;
+        let peer = ZenohArgs::loopback(&[], &[listening.as_str()]);
+        let monitor = peer.open().await?;
+        // A viewer watching one robot's contact, declared before the status subscriber: a
+        // first status received says both subscriptions have reached the estimator.
+        let _viewer = monitor
+            .declare_subscriber(keys::contact(&ids[0]))
+            .callback(|_| {})
+            .await
+            .zenoh_context(|| "zenoh")?;
         let statuses: Arc<Mutex<HashMap<RobotId, EstimatorStatus>>> = Arc::default();
         let st = Arc::clone(&statuses);
         let _status_sub = monitor
@@ -460,15 +478,9 @@ async fn capacity_step(
             })
             .await
             .zenoh_context(|| "zenoh")?;
-        // A viewer watching one robot's contact.
-        let _viewer = monitor
-            .declare_subscriber(keys::contact(&ids[0]))
-            .callback(|_| {})
-            .await
-            .zenoh_context(|| "zenoh")?;
         let mut bridges = Vec::new();
         for _ in 0..PUBLISHER_SESSIONS.min(n) {
-            bridges.push(open_peer(None, &[port]).await);
+            bridges.push(peer.open().await?);
         }
         let mut groups: Vec<Vec<zenoh::pubsub::Publisher<'static>>> =
             (0..bridges.len()).map(|_| Vec::new()).collect();
@@ -481,7 +493,15 @@ async fn capacity_step(
                 wait_matched(p).await?;
             }
         }
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while statuses
+            .lock()
+            .map_err(|_| anyhow::anyhow!("poisoned"))?
+            .is_empty()
+        {
+            anyhow::ensure!(Instant::now() < deadline, "no estimator status within 10 s");
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
         let cpu0 = proc_cpu_s(pid);
         let t0 = Instant::now();
         let total = (CAPACITY_S * 1000) as usize;
@@ -572,6 +592,7 @@ async fn capacity_step(
     .await;
     terminate(child);
     let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&log);
     result.map(|()| step)
 }
 

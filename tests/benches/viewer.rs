@@ -110,9 +110,8 @@ fn zenoh_end_to_end(
         .build()
         .expect("tokio");
     rt.block_on(async {
-        let port = cpe_tests::net::free_port();
-        let logger_session = cpe_tests::net::open_peer(Some(port), &[]).await;
-        let pub_session = cpe_tests::net::open_peer(None, &[port]).await;
+        let (logger_session, port) = cpe_tests::net::open_listener().await;
+        let pub_session = cpe_tests::net::open_peer(&[port]).await;
         let cancel = tokio_util::sync::CancellationToken::new();
         let opts = cpe_viewer::logger::LogOptions {
             robot: cpe_protocol::RobotPattern::All,

@@ -4,7 +4,8 @@
 //! * [`offline`]: run a scenario through the core and score it against truth (re-exported
 //!   from `cpe-tools`, which the tuning programs share).
 //! * [`env`]: which tools the machine has, and when a test may skip without them.
-//! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
+//! * [`net`]: loopback Zenoh sessions on ports the OS picks (and reported back), ports held for a
+//!   test ([`net::ReservedPort`]), polling helpers.
 //! * [`netns`]: two hosts in network namespaces joined by a veth pair, to congest or cut.
 //! * [`process`]: the workspace's binaries as child processes (killed when dropped).
 //! * [`service`]: the estimator service in-process, fed by the simulator and observed.

@@ -1,7 +1,9 @@
 //! Loopback networking helpers for the end-to-end tests and benches.
 //!
-//! Every session opened here listens and connects on `tcp/127.0.0.1:<port>` explicitly, with
-//! multicast scouting off (through [`cpe_runtime::ZenohArgs`]).
+//! Every session opened here listens on `tcp/127.0.0.1:0` (the OS picks the port, and the test
+//! reads the one it got) and connects to explicit endpoints, with multicast scouting off
+//! (through [`cpe_runtime::ZenohArgs`]). No test guesses a free port: one that must be known
+//! before anything listens on it is a [`ReservedPort`].
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -9,10 +11,7 @@ use std::time::{Duration, Instant};
 use cpe_protocol::RobotId;
 use cpe_runtime::ZenohArgs;
 
-/// A TCP port on 127.0.0.1 that was free a moment ago.
-pub fn free_port() -> u16 {
-    cpe_runtime::io::free_loopback_port().expect("bind 127.0.0.1:0")
-}
+pub use cpe_runtime::testing::ReservedPort;
 
 /// The robot id `id` (tests use valid literals).
 pub fn robot(id: &str) -> RobotId {
@@ -24,23 +23,44 @@ pub fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
-/// Zenoh args for a peer that listens on `listen` (if any) and connects to `connect`.
-pub fn peer_args(listen: Option<u16>, connect: &[u16]) -> ZenohArgs {
-    let listen: Vec<String> = listen.into_iter().map(endpoint).collect();
-    let connect: Vec<String> = connect.iter().copied().map(endpoint).collect();
+/// Zenoh args for a loopback peer that listens on a port the OS picks (`tcp/127.0.0.1:0`) and
+/// connects to `connect`.
+pub fn peer_args(connect: &[u16]) -> ZenohArgs {
     ZenohArgs {
-        listen,
-        connect,
+        listen: vec![endpoint(0)],
+        connect: connect.iter().copied().map(endpoint).collect(),
         ..ZenohArgs::default()
     }
 }
 
-/// Open a loopback peer session.
-pub async fn open_peer(listen: Option<u16>, connect: &[u16]) -> zenoh::Session {
-    peer_args(listen, connect)
+/// Open a loopback peer that connects to `connect` (it listens on a port of its own too).
+pub async fn open_peer(connect: &[u16]) -> zenoh::Session {
+    peer_args(connect)
         .open()
         .await
         .expect("open loopback zenoh session")
+}
+
+/// Open a session from `args` (listening on `tcp/127.0.0.1:0`, e.g. [`peer_args`] in another
+/// mode) and return it with the TCP port it got.
+pub async fn open_listening(args: ZenohArgs) -> (zenoh::Session, u16) {
+    let session = args.open().await.expect("open loopback zenoh session");
+    let port = port_of(&session).await;
+    (session, port)
+}
+
+/// A fresh loopback peer listening on a port the OS picked: the session and that port, for the
+/// other sessions to connect to.
+pub async fn open_listener() -> (zenoh::Session, u16) {
+    open_listening(peer_args(&[])).await
+}
+
+/// The TCP port `session` listens on (the real one of a `:0` listener).
+pub async fn port_of(session: &zenoh::Session) -> u16 {
+    let ep = cpe_runtime::presence::tcp_endpoint(session)
+        .await
+        .expect("the session listens on tcp");
+    cpe_runtime::testing::port_of(&ep).expect("a port")
 }
 
 /// Poll `f` every 10 ms until it returns `Some`, or give up after `timeout`.

@@ -114,6 +114,34 @@ impl Child {
         matches!(self.child.try_wait(), Ok(None))
     }
 
+    /// The TCP endpoint its Zenoh session listens on, as it reports it in its log (every
+    /// session logs `zenoh session open` with `listening=[…]` at INFO): what a test gives its
+    /// own sessions to connect to when the child listens on `tcp/127.0.0.1:0`. Panics if the
+    /// child exits first or says nothing within `timeout`.
+    pub fn wait_endpoint(&mut self, timeout: Duration) -> String {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(all) = cpe_runtime::testing::reported_endpoints(&self.stderr()) {
+                return all
+                    .iter()
+                    .find(|e| e.starts_with("tcp/"))
+                    .cloned()
+                    .unwrap_or_else(|| panic!("the child listens on no tcp endpoint: {all:?}"));
+            }
+            assert!(
+                self.is_running(),
+                "the child exited before its session opened: {}",
+                self.stderr()
+            );
+            assert!(
+                Instant::now() < deadline,
+                "the child reported no endpoint within {timeout:?}: {}",
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     /// What it wrote to stderr so far.
     pub fn stderr(&self) -> String {
         std::fs::read_to_string(&self.stderr).unwrap_or_default()

@@ -4,8 +4,9 @@
 //! The shipped files point at `/etc/cpe/certs/…`; [`Deployment`] writes copies whose paths point
 //! at its temporary certificate folder instead (and nothing else changed, unless a test asks for
 //! an edit with [`Deployment::config_with`]). Endpoints come from the command-line flags, as a
-//! user would give them: `--listen tls/127.0.0.1:<port>` for the router, `--connect …` for the
-//! clients.
+//! user would give them: `--listen tls/127.0.0.1:0` for the router (the OS picks the port, and
+//! [`Deployment::open_router`] reads the one it got), `--connect tls/127.0.0.1:<that port>` for
+//! the clients.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -130,11 +131,11 @@ impl Deployment {
         path
     }
 
-    /// The router's flags: `--zenoh-config <file> --listen tls/127.0.0.1:<port>`.
-    pub fn router_args(&self, file: PathBuf, port: u16) -> ZenohArgs {
+    /// The router's flags: `--zenoh-config <file> --listen tls/127.0.0.1:0`.
+    pub fn router_args(&self, file: PathBuf) -> ZenohArgs {
         ZenohArgs {
             zenoh_config: Some(file),
-            listen: vec![tls_endpoint(port)],
+            listen: vec![tls_endpoint(0)],
             ..ZenohArgs::default()
         }
     }
@@ -148,9 +149,10 @@ impl Deployment {
         }
     }
 
-    /// Open the shipped router on `tls/127.0.0.1:<port>`; with `acl == false` the same file
-    /// with `access_control.enabled` set to false (the control of the ACL tests).
-    pub async fn open_router(&self, port: u16, acl: bool) -> zenoh::Session {
+    /// Open the shipped router on `tls/127.0.0.1:<a port the OS picks>`; with `acl == false` the
+    /// same file with `access_control.enabled` set to false (the control of the ACL tests).
+    /// The session and its TLS port.
+    pub async fn open_router(&self, acl: bool) -> (zenoh::Session, u16) {
         let file = if acl {
             self.config(Role::Router)
         } else {
@@ -160,13 +162,20 @@ impl Deployment {
                 &[("enabled: true", "enabled: false")],
             )
         };
-        let args = self.router_args(file, port);
+        let args = self.router_args(file);
         let config = args.to_config().expect("router config");
         assert_eq!(
             config.get_json("mode").expect("mode").trim_matches('"'),
             Mode::Router.as_str()
         );
-        args.open().await.expect("open the robot's router")
+        let router = args.open().await.expect("open the robot's router");
+        let listening = cpe_runtime::presence::listening_endpoints(&router).await;
+        let port = listening
+            .iter()
+            .find(|e| e.starts_with("tls/"))
+            .and_then(|e| cpe_runtime::testing::port_of(e).ok())
+            .unwrap_or_else(|| panic!("the router listens on no TLS port: {listening:?}"));
+        (router, port)
     }
 
     /// Open a client of the router on `port` with the shipped config of `role` (waits for it).

@@ -17,7 +17,7 @@ use cpe_sim::Simulator;
 use tokio_util::sync::CancellationToken;
 use zenoh::qos::CongestionControl;
 
-use crate::net::{open_peer, robot as id, wait_for};
+use crate::net::{open_peer, port_of, robot as id, wait_for};
 
 /// One simulated run: the delivered samples with their truth, and the true contacts.
 pub struct Run {
@@ -280,13 +280,9 @@ pub struct Service {
 }
 
 /// Start the estimator for `robots`, with default options, on a loopback peer session that
-/// listens on `listen` (if any) and connects to `connect`.
-pub async fn start_service(
-    listen: Option<u16>,
-    connect: &[u16],
-    robots: Vec<RobotConfig>,
-) -> Service {
-    start_service_on(open_peer(listen, connect).await, robots)
+/// listens on a port the OS picks ([`Service::port`]) and connects to `connect`.
+pub async fn start_service(connect: &[u16], robots: Vec<RobotConfig>) -> Service {
+    start_service_on(open_peer(connect).await, robots)
 }
 
 /// Start the estimator for `robots`, with default options, on `session` (any mode, any
@@ -311,6 +307,11 @@ pub fn start_service_on(session: zenoh::Session, robots: Vec<RobotConfig>) -> Se
 }
 
 impl Service {
+    /// The TCP port the service's session listens on (for the other sessions to connect to).
+    pub async fn port(&self) -> u16 {
+        port_of(&self.session).await
+    }
+
     /// Cancel the service, check that it drains without error within 10 s, and close its session.
     pub async fn stop(self) {
         self.cancel.cancel();

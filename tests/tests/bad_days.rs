@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use cpe_tests::net::{free_port, open_peer};
+use cpe_tests::net::{open_listening, open_peer};
 use cpe_tests::process::{bin, Child};
 use cpe_tests::service::{assert_converges, config, simulate, start_service, Feeder, Observer};
 use zenoh::qos::CongestionControl;
@@ -99,11 +99,11 @@ async fn garbage_flood_is_counted_and_real_estimates_go_on() {
     const RATE_PER_MS: u64 = 50;
     const FLOOD: Duration = Duration::from_secs(5);
     const MAX_MESSAGES: u64 = 250_000;
-    let port = free_port();
-    let svc = start_service(Some(port), &[], vec![config("straight_paper", "r1", SEED)]).await;
-    let publisher = open_peer(None, &[port]).await;
-    let stranger = open_peer(None, &[port]).await;
-    let client = open_peer(None, &[port]).await;
+    let svc = start_service(&[], vec![config("straight_paper", "r1", SEED)]).await;
+    let port = svc.port().await;
+    let publisher = open_peer(&[port]).await;
+    let stranger = open_peer(&[port]).await;
+    let client = open_peer(&[port]).await;
     let observer = Observer::new(&client, "r1").await;
     let arrivals = Arrivals::new(&client, "r1").await;
     observer.wait_ready().await;
@@ -246,16 +246,10 @@ fn spawn_estimator(dir: &std::path::Path, port: u16, n: u32) -> Child {
 async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
     let _serial = SERIAL.lock().await;
     let tmp = tempfile::tempdir().expect("temp dir");
-    let port = free_port();
-    let hub = cpe_runtime::ZenohArgs {
-        mode: Some(cpe_runtime::Mode::Router),
-        ..cpe_tests::net::peer_args(Some(port), &[])
-    }
-    .open()
-    .await
-    .expect("router session");
+    let (hub, port) =
+        open_listening(cpe_tests::net::peer_args(&[]).with_mode(cpe_runtime::Mode::Router)).await;
     let rrd = tmp.path().join("lab.rrd");
-    let logger_session = open_peer(None, &[port]).await;
+    let logger_session = open_peer(&[port]).await;
     let cancel_logger = tokio_util::sync::CancellationToken::new();
     let logger = tokio::spawn(cpe_viewer::logger::run(
         logger_session,
@@ -273,7 +267,7 @@ async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
     let observer = Observer::new(&hub, "r1").await;
     let arrivals = Arrivals::new(&hub, "r1").await;
     observer.wait_ready().await;
-    let publisher = open_peer(None, &[port]).await;
+    let publisher = open_peer(&[port]).await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
     // The logger's liveliness token is declared after all its subscribers. (A subscriber on
@@ -300,6 +294,8 @@ async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
         feeder.publish(&samples, 1.0).await;
         feeder
     });
+    // The scenario's own timing (wall clock on purpose): killed 3 s into the real-time run, out
+    // for 2 s; the gap in the recording is checked against that outage.
     tokio::time::sleep(Duration::from_secs(3)).await;
     assert!(estimator.is_running(), "{}", estimator.stderr());
     estimator.kill();
@@ -332,8 +328,17 @@ async fn estimator_sigkill_and_restart_leave_a_gap_and_resume_within_1s() {
     );
 
     let feeder = feed.await.expect("feed task");
-    // The last estimates reach the logger; the restarted estimator estimated the rest.
-    tokio::time::sleep(Duration::from_millis(1500)).await;
+    // The restarted estimator estimates the rest: wait until the contact of the last sample fed
+    // has arrived (contacts come in order, so every one before it has too).
+    let last_fed = u64::from(run.delivered.last().expect("samples").0.sample.seq);
+    cpe_tests::net::wait_for(Duration::from_secs(10), || {
+        let seen = observer.seen.lock().expect("lock");
+        seen.contacts
+            .last()
+            .filter(|c| c.seq == last_fed)
+            .map(|_| ())
+    })
+    .await;
     assert!(estimator.is_running(), "{}", estimator.stderr());
     // The new estimator counts its time from 0 again: its first contact is where t_s drops.
     let contacts = observer.contacts();
@@ -448,8 +453,6 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
     };
     let rrd = disk.path().join("lab.rrd");
     let tmp = tempfile::tempdir().expect("temp dir");
-    let port = free_port();
-    let listen = cpe_tests::net::endpoint(port);
     let mut logger = Child::spawn(
         &bin("cpe-viewer"),
         &[
@@ -459,13 +462,17 @@ async fn logger_survives_a_full_disk_and_keeps_a_readable_file() {
             "--save",
             rrd.to_str().expect("utf-8"),
             "--listen",
-            &listen,
+            "tcp/127.0.0.1:0",
             "--status-interval-s",
             "0.1",
         ],
         tmp.path().join("logger.stderr"),
     );
-    let pub_session = open_peer(None, &[port]).await;
+    let listening = logger.wait_endpoint(Duration::from_secs(30));
+    let pub_session = cpe_runtime::ZenohArgs::loopback(&[], &[&listening])
+        .open()
+        .await
+        .expect("publisher session");
     // 60 s of a robot at 1 kHz, published ten times faster: far more than 512 KiB of .rrd.
     let msgs = cpe_tests::viewer::synthetic_robot(
         "r1",
@@ -552,8 +559,6 @@ async fn bridge_record_survives_a_full_disk_with_complete_lines() {
     master
         .set_timeout(Duration::from_millis(200))
         .expect("timeout");
-    let port = free_port();
-    let listen = cpe_tests::net::endpoint(port);
     let mut bridge = Child::spawn(
         &bin("cpe-bridge"),
         &[
@@ -565,13 +570,17 @@ async fn bridge_record_survives_a_full_disk_with_complete_lines() {
             "--record",
             record.to_str().expect("utf-8"),
             "--listen",
-            &listen,
+            "tcp/127.0.0.1:0",
             "--status-interval-s",
             "0.1",
         ],
         tmp.path().join("bridge.stderr"),
     );
-    let session = open_peer(None, &[port]).await;
+    let listening = bridge.wait_endpoint(Duration::from_secs(30));
+    let session = cpe_runtime::ZenohArgs::loopback(&[], &[&listening])
+        .open()
+        .await
+        .expect("test session");
     let raw = Arc::new(AtomicU64::new(0));
     let status = Arc::new(AtomicU64::new(0));
     let (r, s) = (Arc::clone(&raw), Arc::clone(&status));

@@ -1,9 +1,9 @@
 //! The web viewer (`cpe-viewer demo --web`) in a real browser: Debian's chromium, headless,
 //! driven by playwright-core (`tests/browser/check.mjs`; `npm ci --prefix tests/browser`).
 //!
-//! The demo runs in-process (`cpe_demo::demo::run`, the code behind `cpe-viewer demo --web`:
-//! sim → pty → bridge → estimator → logger → gRPC server, and the page beside it) on free
-//! loopback ports. The browser has its background networking off, resolves only loopback
+//! The demo runs in-process (`cpe_demo::demo::run_with_web`, the code behind `cpe-viewer demo
+//! --web`: sim → pty → bridge → estimator → logger → gRPC server, and the page beside it) on
+//! loopback ports the OS picks. The browser has its background networking off, resolves only loopback
 //! names, and aborts every request that is not to loopback; the script records them, and the
 //! requests the page's Content-Security-Policy refused before they left. The test asserts:
 //!
@@ -23,10 +23,9 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use cpe_runtime::io::free_loopback_port;
 use cpe_tests::env::{is_root, require};
 use cpe_tests::net::workspace_root;
-use cpe_viewer::web::WebOptions;
+use cpe_viewer::web::{WebOptions, WebViewer};
 use tokio_util::sync::CancellationToken;
 
 /// How long the browser may take to load and start the 40 MB Wasm viewer and see live data
@@ -96,41 +95,29 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
         onset_s.is_finite() && onset_s > BEFORE_S + 1.0,
         "{SCENARIO} has a contact late enough for a baseline: {onset_s}"
     );
+    // Ports the OS picks: the viewer says which it got, and serves once it returns.
     let web = WebOptions {
-        web_port: free_loopback_port().expect("port"),
-        grpc_port: free_loopback_port().expect("port"),
+        web_port: 0,
+        grpc_port: 0,
         ..WebOptions::default()
     };
     assert_eq!(web.bind_ip, "127.0.0.1", "loopback by default");
+    let viewer = WebViewer::start(&web).await.expect("the web viewer starts");
+    let (web_port, grpc_port) = (viewer.web_port(), viewer.grpc_port());
     let opts = cpe_demo::demo::DemoOptions {
         scenario: Some(SCENARIO.into()),
         save: tmp.path().join("demo.rrd"),
         print: false,
         // Half speed: the robot is still moving while the browser compiles the Wasm.
         speed: 0.5,
-        web: Some(web.clone()),
+        web: Some(web),
         ..cpe_demo::demo::DemoOptions::default()
     };
     let cancel = CancellationToken::new();
-    let demo = tokio::spawn(cpe_demo::demo::run(opts, cancel.clone()));
+    let demo = tokio::spawn(cpe_demo::demo::run_with_web(opts, viewer, cancel.clone()));
 
-    // The page is served before the pipeline starts.
-    let page = format!("http://127.0.0.1:{}/", web.web_port);
-    let deadline = std::time::Instant::now() + Duration::from_secs(30);
-    while tokio::net::TcpStream::connect(("127.0.0.1", web.web_port))
-        .await
-        .is_err()
-    {
-        if demo.is_finished() {
-            let result = demo.await;
-            panic!("the demo stopped: {result:?}");
-        }
-        assert!(
-            std::time::Instant::now() < deadline,
-            "nothing listens at {page}"
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    // The page is served already (`WebViewer::start` returns once both servers accept).
+    let page = format!("http://127.0.0.1:{web_port}/");
 
     let script = browser_dir.join("check.mjs");
     let shot = screenshot.clone();
@@ -192,10 +179,7 @@ async fn the_browser_shows_the_live_robot_and_sends_nothing_to_other_hosts() {
     // The page opened our gRPC stream, and live data came in.
     let final_url = report["final_url"].as_str().unwrap_or_default();
     assert!(
-        final_url.contains(&format!(
-            "url=rerun%2Bhttp://127.0.0.1:{}/proxy",
-            web.grpc_port
-        )),
+        final_url.contains(&format!("url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy")),
         "{final_url}"
     );
     let first = report["live"]["first"]["max"]

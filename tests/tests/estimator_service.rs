@@ -12,8 +12,8 @@ use std::time::Duration;
 use cpe_estimator::service::{self, ServiceOptions};
 use cpe_protocol::keys;
 use cpe_protocol::msg::ContactMsg;
-use cpe_runtime::{Mode, ZenohArgs};
-use cpe_tests::net::{free_port, open_peer, peer_args, robot, wait_for};
+use cpe_runtime::Mode;
+use cpe_tests::net::{open_listening, open_peer, peer_args, robot, wait_for};
 use cpe_tests::service::{assert_converges, config, simulate, start_service, Feeder, Observer};
 use tokio_util::sync::CancellationToken;
 
@@ -23,10 +23,10 @@ const TOLERANCE_M: f64 = 0.015;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn contact_converges_and_latest_has_all_parts() {
-    let port = free_port();
-    let svc = start_service(Some(port), &[], vec![config("straight_paper", "r1", SEED)]).await;
-    let publisher = open_peer(None, &[port]).await;
-    let client = open_peer(None, &[port]).await;
+    let svc = start_service(&[], vec![config("straight_paper", "r1", SEED)]).await;
+    let port = svc.port().await;
+    let publisher = open_peer(&[port]).await;
+    let client = open_peer(&[port]).await;
     let observer = Observer::new(&client, "r1").await;
     observer.wait_ready().await;
     let feeder = Feeder::new(&publisher, "r1").await;
@@ -95,10 +95,10 @@ async fn contact_converges_and_latest_has_all_parts() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn seq_gaps_are_counted_and_the_estimate_recovers() {
-    let port = free_port();
-    let svc = start_service(Some(port), &[], vec![config("straight_paper", "r1", SEED)]).await;
-    let publisher = open_peer(None, &[port]).await;
-    let client = open_peer(None, &[port]).await;
+    let svc = start_service(&[], vec![config("straight_paper", "r1", SEED)]).await;
+    let port = svc.port().await;
+    let publisher = open_peer(&[port]).await;
+    let client = open_peer(&[port]).await;
     let observer = Observer::new(&client, "r1").await;
     observer.wait_ready().await;
     let feeder = Feeder::new(&publisher, "r1").await;
@@ -144,13 +144,8 @@ async fn seq_gaps_are_counted_and_the_estimate_recovers() {
 async fn publisher_restart_and_estimator_restart_are_survived() {
     // A router in the middle, as in a lab: the estimator, the bridges and the observer all
     // connect to it, so each of them can come and go.
-    let port = free_port();
-    let hub_args = ZenohArgs {
-        mode: Some(Mode::Router),
-        ..peer_args(Some(port), &[])
-    };
-    let client = hub_args.open().await.expect("router session");
-    let svc = start_service(None, &[port], vec![config("straight_paper", "r1", SEED)]).await;
+    let (client, port) = open_listening(peer_args(&[]).with_mode(Mode::Router)).await;
+    let svc = start_service(&[port], vec![config("straight_paper", "r1", SEED)]).await;
     let observer = Observer::new(&client, "r1").await;
     observer.wait_ready().await;
 
@@ -163,7 +158,7 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
         .copied()
         .collect();
     {
-        let publisher = open_peer(None, &[port]).await;
+        let publisher = open_peer(&[port]).await;
         let feeder = Feeder::new(&publisher, "r1").await;
         feeder.wait_matched().await;
         feeder.publish(&first_part, 20.0).await;
@@ -173,7 +168,7 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
     let before_restart = observer.contacts().len();
 
     // Second bridge: the robot was rebooted, so seq and t_us start from 0 again.
-    let publisher = open_peer(None, &[port]).await;
+    let publisher = open_peer(&[port]).await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
     feeder.publish(&run.delivered, 20.0).await;
@@ -194,7 +189,7 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
 
     // The estimator restarts: a new process (session) on the same robot, same publisher.
     svc.stop().await;
-    let svc2 = start_service(None, &[port], vec![config("straight_paper", "r1", SEED)]).await;
+    let svc2 = start_service(&[port], vec![config("straight_paper", "r1", SEED)]).await;
     let observer2 = Observer::new(&client, "r1").await;
     observer2.wait_ready().await;
     feeder.wait_matched().await;
@@ -214,7 +209,6 @@ async fn publisher_restart_and_estimator_restart_are_survived() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest() {
-    let port = free_port();
     let cfg = config("straight_paper", "r1", SEED);
     let opts = ServiceOptions {
         decimation: service::Decimation {
@@ -224,10 +218,7 @@ async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest
         },
         ..ServiceOptions::default()
     };
-    let session = peer_args(Some(port), &[])
-        .open()
-        .await
-        .expect("estimator session");
+    let (session, port) = open_listening(peer_args(&[])).await;
     let cancel = CancellationToken::new();
     let task = tokio::spawn(service::run(
         session.clone(),
@@ -235,8 +226,8 @@ async fn decimated_outputs_still_carry_every_contact_change_and_latest_is_newest
         opts,
         cancel.clone(),
     ));
-    let publisher = open_peer(None, &[port]).await;
-    let client = open_peer(None, &[port]).await;
+    let publisher = open_peer(&[port]).await;
+    let client = open_peer(&[port]).await;
     let observer = Observer::new(&client, "r1").await;
     let torques = Arc::new(std::sync::atomic::AtomicU64::new(0));
     let t = Arc::clone(&torques);

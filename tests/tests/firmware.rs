@@ -20,7 +20,7 @@ use cpe_bridge::serial::SerialOptions;
 use cpe_protocol::keys;
 use cpe_protocol::msg::RawMsg;
 use cpe_tests::env::require;
-use cpe_tests::net::{free_port, open_peer, robot, wait_for, workspace_root};
+use cpe_tests::net::{open_listener, open_peer, robot, wait_for, workspace_root};
 use tokio_util::sync::CancellationToken;
 
 #[test]
@@ -108,9 +108,8 @@ async fn the_bridge_reads_emulated_firmware() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let (qemu, pty) = start_qemu(tmp.path());
 
-    let port = free_port();
-    let bridge_session = open_peer(Some(port), &[]).await;
-    let test_session = open_peer(None, &[port]).await;
+    let (bridge_session, port) = open_listener().await;
+    let test_session = open_peer(&[port]).await;
     let id = robot("rqemu");
     let raw: Arc<Mutex<Vec<RawMsg>>> = Arc::default();
     let _sub = {

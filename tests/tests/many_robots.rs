@@ -11,7 +11,7 @@ use std::time::Duration;
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::keys;
 use cpe_protocol::msg::ContactMsg;
-use cpe_tests::net::{free_port, open_peer, robot};
+use cpe_tests::net::{open_peer, robot};
 use cpe_tests::service::{assert_converges, config, simulate, start_service, Feeder, Observer};
 
 const SEED: u64 = 7;
@@ -28,15 +28,15 @@ const ROBOTS: [(&str, &str, u64); 5] = [
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn five_robots_each_converge_to_their_own_truth_without_cross_talk() {
-    let port = free_port();
     let robots: Vec<RobotConfig> = ROBOTS
         .iter()
         .map(|(id, scenario, _)| config(scenario, id, SEED))
         .collect();
-    let svc = start_service(Some(port), &[], robots).await;
+    let svc = start_service(&[], robots).await;
+    let port = svc.port().await;
 
-    let client = open_peer(None, &[port]).await;
-    let publisher = open_peer(None, &[port]).await;
+    let client = open_peer(&[port]).await;
+    let publisher = open_peer(&[port]).await;
     // Every contact message under cpe/*/contact, with the key it came on.
     let all: Arc<Mutex<Vec<(String, ContactMsg)>>> = Arc::default();
     let all_in = Arc::clone(&all);

@@ -16,7 +16,7 @@ use cpe_protocol::keys;
 use cpe_protocol::msg::RawMsg;
 use cpe_protocol::status::BridgeStatus;
 use cpe_protocol::wire::{self, Sample};
-use cpe_tests::net::{free_port, open_peer, robot as id, wait_for};
+use cpe_tests::net::{open_listener, open_peer, robot as id, wait_for};
 use serialport::{SerialPort, TTYPort};
 use tokio_util::sync::CancellationToken;
 
@@ -74,9 +74,8 @@ async fn unplug_and_replug_at_the_same_path_resumes_and_reports_the_gap() {
     let (mut master, slave, slave_path) = pty();
     point(&link, &slave_path);
 
-    let port = free_port();
-    let bridge_session = open_peer(Some(port), &[]).await;
-    let test_session = open_peer(None, &[port]).await;
+    let (bridge_session, port) = open_listener().await;
+    let test_session = open_peer(&[port]).await;
     let raw: Arc<Mutex<Vec<RawMsg>>> = Arc::default();
     let status: Arc<Mutex<Vec<BridgeStatus>>> = Arc::default();
     let _raw_sub = {
@@ -150,7 +149,8 @@ async fn unplug_and_replug_at_the_same_path_resumes_and_reports_the_gap() {
         .is_some(),
         "the bridge did not notice the unplug"
     );
-    // Samples 1000..1500 are sent while unplugged: they go nowhere.
+    // Samples 1000..1500 are sent while unplugged: they go nowhere. (A wall-clock bound on
+    // purpose: the claim is that the bridge stays up through an outage of this length.)
     tokio::time::sleep(Duration::from_millis(800)).await;
     assert!(!bridge.is_finished(), "the bridge ended on an unplug");
 

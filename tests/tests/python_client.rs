@@ -1,6 +1,6 @@
 //! A real client: the official Python `eclipse-zenoh==1.10.2` against the Rust services.
 //!
-//! The estimator service (`service::run`) listens on a free loopback port and a synthetic
+//! The estimator service (`service::run`) listens on a loopback port the OS picks and a synthetic
 //! publisher feeds it the simulator's `straight_paper`. `tests/python/client_check.py`, in client
 //! mode and then in peer mode (multicast scouting off), subscribes to `cpe/r1/contact`, queries
 //! `cpe/r1/latest` and checks the docs/interface.md §2 fields and types; it exits non-zero on failure.
@@ -10,7 +10,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cpe_tests::net::{endpoint, free_port, open_peer, python, workspace_root};
+use cpe_tests::net::{endpoint, open_peer, python, workspace_root};
 use cpe_tests::service::{config, simulate, start_service, Feeder, Run};
 
 const SEED: u64 = 7;
@@ -123,9 +123,9 @@ async fn python_client_subscribes_and_queries_in_client_and_peer_mode() {
     let py = python();
     require_python_zenoh(&py);
 
-    let port = free_port();
-    let svc = start_service(Some(port), &[], vec![config("straight_paper", "r1", SEED)]).await;
-    let publisher = open_peer(None, &[port]).await;
+    let svc = start_service(&[], vec![config("straight_paper", "r1", SEED)]).await;
+    let port = svc.port().await;
+    let publisher = open_peer(&[port]).await;
     let feeder = Feeder::new(&publisher, "r1").await;
     feeder.wait_matched().await;
     let run = simulate("straight_paper", SEED);

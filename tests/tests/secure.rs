@@ -23,7 +23,7 @@ use cpe_protocol::keys;
 use cpe_protocol::msg::{ContactMsg, RawMsg};
 use cpe_runtime::publish::{json_publisher, liveliness_token};
 use cpe_runtime::{Mode, ZenohArgs};
-use cpe_tests::net::{free_port, robot, wait_for};
+use cpe_tests::net::{robot, wait_for};
 use cpe_tests::secure::{tls_endpoint, try_open, Deployment, Role, ROBOT};
 use cpe_tests::service::{
     assert_converges, config, simulate, start_service_on, Feeder, Observer, Service,
@@ -40,8 +40,7 @@ const REFUSED_WITHIN: Duration = Duration::from_secs(3);
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_without_a_certificate_of_the_ca_cannot_connect() {
     let Some(d) = Deployment::make() else { return };
-    let port = free_port();
-    let router = d.open_router(port, true).await;
+    let (router, port) = d.open_router(true).await;
 
     // Control: the shipped lab config, with its certificate, connects.
     let lab = try_open(&d.client_args(d.config(Role::Lab), port), REFUSED_WITHIN)
@@ -102,11 +101,10 @@ struct Deployed {
     observer: Observer,
 }
 
-/// The router from the shipped file (ACL on or off) on a free port, the estimator as a robot
+/// The router from the shipped file (ACL on or off) on a port the OS picks, the estimator as a robot
 /// client, and a lab client observing it (once the estimator's first status has reached it).
 async fn deploy(d: &Deployment, acl: bool) -> Deployed {
-    let port = free_port();
-    let router = d.open_router(port, acl).await;
+    let (router, port) = d.open_router(acl).await;
     let svc = start_service_on(
         d.open_client(Role::RobotService, port).await,
         vec![config("straight_paper", ROBOT, SEED)],
@@ -221,7 +219,8 @@ async fn intrude(d: &Deployment, acl: bool) -> Leaks {
     feeder.publish(&run.delivered[..robot_samples], 20.0).await;
     let expected = robot_samples as u64 + if acl { 0 } else { FAKE as u64 };
     observer.wait_samples(expected).await;
-    // Three more status periods: nothing else arrives.
+    // Three more status periods: nothing else arrives. (A wall-clock bound on purpose: the claim
+    // is that nothing more comes within this time.)
     tokio::time::sleep(Duration::from_millis(700)).await;
     let estimated = observer
         .seen

@@ -18,7 +18,7 @@ use cpe_protocol::msg::{LogMsg, RawMsg, TruthMsg};
 use cpe_protocol::status::{BridgeStatus, Source};
 use cpe_protocol::wire::{self, Frame, LineDecoder, Sample};
 use cpe_sim::Simulator;
-use cpe_tests::net::{free_port, open_peer, robot as id, wait_for};
+use cpe_tests::net::{open_listener, open_peer, robot as id, wait_for};
 use serialport::{SerialPort, TTYPort};
 use tokio_util::sync::CancellationToken;
 
@@ -145,9 +145,8 @@ async fn rig(robot: &str, record: Option<std::path::PathBuf>) -> Rig {
         .set_timeout(Duration::from_millis(200))
         .expect("timeout");
     let path = slave.name().expect("slave tty name");
-    let port = free_port();
-    let bridge_session = open_peer(Some(port), &[]).await;
-    let test_session = open_peer(None, &[port]).await;
+    let (bridge_session, port) = open_listener().await;
+    let test_session = open_peer(&[port]).await;
     let bus = Bus::listen(&test_session, robot).await;
     let cancel = CancellationToken::new();
     let opts = SerialOptions {
@@ -205,7 +204,8 @@ impl Rig {
         })
         .await
         .expect("a status counting every sample");
-        // Nothing more may arrive (no duplicates).
+        // Nothing more may arrive (no duplicates): a wall-clock window on purpose, the claim is
+        // that nothing comes within it.
         tokio::time::sleep(Duration::from_millis(300)).await;
         self.cancel.cancel();
         let stats = tokio::time::timeout(Duration::from_secs(10), self.bridge)

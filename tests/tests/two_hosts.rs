@@ -315,8 +315,22 @@ fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_record
         Duration::from_secs(30),
         "the lab logger",
     );
-    // Its subscriptions reach the router across the link.
-    std::thread::sleep(Duration::from_secs(1));
+    // Its subscriptions reach the router across the link: its liveliness token, declared after
+    // them, is seen through the router from the lab.
+    let script = cpe_tests::net::workspace_root().join("tests/python/wait_alive.py");
+    let alive = TwoHosts::command(&hosts.lab, cpe_tests::net::python())
+        .arg(&script)
+        .args(["--connect", &remote, "--robot", "r1", "--service", "viewer"])
+        .args(["--timeout-s", "30"])
+        .output()
+        .expect("run tests/python/wait_alive.py");
+    assert!(
+        alive.status.success(),
+        "the lab logger's token never reached the robot's router ({}): {}\n{}",
+        alive.status,
+        String::from_utf8_lossy(&alive.stderr),
+        logger.stderr()
+    );
 
     // ---- The run: the simulated robot, in real time.
     let mut sim = Child::start(

@@ -13,7 +13,7 @@
 use std::time::Duration;
 
 use cpe_protocol::RobotPattern;
-use cpe_tests::net::{free_port, open_peer, robot};
+use cpe_tests::net::{open_listener, open_peer, robot, ReservedPort};
 use cpe_tests::viewer::{
     check_rrd, per_sample_count, publish, synthetic_fleet, synthetic_robot, wait_logged,
     wait_subscribed_all, SyntheticContact,
@@ -94,9 +94,8 @@ async fn run_logger_with(
     per_ms: usize,
 ) -> logger::LogReport {
     opts.status_interval = Some(Duration::from_millis(100));
-    let port = free_port();
-    let logger_session = open_peer(Some(port), &[]).await;
-    let pub_session = open_peer(None, &[port]).await;
+    let (logger_session, port) = open_listener().await;
+    let pub_session = open_peer(&[port]).await;
     let cancel = CancellationToken::new();
     let task = tokio::spawn(logger::run(logger_session, opts, cancel.clone()));
     wait_subscribed_all(&pub_session, &msgs, Duration::from_secs(15))
@@ -411,13 +410,15 @@ async fn absent_viewer_does_not_stall_the_file() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let rrd = dir.join("absent.rrd");
-    let closed = free_port(); // nothing listens there
+    // Nothing listens there, and no other test can start to while this is held: the viewer is
+    // refused at once, every time.
+    let closed = ReservedPort::new().expect("reserve a port");
     let msgs = synthetic_robot("r1", 2000, SyntheticContact::default());
     let n = msgs.len() as u64;
     let opts = LogOptions {
         robot: robot("r1").into(),
         save: Some(rrd.clone()),
-        connect: vec![format!("rerun+http://127.0.0.1:{closed}/proxy")],
+        connect: vec![format!("rerun+http://127.0.0.1:{}/proxy", closed.port())],
         queue_capacity: 1000,
         ..LogOptions::default()
     };
@@ -545,7 +546,11 @@ async fn connect_streams_to_a_real_rerun_server() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let received = dir.join("received.rrd");
-    let port = free_port();
+    // rerun's server binds the port it is given and cannot report one the OS picked: the port is
+    // held for it (a reservation the server's own bind shares, `ReservedPort`), so no other
+    // test takes it before the server listens.
+    let reserved = ReservedPort::new().expect("reserve a port");
+    let port = reserved.port();
     let py = cpe_tests::net::python();
     let _ = std::process::Command::new(&py)
         .args(["-m", "rerun", "analytics", "disable"])
@@ -607,5 +612,6 @@ async fn connect_streams_to_a_real_rerun_server() {
         tokio::time::sleep(Duration::from_millis(500)).await;
     }
     drop(server);
+    drop(reserved);
     assert_eq!(v["ok"], true, "what the viewer received: {v}");
 }
