@@ -23,14 +23,27 @@ if [ ! -d "$here/node_modules/playwright-core" ]; then
   (cd "$here" && npm init -y >/dev/null && npm install --no-audit --no-fund playwright-core >/dev/null)
 fi
 
-free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
-p_web="$(free_port)"
-p_grpc="$(free_port)"
+# Two ports the OS picks, held until the end: `rerun` binds the ports it is given and cannot
+# report ones it picked itself, so a helper keeps two sockets bound to them (SO_REUSEADDR, never
+# listening). Nothing else can take them meanwhile, and rerun's own binds (which set
+# SO_REUSEADDR too) succeed beside them on Linux.
+coproc HOLD { python3 -c '
+import socket, sys
+held = []
+for _ in range(2):
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    s.bind(("127.0.0.1", 0))
+    held.append(s)
+print(*(s.getsockname()[1] for s in held), flush=True)
+sys.stdin.read()
+'; }
+read -r p_web p_grpc <&"${HOLD[0]}"
 # In a session (and process group) of its own: the `rerun` entry point runs the viewer binary
-# as a subprocess, and the whole group is ended on exit.
+# as a subprocess, and the whole group is ended on exit (and the ports' helper with it).
 setsid rerun --serve-web --bind 127.0.0.1 --web-viewer-port "$p_web" --port "$p_grpc" "$rrd" >/tmp/cpe-shot-rerun.log 2>&1 &
 rerun_pid=$!
-trap 'kill -TERM -- "-$rerun_pid" 2>/dev/null || true' EXIT
+trap 'kill -TERM -- "-$rerun_pid" 2>/dev/null || true; kill "$HOLD_PID" 2>/dev/null || true' EXIT
 for _ in $(seq 1 100); do
   curl -sf "http://127.0.0.1:$p_web/" >/dev/null 2>&1 && break
   sleep 0.2
