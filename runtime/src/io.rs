@@ -23,11 +23,6 @@ pub fn unix_ns_now() -> u64 {
         .unwrap_or(0)
 }
 
-/// A TCP port on 127.0.0.1 that was free a moment ago (the OS picks it).
-pub fn free_loopback_port() -> std::io::Result<u16> {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr().map(|a| a.port()))
-}
-
 /// Sleep the current (blocking) thread until `due`, waking every 20 ms to check `cancel`;
 /// false if cancelled first.
 pub fn sleep_until(due: Instant, cancel: &CancellationToken) -> bool {
