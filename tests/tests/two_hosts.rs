@@ -419,6 +419,8 @@ fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_record
         sim.stderr()
     );
     let late_for = late_started.elapsed();
+    // Wall clock, kept: the loggers recover what the cut link lost from the estimator's cache;
+    // nothing outside the namespaces signals when that recovery is complete.
     std::thread::sleep(Duration::from_secs(3));
 
     for (child, what) in [(&mut late, "late logger"), (&mut logger, "lab logger")] {
