@@ -15,6 +15,9 @@
 //! * [`command`]: commands over Zenoh ([`command::CmdMsg`] on `cpe/<robot>/cmd`,
 //!   [`command::EstopMsg`] on `cpe/<robot>/estop`), the `[limits]` they are held to, and a
 //!   twist's wheel speeds.
+//! * [`push`]: the pushing task: the box's path ([`push::PathMsg`], `cpe/<robot>/path` and
+//!   `cpe-pusher run --path FILE`) and the pusher's state ([`push::PushMsg`] on
+//!   `cpe/<robot>/push`).
 //! * [`config`]: the robot configuration file ([`config::RobotConfig`]) and
 //!   [`config::PipelineKind`].
 //!
@@ -30,6 +33,7 @@ pub mod decode;
 pub mod downlink;
 pub mod keys;
 pub mod msg;
+pub mod push;
 pub mod status;
 pub mod wire;
 
