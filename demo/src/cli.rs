@@ -115,6 +115,9 @@ mod tests {
         );
         let cli = Cli::try_parse_from(["cpe-viewer", "log", "--robot", "r1", "--serve"])
             .expect("the logger's own subcommand");
-        assert!(matches!(cli.command, Command::Viewer(ViewerCommand::Log(_))));
+        assert!(matches!(
+            cli.command,
+            Command::Viewer(ViewerCommand::Log(_))
+        ));
     }
 }

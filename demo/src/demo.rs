@@ -301,7 +301,10 @@ impl Services {
             "estimator (cpe_estimator::service)",
             tokio::time::timeout(wait, self.estimator).await,
         );
-        let log = check("rerun logger", tokio::time::timeout(wait, self.logger).await)?;
+        let log = check(
+            "rerun logger",
+            tokio::time::timeout(wait, self.logger).await,
+        )?;
         bridge?;
         estimator?;
         Ok(log)
@@ -396,7 +399,11 @@ pub async fn run(opts: DemoOptions, cancel: CancellationToken) -> anyhow::Result
     let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
     cpe_viewer::sinks::check_writable(&opts.save)?;
     let web = match &opts.web {
-        Some(w) => Some(cpe_viewer::web::WebViewer::start(w).await.context("--web")?),
+        Some(w) => Some(
+            cpe_viewer::web::WebViewer::start(w)
+                .await
+                .context("--web")?,
+        ),
         None => None,
     };
     let ptys = Ptys::open()?;

@@ -153,9 +153,16 @@ impl PathMsg {
             return Err(PathError::TooLong(n));
         }
         if let Some(s) = &self.start {
-            for (k, v) in [("x_m", s.x_m), ("y_m", s.y_m), ("heading_rad", s.heading_rad)] {
+            for (k, v) in [
+                ("x_m", s.x_m),
+                ("y_m", s.y_m),
+                ("heading_rad", s.heading_rad),
+            ] {
                 if !v.is_finite() {
-                    return Err(value(format!("start.{k}"), format!("must be finite, got {v}")));
+                    return Err(value(
+                        format!("start.{k}"),
+                        format!("must be finite, got {v}"),
+                    ));
                 }
             }
         }
@@ -347,8 +354,9 @@ mod tests {
                 angle_rad: 1.5708
             }
         );
-        let poly = PathMsg::from_json_str(r#"{"points_m": [[0.55, 0.0], [2.05, 0.0], [2.05, 1.5]]}"#)
-            .expect("polyline");
+        let poly =
+            PathMsg::from_json_str(r#"{"points_m": [[0.55, 0.0], [2.05, 0.0], [2.05, 1.5]]}"#)
+                .expect("polyline");
         assert_eq!(poly.points_m.len(), 3);
         let back: PathMsg =
             serde_json::from_str(&serde_json::to_string(&seg).expect("json")).expect("round trip");
@@ -364,8 +372,10 @@ mod tests {
         .contains("segments[0].radius_m"));
         assert!(err(r#"{"start": {"x_m": 0, "y_m": 0, "heading_rad": 0}}"#).contains("start"));
         assert!(err(r#"{"segments": [{"line": {"length_m": 1}}]}"#).contains("start"));
-        assert!(err(r#"{"points_m": [[0, 0], [1, 0]], "segments": [{"line": {"length_m": 1}}],
-                        "start": {"x_m": 0, "y_m": 0, "heading_rad": 0}}"#)
+        assert!(err(
+            r#"{"points_m": [[0, 0], [1, 0]], "segments": [{"line": {"length_m": 1}}],
+                        "start": {"x_m": 0, "y_m": 0, "heading_rad": 0}}"#
+        )
         .contains("both"));
         assert!(err(r#"{"points_m": [[0, 0], [0, 0]]}"#).contains("repeats"));
         assert!(err(r#"{"points_m": [[0, 0], [1, 0]], "speed": 1}"#).contains("unknown field"));

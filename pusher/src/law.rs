@@ -188,6 +188,16 @@ pub fn stable_curvature_bounds(lever_m: f64, offset_m: f64, bumper_mu: f64) -> (
     (-down, up)
 }
 
+/// The robot's curvature at which a point `lever_m` ahead of its axle moves on a circle of
+/// curvature `box_per_m`: the axle's circle has the radius √(R² − L²).
+pub fn robot_curvature_for(box_per_m: f64, lever_m: f64) -> f64 {
+    let r = 1.0 / box_per_m.abs().max(1e-9);
+    if r <= lever_m * 1.05 {
+        return box_per_m.signum() * 1.0 / (0.3 * lever_m);
+    }
+    box_per_m.signum() / (r * r - lever_m * lever_m).sqrt()
+}
+
 /// `kappa` held to `bound` for the situation: the stable region of a box of centre (L, y) on a
 /// bumper of friction `bumper_mu` (times the margin), widened with [`StableBound::Path`] to what
 /// the path needs over the next `bound_preview_m`.
@@ -203,15 +213,28 @@ pub fn bound_curvature(
         StableBound::Off => kappa,
         StableBound::Strict => kappa.clamp(lo, hi),
         StableBound::Path => {
-            let need = s
-                .path
-                .peak_curvature(s.proj.s_m, s.proj.s_m + g.bound_preview_m);
-            // What the robot must turn at for its box to follow that curvature: the box's centre
-            // moves ahead of the axle, so the robot's curvature is the path's, plus a little.
-            let (lo, hi) = (lo.min(1.25 * need), hi.max(1.25 * need));
-            kappa.clamp(lo, hi)
+            let need = robot_curvature_for(
+                s.path
+                    .peak_curvature(s.proj.s_m, s.proj.s_m + g.bound_preview_m),
+                s.lever_m,
+            );
+            // The region's width around what the path needs: the feedback and the dither stay
+            // as far from the path's own turn as they may from a straight push.
+            kappa.clamp(lo.min(need + lo), hi.max(need + hi))
         }
     }
+}
+
+/// Of a box's footprint: the mean squared distance of its points from its centre, per half-depth
+/// squared (a square footprint; the estimator's `RHO2_PER_DEPTH2`).
+pub const RHO2_PER_DEPTH2: f64 = 0.5855;
+
+/// How far a flush box's centre of pressure moves along the bumper per unit of curve factor
+/// λ = ω/(v − ω·y), m²: T(a) = a·(d + a) + ρ², the lateral force's lever a and the floor torque
+/// (estimator/ESTIMATOR.md, "The box on a curve"). The contact reads y_c = y₀ − λ·T(a), y₀ the
+/// box's centre line.
+pub fn cop_lever_m2(bumper_offset_m: f64, depth_m: f64) -> f64 {
+    depth_m * (bumper_offset_m + depth_m) + RHO2_PER_DEPTH2 * depth_m * depth_m
 }
 
 /// The box's centre of a robot at `axle`, heading `heading_rad`, touching at lateral body `offset_m`

@@ -51,8 +51,16 @@ impl Ramp {
         let down = self.decel * dt_s * MARGIN;
         if from == 0.0 || want == 0.0 || from.signum() == want.signum() {
             let (a, w) = (from.abs(), want.abs());
-            let sign = if from != 0.0 { from.signum() } else { want.signum() };
-            let mag = if w >= a { w.min(a + up) } else { w.max(a - down) };
+            let sign = if from != 0.0 {
+                from.signum()
+            } else {
+                want.signum()
+            };
+            let mag = if w >= a {
+                w.min(a + up)
+            } else {
+                w.max(a - down)
+            };
             return sign * mag;
         }
         // A change of direction: brake to 0, then speed up with what is left of Δt.
@@ -160,7 +168,10 @@ mod tests {
         }
         assert!((t.v_m_s - 0.4).abs() < 1e-9 && (t.omega_rad_s - 1.0).abs() < 1e-9);
         let s = limit(&l, W, t, Twist::ZERO, 0.02);
-        assert!((s.v_m_s - (0.4 - 0.02)).abs() < 1e-9, "1 m/s² × 20 ms: {s:?}");
+        assert!(
+            (s.v_m_s - (0.4 - 0.02)).abs() < 1e-9,
+            "1 m/s² × 20 ms: {s:?}"
+        );
     }
 
     #[test]

@@ -56,7 +56,9 @@ impl Piece {
     fn nearest_u(&self, p: Vec2) -> f64 {
         let k = self.curvature_per_m;
         if k == 0.0 {
-            return (p - self.p0).dot(&dir(self.h0_rad)).clamp(0.0, self.length_m);
+            return (p - self.p0)
+                .dot(&dir(self.h0_rad))
+                .clamp(0.0, self.length_m);
         }
         let centre = self.p0 + left(self.h0_rad) / k;
         let q = p - centre;
@@ -183,8 +185,7 @@ impl Path {
 
     /// The curvature at arc length `s` (clamped), 1/m.
     pub fn curvature_at(&self, s_m: f64) -> f64 {
-        self.piece_at(s_m.clamp(0.0, self.length_m))
-            .curvature_per_m
+        self.piece_at(s_m.clamp(0.0, self.length_m)).curvature_per_m
     }
 
     /// The largest |curvature| over arc lengths `from … to`, 1/m.
@@ -214,9 +215,10 @@ impl Path {
             if piece.s0_m > hi || piece.s0_m + piece.length_m < lo {
                 continue;
             }
-            let u = piece
-                .nearest_u(p)
-                .clamp((lo - piece.s0_m).max(0.0), (hi - piece.s0_m).min(piece.length_m));
+            let u = piece.nearest_u(p).clamp(
+                (lo - piece.s0_m).max(0.0),
+                (hi - piece.s0_m).min(piece.length_m),
+            );
             let d2 = (piece.point_at(u) - p).norm_squared();
             if best.is_none_or(|b| d2 < b.0 - 1e-12) {
                 best = Some((d2, piece, u));
@@ -291,12 +293,8 @@ mod tests {
 
     #[test]
     fn a_window_keeps_an_s_curve_from_jumping() {
-        let p = Path::from_msg(&PathMsg::polyline(vec![
-            [0.0, 0.0],
-            [1.0, 0.0],
-            [1.0, 1.0],
-        ]))
-        .expect("path");
+        let p = Path::from_msg(&PathMsg::polyline(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]))
+            .expect("path");
         let q = Vec2::new(0.95, 0.3);
         assert!((p.project(q, None).s_m - 1.3).abs() < 1e-12);
         let windowed = p.project(q, Some((0.0, 1.0)));

@@ -46,6 +46,10 @@ pub struct PusherConfig {
     pub band_confirm_s: f64,
     /// Out of the band counts only with a `std_m` below this, m.
     pub band_max_std_m: f64,
+    /// For this long after a contact begins the box is taken to be turning flush (a box met
+    /// with a corner turns until its face lies on the bumper): the robot holds the path's
+    /// direction and the band is not checked, s.
+    pub settle_s: f64,
     /// Reversing speed when backing off, m/s.
     pub backoff_speed_m_s: f64,
     /// The bumper backs off this far behind the box's face, m ...
@@ -61,6 +65,15 @@ pub struct PusherConfig {
     /// Where the path turns ahead, the re-approach puts the box this far to the inside of the
     /// bumper's centre (a box slides outwards on a turn), m.
     pub inside_bias_m: f64,
+    /// A recovery brings the box this far inside the band's edge (not to its centre: the
+    /// smaller the shift, the quicker the manoeuvre), m.
+    pub recentre_margin_m: f64,
+    /// While backing off, the heading may turn this far from the box's to shift the bumper
+    /// sideways, rad.
+    pub backoff_max_turn_rad: f64,
+    /// While backing off, the heading turns towards the re-approach's line at this rate per
+    /// radian of error, 1/s.
+    pub backoff_gain_per_s: f64,
     /// More recoveries than this fail the push.
     pub max_recoveries: u32,
     /// Done when the box's centre is this close to the path's end, along it, m.
@@ -77,6 +90,12 @@ pub struct PusherConfig {
     pub caution_std_m: f64,
     /// The slowest a wide `std_m` makes the push, as a fraction of its speed.
     pub min_speed_fraction: f64,
+    /// The robot's measured twist is smoothed over this time constant, s.
+    pub twist_smoothing_s: f64,
+    /// Turning less than half the commanded yaw rate for this long while the box sits on the
+    /// outside of the turn (the wheel on the box's side at its current limit: a heavy box off
+    /// the centre) starts a recovery that re-centres it, s.
+    pub stall_s: f64,
     /// The depth dither.
     pub dither: DitherConfig,
     /// With no new pose for this long the robot stops (and resumes when poses come back), s.
@@ -101,13 +120,17 @@ impl Default for PusherConfig {
             middle_band_m: 0.15,
             band_confirm_s: 0.2,
             band_max_std_m: 0.04,
-            backoff_speed_m_s: 0.25,
-            backoff_m: 0.08,
-            backoff_per_shift: 1.0,
-            backoff_max_m: 0.3,
-            reapproach_speed_m_s: 0.2,
+            settle_s: 1.0,
+            backoff_speed_m_s: 0.4,
+            backoff_m: 0.1,
+            backoff_per_shift: 0.5,
+            backoff_max_m: 0.16,
+            reapproach_speed_m_s: 0.3,
             approach_gain_per_m: 8.0,
             inside_bias_m: 0.05,
+            recentre_margin_m: 0.08,
+            backoff_max_turn_rad: 0.2,
+            backoff_gain_per_s: 4.0,
             max_recoveries: 10,
             done_tolerance_m: 0.02,
             stop_decel_m_s2: 0.3,
@@ -116,6 +139,8 @@ impl Default for PusherConfig {
             bumper_friction: 0.25,
             caution_std_m: 0.03,
             min_speed_fraction: 0.5,
+            twist_smoothing_s: 0.1,
+            stall_s: 1.0,
             dither: DitherConfig::default(),
             stale_s: 0.3,
         }
@@ -205,10 +230,15 @@ impl Output {
     }
 }
 
+/// The largest correction from the centre of pressure to the box's centre line, m.
+const MAX_COP_SHIFT_M: f64 = 0.15;
+
 /// A box estimate with what the law needs of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Seen {
     centre: Vec2,
+    /// Where the box's centre line meets its face: on the bumper line, whatever the depth.
+    face: Vec2,
     heading_rad: f64,
     offset_m: f64,
     depth_m: f64,
@@ -233,7 +263,11 @@ struct Recovery {
     target: Vec2,
     /// The face's normal (the box's heading).
     heading_rad: f64,
+    /// How far behind the face the bumper backs off, m.
     backoff_m: f64,
+    /// The line the bumper's centre re-approaches along, fixed when the backoff ends (its
+    /// heading, rad).
+    line_rad: f64,
     phase: Phase,
 }
 
@@ -258,6 +292,9 @@ pub struct Pusher {
     dither: Dither,
     pose_t_s: f64,
     pose_changed_s: f64,
+    /// The measured twist, smoothed.
+    measured: Twist,
+    stall_since_s: Option<f64>,
 }
 
 impl Pusher {
@@ -304,6 +341,8 @@ impl Pusher {
             dither: Dither::default(),
             pose_t_s: f64::NAN,
             pose_changed_s: 0.0,
+            measured: Twist::ZERO,
+            stall_since_s: None,
         })
     }
 
@@ -340,9 +379,20 @@ impl Pusher {
             (Some(a), Some(s)) if a.is_finite() && s.is_finite() => (a.max(0.0), s.max(0.0)),
             _ => (self.cfg.object_depth_m, self.cfg.object_depth_std_m),
         };
-        let offset_m = 0.5 * self.cfg.track_width_m - from_left_m;
+        // The contact is the centre of pressure: on a curve it sits λ·T(a) from the box's
+        // centre line, towards the outside (λ from the measured twist).
+        let cop_m = 0.5 * self.cfg.track_width_m - from_left_m;
+        let Twist {
+            v_m_s: v,
+            omega_rad_s: w,
+        } = self.measured;
+        let lambda = if v > 0.05 { w / (v - w * cop_m) } else { 0.0 };
+        let shift_m = (lambda * law::cop_lever_m2(self.cfg.bumper_offset_m, depth_m))
+            .clamp(-MAX_COP_SHIFT_M, MAX_COP_SHIFT_M);
+        let offset_m = cop_m + shift_m;
         let axle = Vec2::new(pose.x_m, pose.y_m);
         Some(Seen {
+            face: law::box_centre(axle, pose.heading_rad, self.cfg.bumper_offset_m, offset_m),
             centre: law::box_centre(
                 axle,
                 pose.heading_rad,
@@ -361,7 +411,10 @@ impl Pusher {
     /// One control tick at `now_s` with the newest pose and contact estimates.
     pub fn tick(&mut self, now_s: f64, pose: &PoseMsg, contact: &ContactMsg) -> Output {
         let dt_s = self.last_t_s.map_or(0.0, |t| now_s - t);
-        if self.last_t_s.is_some_and(|t| dt_s > self.cfg.limits.command_timeout_s && t < now_s) {
+        if self
+            .last_t_s
+            .is_some_and(|t| dt_s > self.cfg.limits.command_timeout_s && t < now_s)
+        {
             // So long without a tick that the bridge's watchdog stopped the wheels.
             self.last_twist = Twist::ZERO;
         }
@@ -376,6 +429,11 @@ impl Pusher {
             .iter()
             .all(|v| v.is_finite());
         let stale = !pose_ok || now_s - self.pose_changed_s > self.cfg.stale_s;
+        if pose.v_m_s.is_finite() && pose.omega_rad_s.is_finite() && dt_s > 0.0 {
+            let alpha = 1.0 - (-dt_s / self.cfg.twist_smoothing_s.max(1e-3)).exp();
+            self.measured.v_m_s += alpha * (pose.v_m_s - self.measured.v_m_s);
+            self.measured.omega_rad_s += alpha * (pose.omega_rad_s - self.measured.omega_rad_s);
+        }
 
         let seen = if pose_ok {
             self.see(pose, contact)
@@ -536,8 +594,11 @@ impl Pusher {
             self.finish(PushMode::Done, "the box reached the path's end");
             return Twist::ZERO;
         }
+        let settling = now_s - self.push_since_s < self.cfg.settle_s;
         // Out of the middle band (with a std that can tell) for a while: recover.
-        let out = b.offset_m.abs() > self.cfg.middle_band_m && b.std_m < self.cfg.band_max_std_m;
+        let out = !settling
+            && b.offset_m.abs() > self.cfg.middle_band_m
+            && b.std_m < self.cfg.band_max_std_m;
         if out {
             let since = *self.band_since_s.get_or_insert(now_s);
             if now_s - since >= self.cfg.band_confirm_s {
@@ -546,6 +607,24 @@ impl Pusher {
             }
         } else {
             self.band_since_s = None;
+        }
+        // The robot cannot turn as asked with the box on the outside of the turn: re-centre it.
+        let asked = self.last_twist.omega_rad_s;
+        let stalled = !settling
+            && b.std_m < self.cfg.band_max_std_m
+            && asked.abs() > 0.1
+            && self.measured.omega_rad_s * asked.signum() < 0.5 * asked.abs()
+            && b.offset_m * asked < 0.0
+            && b.offset_m.abs() > 0.04;
+        if stalled {
+            let since = *self.stall_since_s.get_or_insert(now_s);
+            if now_s - since >= self.cfg.stall_s {
+                self.stall_since_s = None;
+                self.start_recovery(axle, heading);
+                return self.recover(now_s, axle, heading, false);
+            }
+        } else {
+            self.stall_since_s = None;
         }
 
         let caution = 1.0 / (1.0 + (b.std_m / self.cfg.caution_std_m).powi(2));
@@ -562,7 +641,12 @@ impl Pusher {
             caution,
         };
         let g = &self.cfg.gains;
-        let kappa = law::curvature(self.cfg.law, g, &sit);
+        let kappa = if settling {
+            // Straight on until the face is flush.
+            0.0
+        } else {
+            law::curvature(self.cfg.law, g, &sit)
+        };
         let kappa = law::bound_curvature(
             kappa,
             self.cfg.stable_bound,
@@ -613,7 +697,7 @@ impl Pusher {
         };
         self.recoveries += 1;
         self.mode = PushMode::Recover;
-        let face = b.centre - dir(b.heading_rad) * b.depth_m;
+        let face = b.face;
         // A box slides outwards on a turn: start it on the inside where the path turns ahead.
         let turn = self.path.peak_curvature(self.s_hint_m, self.s_hint_m + 1.0);
         let inside_m = if turn.abs() > 0.2 {
@@ -621,7 +705,11 @@ impl Pusher {
         } else {
             0.0
         };
-        let target = face - left(b.heading_rad) * inside_m;
+        // Back into the band, not further: the smaller the shift, the quicker the manoeuvre.
+        let edge_m = self.cfg.middle_band_m - self.cfg.recentre_margin_m;
+        let aim_m = b.offset_m.clamp(inside_m - edge_m, inside_m + edge_m);
+        // The bumper's centre goes where the box's centre line is to sit `aim_m` to its left.
+        let target = face - left(b.heading_rad) * aim_m;
         let bumper = axle + dir(heading) * self.cfg.bumper_offset_m;
         let shift_m = (bumper - target).dot(&left(b.heading_rad)).abs();
         self.recovery = Some(Recovery {
@@ -629,8 +717,23 @@ impl Pusher {
             heading_rad: b.heading_rad,
             backoff_m: (self.cfg.backoff_m + self.cfg.backoff_per_shift * shift_m)
                 .min(self.cfg.backoff_max_m),
+            line_rad: b.heading_rad,
             phase: Phase::Backoff,
         });
+    }
+
+    /// While reversing, once the bumper's ends are clear of the face, turn towards the line the
+    /// re-approach will take (from the bumper's centre to its target).
+    fn backoff_yaw_rate(&self, bumper: Vec2, heading: f64, r: &Recovery) -> f64 {
+        let behind_m = (r.target - bumper).dot(&dir(r.heading_rad));
+        let max = self.cfg.backoff_max_turn_rad;
+        let clear_m = self.cfg.bumper_half_width_m * max.sin() + 0.02;
+        if behind_m < clear_m {
+            return 0.0;
+        }
+        let to = r.target - bumper;
+        let line = wrap(to.y.atan2(to.x) - r.heading_rad).clamp(-max, max) + r.heading_rad;
+        (self.cfg.backoff_gain_per_s * wrap(line - heading)).clamp(-1.5, 1.5)
     }
 
     fn recover(&mut self, now_s: f64, axle: Vec2, heading: f64, confirmed: bool) -> Twist {
@@ -643,11 +746,22 @@ impl Pusher {
             Phase::Backoff => {
                 if -ahead_m >= r.backoff_m {
                     r.phase = Phase::Reapproach;
+                    let to = r.target - bumper;
+                    let max = self.cfg.backoff_max_turn_rad;
+                    r.line_rad =
+                        wrap(to.y.atan2(to.x) - r.heading_rad).clamp(-max, max) + r.heading_rad;
                     self.last_twist
                 } else {
+                    // Reverse as fast as the limits let the robot stop at the backoff distance.
+                    let left_m = r.backoff_m + ahead_m;
+                    let v = self
+                        .cfg
+                        .backoff_speed_m_s
+                        .min((1.8 * self.cfg.limits.max_decel_m_s2 * left_m.max(0.0)).sqrt())
+                        .max(0.03);
                     Twist {
-                        v_m_s: -self.cfg.backoff_speed_m_s,
-                        omega_rad_s: 0.0,
+                        v_m_s: -v,
+                        omega_rad_s: self.backoff_yaw_rate(bumper, heading, &r),
                     }
                 }
             }
@@ -663,7 +777,7 @@ impl Pusher {
                 let v = self.cfg.reapproach_speed_m_s;
                 Twist {
                     v_m_s: v,
-                    omega_rad_s: v * self.to_line(axle, heading, r.target, r.heading_rad),
+                    omega_rad_s: v * self.to_line(axle, heading, r.target, r.line_rad),
                 }
             }
         };

@@ -11,3 +11,4 @@
 //! Nothing here opens a network or reads a clock: the same seed gives the same figures.
 
 pub mod offline;
+pub mod pushing;
