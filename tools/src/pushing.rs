@@ -325,6 +325,61 @@ impl GridFile {
     }
 }
 
+/// Lynch and Mason's bound for a trial: how far its box must slide along the bumper, against
+/// how far it can.
+///
+/// A flush box whose centre is L = d + a ahead of the axle, carried round an arc of radius R,
+/// moves at sin β = L/R to the bumper's normal; its floor friction then asks the bumper for the
+/// tangential-to-normal ratio tan β. The bumper holds at most μ_b (β ≤ atan μ_b): beyond it the
+/// box slides outwards along the bumper, by L − R·sin(atan μ_b) per radian of turn, whatever the
+/// robot does on the path (quasi-statically; the box's inertia adds to it). The box can slide
+/// from the bumper's centre until its face's end passes the bumper's end: `play_m` = h − width/2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SlideBound {
+    /// The largest slide one arc of the path asks for, m.
+    pub slide_m: f64,
+    /// The room the box has, from the bumper's centre to where its face's end passes the
+    /// bumper's end, m.
+    pub play_m: f64,
+}
+
+impl SlideBound {
+    /// Whether the path can be pushed without a recovery from a centred start.
+    pub fn within(&self) -> bool {
+        self.slide_m <= self.play_m
+    }
+}
+
+/// The [`SlideBound`] of `spec` on the reference robot's bumper (d 0.2 m, half-width 0.3 m).
+pub fn slide_bound(spec: &TrialSpec) -> SlideBound {
+    let (d, h) = (0.2, 0.3);
+    let lever = d + spec.depth_m;
+    let sin_b = spec.bumper_mu / (1.0 + spec.bumper_mu * spec.bumper_mu).sqrt();
+    let per_rad = |r: f64| (lever - r * sin_b).max(0.0);
+    let slide_m = match spec.path {
+        PathSpec::Straight { .. } => 0.0,
+        PathSpec::Arc {
+            radius_m,
+            angle_deg,
+            ..
+        }
+        | PathSpec::SCurve {
+            radius_m,
+            angle_deg,
+            ..
+        } => angle_deg.to_radians().abs() * per_rad(radius_m),
+        // A corner within the path's 0.3 m of tolerance: a turn of radius at most
+        // 0.3/(√2 − 1) m.
+        PathSpec::Corner { angle_deg, .. } => {
+            angle_deg.to_radians().abs() * per_rad(LOST_OFF_PATH_M / (2f64.sqrt() - 1.0))
+        }
+    };
+    SlideBound {
+        slide_m,
+        play_m: h - 0.5 * spec.width_m,
+    }
+}
+
 /// The named robot.
 pub fn robot(name: &str) -> anyhow::Result<Robot> {
     Ok(match name {
@@ -390,6 +445,8 @@ pub struct TrialResult {
     pub time_s: f64,
     /// The pusher's recoveries.
     pub recoveries: u32,
+    /// Lynch and Mason's bound for the trial.
+    pub bound: SlideBound,
     /// The longest time out of contact after the first contact, before the pusher's end, s.
     pub longest_gap_s: f64,
     /// The pusher's last mode.
@@ -713,6 +770,7 @@ pub fn run_trial(
         final_m,
         time_s: t_end,
         recoveries: out.recoveries,
+        bound: slide_bound(spec),
         longest_gap_s,
         mode: out.mode,
         contact_median_m: median(contact_err),
@@ -861,6 +919,24 @@ pub fn report(grid: &str, results: &[TrialResult]) -> (String, serde_json::Value
         .map(|k| Some(*k))
         .chain(std::iter::once(None))
         .collect();
+    let row = |t: &mut String, label: &str, c: Controller, rs: &[&TrialResult]| {
+        let p = pooled(rs.iter().copied());
+        let _ = writeln!(
+            t,
+            "{:<9} {:<10} {:>6} {:>8.1} {:>9} {:>9} {:>8} {:>9} {:>7.1} {:>6.2}",
+            label,
+            c.name(),
+            p.trials,
+            100.0 * p.success,
+            mm(p.max_lateral_median_m),
+            mm(p.max_lateral_p90_m),
+            mm(p.rms_lateral_median_m),
+            mm(p.final_median_m),
+            p.time_median_s,
+            p.recoveries_mean
+        );
+        serde_json::to_value(&p).unwrap_or_default()
+    };
     for kind in &all_kinds {
         let mut per = serde_json::Map::new();
         for c in Controller::ALL {
@@ -868,31 +944,24 @@ pub fn report(grid: &str, results: &[TrialResult]) -> (String, serde_json::Value
                 .iter()
                 .filter(|r| r.controller == c && kind.is_none_or(|k| r.kind == k))
                 .collect();
-            if rs.is_empty() {
-                continue;
+            if !rs.is_empty() {
+                per.insert(c.name().into(), row(&mut t, kind.unwrap_or("all"), c, &rs));
             }
-            let p = pooled(rs.iter().copied());
-            let _ = writeln!(
-                t,
-                "{:<9} {:<10} {:>6} {:>8.1} {:>9} {:>9} {:>8} {:>9} {:>7.1} {:>6.2}",
-                kind.unwrap_or("all"),
-                c.name(),
-                p.trials,
-                100.0 * p.success,
-                mm(p.max_lateral_median_m),
-                mm(p.max_lateral_p90_m),
-                mm(p.rms_lateral_median_m),
-                mm(p.final_median_m),
-                p.time_median_s,
-                p.recoveries_mean
-            );
-            per.insert(
-                c.name().into(),
-                serde_json::to_value(&p).unwrap_or_default(),
-            );
         }
         json_kinds.insert(kind.unwrap_or("all").into(), serde_json::Value::Object(per));
     }
+    // The trials Lynch and Mason's bound allows without a recovery (see `SlideBound`).
+    let mut per = serde_json::Map::new();
+    for c in Controller::ALL {
+        let rs: Vec<&TrialResult> = results
+            .iter()
+            .filter(|r| r.controller == c && r.bound.within())
+            .collect();
+        if !rs.is_empty() {
+            per.insert(c.name().into(), row(&mut t, "in bound", c, &rs));
+        }
+    }
+    json_kinds.insert("within_slide_bound".into(), serde_json::Value::Object(per));
     let of =
         |c: Controller, curved: Option<bool>| {
             pooled(results.iter().filter(|r| {
