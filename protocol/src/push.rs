@@ -333,6 +333,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::approx_constant)] // 1.5708 is the documented example's number, not π/2
     fn the_documented_examples_parse_and_check() {
         let seg = PathMsg::from_json_str(
             r#"{

@@ -3,6 +3,8 @@
 //! Helpers shared by the tests in `tests/` and the benches in `benches/`:
 //! * [`offline`]: run a scenario through the core and score it against truth (re-exported
 //!   from `cpe-tools`, which the tuning programs share).
+//! * [`pushing`]: the pushing benchmark's harness: grids of trials, the pusher closing the loop
+//!   on the simulated robot, scores (re-exported from `cpe-tools`, which `push_trial` shares).
 //! * [`env`]: which tools the machine has, and when a test may skip without them.
 //! * [`net`]: loopback Zenoh sessions on free ports, service start-up helpers.
 //! * [`netns`]: two hosts in network namespaces joined by a veth pair, to congest or cut.
@@ -16,6 +18,7 @@ pub mod env;
 pub mod net;
 pub mod netns;
 pub use cpe_tools::offline;
+pub use cpe_tools::pushing;
 pub mod process;
 pub mod pty;
 pub mod secure;

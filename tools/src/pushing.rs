@@ -449,6 +449,13 @@ pub struct TrialResult {
     pub bound: SlideBound,
     /// The longest time out of contact after the first contact, before the pusher's end, s.
     pub longest_gap_s: f64,
+    /// Times the true contact came back after a gap of at least 0.2 s (a box re-acquired).
+    pub reacquired: u32,
+    /// Mean |true contact offset from the bumper's centre| over the last 2 s before the
+    /// pusher's end, m.
+    pub end_offset_m: Option<f64>,
+    /// The robot's true speed when the trial ends (1 s after the pusher's done or failed), m/s.
+    pub end_speed_m_s: f64,
     /// The pusher's last mode.
     pub mode: PushMode,
     /// Median |estimated − true| contact position while both are in contact (cpe), m.
@@ -470,6 +477,11 @@ pub struct RunOptions {
     pub patch: serde_json::Value,
     /// Print a trace line every this many ticks (0: none).
     pub trace_every: usize,
+    /// Added to the `from_left_m` the pusher is given (a biased estimate), m.
+    pub contact_bias_m: f64,
+    /// Over this interval of the simulator's time, s, the pusher is told there is no contact
+    /// (the contact estimate lost).
+    pub contact_dropout_s: Option<(f64, f64)>,
 }
 
 /// `patch` merged into `base`: objects key by key, anything else replaced.
@@ -579,6 +591,8 @@ pub fn run_trial(
     let mut contact_gone_s: Option<f64> = None;
     let mut lost = false;
     let mut longest_gap_s = 0.0_f64;
+    let mut reacquired = 0u32;
+    let mut offsets: Vec<(f64, f64)> = Vec::new();
     let (mut max_lat, mut sum_lat2, mut n_lat) = (0.0_f64, 0.0, 0usize);
     let mut s_hint = 0.0_f64;
     let mut done_s: Option<f64> = None;
@@ -588,6 +602,7 @@ pub fn run_trial(
     let (mut push_ticks, mut dither_ticks) = (0usize, 0usize);
     let mut tick = 0usize;
     let mut period = 0u64;
+    let mut end_speed_m_s = 0.0;
     loop {
         let Some(o) = sim.next_sample() else { break };
         period += 1;
@@ -602,10 +617,19 @@ pub fn run_trial(
             }
         }
         let t = o.truth.t_s;
+        end_speed_m_s = o.detail.v_m_s;
         // Contact-loss bookkeeping on the truth.
         if o.truth.in_contact {
             first_contact_s.get_or_insert(t);
+            if contact_gone_s.is_some_and(|since| t - since >= 0.2) {
+                reacquired += 1;
+            }
             contact_gone_s = None;
+            if done_s.is_none() {
+                if let Some(x) = o.truth.from_left_m {
+                    offsets.push((t, (0.5 * track_m - x).abs()));
+                }
+            }
         } else if first_contact_s.is_some() && done_s.is_none() {
             let since = *contact_gone_s.get_or_insert(t);
             longest_gap_s = longest_gap_s.max(t - since);
@@ -674,6 +698,25 @@ pub fn run_trial(
                 (tp, tc)
             }
         };
+        let mut c = c;
+        if let Some(x) = c.from_left_m.as_mut() {
+            *x += opts.contact_bias_m;
+        }
+        if opts
+            .contact_dropout_s
+            .is_some_and(|(from, to)| (from..to).contains(&t))
+        {
+            c = ContactMsg {
+                in_contact: false,
+                from_left_m: None,
+                from_right_m: None,
+                std_m: None,
+                object_depth_m: None,
+                object_depth_std_m: None,
+                force_magnitude_n: None,
+                ..c
+            };
+        }
         let r = pusher.tick(t, &p, &c);
         if r.mode == PushMode::Push {
             push_ticks += 1;
@@ -772,6 +815,16 @@ pub fn run_trial(
         recoveries: out.recoveries,
         bound: slide_bound(spec),
         longest_gap_s,
+        reacquired,
+        end_speed_m_s,
+        end_offset_m: {
+            let tail: Vec<f64> = offsets
+                .iter()
+                .filter(|(ts, _)| *ts >= t_end - 2.0)
+                .map(|(_, o)| *o)
+                .collect();
+            (!tail.is_empty()).then(|| tail.iter().sum::<f64>() / tail.len() as f64)
+        },
         mode: out.mode,
         contact_median_m: median(contact_err),
         depth_median_m: median(depth_err),
