@@ -40,7 +40,7 @@ impl Default for DitherConfig {
             on_std_m: 0.04,
             off_std_m: 0.025,
             amplitude_per_m: 0.25,
-            period_m: 1.0,
+            period_m: 0.6,
             settle_s: 1.0,
         }
     }
