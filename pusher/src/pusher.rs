@@ -706,7 +706,7 @@ impl Pusher {
             0.0
         };
         // Back into the band, not further: the smaller the shift, the quicker the manoeuvre.
-        let edge_m = self.cfg.middle_band_m - self.cfg.recentre_margin_m;
+        let edge_m = (self.cfg.middle_band_m - self.cfg.recentre_margin_m).max(0.0);
         let aim_m = b.offset_m.clamp(inside_m - edge_m, inside_m + edge_m);
         // The bumper's centre goes where the box's centre line is to sit `aim_m` to its left.
         let target = face - left(b.heading_rad) * aim_m;

@@ -1060,14 +1060,21 @@ pub fn report(grid: &str, results: &[TrialResult]) -> (String, serde_json::Value
             format!("{:.1} % fail", 100.0 * (1.0 - open_curved.success)),
         ),
     ];
+    let all_three = Controller::ALL
+        .iter()
+        .all(|c| results.iter().any(|r| r.controller == *c));
     for (what, ok, fig) in &checks {
-        let _ = writeln!(t, "{} {what}: {fig}", if *ok { "PASS" } else { "FAIL" });
+        if all_three {
+            let _ = writeln!(t, "{} {what}: {fig}", if *ok { "PASS" } else { "FAIL" });
+        }
     }
-    let _ = writeln!(
-        t,
-        "     cpe time to the goal (median) {:.1} s against open loop's {:.1} s: {:.2} ×",
-        cpe.time_median_s, open.time_median_s, time_ratio
-    );
+    if all_three {
+        let _ = writeln!(
+            t,
+            "     cpe time to the goal (median) {:.1} s against open loop's {:.1} s: {:.2} ×",
+            cpe.time_median_s, open.time_median_s, time_ratio
+        );
+    }
     let json = serde_json::json!({
         "grid": grid,
         "by_kind": json_kinds,
