@@ -603,8 +603,7 @@ pub fn run_trial(
     let mut tick = 0usize;
     let mut period = 0u64;
     let mut end_speed_m_s = 0.0;
-    loop {
-        let Some(o) = sim.next_sample() else { break };
+    while let Some(o) = sim.next_sample() {
         period += 1;
         if controller != Controller::Oracle {
             dec.extend(&o.wire);
@@ -652,7 +651,7 @@ pub fn run_trial(
         } else if !o.truth.in_contact {
             contact_onset_s = None;
         }
-        if period % ticks_per != 0 {
+        if !period.is_multiple_of(ticks_per) {
             continue;
         }
         tick += 1;
@@ -751,7 +750,7 @@ pub fn run_trial(
         if dist > LOST_OFF_PATH_M {
             lost = true;
         }
-        if opts.trace_every > 0 && tick % opts.trace_every == 0 {
+        if opts.trace_every > 0 && tick.is_multiple_of(opts.trace_every) {
             let est_centre = r.box_estimate.map(|e| (e.x_m, e.y_m));
             let rel = o
                 .detail
