@@ -33,9 +33,14 @@ pub struct DemoArgs {
     /// Stop after N seconds (default: when the scenario ends).
     #[arg(long, value_parser = cpe_runtime::flags::positive_number, allow_negative_numbers = true)]
     pub seconds: Option<f64>,
-    /// Simulator scenario (default: `demo`, else `straight_paper`).
+    /// Simulator scenario (default: `demo`, else `straight_paper`; with --push
+    /// `commanded_box`).
     #[arg(long)]
     pub scenario: Option<String>,
+    /// Close the loop: the pusher pushes the box along a line and an arc, steering on the
+    /// estimates, with its commands going down the serial line; the demo ends with the push.
+    #[arg(long)]
+    pub push: bool,
     /// Output recording.
     #[arg(long, default_value = "cpe-demo.rrd")]
     pub save: PathBuf,
@@ -78,6 +83,7 @@ pub async fn run(cli: Cli, cancel: CancellationToken) -> anyhow::Result<()> {
                 save: args.save,
                 connect: args.connect,
                 seed: args.seed,
+                push: args.push,
                 ..crate::demo::DemoOptions::default()
             };
             crate::demo::run(opts, cancel)

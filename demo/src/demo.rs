@@ -56,6 +56,10 @@ pub struct DemoOptions {
     pub print: bool,
     /// Serve the web viewer too (`--web`); it stays up after the scenario until `cancel`.
     pub web: Option<cpe_viewer::web::WebOptions>,
+    /// Close the loop (`--push`): the pusher service pushes the scenario's box along
+    /// [`demo_path`] over the serial downlink, and the demo ends when the push does. The
+    /// scenario must be a commanded one (default `commanded_box`).
+    pub push: bool,
 }
 
 impl Default for DemoOptions {
@@ -70,6 +74,7 @@ impl Default for DemoOptions {
             speed: 1.0,
             print: true,
             web: None,
+            push: false,
         }
     }
 }
@@ -93,6 +98,44 @@ pub struct DemoReport {
     pub log: LogReport,
     /// The recording.
     pub file: PathBuf,
+    /// With `--push`: how the push ended.
+    pub push: Option<PushSummary>,
+}
+
+/// How a `--push` demo's push ended, scored against the simulator's truth.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PushSummary {
+    /// The pusher's last state (`done` or `failed`; `push` if the demo was stopped first).
+    pub mode: String,
+    /// Its reason, if it failed.
+    pub reason: Option<String>,
+    /// Recoveries (back off and re-approach) it made.
+    pub recoveries: u32,
+    /// Distance of the box's true centre from the path's end at the end, m.
+    pub final_m: Option<f64>,
+    /// The box's true centre's farthest distance from the path, m.
+    pub worst_off_path_m: Option<f64>,
+}
+
+/// The path a `--push` demo pushes the box along, from the box's true centre `(x, y)` at the
+/// start: 0.5 m straight, a 45° left arc of radius 2 m, 0.5 m straight.
+pub fn demo_path(x_m: f64, y_m: f64) -> cpe_protocol::push::PathMsg {
+    use cpe_protocol::push::{PathMsg, PathSegment, PathStart};
+    PathMsg::segments(
+        PathStart {
+            x_m,
+            y_m,
+            heading_rad: 0.0,
+        },
+        vec![
+            PathSegment::Line { length_m: 0.5 },
+            PathSegment::Arc {
+                radius_m: 2.0,
+                angle_rad: std::f64::consts::FRAC_PI_4,
+            },
+            PathSegment::Line { length_m: 0.5 },
+        ],
+    )
 }
 
 #[derive(Default)]
@@ -116,6 +159,9 @@ impl Monitor {
     }
 }
 
+/// The scenario of a `--push` demo unless `--scenario` says otherwise.
+pub const PUSH_SCENARIO: &str = "commanded_box";
+
 /// The default scenario: `demo` if the simulator has it, else `straight_paper`.
 pub fn default_scenario() -> String {
     if cpe_sim::scenario_names().contains(&"demo") {
@@ -133,6 +179,7 @@ struct Sessions {
     sim: zenoh::Session,
     logger: zenoh::Session,
     monitor: zenoh::Session,
+    pusher: zenoh::Session,
 }
 
 impl Sessions {
@@ -151,6 +198,7 @@ impl Sessions {
             sim: client("simulator session").await?,
             logger: client("logger session").await?,
             monitor: client("monitor session").await?,
+            pusher: client("pusher session").await?,
             estimator,
         })
     }
@@ -201,7 +249,16 @@ impl Services {
         ));
         let bridge = tokio::spawn(cpe_bridge::serial::run(
             sessions.bridge.clone(),
-            cpe_bridge::serial::SerialOptions::new(bridge_port, DEMO_BAUD, opts.robot.clone()),
+            cpe_bridge::serial::SerialOptions {
+                // With --push the bridge takes the pusher's commands down the serial line.
+                downlink: opts.push.then(|| {
+                    cpe_bridge::gate::GateConfig::new(
+                        config,
+                        vec![cpe_pusher::service::SOURCE.to_owned()],
+                    )
+                }),
+                ..cpe_bridge::serial::SerialOptions::new(bridge_port, DEMO_BAUD, opts.robot.clone())
+            },
             stop.clone(),
         ));
         Self {
@@ -341,7 +398,18 @@ async fn run_serving(
     started: Option<cpe_viewer::web::WebViewer>,
     cancel: CancellationToken,
 ) -> anyhow::Result<DemoReport> {
-    let scenario = opts.scenario.clone().unwrap_or_else(default_scenario);
+    let scenario = opts.scenario.clone().unwrap_or_else(|| {
+        if opts.push {
+            PUSH_SCENARIO.into()
+        } else {
+            default_scenario()
+        }
+    });
+    anyhow::ensure!(
+        !opts.push || cpe_sim::commanded_names().contains(&scenario.as_str()),
+        "--push needs a commanded scenario (one that obeys commands: {}), not {scenario:?}",
+        cpe_sim::commanded_names().join(", ")
+    );
     let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
     cpe_viewer::sinks::check_writable(&opts.save)?;
     let web = match (started, &opts.web) {
@@ -396,7 +464,32 @@ async fn run_serving(
         }
     }
 
-    // Watch until the scenario ends, the time is up, or something stops.
+    // With --push: the pusher, on a path from where the box truly stands.
+    let mut pusher = None;
+    let mut path = None;
+    let pusher_cancel = CancellationToken::new();
+    if opts.push {
+        let Some((x_m, y_m)) = wait_box_start(&monitor, Duration::from_secs(30), &cancel).await?
+        else {
+            anyhow::bail!("no pose of the box from the simulator in 30 s (is {scenario} a scenario with a box?)");
+        };
+        let p = demo_path(x_m, y_m);
+        pusher = Some(tokio::spawn(cpe_pusher::service::run(
+            sessions.pusher.clone(),
+            cpe_pusher::service::RunOptions {
+                path: Some(p.clone()),
+                exit_when_done: true,
+                ..cpe_pusher::service::RunOptions::new(config.clone())
+            },
+            pusher_cancel.clone(),
+        )));
+        if opts.print {
+            println!("cpe demo: pushing the box from ({x_m:.2}, {y_m:.2}) m: 0.5 m, a 45° arc of 2 m radius, 0.5 m");
+        }
+        path = Some(p);
+    }
+
+    // Watch until the scenario ends, the time is up, the push ends, or something stops.
     let started = Instant::now();
     let limit = opts.seconds.map(Duration::from_secs_f64);
     let mut tick = tokio::time::interval(Duration::from_secs(1));
@@ -407,7 +500,7 @@ async fn run_serving(
             _ = cancel.cancelled() => break,
             _ = tick.tick() => {}
         }
-        if sim_task.is_finished() {
+        if sim_task.is_finished() || pusher.as_ref().is_some_and(|p| p.is_finished()) {
             break;
         }
         if services.any_finished() {
@@ -425,6 +518,17 @@ async fn run_serving(
     }
 
     // Stop the robot, let the last samples through, then stop the services (they drain).
+    let push_report = match pusher {
+        Some(task) => {
+            // The pusher's last commands are zero: the robot stops before the rest goes.
+            pusher_cancel.cancel();
+            Some(check(
+                "pusher (cpe_pusher::service)",
+                tokio::time::timeout(Duration::from_secs(10), task).await,
+            ))
+        }
+        None => None,
+    };
     sim_cancel.cancel();
     let sim_result = check(
         "simulated robot (cpe_bridge::live)",
@@ -439,6 +543,7 @@ async fn run_serving(
     if let Some(f) = failure {
         return Err(f);
     }
+    let push_report = push_report.transpose()?;
 
     let report = {
         let st = monitor
@@ -453,6 +558,7 @@ async fn run_serving(
             contacts: score::score(&score::join_by_seq(&st.truth, &st.est)).contacts,
             file: opts.save.clone(),
             log,
+            push: push_report.map(|r| push_summary(&r, path.as_ref(), &st.truth)),
         }
     };
     if opts.print {
@@ -510,11 +616,78 @@ pub fn print_summary(r: &DemoReport) {
     if r.contacts.is_empty() {
         println!("  (no contact in this run)");
     }
+    if let Some(p) = &r.push {
+        let m = |v: Option<f64>| v.map_or_else(|| "—".to_owned(), |x| format!("{x:.3} m"));
+        println!(
+            "push: {}{}, {} recoveries; the box's true centre ended {} from the path's end, at worst {} off the path",
+            p.mode,
+            p.reason.as_ref().map(|r| format!(" ({r})")).unwrap_or_default(),
+            p.recoveries,
+            m(p.final_m),
+            m(p.worst_off_path_m),
+        );
+    }
     for f in r.log.files() {
         println!(
             "recording: {}  (open it with `rerun {}`)",
             f.display(),
             f.display()
         );
+    }
+}
+
+/// Wait for the first truth with the box's pose; its centre `(x, y)`.
+async fn wait_box_start(
+    monitor: &Mutex<Monitor>,
+    timeout: Duration,
+    cancel: &CancellationToken,
+) -> anyhow::Result<Option<(f64, f64)>> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline && !cancel.is_cancelled() {
+        let found = monitor
+            .lock()
+            .map_err(|_| anyhow::anyhow!("monitor poisoned"))?
+            .truth
+            .iter()
+            .find_map(|t| t.object_pose.map(|o| (o.x_m, o.y_m)));
+        if found.is_some() {
+            return Ok(found);
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    Ok(None)
+}
+
+/// Score a push against the truth: where the box ended and how far it strayed.
+fn push_summary(
+    r: &cpe_pusher::service::RunReport,
+    path: Option<&cpe_protocol::push::PathMsg>,
+    truth: &[TruthMsg],
+) -> PushSummary {
+    let geometry = path.and_then(|p| cpe_pusher::path::Path::from_msg(p).ok());
+    let boxes: Vec<nalgebra::Vector2<f64>> = truth
+        .iter()
+        .filter_map(|t| t.object_pose.map(|o| nalgebra::Vector2::new(o.x_m, o.y_m)))
+        .collect();
+    let final_m = geometry
+        .as_ref()
+        .zip(boxes.last())
+        .map(|(g, b)| (b - g.point_at(g.length_m())).norm());
+    let worst_off_path_m = geometry.as_ref().filter(|_| !boxes.is_empty()).map(|g| {
+        boxes
+            .iter()
+            .map(|b| g.project(*b, None).distance_m)
+            .fold(0.0, f64::max)
+    });
+    PushSummary {
+        mode: r
+            .last
+            .as_ref()
+            .map_or("approach", |m| m.mode.name())
+            .to_owned(),
+        reason: r.last.as_ref().and_then(|m| m.reason.clone()),
+        recoveries: r.last.as_ref().map_or(0, |m| m.recoveries),
+        final_m,
+        worst_off_path_m,
     }
 }

@@ -18,12 +18,15 @@
 //! * [`law`]: the steering laws and the stable-pushing region.
 //! * [`dither`]: the curvature dither that makes the box's depth visible.
 //! * [`limits`]: holding a twist to `[limits]`.
+//! * `service` (feature `app`): `cpe-pusher run`, the controller as a Zenoh service.
 
 pub mod dither;
 pub mod law;
 pub mod limits;
 pub mod path;
 mod pusher;
+#[cfg(feature = "app")]
+pub mod service;
 
 pub use crate::law::{Law, LawGains, StableBound};
 pub use crate::limits::Twist;
