@@ -326,6 +326,10 @@ pub struct PushMsg {
     /// Why the pusher is done or failed (`null` otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    /// The path being followed, in the first state after the pusher takes a path and then
+    /// once a second (so that a viewer that joins late draws it); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathMsg>,
 }
 
 #[cfg(test)]
@@ -401,6 +405,7 @@ mod tests {
             v_m_s: -0.1,
             omega_rad_s: 0.0,
             reason: None,
+            path: None,
         };
         let text = serde_json::to_string(&msg).expect("json");
         assert!(text.contains(r#""mode":"recover""#), "{text}");

@@ -226,6 +226,7 @@ impl Output {
             v_m_s: self.twist.v_m_s,
             omega_rad_s: self.twist.omega_rad_s,
             reason: self.reason.map(str::to_owned),
+            path: None,
         }
     }
 }

@@ -108,9 +108,16 @@ struct Inbox {
 /// A push in progress.
 struct Push {
     pusher: Pusher,
+    /// The path, as taken.
+    path: PathMsg,
+    /// When the path last went out with a state (`None`: not yet).
+    path_sent: Option<Instant>,
     ended_at: Option<Instant>,
     last: Option<PushMsg>,
 }
+
+/// How often the path goes out again with a state, for viewers that join late.
+const PATH_EVERY: Duration = Duration::from_secs(1);
 
 /// Run the pusher until `cancel` (or, with `exit_when_done`, the end of a push).
 pub async fn run(
@@ -168,6 +175,8 @@ pub async fn run(
                     tracing::info!(%robot, length_m = pusher.path().length_m(), "new path: pushing");
                     current = Some(Push {
                         pusher,
+                        path,
+                        path_sent: None,
                         ended_at: None,
                         last: None,
                     });
@@ -220,8 +229,13 @@ pub async fn run(
             },
         )
         .await;
-        let msg = out.to_msg(pose.t_s.max(contact.t_s));
+        let mut msg = out.to_msg(pose.t_s.max(contact.t_s));
+        if p.path_sent.is_none_or(|t| t.elapsed() >= PATH_EVERY) {
+            p.path_sent = Some(Instant::now());
+            msg.path = Some(p.path.clone());
+        }
         put_json_or_warn(&push, &msg).await;
+        msg.path = None;
         if out.mode.is_final() && p.ended_at.is_none() {
             p.ended_at = Some(Instant::now());
             match out.mode {
@@ -335,8 +349,11 @@ async fn subscribe(
 /// `cpe-pusher run` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
-    /// The robot's configuration (TOML): its id, geometry, `[limits]` and depth prior.
-    #[arg(long, value_name = "FILE")]
+    /// The robot to push with (default: the config's `[robot] id`).
+    #[arg(long, value_name = "ID")]
+    pub robot: Option<RobotId>,
+    /// The robot's configuration (TOML): its geometry, `[limits]` and depth prior.
+    #[arg(long, value_name = "FILE", required = true)]
     pub config: PathBuf,
     /// A path to push along at once (JSON, a `PathMsg`); else wait for one on
     /// `cpe/<robot>/path`.
@@ -373,12 +390,14 @@ pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result
         }
         None => None,
     };
+    let base = RunOptions::new(config);
     let opts = RunOptions {
+        robot: args.robot.clone().unwrap_or(base.robot.clone()),
         path,
         rate_hz: args.rate_hz,
         exit_when_done: args.exit_when_done,
         status_interval: args.status.status_interval,
-        ..RunOptions::new(config)
+        ..base
     };
     tracing::info!(
         mode = args.zenoh.mode.map_or("peer", |m| m.as_str()),
