@@ -178,6 +178,16 @@ pub struct ContactParams {
     /// `bumper_friction·N` along the bumper, against the sliding. A plastic bumper is about
     /// 0.1–0.3; rubber 0.5–1.
     pub bumper_friction: f64,
+    /// Creep of the bumper face below its friction limit, m/s per N of tangential load at a
+    /// corner: a face that gives way sideways (free rollers, a soft cover) lets a held box move
+    /// along it at this rate times the load, however far below `bumper_friction·N` the load is.
+    /// 0 (the default): a held corner holds.
+    pub bumper_creep_m_s_per_n: f64,
+    /// Sideways grade of the floor under the boxes (rise over run, world +y uphill): each box
+    /// feels `m·g·grade/√(1 + grade²)` towards world −y, which its floor friction and the bumper
+    /// must hold. The robot is not affected (its wheels hold it sideways, and the scenarios that
+    /// use it push along world x). 0: a level floor.
+    pub floor_grade_y: f64,
     /// Half the bumper's lateral extent, m: it spans body `y ∈ [−h, h]` at `x = d`.
     pub bumper_half_width_m: f64,
     /// Stick band of the objects' floor friction (Karnopp): a box slower than this (centre
@@ -198,6 +208,8 @@ impl Default for ContactParams {
             tangential_stiffness_n_per_m: 1.0e5,
             tangential_damping_n_s_per_m: 400.0,
             bumper_friction: 0.3,
+            bumper_creep_m_s_per_n: 0.0,
+            floor_grade_y: 0.0,
             bumper_half_width_m: 0.3,
             floor_stick_speed_m_s: 0.002,
             release_gap_m: 0.002,
@@ -697,7 +709,7 @@ impl Plant {
 
     /// Contact forces of every object; returns their total force on the robot (body, N) and its
     /// moment about the axle midpoint (N·m). Stores each object's acceleration for `step`.
-    fn contact_forces(&mut self) -> ([f64; 2], f64) {
+    fn contact_forces(&mut self, dt_s: f64) -> ([f64; 2], f64) {
         let cp = &self.contact;
         let st = self.state;
         let d = self.params.bumper_offset_m;
@@ -758,6 +770,10 @@ impl Plant {
                     o.anchors_m[k] = Some(p[1] + f / cp.tangential_stiffness_n_per_m);
                     (f, true)
                 } else {
+                    // Held; a creeping face gives way in the direction the box pushes it.
+                    if cp.bumper_creep_m_s_per_n > 0.0 {
+                        o.anchors_m[k] = Some(anchor - cp.bumper_creep_m_s_per_n * trial_n * dt_s);
+                    }
                     (trial_n, false)
                 };
                 o.corners[k] = CornerContact {
@@ -802,6 +818,10 @@ impl Plant {
 
             // The box's accelerations: contact (world) plus floor friction (limit surface).
             let mut fw = [c * f_box[0] - s * f_box[1], s * f_box[0] + c * f_box[1]];
+            if cp.floor_grade_y != 0.0 {
+                let g = cp.floor_grade_y;
+                fw[1] -= o.spec.mass_kg * GRAVITY_M_S2 * g / (1.0 + g * g).sqrt();
+            }
             let mut torque = torque_box;
             let mu = match floor {
                 Some(f) => o.spec.floor_mu * f.object_mu_factor(o.pos_m[0], o.pos_m[1]),
@@ -881,7 +901,7 @@ impl Plant {
         let drive_l_nm = motor_l_nm - fric_l_nm;
         let drive_r_nm = motor_r_nm - fric_r_nm;
 
-        let (f_obj, m_obj) = self.contact_forces();
+        let (f_obj, m_obj) = self.contact_forces(dt_s);
         let (kx, ky) = self
             .imperfections
             .as_ref()

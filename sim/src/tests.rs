@@ -2631,3 +2631,47 @@ fn new_scenarios_are_deterministic_per_seed() {
         }
     }
 }
+
+#[test]
+fn a_creeping_bumper_lets_a_held_box_move_below_its_friction_limit() {
+    // The generated creeps: a straight push on a floor that falls sideways, against a bumper face
+    // that gives way below its friction limit. The box creeps along the bumper steadily, the
+    // truth's contact point follows it, and the tangential load stays far below μ_b·N: no corner
+    // slides in the Coulomb sense. Quasi-statically the lateral balance is
+    // m·g·grade = T + μ·m·g·u/v (the floor's friction against the box's sideways speed u), so
+    // u < v·grade/μ.
+    let g =
+        scenario::generated::tuning_ensemble(&[scenario::generated::Motion::Creep], 2).remove(0);
+    let d = g.drawn;
+    let mut sim = Simulator::from_scenario(g.scenario.clone(), g.seed);
+    let mu_b = sim.scenario().contact.bumper_friction;
+    let (mut t, mut xs, mut worst_ratio) = (vec![], vec![], 0.0f64);
+    while let Some(o) = sim.next_sample() {
+        if o.truth.t_s < 7.0 || o.truth.t_s > 11.0 {
+            continue;
+        }
+        let det = &o.detail;
+        assert!(
+            !det.sliding,
+            "{}: held, not sliding, at {}",
+            g.id, o.truth.t_s
+        );
+        worst_ratio = worst_ratio.max((det.force_y_n / det.force_x_n).abs());
+        t.push(o.truth.t_s);
+        xs.push(o.truth.from_left_m.expect("in contact"));
+    }
+    let rate = slope(&t, &xs);
+    let bound = d.speed_m_s * d.grade.abs() / d.floor_mu;
+    // Positive grade: the box falls to world −y, the robot's right, and from_left grows.
+    assert_eq!(rate.signum(), d.grade.signum(), "{}: {rate} m/s", g.id);
+    assert!(
+        rate.abs() > 0.003 && rate.abs() < bound,
+        "{}: creeps at {rate} m/s, bound {bound}",
+        g.id
+    );
+    assert!(
+        worst_ratio < 0.5 * mu_b,
+        "{}: tangential/normal {worst_ratio} against μ_b {mu_b}",
+        g.id
+    );
+}

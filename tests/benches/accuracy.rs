@@ -1,10 +1,13 @@
 //! Accuracy benchmark: the simulator's scenarios through every pipeline, scored against truth.
 //!
-//! `cargo bench -p cpe-tests --bench accuracy`. By default it scores the **held-out** scenarios
-//! (`ScenarioSet::HeldOut`, which nobody tunes on) on the held-out seeds (`HELD_OUT_SEEDS`,
-//! 101–103), pooled over the seeds. `CPE_BENCH_SET=tuning` scores the tuning set on seed 1
-//! instead (what a developer tunes on), `CPE_BENCH_SET=all` both; `CPE_BENCH_SCENARIO=<name>`
-//! keeps one scenario; `CPE_BENCH_SEEDS=a,b` overrides the seeds.
+//! `cargo bench -p cpe-tests --bench accuracy`. `CPE_BENCH_SET` picks the set(s):
+//! `validation` (the default: the registry's scored set, `ScenarioSet::Validation`, on
+//! `VALIDATION_SEEDS` 101–103, pooled over the seeds; looked at after each choice, never to make
+//! one), `held_out` (the generated held-out set, `cpe_sim::scenario::generated::held_out`, each
+//! draw on its own seed: score it once per release, never to choose a model), `tuning` (the
+//! tuning set on seed 1, what a developer tunes on), `all` (the three), or a comma-separated
+//! list. `CPE_BENCH_SCENARIO=<name or id>` keeps one scenario; `CPE_BENCH_SEEDS=a,b` overrides the
+//! seeds of the registered sets.
 //!
 //! Prints a table (median / p95 error of `from_left_m` past settling, the fraction of errors
 //! within ±1 / ±2 `std_m`, the median force error, detection latency, false-alarm fraction; the
@@ -13,7 +16,7 @@
 //!
 //! `CPE_BENCH_KNOWN_BOX=MU` scores what a lab gets that knows its boxes: every run's config is
 //! told the scenario's true box depth (`object_depth_m`, σ 10 mm) and `object_floor_mu` = MU
-//! (a guess; the boxes' own μ is 0.3–0.4). `CPE_BENCH_KNOWN_BOX_STD_M` sets the depth's σ
+//! (a guess; the boxes' own μ is 0.3–0.5). `CPE_BENCH_KNOWN_BOX_STD_M` sets the depth's σ
 //! instead (e.g. 0.1: the true depth as the prior's mean, with the default spread). A scenario
 //! whose boxes differ in depth keeps the prior (stderr says so). `CPE_BENCH_KNOWN_BUMPER=SIGMA`
 //! also tells it the scenario's true bumper friction (`bumper_friction`, with
@@ -22,21 +25,23 @@
 //! told its box: `object_depth_std_m` = SIGMA, its mean `object_depth_m` unchanged (a lab
 //! whose boxes may be deeper than the default prior allows).
 //!
-//! Every scenario whose robot has a calibration run (`ScenarioEntry::calibration`) is scored a
-//! second time through the default pipeline with the config that `cpe-estimator calibrate` finds
-//! on that robot's calibration run (same seed): the `cal_*` columns, `calibrated` in the JSON,
-//! and the targets that the issue sets "after calibrate".
+//! Every scenario whose robot has a calibration run is scored a second time through the default
+//! pipeline with the config that `cpe-estimator calibrate` finds on that robot's calibration
+//! run and centred push (a registered scenario: the same seed; a generated one: once per robot,
+//! on `generated::CALIBRATION_SEED`): the `cal_*` columns, `calibrated` in the JSON, and the
+//! targets that the issue sets "after calibrate".
 
 use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
-use cpe_sim::scenario::{Scenario, ScenarioKind, ScenarioSet, HELD_OUT_SEEDS, REGISTRY};
+use cpe_sim::scenario::{ScenarioKind, ScenarioSet};
 use cpe_sim::score::{score_runs, Row, Score};
-use cpe_tests::offline::{calibrated_config, fmt_opt, run_pipelines};
+use cpe_tests::offline::{calibrate, fmt_opt, run_scenario_value};
+use cpe_tools::cases::{self, set_name, Case};
 use serde_json::json;
 use std::collections::HashMap;
 
 struct Scored {
-    name: &'static str,
+    name: String,
     set: ScenarioSet,
     kind: ScenarioKind,
     pipeline: PipelineKind,
@@ -47,13 +52,8 @@ struct Scored {
 }
 
 fn main() -> anyhow::Result<()> {
-    let set = std::env::var("CPE_BENCH_SET").unwrap_or_else(|_| "held_out".into());
-    let sets: &[ScenarioSet] = match set.as_str() {
-        "held_out" => &[ScenarioSet::HeldOut],
-        "tuning" => &[ScenarioSet::Tuning],
-        "all" => &[ScenarioSet::HeldOut, ScenarioSet::Tuning],
-        other => anyhow::bail!("CPE_BENCH_SET: held_out, tuning or all, not {other:?}"),
-    };
+    let set = std::env::var("CPE_BENCH_SET").unwrap_or_else(|_| "validation".into());
+    let sets = cases::parse_sets(&set).map_err(|e| anyhow::anyhow!("CPE_BENCH_SET: {e}"))?;
     let seeds: Option<Vec<u64>> = match std::env::var("CPE_BENCH_SEEDS") {
         Ok(v) => Some(
             v.split(',')
@@ -66,59 +66,44 @@ fn main() -> anyhow::Result<()> {
         ),
         Err(_) => None,
     };
-    let seeds_for = |s: ScenarioSet| -> Vec<u64> {
-        seeds.clone().unwrap_or_else(|| match s {
-            ScenarioSet::HeldOut => HELD_OUT_SEEDS.to_vec(),
-            _ => vec![1],
-        })
-    };
     let known_box_mu = positive_env("CPE_BENCH_KNOWN_BOX", "a floor friction coefficient > 0")?;
     let known_box_std_m =
         positive_env("CPE_BENCH_KNOWN_BOX_STD_M", "a depth σ > 0 in m")?.unwrap_or(0.01);
     let known_bumper_std = positive_env("CPE_BENCH_KNOWN_BUMPER", "a bumper-friction σ > 0")?;
     let depth_std_m = positive_env("CPE_BENCH_DEPTH_STD_M", "a depth σ > 0 in m")?;
     let only: Option<String> = std::env::var("CPE_BENCH_SCENARIO").ok();
+    let mut all_cases: Vec<Case> = sets
+        .iter()
+        .flat_map(|&s| cases::of_set(s, seeds.as_deref()))
+        .collect();
     if let Some(o) = only.as_deref() {
-        if !REGISTRY
-            .iter()
-            .any(|e| e.name == o && sets.contains(&e.set))
-        {
-            let names: Vec<&str> = REGISTRY
-                .iter()
-                .filter(|e| sets.contains(&e.set))
-                .map(|e| e.name)
-                .collect();
+        if !all_cases.iter().any(|c| c.id == o) {
+            let names: Vec<&str> = all_cases.iter().map(|c| c.id.as_str()).collect();
             anyhow::bail!(
                 "CPE_BENCH_SCENARIO: no scenario {o:?} in CPE_BENCH_SET={set}; there are: {}",
                 names.join(", ")
             );
         }
+        all_cases.retain(|c| c.id == o);
     }
     let started = std::time::Instant::now();
     let mut results: Vec<Scored> = Vec::new();
     let mut cal_cache: HashMap<(&'static str, u64), RobotConfig> = HashMap::new();
     // Every calibrated run's rows, for the pooled coverage with calibrated configs.
     let mut cal_pooled_rows: Vec<Vec<Row>> = Vec::new();
-    for e in REGISTRY.iter().filter(|e| sets.contains(&e.set)) {
-        if only.as_deref().is_some_and(|o| o != e.name) {
-            continue;
-        }
+    for case in &all_cases {
         let mut per: Vec<Vec<Vec<Row>>> = vec![Vec::new(); PipelineKind::ALL.len()];
         let mut cal_rows: Vec<Vec<Row>> = Vec::new();
         // The known box, if asked for: the scenario's one box depth (its build has no seed).
         let mut known_depth_m: Option<f64> = None;
-        let scenario = Scenario::by_name(e.name)
-            .ok_or_else(|| anyhow::anyhow!("{} is not registered", e.name))?;
-        let bumper_mu = scenario.contact.bumper_friction;
-        if known_box_mu.is_some() {
-            let depths: Vec<f64> = scenario.objects.iter().map(|o| o.depth_m).collect();
-            match depths.first() {
-                Some(&a) if depths.iter().all(|&d| d == a) => known_depth_m = Some(a),
-                Some(_) => eprintln!(
-                    "accuracy: {}: its boxes differ in depth ({depths:?}); the prior is kept",
-                    e.name
-                ),
-                None => {}
+        let bumper_mu = case.scenario.contact.bumper_friction;
+        if known_box_mu.is_some() && !case.scenario.objects.is_empty() {
+            known_depth_m = case.box_depth_m();
+            if known_depth_m.is_none() {
+                eprintln!(
+                    "accuracy: {}: its boxes differ in depth; the prior is kept",
+                    case.id
+                );
             }
         }
         let tell = |c: &mut RobotConfig| {
@@ -135,26 +120,30 @@ fn main() -> anyhow::Result<()> {
                 c.estimator.bumper_friction_std = std;
             }
         };
-        for seed in seeds_for(e.set) {
-            let runs = run_pipelines(e.name, seed, &PipelineKind::ALL, tell)?;
+        for &seed in &case.seeds {
+            let runs = run_scenario_value(case.scenario.clone(), seed, &PipelineKind::ALL, tell);
             for (i, run) in runs.into_iter().enumerate() {
                 per[i].push(run.rows);
             }
-            if let Some(cal) = e.calibration {
-                let cfg = match cal_cache.get(&(cal, seed)) {
+            if let Some(cal) = case.calibration {
+                let cal_seed = case.calibration_seed_for(seed);
+                let cfg = match cal_cache.get(&(cal, cal_seed)) {
                     Some(c) => c.clone(),
                     None => {
-                        let c = calibrated_config(e.name, seed)?.ok_or_else(|| {
-                            anyhow::anyhow!("{} names a calibration run but has none", e.name)
-                        })?;
-                        cal_cache.insert((cal, seed), c.clone());
+                        let c = calibrate(cal, cal_seed)?.config;
+                        cal_cache.insert((cal, cal_seed), c.clone());
                         c
                     }
                 };
-                let mut c = run_pipelines(e.name, seed, &[PipelineKind::DEFAULT], |c| {
-                    *c = cfg.clone();
-                    tell(c);
-                })?;
+                let mut c = run_scenario_value(
+                    case.scenario.clone(),
+                    seed,
+                    &[PipelineKind::DEFAULT],
+                    |c| {
+                        *c = cfg.clone();
+                        tell(c);
+                    },
+                );
                 cal_rows.push(c.remove(0).rows);
             }
         }
@@ -167,9 +156,9 @@ fn main() -> anyhow::Result<()> {
             let refs: Vec<&[Row]> = rows.iter().map(Vec::as_slice).collect();
             let pipeline = PipelineKind::ALL[i];
             results.push(Scored {
-                name: e.name,
-                set: e.set,
-                kind: e.kind,
+                name: case.id.clone(),
+                set: case.set,
+                kind: case.kind,
                 pipeline,
                 score: score_runs(&refs),
                 rows,
@@ -180,13 +169,13 @@ fn main() -> anyhow::Result<()> {
         }
         eprintln!(
             "accuracy: {} done ({:.0} s)",
-            e.name,
+            case.id,
             started.elapsed().as_secs_f64()
         );
     }
 
     println!(
-        "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>6} {:>6} {:>6}",
+        "{:<22} {:<10} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>6} {:>6} {:>6}",
         "scenario",
         "set",
         "pipeline",
@@ -212,13 +201,9 @@ fn main() -> anyhow::Result<()> {
             fmt_opt(s.latency_s, 1e3, 0, "missed")
         };
         println!(
-            "{:<22} {:<9} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8.3} {:>4}/{:<3} {:>7} {:>7} {:>6} {:>6} {:>6}",
+            "{:<22} {:<10} {:<8} {:>9} {:>7} {:>6} {:>6} {:>8} {:>8} {:>8.3} {:>4}/{:<3} {:>7} {:>7} {:>6} {:>6} {:>6}",
             r.name,
-            match r.set {
-                ScenarioSet::HeldOut => "held-out",
-                ScenarioSet::Tuning => "tuning",
-                ScenarioSet::Calibration => "calib",
-            },
+            set_name(r.set),
             r.pipeline.name(),
             fmt_opt(s.median_mm, 1.0, 1, "-"),
             fmt_opt(s.p95_mm, 1.0, 1, "-"),
@@ -253,7 +238,7 @@ fn main() -> anyhow::Result<()> {
     };
     let straight = of(&[ScenarioKind::Straight]);
     let curves = of(&[ScenarioKind::Arc, ScenarioKind::SCurve]);
-    let slide = of(&[ScenarioKind::Slide]);
+    let slide = of(&[ScenarioKind::Slide, ScenarioKind::Creep]);
     let kt = of(&[ScenarioKind::TorqueConstant]);
     let field_s = of(&[ScenarioKind::FieldStraight]);
     let field_c = of(&[ScenarioKind::FieldCurve]);

@@ -1,11 +1,11 @@
 //! `cpe-estimator calibrate` against the simulator's calibration runs: it recovers a simulated
 //! robot's true parameters (read from the simulator's own `Robot` types, never from the
 //! estimator) within the standard errors it reports, refuses runs that do not excite a
-//! parameter, and its config improves the contact estimate on a held-out push of that robot.
+//! parameter, and its config improves the contact estimate on a validation push of that robot.
 
 use cpe_estimator::calibrate::{calibrate_reader, CalibrateError, Calibration};
 use cpe_estimator::core::PipelineKind;
-use cpe_sim::scenario::{calibration_profile, Robot, Scenario, HELD_OUT_SEEDS};
+use cpe_sim::scenario::{calibration_profile, Robot, Scenario, VALIDATION_SEEDS};
 use cpe_sim::Simulator;
 use cpe_tests::offline::{
     calibrate, calibrate_free_motion_only, nominal_config, run_pipelines, score,
@@ -244,15 +244,15 @@ fn calibrate_refuses_a_run_in_one_direction_only_naming_friction_and_offset() {
 }
 
 #[test]
-fn a_calibrated_config_improves_the_held_out_kt_push() {
-    // The held-out push of the torque-constant robot, scored with the nominal config and with
+fn a_calibrated_config_improves_the_validation_kt_push() {
+    // The validation push of the torque-constant robot, scored with the nominal config and with
     // the config `calibrate` finds on that robot's calibration run (another seed).
     let cal = calibrate("kt_calibration", 7)
         .expect("kt calibration")
         .config;
     let mut nominal = Vec::new();
     let mut calibrated = Vec::new();
-    for seed in HELD_OUT_SEEDS {
+    for seed in VALIDATION_SEEDS {
         let n = run_pipelines("kt_push", seed, &[PipelineKind::DEFAULT], |_| {}).expect("run");
         let c = run_pipelines("kt_push", seed, &[PipelineKind::DEFAULT], |c| {
             *c = cal.clone();

@@ -1,5 +1,7 @@
 //! # cpe-tools: scenarios through the estimation core, scored against truth
 //!
+//! * [`cases`]: the scored cases of each set (tuning, validation, the generated held-out set) in
+//!   one shape, with their seeds and calibration runs.
 //! * [`offline`]: run a simulated scenario through the receive path (wire bytes → decoder →
 //!   [`cpe_estimator::core::Estimator`]) and score it with [`cpe_sim::score`]; calibrate a
 //!   simulated robot. The accuracy and ensemble benches, the physics tests and the tuning
@@ -10,4 +12,5 @@
 //!
 //! Nothing here opens a network or reads a clock: the same seed gives the same figures.
 
+pub mod cases;
 pub mod offline;

@@ -16,20 +16,25 @@
 //! robot with 1024-count encoders. Every robot that pushes has a calibration run (free motion,
 //! the same true robot), named in its registry entry.
 //!
-//! **Sets.** `Tuning` scenarios are for developing and tuning estimators; `HeldOut` ones are
-//! scored by the accuracy benchmark and nobody tunes on them (each has a `Tuning` sibling of
-//! the same kind with other geometry); `Calibration` runs are free motion for identifying a
-//! robot. Seeds: tune on [`TUNING_SEEDS`]; the benchmark scores [`HELD_OUT_SEEDS`].
+//! **Sets.** `Tuning` scenarios are for developing and tuning estimators; `Validation` ones
+//! (the registry's scored set, called held-out until docs/decisions/0002) are scored by the
+//! accuracy benchmark and looked at after each choice, never to make one (each has a `Tuning`
+//! sibling of the same kind with other geometry); `Calibration` runs are free motion for
+//! identifying a robot. Seeds: tune on [`TUNING_SEEDS`]; validation is scored on
+//! [`VALIDATION_SEEDS`]. The **held-out** set (`HeldOut`) is not in the registry: [`generated`]
+//! draws it from its own seeds, uniformly over stated ranges, and it is scored once per release.
 //!
 //! **Commanded scenarios** ([`COMMANDED`], apart from the registry) have no script: the robot
 //! stands still until `$CMD1` commands come, and runs until stopped.
 //!
 //! Its files follow those parts: `model` holds the scenario types, `robots` the named robots,
 //! `profiles` the motion profiles, and `registry` the named scenarios, their sets and seeds,
-//! each built by a function of `builders`. Every item is re-exported here.
+//! each built by a function of `builders`; `generated` draws the held-out set. Every item but
+//! `generated`'s is re-exported here.
 
 mod builders;
 mod commanded;
+pub mod generated;
 mod model;
 mod profiles;
 mod registry;
@@ -38,5 +43,5 @@ mod robots;
 pub use self::commanded::{CommandedEntry, COMMANDED, PLACEMENT_SPEED_M_S};
 pub use self::model::{ObjectPlan, Scenario, ScenarioKind, ScenarioSet, StreamNoise};
 pub use self::profiles::{arc_profile, calibration_profile, Key, Profile};
-pub use self::registry::{ScenarioEntry, HELD_OUT_SEEDS, REGISTRY, TUNING_SEEDS};
+pub use self::registry::{ScenarioEntry, REGISTRY, TUNING_SEEDS, VALIDATION_SEEDS};
 pub use self::robots::{CurrentSensor, DriveKnobs, Realism, Robot};

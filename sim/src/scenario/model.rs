@@ -109,13 +109,18 @@ pub struct Scenario {
 pub enum ScenarioSet {
     /// Estimator developers may tune on it.
     Tuning,
-    /// Scored by the accuracy benchmark; nobody tunes on it.
+    /// The registry's scored set (called held-out until docs/decisions/0002): looked at after
+    /// each choice, never to make one. It was looked at so often that its figures are
+    /// optimistic.
+    Validation,
+    /// The generated held-out set ([`super::generated::held_out`]): scored once per release,
+    /// never looked at to choose a model, never cloned.
     HeldOut,
     /// A free-motion run for identifying a robot (`cpe-estimator calibrate`).
     Calibration,
 }
 
-/// What a scenario exercises (a held-out scenario's tuning siblings are of the same kind).
+/// What a scenario exercises (a validation scenario's tuning siblings are of the same kind).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ScenarioKind {
@@ -129,6 +134,11 @@ pub enum ScenarioKind {
     Slide,
     /// A box that touches with a corner and turns flush.
     Turning,
+    /// A contact that creeps along the bumper while the lateral force stays below the bumper's
+    /// friction limit (a face that gives way, a floor that falls sideways).
+    Creep,
+    /// A deep box on a tight arc that bears on one corner of its face.
+    Corner,
     /// Torque constants off (pushes).
     TorqueConstant,
     /// The field robot pushing straight.

@@ -9,8 +9,8 @@ use super::{ObjectPlan, Robot, Scenario, ScenarioKind, ScenarioSet};
 
 /// Seeds for tuning (noise, jitter, losses and floor fields are drawn from the seed).
 pub const TUNING_SEEDS: RangeInclusive<u64> = 1..=99;
-/// Seeds the accuracy benchmark scores the held-out scenarios with; nobody tunes on them.
-pub const HELD_OUT_SEEDS: [u64; 3] = [101, 102, 103];
+/// Seeds the accuracy benchmark scores the validation scenarios with; nobody tunes on them.
+pub const VALIDATION_SEEDS: [u64; 3] = [101, 102, 103];
 
 /// One registered scenario.
 #[derive(Debug, Clone, Copy)]
@@ -33,11 +33,11 @@ pub struct ScenarioEntry {
 }
 
 use ScenarioKind as K;
-use ScenarioSet::{Calibration, HeldOut, Tuning};
+use ScenarioSet::{Calibration, Tuning, Validation};
 
 /// Every scenario, in a stable order: the one list of names.
 pub const REGISTRY: &[ScenarioEntry] = &[
-    // ---- Tuning: the original scenarios (their purposes kept) and siblings of the held-out ones.
+    // ---- Tuning: the original scenarios (their purposes kept) and siblings of the validation ones.
     ScenarioEntry {
         name: "straight_center",
         about: "control: the ideal robot pushes a 3 kg box straight at the bumper centre (from_left 0.1875 m)",
@@ -315,11 +315,12 @@ pub const REGISTRY: &[ScenarioEntry] = &[
         calibration: Some("kt_calibration"),
         build: |n| straight_with(n, 0.25, 12.0, object(0.24, 4.0)).with_robot(Robot::kt()),
     },
-    // ---- Held out: scored by the accuracy benchmark, never tuned on.
+    // ---- Validation (held out until docs/decisions/0002): scored by the accuracy benchmark, never
+    // tuned on.
     ScenarioEntry {
         name: "push_left_light",
-        about: "held out: a 2 kg box (mu 0.5, half-depth 0.08 m) pushed straight at 0.06 m, 0.25 m/s, worn robot",
-        set: HeldOut,
+        about: "validation: a 2 kg box (mu 0.5, half-depth 0.08 m) pushed straight at 0.06 m, 0.25 m/s, worn robot",
+        set: Validation,
         kind: K::Straight,
         robot: "worn",
         calibration: Some("calibration"),
@@ -331,8 +332,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "push_right_6kg",
-        about: "held out: a 6 kg box (mu 0.35, half-depth 0.2 m) pushed straight at 0.32 m, 0.3 m/s, worn robot",
-        set: HeldOut,
+        about: "validation: a 6 kg box (mu 0.35, half-depth 0.2 m) pushed straight at 0.32 m, 0.3 m/s, worn robot",
+        set: Validation,
         kind: K::Straight,
         robot: "worn",
         calibration: Some("calibration"),
@@ -344,8 +345,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "push_offcentre_fast",
-        about: "held out: a 4 kg box (mu 0.45, half-depth 0.15 m) pushed straight at 0.245 m, 0.4 m/s, worn robot",
-        set: HeldOut,
+        about: "validation: a 4 kg box (mu 0.45, half-depth 0.15 m) pushed straight at 0.245 m, 0.4 m/s, worn robot",
+        set: Validation,
         kind: K::Straight,
         robot: "worn",
         calibration: Some("calibration"),
@@ -357,8 +358,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "arc_1m2_box10",
-        about: "held out: a 3 kg box (half-depth 0.1 m) on a left arc of radius 1.2 m at 0.20 m, worn robot",
-        set: HeldOut,
+        about: "validation: a 3 kg box (half-depth 0.1 m) on a left arc of radius 1.2 m at 0.20 m, worn robot",
+        set: Validation,
         kind: K::Arc,
         robot: "worn",
         calibration: Some("calibration"),
@@ -366,8 +367,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "arc_2m_box30",
-        about: "held out: a deep 4 kg box (half-depth 0.3 m, 0.3 m wide, mu 0.35) on a right arc of radius 2 m at 0.16 m, worn robot",
-        set: HeldOut,
+        about: "validation: a deep 4 kg box (half-depth 0.3 m, 0.3 m wide, mu 0.35) on a right arc of radius 2 m at 0.16 m, worn robot",
+        set: Validation,
         kind: K::Arc,
         robot: "worn",
         calibration: Some("calibration"),
@@ -379,8 +380,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "arc_3m_box20_wrap",
-        about: "held out: a box (half-depth 0.2 m) on a left arc of radius 3 m at 0.24 m while seq, t_us and both encoders wrap, worn robot",
-        set: HeldOut,
+        about: "validation: a box (half-depth 0.2 m) on a left arc of radius 3 m at 0.24 m while seq, t_us and both encoders wrap, worn robot",
+        set: Validation,
         kind: K::Arc,
         robot: "worn",
         calibration: Some("calibration"),
@@ -388,8 +389,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "s_curve_1m8_box25",
-        about: "held out: an R 1.8 m S-curve with a 3.5 kg box of half-depth 0.25 m (0.3 m wide) at 0.17 m, worn robot",
-        set: HeldOut,
+        about: "validation: an R 1.8 m S-curve with a 3.5 kg box of half-depth 0.25 m (0.3 m wide) at 0.17 m, worn robot",
+        set: Validation,
         kind: K::SCurve,
         robot: "worn",
         calibration: Some("calibration"),
@@ -399,8 +400,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "s_curve_1m2_box05",
-        about: "held out: an R 1.2 m S-curve with a shallow 2.5 kg box (half-depth 0.05 m) at 0.23 m, worn robot",
-        set: HeldOut,
+        about: "validation: an R 1.2 m S-curve with a shallow 2.5 kg box (half-depth 0.05 m) at 0.23 m, worn robot",
+        set: Validation,
         kind: K::SCurve,
         robot: "worn",
         calibration: Some("calibration"),
@@ -410,8 +411,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "slide_1m2",
-        about: "held out: a box (half-depth 0.2 m) on a left R 1.2 m arc slides along a plastic bumper (mu 0.25) at about 20 mm/s towards the right wheel",
-        set: HeldOut,
+        about: "validation: a box (half-depth 0.2 m) on a left R 1.2 m arc slides along a plastic bumper (mu 0.25) at about 20 mm/s towards the right wheel",
+        set: Validation,
         kind: K::Slide,
         robot: "worn",
         calibration: Some("calibration"),
@@ -419,8 +420,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "kt_push",
-        about: "held out: torque constants +4.5 % / -3.5 %: a 5 kg box pushed straight at 0.16 m, 0.3 m/s",
-        set: HeldOut,
+        about: "validation: torque constants +4.5 % / -3.5 %: a 5 kg box pushed straight at 0.16 m, 0.3 m/s",
+        set: Validation,
         kind: K::TorqueConstant,
         robot: "kt",
         calibration: Some("kt_calibration"),
@@ -432,8 +433,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "field_straight",
-        about: "held out: the field robot pushes a 4 kg box (half-depth 0.12 m) straight at 0.12 m, 0.3 m/s",
-        set: HeldOut,
+        about: "validation: the field robot pushes a 4 kg box (half-depth 0.12 m) straight at 0.12 m, 0.3 m/s",
+        set: Validation,
         kind: K::FieldStraight,
         robot: "field",
         calibration: Some("field_calibration"),
@@ -445,8 +446,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "field_curve",
-        about: "held out: the field robot pushes a box (half-depth 0.12 m) on a left arc of radius 1.3 m at 0.22 m",
-        set: HeldOut,
+        about: "validation: the field robot pushes a box (half-depth 0.12 m) on a left arc of radius 1.3 m at 0.22 m",
+        set: Validation,
         kind: K::FieldCurve,
         robot: "field",
         calibration: Some("field_calibration"),
@@ -458,8 +459,8 @@ pub const REGISTRY: &[ScenarioEntry] = &[
     },
     ScenarioEntry {
         name: "free_roam",
-        about: "held out: no object, worn robot: sprints, stops, turns and spins unlike free_motion's",
-        set: HeldOut,
+        about: "validation: no object, worn robot: sprints, stops, turns and spins unlike free_motion's",
+        set: Validation,
         kind: K::FreeMotion,
         robot: "worn",
         calibration: None,
@@ -680,12 +681,12 @@ mod tests {
     }
 
     #[test]
-    fn every_held_out_scenario_has_a_tuning_sibling_with_other_geometry() {
+    fn every_validation_scenario_has_a_tuning_sibling_with_other_geometry() {
         let held: Vec<_> = REGISTRY
             .iter()
-            .filter(|e| e.set == ScenarioSet::HeldOut)
+            .filter(|e| e.set == ScenarioSet::Validation)
             .collect();
-        assert!(held.len() >= 10, "{} held out", held.len());
+        assert!(held.len() >= 10, "{} validation", held.len());
         for h in held {
             let hs = Scenario::by_name(h.name).expect("builds");
             let siblings: Vec<_> = REGISTRY

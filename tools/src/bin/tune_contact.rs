@@ -1,21 +1,25 @@
-//! The tuning loop of the contact tracker: every **tuning** scenario (never a held-out one) on
-//! tuning seeds, the default pipeline, with the `[estimator]` keys given as `key=value`
-//! arguments. Prints median / p95 error, ±1σ / ±2σ coverage and the depth error per scenario,
-//! and the pooled figures.
+//! The tuning loop of the contact tracker: every **tuning** scenario (never a validation or
+//! held-out one) on tuning seeds, the default pipeline, with the `[estimator]` keys given as
+//! `key=value` arguments. Prints median / p95 error, ±1σ / ±2σ coverage and the depth error per
+//! scenario, and the pooled figures.
 //!
 //! `cargo run --release -p cpe-tools --bin tune_contact -- contact_slide_rw_m2_s=1e-4`
 //! (`CPE_TUNE_SEEDS=1,2,3` picks the seeds, default `1,2`; they must lie in `TUNING_SEEDS`;
 //! `CPE_TUNE_PIPELINE=coupled` tunes another pipeline than the default;
+//! `CPE_TUNE_GENERATED=creep:4,corner:4` adds that many draws of each named motion from the
+//! generated *tuning* ensemble (`cpe_sim::scenario::generated::tuning_ensemble`, its own seeds,
+//! never the held-out set's), each on its own seed; `CPE_TUNE_ONLY=generated` scores those alone;
 //! `CPE_TUNE_TRUE_FRICTION=1` gives the config the true robot's Coulomb and viscous friction,
 //! the bound on what an online friction adaptation could gain: ESTIMATOR.md, "Re-zeroing";
-//! `CPE_TRACE=<scenario>` prints that scenario's truth, estimate, `std_m` and depth on the first
-//! seed, every `CPE_TRACE_STEP` rows, default 250, i.e. every 0.25 s).
+//! `CPE_TRACE=<scenario or id>` prints that scenario's truth, estimate, `std_m` and depth on the
+//! first seed, every `CPE_TRACE_STEP` rows, default 250, i.e. every 0.25 s).
 
 use cpe_estimator::core::PipelineKind;
 use cpe_protocol::config::RobotConfig;
-use cpe_sim::scenario::{Scenario, ScenarioSet, REGISTRY, TUNING_SEEDS};
+use cpe_sim::scenario::{ScenarioSet, TUNING_SEEDS};
 use cpe_sim::score::{score_runs, Row};
-use cpe_tools::offline::run_pipelines;
+use cpe_tools::cases;
+use cpe_tools::offline::run_scenario_value;
 
 fn apply(cfg: &mut RobotConfig, settings: &[(String, f64)]) {
     for (k, v) in settings {
@@ -64,12 +68,26 @@ fn main() {
         "tune only on TUNING_SEEDS"
     );
     let true_friction = std::env::var("CPE_TUNE_TRUE_FRICTION").is_ok_and(|v| v == "1");
+    let mut cases = match std::env::var("CPE_TUNE_ONLY").as_deref() {
+        Ok("generated") => Vec::new(),
+        _ => cases::registered(ScenarioSet::Tuning, Some(&seeds)),
+    };
+    if let Ok(spec) = std::env::var("CPE_TUNE_GENERATED") {
+        cases.extend(
+            cases::parse_generated_tuning(&spec)
+                .unwrap_or_else(|e| panic!("CPE_TUNE_GENERATED: {e}")),
+        );
+    }
+    assert!(
+        cases.iter().all(|c| c.set == ScenarioSet::Tuning),
+        "tune only on the tuning set"
+    );
     let mut all: Vec<Vec<Row>> = Vec::new();
-    for e in REGISTRY.iter().filter(|e| e.set == ScenarioSet::Tuning) {
-        let truth = Scenario::by_name(e.name).expect("registered").truth;
+    for case in &cases {
+        let truth = case.scenario.truth.clone();
         let mut runs = Vec::new();
-        for &seed in &seeds {
-            let run = run_pipelines(e.name, seed, &[pipeline], |c| {
+        for &seed in &case.seeds {
+            let run = run_scenario_value(case.scenario.clone(), seed, &[pipeline], |c| {
                 apply(c, &settings);
                 if true_friction {
                     for (w, t) in [(&mut c.left, &truth.left), (&mut c.right, &truth.right)] {
@@ -77,9 +95,11 @@ fn main() {
                         w.viscous_nm_s = t.viscous_nm_s;
                     }
                 }
-            })
-            .expect("run");
-            if std::env::var("CPE_TRACE").ok().as_deref() == Some(e.name) && seed == seeds[0] {
+            });
+            if std::env::var("CPE_TRACE").ok().as_deref() == Some(case.id.as_str())
+                && seed == case.seeds[0]
+            {
+                println!("{}: {}", case.id, case.about);
                 let step = std::env::var("CPE_TRACE_STEP")
                     .map_or(250, |s| s.parse().expect("CPE_TRACE_STEP: rows"));
                 for r in run[0].rows.iter().step_by(step) {
@@ -104,15 +124,26 @@ fn main() {
         let f = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.1}"));
         let pct = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.0}", x * 100.0));
         println!(
-            "{:<24} {:?}: median {} p95 {} mm, ±1σ {} % ±2σ {} %, depth {} mm, force {} %",
-            e.name,
-            e.kind,
+            "{:<24} {:?}: median {} p95 {} mm, ±1σ {} % ±2σ {} %, depth {} mm, force {} %{}",
+            case.id,
+            case.kind,
             f(s.median_mm),
             f(s.p95_mm),
             pct(s.within_1std),
             pct(s.within_2std),
             f(s.depth_median_mm),
             f(s.force_err_pct),
+            if s.false_frac > 0.0 {
+                format!(", FALSE ALARMS {:.2} %", s.false_frac * 100.0)
+            } else if s.contacts_true > s.contacts_detected {
+                format!(
+                    ", MISSED {} of {}",
+                    s.contacts_true - s.contacts_detected,
+                    s.contacts_true
+                )
+            } else {
+                String::new()
+            },
         );
         all.extend(runs);
     }
