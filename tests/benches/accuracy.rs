@@ -11,8 +11,15 @@
 //!
 //! Prints a table (median / p95 error of `from_left_m` past settling, the fraction of errors
 //! within ±1 / ±2 `std_m`, the median force error, detection latency, false-alarm fraction; the
-//! definitions are on `cpe_sim::score::Score`), the targets of the default pipeline, and ends
-//! with one JSON line holding the same figures and a pass/fail per target.
+//! definitions are on `cpe_sim::score::Score`), and per set the generated table and the targets
+//! of the default pipeline (each judged on its kinds' runs pooled). Each curve (arc, S-curve,
+//! field curve, corner) is also run told its box's depth ± 10 mm: the hinted figures.
+//!
+//! It writes `docs/accuracy/results.json` (`cpe_tools::accuracy::Results`: per set scored, the
+//! commit, the date, the seeds and every figure; the sets it did not score are kept) and splices
+//! the table rendered from that whole file into `README.md` and `docs/accuracy.md` between their
+//! generated markers. A variant run (`CPE_BENCH_SCENARIO`, `CPE_BENCH_SEEDS`, `CPE_BENCH_KNOWN_*`,
+//! `CPE_BENCH_DEPTH_STD_M`) or `CPE_BENCH_WRITE=0` writes nothing.
 //!
 //! `CPE_BENCH_KNOWN_BOX=MU` scores what a lab gets that knows its boxes: every run's config is
 //! told the scenario's true box depth (`object_depth_m`, σ 10 mm) and `object_floor_mu` = MU
@@ -36,12 +43,14 @@ use cpe_protocol::config::RobotConfig;
 use cpe_sim::scenario::{ScenarioKind, ScenarioSet};
 use cpe_sim::score::{score_runs, Row, Score};
 use cpe_tests::offline::{calibrate, fmt_opt, run_scenario_value};
+use cpe_tools::accuracy;
 use cpe_tools::cases::{self, set_name, Case};
-use serde_json::json;
 use std::collections::HashMap;
 
 struct Scored {
     name: String,
+    about: String,
+    seeds: Vec<u64>,
     set: ScenarioSet,
     kind: ScenarioKind,
     pipeline: PipelineKind,
@@ -49,7 +58,21 @@ struct Scored {
     rows: Vec<Vec<Row>>,
     /// The default pipeline with the calibrated config (default pipeline only).
     calibrated: Option<Score>,
+    cal_rows: Vec<Vec<Row>>,
+    /// The default pipeline told the box's depth ± 10 mm (curves, default pipeline only).
+    hinted: Option<Score>,
+    hinted_rows: Vec<Vec<Row>>,
 }
+
+/// The kinds whose depth matters: a told depth is scored on them (`hinted`).
+const CURVES: [ScenarioKind; 4] = [
+    ScenarioKind::Arc,
+    ScenarioKind::SCurve,
+    ScenarioKind::FieldCurve,
+    ScenarioKind::Corner,
+];
+/// The σ of a hinted depth, m.
+const HINT_STD_M: f64 = 0.01;
 
 fn main() -> anyhow::Result<()> {
     let set = std::env::var("CPE_BENCH_SET").unwrap_or_else(|_| "validation".into());
@@ -89,11 +112,14 @@ fn main() -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let mut results: Vec<Scored> = Vec::new();
     let mut cal_cache: HashMap<(&'static str, u64), RobotConfig> = HashMap::new();
-    // Every calibrated run's rows, for the pooled coverage with calibrated configs.
-    let mut cal_pooled_rows: Vec<Vec<Row>> = Vec::new();
     for case in &all_cases {
         let mut per: Vec<Vec<Vec<Row>>> = vec![Vec::new(); PipelineKind::ALL.len()];
         let mut cal_rows: Vec<Vec<Row>> = Vec::new();
+        let mut hinted_rows: Vec<Vec<Row>> = Vec::new();
+        // The told-depth run of a curve (not when every run is told its box anyway).
+        let hint_depth_m = (known_box_mu.is_none() && CURVES.contains(&case.kind))
+            .then(|| case.box_depth_m())
+            .flatten();
         // The known box, if asked for: the scenario's one box depth (its build has no seed).
         let mut known_depth_m: Option<f64> = None;
         let bumper_mu = case.scenario.contact.bumper_friction;
@@ -146,25 +172,45 @@ fn main() -> anyhow::Result<()> {
                 );
                 cal_rows.push(c.remove(0).rows);
             }
+            if let Some(a) = hint_depth_m {
+                let mut h = run_scenario_value(
+                    case.scenario.clone(),
+                    seed,
+                    &[PipelineKind::DEFAULT],
+                    |c| {
+                        tell(c);
+                        c.estimator.object_depth_m = a;
+                        c.estimator.object_depth_std_m = HINT_STD_M;
+                    },
+                );
+                hinted_rows.push(h.remove(0).rows);
+            }
         }
-        let cal_score = (!cal_rows.is_empty()).then(|| {
-            let refs: Vec<&[Row]> = cal_rows.iter().map(Vec::as_slice).collect();
-            score_runs(&refs)
-        });
-        cal_pooled_rows.extend(cal_rows);
+        let pool = |rows: &[Vec<Row>]| {
+            (!rows.is_empty()).then(|| {
+                let refs: Vec<&[Row]> = rows.iter().map(Vec::as_slice).collect();
+                score_runs(&refs)
+            })
+        };
+        let cal_score = pool(&cal_rows);
+        let hinted_score = pool(&hinted_rows);
         for (i, rows) in per.into_iter().enumerate() {
             let refs: Vec<&[Row]> = rows.iter().map(Vec::as_slice).collect();
             let pipeline = PipelineKind::ALL[i];
+            let def = pipeline == PipelineKind::DEFAULT;
             results.push(Scored {
                 name: case.id.clone(),
+                about: case.about.clone(),
+                seeds: case.seeds.clone(),
                 set: case.set,
                 kind: case.kind,
                 pipeline,
                 score: score_runs(&refs),
                 rows,
-                calibrated: cal_score
-                    .clone()
-                    .filter(|_| pipeline == PipelineKind::DEFAULT),
+                calibrated: cal_score.clone().filter(|_| def),
+                cal_rows: if def { cal_rows.clone() } else { Vec::new() },
+                hinted: hinted_score.clone().filter(|_| def),
+                hinted_rows: if def { hinted_rows.clone() } else { Vec::new() },
             });
         }
         eprintln!(
@@ -222,133 +268,350 @@ fn main() -> anyhow::Result<()> {
         );
     }
 
-    // Targets, for the default pipeline, on the scored set(s).
+    // Per set: the default pipeline's pooled figures and targets, into the results file.
     let def = PipelineKind::DEFAULT;
-    let of = |kinds: &[ScenarioKind]| -> Vec<&Scored> {
-        results
+    let variant = only.is_some()
+        || seeds.is_some()
+        || known_box_mu.is_some()
+        || known_bumper_std.is_some()
+        || depth_std_m.is_some();
+    let (commit, date) = (commit(), today_utc());
+    let mut file_sets = Vec::new();
+    for &s in &sets {
+        let scored: Vec<&Scored> = results.iter().filter(|r| r.set == s).collect();
+        let set_results = set_results(&scored, def, &commit, &date);
+        println!();
+        println!(
+            "set {}: {} scenarios; default pipeline {def}; {:.1} s",
+            set_name(s),
+            set_results.scenarios.len(),
+            started.elapsed().as_secs_f64()
+        );
+        print!("{}", accuracy::render_set(set_name(s), &set_results));
+        file_sets.push((set_name(s).to_owned(), set_results));
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let path = root.join(accuracy::RESULTS_PATH);
+    if variant || std::env::var("CPE_BENCH_WRITE").is_ok_and(|v| v == "0") {
+        eprintln!(
+            "accuracy: not writing {} (a variant run: CPE_BENCH_SCENARIO, _SEEDS, _KNOWN_*, \
+             _DEPTH_STD_M or CPE_BENCH_WRITE=0)",
+            accuracy::RESULTS_PATH
+        );
+    } else {
+        let mut file = match std::fs::read_to_string(&path) {
+            Ok(text) => accuracy::Results::from_json(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
+            Err(_) => accuracy::Results::default(),
+        };
+        file.bench = "accuracy".into();
+        for (name, set) in file_sets {
+            file.sets.insert(name, set);
+        }
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        std::fs::write(&path, file.to_json())?;
+        let table = accuracy::render(&file);
+        for doc in accuracy::TABLE_DOCS {
+            let p = root.join(doc);
+            let text = std::fs::read_to_string(&p)?;
+            let spliced = accuracy::splice(&text, &table)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            std::fs::write(&p, spliced)?;
+        }
+        eprintln!(
+            "accuracy: wrote {} and the tables of {}",
+            accuracy::RESULTS_PATH,
+            accuracy::TABLE_DOCS.join(" and ")
+        );
+    }
+    Ok(())
+}
+
+fn figures(s: &Score) -> accuracy::Figures {
+    accuracy::Figures {
+        median_mm: s.median_mm,
+        p95_mm: s.p95_mm,
+        within_1std: s.within_1std,
+        within_2std: s.within_2std,
+        force_err_pct: s.force_err_pct,
+        depth_median_mm: s.depth_median_mm,
+        latency_ms: s.latency_s.map(|l| l * 1e3),
+        false_frac: s.false_frac,
+        contacts_true: s.contacts_true,
+        contacts_detected: s.contacts_detected,
+    }
+}
+
+/// Every run of `scored` of one of `kinds`, pooled (the rows `pick` chooses: nominal,
+/// calibrated or hinted).
+fn pooled<'a>(
+    scored: &[&'a Scored],
+    kinds: &[ScenarioKind],
+    pick: fn(&'a Scored) -> &'a [Vec<Row>],
+) -> Option<Score> {
+    let refs: Vec<&[Row]> = scored
+        .iter()
+        .filter(|r| kinds.contains(&r.kind))
+        .flat_map(|r| pick(r).iter().map(Vec::as_slice))
+        .collect();
+    (!refs.is_empty()).then(|| score_runs(&refs))
+}
+
+fn nominal(r: &Scored) -> &[Vec<Row>] {
+    &r.rows
+}
+
+fn calibrated(r: &Scored) -> &[Vec<Row>] {
+    &r.cal_rows
+}
+
+fn hinted(r: &Scored) -> &[Vec<Row>] {
+    &r.hinted_rows
+}
+
+fn mm(v: Option<f64>) -> String {
+    fmt_opt(v, 1.0, 1, "-")
+}
+
+fn pct(v: Option<f64>) -> String {
+    fmt_opt(v, 100.0, 0, "-")
+}
+
+/// One set's results: each scenario, the pooled figures and the targets of the issue, on the
+/// default pipeline `def`'s runs pooled over each target's kinds.
+fn set_results(
+    scored: &[&Scored],
+    def: PipelineKind,
+    commit: &str,
+    date: &str,
+) -> accuracy::SetResults {
+    use accuracy::Target;
+    use ScenarioKind as K;
+    let defs: Vec<&Scored> = scored
+        .iter()
+        .copied()
+        .filter(|r| r.pipeline == def)
+        .collect();
+    let mut scenarios = Vec::new();
+    for d in &defs {
+        let pipelines = scored
             .iter()
-            .filter(|r| r.pipeline == def && kinds.contains(&r.kind))
-            .collect()
-    };
-    let worst = |rs: &[&Scored], f: fn(&Score) -> Option<f64>| -> Option<f64> {
-        rs.iter()
-            .filter(|r| r.score.contacts_true > 0)
-            .map(|r| f(&r.score).unwrap_or(f64::INFINITY))
-            .fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x))))
-    };
-    let straight = of(&[ScenarioKind::Straight]);
-    let curves = of(&[ScenarioKind::Arc, ScenarioKind::SCurve]);
-    let slide = of(&[ScenarioKind::Slide, ScenarioKind::Creep]);
-    let kt = of(&[ScenarioKind::TorqueConstant]);
-    let field_s = of(&[ScenarioKind::FieldStraight]);
-    let field_c = of(&[ScenarioKind::FieldCurve]);
-    let all_def: Vec<&Scored> = results.iter().filter(|r| r.pipeline == def).collect();
-    let pooled = {
-        let refs: Vec<&[Row]> = all_def
-            .iter()
-            .flat_map(|r| r.rows.iter().map(Vec::as_slice))
+            .filter(|r| r.name == d.name)
+            .map(|r| (r.pipeline.name().to_owned(), figures(&r.score)))
             .collect();
-        score_runs(&refs)
+        scenarios.push(accuracy::ScenarioResult {
+            id: d.name.clone(),
+            kind: serde_json::to_value(d.kind)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default(),
+            about: d.about.clone(),
+            seeds: d.seeds.clone(),
+            pipelines,
+            calibrated: d.calibrated.as_ref().map(figures),
+            hinted: d.hinted.as_ref().map(figures),
+        });
+    }
+    let every: Vec<ScenarioKind> = defs.iter().map(|r| r.kind).collect();
+    let all = pooled(&defs, &every, nominal).unwrap_or_default();
+    let all_cal = pooled(&defs, &every, calibrated).unwrap_or_default();
+    let mut targets = Vec::new();
+    let mut target = |what: &str, goal: &str, value: Option<String>, pass: Option<bool>| {
+        targets.push(Target {
+            what: what.to_owned(),
+            target: goal.to_owned(),
+            value: value.unwrap_or_else(|| "—".to_owned()),
+            pass,
+        });
     };
-    let cal_pooled = {
-        let refs: Vec<&[Row]> = cal_pooled_rows.iter().map(Vec::as_slice).collect();
-        score_runs(&refs)
+    let le = |v: Option<f64>, t: f64| v.map(|x| x <= t);
+    let ge = |v: Option<f64>, t: f64| v.map(|x| x >= t);
+    let both = |a: Option<bool>, b: Option<bool>| match (a, b) {
+        (Some(a), Some(b)) => Some(a && b),
+        _ => None,
     };
-    let latency = worst(&all_def, |s| s.latency_s);
-    let false_frac = all_def
+    let straight = pooled(&defs, &[K::Straight], nominal);
+    target(
+        "straight pushes, median",
+        "≤ 2 mm",
+        straight.as_ref().map(|s| format!("{} mm", mm(s.median_mm))),
+        straight.as_ref().and_then(|s| le(s.median_mm, 2.0)),
+    );
+    let curves = pooled(&defs, &[K::Arc, K::SCurve], nominal);
+    target(
+        "curves with the depth unknown, median / p95",
+        "≤ 10 / ≤ 20 mm",
+        curves
+            .as_ref()
+            .map(|s| format!("{} / {} mm", mm(s.median_mm), mm(s.p95_mm))),
+        curves
+            .as_ref()
+            .and_then(|s| both(le(s.median_mm, 10.0), le(s.p95_mm, 20.0))),
+    );
+    let told = pooled(&defs, &[K::Arc, K::SCurve], hinted);
+    target(
+        "curves with the depth hinted ± 10 mm, median / p95",
+        "≤ 4 / ≤ 10 mm",
+        told.as_ref()
+            .map(|s| format!("{} / {} mm", mm(s.median_mm), mm(s.p95_mm))),
+        told.as_ref()
+            .and_then(|s| both(le(s.median_mm, 4.0), le(s.p95_mm, 10.0))),
+    );
+    let slide = pooled(&defs, &[K::Slide, K::Creep], nominal);
+    target(
+        "sliding and creeping contacts, median; within ±2σ",
+        "≤ 10 mm; ≥ 90 %",
+        slide
+            .as_ref()
+            .map(|s| format!("{} mm; {} %", mm(s.median_mm), pct(s.within_2std))),
+        slide
+            .as_ref()
+            .and_then(|s| both(le(s.median_mm, 10.0), ge(s.within_2std, 0.9))),
+    );
+    let corner = pooled(&defs, &[K::Corner], nominal);
+    target(
+        "corner-bearing boxes, p95; within ±2σ",
+        "≤ 30 mm; ≥ 90 %",
+        corner
+            .as_ref()
+            .map(|s| format!("{} mm; {} %", mm(s.p95_mm), pct(s.within_2std))),
+        corner
+            .as_ref()
+            .and_then(|s| both(le(s.p95_mm, 30.0), ge(s.within_2std, 0.9))),
+    );
+    target(
+        "coverage ±1σ / ±2σ, every run pooled",
+        "55–80 % / ≥ 90 %",
+        Some(format!(
+            "{} % / {} %",
+            pct(all.within_1std),
+            pct(all.within_2std)
+        )),
+        both(
+            all.within_1std.map(|c| (0.55..=0.80).contains(&c)),
+            ge(all.within_2std, 0.9),
+        ),
+    );
+    let false_frac = defs
         .iter()
         .map(|r| r.score.false_frac)
         .fold(0.0f64, f64::max);
-    // The same worst-case over the calibrated scores; a scenario without one counts as missing.
-    let worst_cal = |rs: &[&Scored], f: fn(&Score) -> Option<f64>| -> Option<f64> {
-        rs.iter()
-            .filter(|r| r.score.contacts_true > 0)
-            .map(|r| r.calibrated.as_ref().and_then(f).unwrap_or(f64::INFINITY))
-            .fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x))))
-    };
-    let field = of(&[ScenarioKind::FieldStraight, ScenarioKind::FieldCurve]);
-    let median = |s: &Score| s.median_mm;
-    let p95 = |s: &Score| s.p95_mm;
-    let le = |v: Option<f64>, t: f64| json!({"value": v, "target": t, "pass": v.is_some_and(|x| x <= t)});
-    let (c1, c2) = (pooled.within_1std, pooled.within_2std);
-    let targets = json!({
-        "straight_median_le_2mm": le(worst(&straight, median), 2.0),
-        "curves_median_le_10mm": le(worst(&curves, median), 10.0),
-        "curves_p95_le_20mm": le(worst(&curves, p95), 20.0),
-        "slide_median_le_10mm": le(worst(&slide, median), 10.0),
-        "kt_nominal_median_le_2mm": le(worst(&kt, median), 2.0),
-        "field_straight_nominal_median_le_2mm": le(worst(&field_s, median), 2.0),
-        "field_curve_nominal_median_le_12mm": le(worst(&field_c, median), 12.0),
-        "kt_calibrated_median_le_2mm": le(worst_cal(&kt, median), 2.0),
-        "field_straight_calibrated_median_le_2mm": le(worst_cal(&field_s, median), 2.0),
-        "field_curve_calibrated_median_le_12mm": le(worst_cal(&field_c, median), 12.0),
-        "field_calibrated_force_err_le_3pct": le(worst_cal(&field, |s| s.force_err_pct), 3.0),
-        "coverage_1std_55_to_80pct": {"value": c1, "pass": c1.is_some_and(|c| (0.55..=0.80).contains(&c))},
-        "coverage_2std_ge_90pct": {"value": c2, "pass": c2.is_some_and(|c| c >= 0.90)},
-        "latency_le_60ms": {"value_ms": latency.map(|l| l * 1e3), "pass": latency.is_some_and(|l| l <= 0.060)},
-        "false_alarms_zero": {"value_frac": false_frac, "pass": false_frac == 0.0},
-    });
-    println!();
-    println!(
-        "default pipeline: {def}; set {set}{}; {:.1} s; pooled: median {} mm, p95 {} mm, ±1σ {} %, ±2σ {} %",
-        known_box_mu.map_or(String::new(), |mu| format!(
-            "; boxes known (their depth ± {known_box_std_m} m, object_floor_mu {mu})"
-        )) + &known_bumper_std.map_or(String::new(), |std| format!(
-            "; bumper friction known (± {std})"
-        )) + &depth_std_m.map_or(String::new(), |std| format!(
-            "; depth prior σ {std} m"
-        )),
-        started.elapsed().as_secs_f64(),
-        fmt_opt(pooled.median_mm, 1.0, 1, "-"),
-        fmt_opt(pooled.p95_mm, 1.0, 1, "-"),
-        fmt_opt(c1, 100.0, 0, "-"),
-        fmt_opt(c2, 100.0, 0, "-"),
-    );
-    println!(
-        "  with the calibrated configs ({} runs of scenarios with a calibration run): median {} mm, \
-         p95 {} mm, ±1σ {} %, ±2σ {} %",
-        cal_pooled_rows.len(),
-        fmt_opt(cal_pooled.median_mm, 1.0, 1, "-"),
-        fmt_opt(cal_pooled.p95_mm, 1.0, 1, "-"),
-        fmt_opt(cal_pooled.within_1std, 100.0, 0, "-"),
-        fmt_opt(cal_pooled.within_2std, 100.0, 0, "-"),
-    );
-    for (k, v) in targets.as_object().into_iter().flatten() {
-        println!(
-            "  {k:<38} {}",
-            if v["pass"].as_bool() == Some(true) {
-                "PASS"
-            } else {
-                "FAIL"
-            }
-        );
-    }
-    let table: Vec<_> = results
+    let with_contacts: Vec<&&Scored> = defs.iter().filter(|r| r.score.contacts_true > 0).collect();
+    let latency = with_contacts
         .iter()
-        .map(|r| {
-            let s = &r.score;
-            json!({
-                "scenario": r.name, "set": r.set, "kind": r.kind, "pipeline": r.pipeline.name(),
-                "median_mm": s.median_mm, "p95_mm": s.p95_mm, "coverage": s.coverage,
-                "within_1std": s.within_1std, "within_2std": s.within_2std,
-                "force_err_pct": s.force_err_pct, "depth_median_mm": s.depth_median_mm,
-                "settling_s": s.settling_s, "all_settled": s.all_settled,
-                "latency_ms": s.latency_s.map(|l| l * 1e3), "false_frac": s.false_frac,
-                "contacts_true": s.contacts_true, "contacts_detected": s.contacts_detected,
-                "calibrated": r.calibrated.as_ref().map(|c| json!({
-                    "median_mm": c.median_mm, "p95_mm": c.p95_mm, "force_err_pct": c.force_err_pct,
-                    "within_1std": c.within_1std, "within_2std": c.within_2std,
-                })),
+        .map(|r| r.score.latency_s.unwrap_or(f64::INFINITY))
+        .fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x))));
+    target(
+        "false alarms (worst scenario); detection latency (worst contact)",
+        "0; ≤ 60 ms",
+        Some(format!(
+            "{:.2} %; {}",
+            false_frac * 100.0,
+            latency.map_or("-".to_owned(), |l| if l.is_finite() {
+                format!("{:.0} ms", l * 1e3)
+            } else {
+                "a contact missed".to_owned()
             })
-        })
-        .collect();
-    println!(
-        "{}",
-        json!({"bench": "accuracy", "default_pipeline": def.name(), "set": set, "known_box_mu": known_box_mu, "known_box_std_m": known_box_mu.map(|_| known_box_std_m), "known_bumper_std": known_bumper_std, "depth_std_m": depth_std_m, "results": table, "targets": targets,
-            "pooled": {"within_1std": c1, "within_2std": c2, "median_mm": pooled.median_mm, "p95_mm": pooled.p95_mm},
-            "calibrated_pooled": {"runs": cal_pooled_rows.len(), "within_1std": cal_pooled.within_1std, "within_2std": cal_pooled.within_2std, "median_mm": cal_pooled.median_mm, "p95_mm": cal_pooled.p95_mm}})
+        )),
+        Some(false_frac == 0.0 && latency.is_none_or(|l| l <= 0.060)),
     );
-    Ok(())
+    let fs = pooled(&defs, &[K::FieldStraight], calibrated);
+    let fc = pooled(&defs, &[K::FieldCurve], calibrated);
+    let ff = pooled(&defs, &[K::FieldStraight, K::FieldCurve], calibrated);
+    let field_value = (fs.is_some() || fc.is_some()).then(|| {
+        format!(
+            "{} mm, {} mm, {} %",
+            mm(fs.as_ref().and_then(|s| s.median_mm)),
+            mm(fc.as_ref().and_then(|s| s.median_mm)),
+            fmt_opt(ff.as_ref().and_then(|s| s.force_err_pct), 1.0, 1, "-")
+        )
+    });
+    let field_pass = field_value.as_ref().map(|_| {
+        fs.as_ref()
+            .is_none_or(|s| le(s.median_mm, 2.0) == Some(true))
+            && fc
+                .as_ref()
+                .is_none_or(|s| le(s.median_mm, 12.0) == Some(true))
+            && ff
+                .as_ref()
+                .is_some_and(|s| le(s.force_err_pct, 3.0) == Some(true))
+    });
+    target(
+        "the field robot after `calibrate`: straight, curves (medians), force",
+        "≤ 2 mm, ≤ 12 mm, ≤ 3 %",
+        field_value,
+        field_pass,
+    );
+    let kt = pooled(&defs, &[K::TorqueConstant], calibrated);
+    target(
+        "torque constants off by 3–5 %, after `calibrate`, median",
+        "≤ 2 mm",
+        kt.as_ref().map(|s| format!("{} mm", mm(s.median_mm))),
+        kt.as_ref().and_then(|s| le(s.median_mm, 2.0)),
+    );
+    let mut seeds: Vec<u64> = defs.iter().flat_map(|r| r.seeds.iter().copied()).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let generated = defs.first().is_some_and(|r| r.set == ScenarioSet::HeldOut);
+    accuracy::SetResults {
+        commit: commit.to_owned(),
+        date: date.to_owned(),
+        default_pipeline: def.name().to_owned(),
+        seeds,
+        calibration_seeds: if generated {
+            cpe_sim::scenario::generated::CALIBRATION_SEED.to_string()
+        } else {
+            "each run's own".to_owned()
+        },
+        scenarios,
+        pooled: figures(&all),
+        calibrated_pooled: figures(&all_cal),
+        targets,
+    }
+}
+
+/// The commit the bench runs on, `+dirty` if tracked files have changes (`unknown` without git).
+fn commit() -> String {
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+    };
+    match git(&["rev-parse", "--short=12", "HEAD"]) {
+        Some(hash) => {
+            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            if dirty {
+                format!("{hash}+dirty")
+            } else {
+                hash
+            }
+        }
+        None => "unknown".to_owned(),
+    }
+}
+
+/// Today's date, UTC, `YYYY-MM-DD` (the civil-from-days algorithm).
+fn today_utc() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
 }
 
 /// The environment variable `name` as a finite number > 0 (`None` if unset); `what` names it in

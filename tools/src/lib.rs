@@ -1,5 +1,7 @@
 //! # cpe-tools: scenarios through the estimation core, scored against truth
 //!
+//! * [`accuracy`]: the accuracy bench's results file (`docs/accuracy/results.json`) and the
+//!   tables `README.md` and `docs/accuracy.md` show from it.
 //! * [`cases`]: the scored cases of each set (tuning, validation, the generated held-out set) in
 //!   one shape, with their seeds and calibration runs.
 //! * [`offline`]: run a simulated scenario through the receive path (wire bytes → decoder →
@@ -12,5 +14,6 @@
 //!
 //! Nothing here opens a network or reads a clock: the same seed gives the same figures.
 
+pub mod accuracy;
 pub mod cases;
 pub mod offline;
