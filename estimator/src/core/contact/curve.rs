@@ -218,19 +218,9 @@ pub(super) fn cop_shift(d_m: f64, a_m: f64) -> (f64, f64) {
 
 /// The curve factor with the box's inertia, λ' = (λ + ω̇/(μ·g))/(1 + v̇/(μ·g)), from the path's
 /// λ, the yaw and forward accelerations ω̇ (rad/s²) and v̇ (m/s²) and 1/(μ·g) (s²/m; `μ` the
-/// box's floor friction, `object_floor_mu` or 0.4). A box that follows the robot round a curve
-/// has its centre accelerated sideways by (d + a)·ω̇ besides v·ω, and takes a push of
-/// m·(μ·g + v̇): per unit push the lateral force is λ'·(d + a) (+ the centripetal lever), and its
-/// centre of pressure sits λ'·T(a) off its centre line (its yaw inertia m·ρ²·ω̇ beside the floor
-/// friction torque μ·m·g·ρ²·λ; [`cop_shift`]). On a constant radius ω̇ = λ·v̇ and λ' = λ: braking
-/// along an arc changes nothing, and ω̇ without v̇ made the arcs' braking worse (arc_1m5_box15
-/// p95 6.6 → 8.8 mm). The measurement's Jacobian keeps the path's λ: a depth learnt from ω̇, a
-/// derivative of the encoders, walked on the field robot's constant arc (field_left_arc_tuning
-/// p95 23.6 → 26.5 mm, its depth 151 → 70 mm for a true 150). Used once the box has settled
-/// (`COP_SETTLE_S`), where the quasi-static model holds. Tuning set, seeds 1–4, kalman, median /
-/// p95 mm: s_curve 2.2 / 13.4 → 1.4 / 9.0, s_curve_2m_box20 3.7 / 12.0 → 3.8 / 7.6, demo
-/// 0.9 / 10.2 → 0.7 / 6.7, realistic 3.5 / 9.9 → 3.2 / 9.2, no scenario worse by more than
-/// 0.1 mm; pooled 2.03 / 19.36 → 1.90 / 19.31 (ESTIMATOR.md, "The box's inertia").
+/// box's floor friction, `object_floor_mu` or 0.4): a box carried round a curve is also swung by
+/// (d + a)·ω̇ and takes a push of m·(μ·g + v̇). Used once the box has settled (`COP_SETTLE_S`).
+/// Why, and the runs that chose it: decision 0017.
 #[inline]
 fn box_lambda(lambda: f64, w_dot: f64, v_dot: f64, per_mu_g: f64) -> f64 {
     let swing = (w_dot * per_mu_g).clamp(-BOX_SWING_MAX_PER_M, BOX_SWING_MAX_PER_M);
@@ -248,35 +238,17 @@ const BOX_SWING_MAX_PER_M: f64 = 1.0;
 /// (v̇ < −μ·g/2), the box is leaving the bumper: [`box_lambda`] holds the push's share at this.
 const BOX_PUSH_MIN_FRACTION: f64 = 0.5;
 
-/// Where `object_floor_mu` is unset, the box's centripetal force m·v·ω is not modelled: it
-/// lengthens the lever by a_i = v·(v − ω·y_c)/(μ·g) for the box's own μ (16 mm at 0.25 m/s and
-/// μ 0.4), always the same way and one value for a whole push. `std_m` carries it with the
-/// depth's σ, linearly, σ_a + a_i, at μ = 0.4 (the middle of the 0.3–0.5 a lab's boxes have):
-/// this, 1/(0.4·g) in s²/m. Chosen on the tuning set (seeds 1, 2): arc_2m5_box30 (0.3 m/s, a
-/// 0.3 m box) with its calibrated config had 64 % of its errors within ±2σ, and 95 % with the
-/// term (seeds 3, 4: 64 → 95 %); μ 0.3 / 0.5 / 0.6 gave 95 / 94 / 93 %, pooled ±1σ 81 → 83 / 82
-/// / 82 %. (Modelling a_i instead, as `object_floor_mu` does, hurts where the box is shallower
-/// than the prior: ESTIMATOR.md, "The box's centripetal force".)
+/// Where `object_floor_mu` is unset, `std_m` carries the box's unmodelled centripetal lever
+/// a_i = v·(v − ω·y_c)/(μ·g) at μ = 0.4: this, 1/(0.4·g) in s²/m (decision 0016).
 const UNMODELLED_INERTIA_PER_V2: f64 = 1.0 / (0.4 * crate::core::GRAVITY_M_S2);
 /// Time constant of the smoothing of v and ω in the curve factor, s.
 const CURVE_TC_S: f64 = 0.1;
 /// The shift of the centre of pressure teaches the depth only while the path's curvature changes
 /// faster than this, 1/m per s (a deliberate turn-in; not the speed's jitter).
 const CURVE_LEARN_RATE_PER_M_S: f64 = 0.2;
-/// How long after the onset hold-off a box is still settling on the bumper, s. An off-centre
-/// impact yaws the robot and its controller turns it back over about half a second: the curve
-/// factor changes then, but the box is being struck and turned onto the bumper, not carried
-/// round a curve, and its centre of pressure follows the change only partly
-/// (`COP_SETTLE_FRACTION`; the box's yaw inertia, which the quasi-static model leaves out).
-/// With the full shift, a deep box's estimate was pushed the wrong way and its depth learnt
-/// from it, σ 0.10 → 0.08 m on a constant arc, where nothing can teach it (arc_1m8_box28: ±2σ
-/// 31 %); with none (no shift and no learning in the window), a shallow box lost the depth it
-/// had learnt there (arc_1m4_box10 0.8 → 3.2 mm). Tuned on the tuning set, kalman, with the λ
-/// fix (see `Tracker::update`), pooled median / p95 mm, seeds 1, 2 (seeds 3, 4), window 0.5 s:
-/// fraction 1 (no window) 1.80 / 17.95 (1.77 / 18.03), 0.7 → 1.79 / 17.59 (1.72 / 17.70, but
-/// arc_1m8_box28 ±2σ 89 / 88 %), 0.5 → 1.90 / 17.50 (1.81 / 17.61), 0.3 → 1.98 / 17.56
-/// (1.88 / 17.67), 0 → 2.09 / 18.07; at 0.5 the window 0.3 s → 1.89 / 17.65 (arc_1m8_box28
-/// ±2σ 92 %), 1 s → 1.94 / 17.49 (s_curve 2.3 → 2.9 mm).
+/// How long after the onset hold-off a box is still settling on the bumper, s: its centre of
+/// pressure follows the curve factor's change then only by `COP_SETTLE_FRACTION`, and the depth
+/// is not learnt from it (decision 0012).
 pub(super) const COP_SETTLE_S: f64 = 0.5;
 /// See `COP_SETTLE_S`.
 pub(super) const COP_SETTLE_FRACTION: f64 = 0.5;
@@ -285,10 +257,7 @@ const CURVE_MIN_SPEED_M_S: f64 = 0.05;
 /// Curvatures below this are straight, 1/m (a radius of 20 m).
 const CURVE_DEADBAND_PER_M: f64 = 0.05;
 /// How far a contact may move along the bumper per unit change of the path's curvature, m per
-/// 1/m (tuned on the tuning set, seeds 1, 2, kalman; pooled median / p95 mm and ±1σ / ±2σ:
-/// 0 → 2.39 / 16.98, 74 % / 91 %; 0.05 → 2.34 / 17.76, 76 % / 93 %; 0.1 → 2.05 / 16.66,
-/// 78 % / 95 %; 0.2 → 2.10 / 16.41, 81 % / 95 %; checked on seeds 3, 4: 0 → 2.45 / 17.06,
-/// 74 % / 91 %; 0.1 → 1.98 / 16.60, 79 % / 96 %).
+/// 1/m (decision 0007).
 const CURVE_RESEAT_M: f64 = 0.1;
 /// Correlation time of that move, s (about one change of the curvature).
 const CURVE_RESEAT_CORR_S: f64 = 0.5;

@@ -127,9 +127,7 @@ pub(super) struct Tracker {
 }
 
 /// Random walk of a contact's speed along the bumper, m²/s³, while the lateral force is
-/// saturated at `bumper_mu` (only where that is set; see [`Tracker::update`]; tuned on
-/// the tuning set's slide_1m with its depth and bumper friction told, seeds 1, 2: 0 → 16.5 mm,
-/// 1e-6 → 12.6, 1e-5 → 1.3, 1e-4 → 0.5 mm; ESTIMATOR.md, "A box sliding along the bumper").
+/// saturated at `bumper_mu` (only where that is set; see [`Tracker::update`]; decision 0018).
 const SLIDE_SPEED_RW_M2_S3: f64 = 1e-4;
 /// The weight of a sample in the onset hold-off (see
 /// [`ContactEstimator`](super::ContactEstimator)).
@@ -137,11 +135,7 @@ const ONSET_WEIGHT: f64 = 0.02;
 /// Depth random walk, m²/s: a box turning on the bumper changes its lever arm slowly.
 const DEPTH_RW_M2_S: f64 = 1e-6;
 /// Time constant of the second smoothing of the curve factor for the measurement's Jacobian, s
-/// (tuned on the tuning set, kalman, pooled median / p95 mm; seeds 1, 2: none 1.8 / 17.4,
-/// 0.1 → 1.7 / 17.2, 0.15 → 1.7 / 17.0, 0.2 → 1.8 / 17.0, 0.3 → 1.8 / 16.9, 1 → 1.8 / 17.3;
-/// seeds 3, 4: none 1.8 / 17.2, 0.1 → 1.7 / 17.1, 0.15 → 1.7 / 17.0. Above 0.1 s the slide
-/// suffers: slide_1m 2.0 / 29.2 → 2.4 / 28.6 (0.1), 2.5 / 32.1 (0.15), 7.3 / 41.5 (0.3),
-/// because a sliding contact changes k through y_c and the filter follows it by the depth).
+/// (decision 0011).
 const JACOBIAN_LAMBDA_TC_S: f64 = 0.1;
 /// Innovations beyond this many σ² are down-weighted (a robust update).
 const GATE_SIGMAS2: f64 = 9.0;
@@ -156,8 +150,7 @@ const DEPTH_BOUND_MIN_M: f64 = 0.1;
 /// Time constant of the slide detector's innovation mean, s.
 const SLIDE_TC_S: f64 = 0.2;
 /// While a slide is detected, the position's process noise is the innovation mean's excess
-/// per this time, s (tuned on the tuning set: 0.2 s, 0.05 s and 0.01 s gave pooled p95 17.7,
-/// 17.0 and 16.9 mm).
+/// per this time, s (decision 0006).
 const SLIDE_Q_TC_S: f64 = 0.05;
 /// The innovation mean must stand out of its expected spread by this many σ² to be a slide.
 const SLIDE_SIGMAS2: f64 = 9.0;
