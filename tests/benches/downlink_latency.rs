@@ -18,77 +18,13 @@ use cpe_bridge::serial::SerialOptions;
 use cpe_protocol::command::{wheel_speeds_rad_s, CmdMsg};
 use cpe_protocol::downlink::{Command, CommandDecoder, Verdict};
 use cpe_protocol::{keys, RobotId};
-use cpe_runtime::ZenohArgs;
+use cpe_tests::latency::{bare_hop, open, stats};
 use serialport::SerialPort as _;
 use tokio_util::sync::CancellationToken;
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
-fn stats(mut v: Vec<f64>) -> (f64, f64, f64, usize) {
-    v.sort_by(f64::total_cmp);
-    (
-        percentile(&v, 0.5),
-        percentile(&v, 0.99),
-        v.last().copied().unwrap_or(f64::NAN),
-        v.len(),
-    )
-}
 
 /// The twist of command `i`: a slow sweep, so that every command asks for other wheel speeds.
 fn twist(i: u64) -> (f64, f64) {
     (0.1 + 0.00005 * (i % 4000) as f64, 0.0)
-}
-
-async fn open(listen: &[&str], connect: &[&str]) -> zenoh::Session {
-    ZenohArgs::loopback(listen, connect)
-        .open()
-        .await
-        .expect("zenoh session")
-}
-
-/// Put→callback latencies of a bare hop between two loopback sessions, ms.
-async fn bare_hop(n: u64) -> Vec<f64> {
-    let a = open(&["tcp/127.0.0.1:0"], &[]).await;
-    let ep = cpe_runtime::presence::tcp_endpoint(&a)
-        .await
-        .expect("endpoint");
-    let b = open(&[], &[ep.as_str()]).await;
-    let sent: Arc<Mutex<Vec<Instant>>> = Arc::default();
-    let lat: Arc<Mutex<Vec<f64>>> = Arc::default();
-    let _sub = {
-        let (sent, lat) = (Arc::clone(&sent), Arc::clone(&lat));
-        b.declare_subscriber("cpe-bench/hop")
-            .callback(move |s| {
-                let i: usize = String::from_utf8_lossy(&s.payload().to_bytes())
-                    .parse()
-                    .unwrap_or(usize::MAX);
-                if let Some(t) = sent.lock().expect("sent").get(i) {
-                    lat.lock()
-                        .expect("lat")
-                        .push(t.elapsed().as_secs_f64() * 1e3);
-                }
-            })
-            .await
-            .expect("subscribe")
-    };
-    cpe_runtime::publish::wait_declarations_reach(&b, &a, Duration::from_secs(10))
-        .await
-        .expect("declarations");
-    let mut tick = tokio::time::interval(Duration::from_millis(20));
-    for i in 0..n {
-        tick.tick().await;
-        sent.lock().expect("sent").push(Instant::now());
-        a.put("cpe-bench/hop", i.to_string()).await.expect("put");
-    }
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let v = lat.lock().expect("lat").clone();
-    v
 }
 
 /// Put→line latencies through the serial bridge's downlink, ms, and the lines read.
@@ -207,7 +143,8 @@ async fn main() {
         .map(|v| v.parse().expect("CPE_BENCH_COMMANDS: a number of commands"))
         .unwrap_or(1500);
     let started = Instant::now();
-    let (bare_p50, bare_p99, bare_max, bare_n) = stats(bare_hop(n).await);
+    let (bare_p50, bare_p99, bare_max, bare_n) =
+        stats(bare_hop(n, Duration::from_millis(20)).await);
     let (lat, lines) = through_the_bridge(n).await;
     let (p50, p99, max, matched) = stats(lat);
     println!("downlink latency, {n} commands at 50 Hz on loopback (ms)");

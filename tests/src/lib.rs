@@ -5,6 +5,7 @@
 //!   from `cpe-tools`, which the tuning programs share).
 //! * [`pushing`]: the pushing benchmark's harness: grids of trials, the pusher closing the loop
 //!   on the simulated robot, scores (re-exported from `cpe-tools`, which `push_trial` shares).
+//! * [`latency`]: percentiles and the bare Zenoh hop the latency benches compare against.
 //! * [`env`]: which tools the machine has, and when a test may skip without them.
 //! * [`net`]: loopback Zenoh sessions on ports the OS picks (and reported back), ports held for a
 //!   test ([`net::ReservedPort`]), polling helpers.
@@ -16,6 +17,7 @@
 //! * [`secure`]: the TLS + ACL deployment of `deploy/`: test certificates, the shipped configs.
 
 pub mod env;
+pub mod latency;
 pub mod net;
 pub mod netns;
 pub use cpe_tools::offline;
