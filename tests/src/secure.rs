@@ -32,6 +32,9 @@ pub enum Role {
     RobotService,
     /// `lab-client.json5`: a lab client with a lab certificate.
     Lab,
+    /// `commander-client.json5`: a commander (the pusher, a teleop program) with the
+    /// `commander-pc` certificate: the lab's rights, and it may put on `cmd` and `estop`.
+    Commander,
 }
 
 impl Role {
@@ -41,6 +44,7 @@ impl Role {
             Role::Router => "robot-router.json5",
             Role::RobotService => "robot-service.json5",
             Role::Lab => "lab-client.json5",
+            Role::Commander => "commander-client.json5",
         }
     }
 }
@@ -84,6 +88,8 @@ impl Deployment {
             "r1.key",
             "lab-pc.pem",
             "lab-pc.key",
+            "commander-pc.pem",
+            "commander-pc.key",
             "stranger.pem",
         ] {
             assert!(dir.path().join(f).is_file(), "make-certs.sh made no {f}");

@@ -14,6 +14,9 @@
 //!   each of them through.
 //! * The robot's publisher → estimator → lab client works end to end over TLS with the ACL on:
 //!   contact converges to the truth, `latest` answers.
+//! * Only a commander drives: a lab client's commands (with its own liveliness token, from an
+//!   allowed `source`) never move the simulated robot; a commander's (`commander-client.json5`)
+//!   do. Control, in the same test: with the ACL disabled the lab's commands move it.
 //!
 //! Skipped (with a message) when `openssl` is missing and this is not root; fails as root.
 
@@ -357,4 +360,96 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
     for s in [publisher, lab, router] {
         s.close().await.expect("close");
     }
+}
+
+/// The simulated robot (`commanded`, taking `cmd` from source `teleop` through the bridge's
+/// gate) as a robot client; a lab client's session watching its truth; then `driver` (a client
+/// with the shipped config of its role) holds the token `alive/teleop` and commands 0.3 m/s at
+/// 20 Hz for 3 s. The fastest true forward speed seen meanwhile, m/s.
+async fn drive_as(d: &Deployment, acl: bool, driver: Role) -> f64 {
+    let (router, port) = d.open_router(acl).await;
+    let r1 = robot(ROBOT);
+    let sim_stop = tokio_util::sync::CancellationToken::new();
+    let sim = tokio::spawn(cpe_bridge::live::run(
+        d.open_client(Role::RobotService, port).await,
+        cpe_bridge::live::LiveSimOptions {
+            commanders: vec!["teleop".into()],
+            ..cpe_bridge::live::LiveSimOptions::new("commanded", SEED, r1.clone())
+        },
+        sim_stop.clone(),
+    ));
+    let lab = d.open_client(Role::Lab, port).await;
+    let fastest = std::sync::Arc::new(std::sync::Mutex::new(None::<f64>));
+    let _truth = {
+        let fastest = std::sync::Arc::clone(&fastest);
+        lab.declare_subscriber(keys::truth(&r1))
+            .callback(move |s| {
+                if let Ok(t) =
+                    serde_json::from_slice::<cpe_protocol::msg::TruthMsg>(&s.payload().to_bytes())
+                {
+                    let mut f = fastest.lock().expect("fastest");
+                    *f = Some(f.map_or(t.v_m_s, |v| v.max(t.v_m_s)));
+                }
+            })
+            .await
+            .expect("subscribe truth")
+    };
+    assert!(
+        wait_for(Duration::from_secs(20), || *fastest
+            .lock()
+            .expect("fastest"))
+        .await
+        .is_some(),
+        "acl {acl}: no truth reached the lab"
+    );
+    let session = d.open_client(driver, port).await;
+    let _token = liveliness_token(&session, keys::alive(&r1, "teleop"))
+        .await
+        .expect("declare token");
+    let cmd = json_publisher(&session, keys::cmd(&r1), CongestionControl::Block)
+        .await
+        .expect("declare cmd");
+    let mut tick = tokio::time::interval(Duration::from_millis(50));
+    for seq in 1..=60u64 {
+        tick.tick().await;
+        let msg = cpe_protocol::command::CmdMsg {
+            seq,
+            v_m_s: 0.3,
+            omega_rad_s: 0.0,
+            source: Some("teleop".into()),
+        };
+        cmd.put(serde_json::to_vec(&msg).expect("json"))
+            .await
+            .expect("put cmd");
+    }
+    let v = fastest.lock().expect("fastest").unwrap_or(0.0);
+    sim_stop.cancel();
+    let _ = tokio::time::timeout(Duration::from_secs(10), sim).await;
+    for s in [session, lab, router] {
+        s.close().await.expect("close");
+    }
+    v
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_a_commander_drives_the_robot() {
+    let Some(d) = Deployment::make() else { return };
+    let lab_open = drive_as(&d, false, Role::Lab).await;
+    let lab = drive_as(&d, true, Role::Lab).await;
+    let commander = drive_as(&d, true, Role::Commander).await;
+    eprintln!(
+        "fastest true speed: lab, ACL off {lab_open:.3} m/s; lab {lab:.3} m/s; commander {commander:.3} m/s"
+    );
+    assert!(
+        lab_open > 0.25,
+        "control: with the ACL off the lab's commands drive the robot ({lab_open:.3} m/s)"
+    );
+    assert!(
+        lab < 0.005,
+        "a lab client's commands moved the robot: {lab:.3} m/s"
+    );
+    assert!(
+        commander > 0.25,
+        "the commander's commands drive the robot: {commander:.3} m/s"
+    );
 }
