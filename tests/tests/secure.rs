@@ -15,8 +15,9 @@
 //! * The robot's publisher → estimator → lab client works end to end over TLS with the ACL on:
 //!   contact converges to the truth, `latest` answers.
 //! * Only a commander drives: a lab client's commands (with its own liveliness token, from an
-//!   allowed `source`) never move the simulated robot; a commander's (`commander-client.json5`)
-//!   do. Control, in the same test: with the ACL disabled the lab's commands move it.
+//!   allowed `source`) never move the simulated robot, and its path never reaches the robot;
+//!   a commander's (`commander-client.json5`) do. Control, in the same test: with the ACL
+//!   disabled the lab's commands move it.
 //!
 //! Skipped (with a message) when `openssl` is missing and this is not root; fails as root.
 
@@ -365,8 +366,9 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
 /// The simulated robot (`commanded`, taking `cmd` from source `teleop` through the bridge's
 /// gate) as a robot client; a lab client's session watching its truth; then `driver` (a client
 /// with the shipped config of its role) holds the token `alive/teleop` and commands 0.3 m/s at
-/// 20 Hz for 3 s. The fastest true forward speed seen meanwhile, m/s.
-async fn drive_as(d: &Deployment, acl: bool, driver: Role) -> f64 {
+/// 20 Hz for 3 s, and puts a path on `cpe/r1/path`. The fastest true forward speed seen
+/// meanwhile, m/s, and whether a robot client received the path.
+async fn drive_as(d: &Deployment, acl: bool, driver: Role) -> (f64, bool) {
     let (router, port) = d.open_router(acl).await;
     let r1 = robot(ROBOT);
     let sim_stop = tokio_util::sync::CancellationToken::new();
@@ -402,6 +404,17 @@ async fn drive_as(d: &Deployment, acl: bool, driver: Role) -> f64 {
         .is_some(),
         "acl {acl}: no truth reached the lab"
     );
+    // A robot service (the pusher's place) listening for paths.
+    let robot_side = d.open_client(Role::RobotService, port).await;
+    let path_seen = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let _path_sub = {
+        let seen = std::sync::Arc::clone(&path_seen);
+        robot_side
+            .declare_subscriber(keys::path(&r1))
+            .callback(move |_| seen.store(true, std::sync::atomic::Ordering::SeqCst))
+            .await
+            .expect("subscribe path")
+    };
     let session = d.open_client(driver, port).await;
     let _token = liveliness_token(&session, keys::alive(&r1, "teleop"))
         .await
@@ -409,8 +422,16 @@ async fn drive_as(d: &Deployment, acl: bool, driver: Role) -> f64 {
     let cmd = json_publisher(&session, keys::cmd(&r1), CongestionControl::Block)
         .await
         .expect("declare cmd");
+    let path = json_publisher(&session, keys::path(&r1), CongestionControl::Block)
+        .await
+        .expect("declare path");
     let mut tick = tokio::time::interval(Duration::from_millis(50));
     for seq in 1..=60u64 {
+        if seq % 20 == 1 {
+            path.put(r#"{"points_m": [[0.5, 0.0], [2.0, 0.0]]}"#)
+                .await
+                .expect("put path");
+        }
         tick.tick().await;
         let msg = cpe_protocol::command::CmdMsg {
             seq,
@@ -425,21 +446,28 @@ async fn drive_as(d: &Deployment, acl: bool, driver: Role) -> f64 {
     let v = fastest.lock().expect("fastest").unwrap_or(0.0);
     sim_stop.cancel();
     let _ = tokio::time::timeout(Duration::from_secs(10), sim).await;
-    for s in [session, lab, router] {
+    for s in [session, robot_side, lab, router] {
         s.close().await.expect("close");
     }
-    v
+    (v, path_seen.load(std::sync::atomic::Ordering::SeqCst))
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_a_commander_drives_the_robot() {
     let Some(d) = Deployment::make() else { return };
-    let lab_open = drive_as(&d, false, Role::Lab).await;
-    let lab = drive_as(&d, true, Role::Lab).await;
-    let commander = drive_as(&d, true, Role::Commander).await;
+    let (lab_open, lab_open_path) = drive_as(&d, false, Role::Lab).await;
+    let (lab, lab_path) = drive_as(&d, true, Role::Lab).await;
+    let (commander, commander_path) = drive_as(&d, true, Role::Commander).await;
     eprintln!(
-        "fastest true speed: lab, ACL off {lab_open:.3} m/s; lab {lab:.3} m/s; commander {commander:.3} m/s"
+        "fastest true speed: lab, ACL off {lab_open:.3} m/s; lab {lab:.3} m/s; commander {commander:.3} m/s; \
+         path received: {lab_open_path} / {lab_path} / {commander_path}"
     );
+    assert!(
+        lab_open_path,
+        "control: with the ACL off the lab's path arrives"
+    );
+    assert!(!lab_path, "a lab client's path reached the robot");
+    assert!(commander_path, "the commander's path reaches the robot");
     assert!(
         lab_open > 0.25,
         "control: with the ACL off the lab's commands drive the robot ({lab_open:.3} m/s)"
