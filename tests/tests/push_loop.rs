@@ -6,7 +6,9 @@
 //!   the box's **true** centre ends within the pushing benchmark's success distance of the
 //!   path's end and never strays beyond its lost distance, and the robot is at rest after;
 //! * the estimator goes away mid-push → the pusher's estimates go stale → it commands zero and
-//!   the robot is at rest within a second, while the pusher is still running.
+//!   the robot is at rest within a second, while the pusher is still running;
+//! * `cpe-viewer demo --push` (the whole loop, the commands going down the serial line) ends
+//!   with the push done, and its report scores the box against the truth.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -326,4 +328,36 @@ async fn the_estimator_gone_mid_push_stops_the_robot_while_the_pusher_runs() {
         .expect("the pusher runs");
     assert_eq!(report.done, 0, "no push finished: {report:?}");
     rig.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn demo_push_ends_done_with_the_box_at_the_path_end() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let opts = cpe_demo::demo::DemoOptions {
+        push: true,
+        save: tmp.path().join("push.rrd"),
+        print: false,
+        ..cpe_demo::demo::DemoOptions::default()
+    };
+    let report = tokio::time::timeout(
+        Duration::from_secs(180),
+        cpe_demo::demo::run(opts, CancellationToken::new()),
+    )
+    .await
+    .expect("the demo ends with the push")
+    .expect("the demo runs");
+    let push = report.push.expect("a push report");
+    eprintln!("demo --push: {push:?}");
+    assert_eq!(push.mode, "done", "{push:?}");
+    let final_m = push.final_m.expect("scored against the truth");
+    let worst_m = push.worst_off_path_m.expect("scored against the truth");
+    assert!(final_m <= SUCCESS_FINAL_M, "{push:?}");
+    assert!(worst_m <= LOST_OFF_PATH_M, "{push:?}");
+    assert!(
+        std::fs::metadata(tmp.path().join("push.rrd"))
+            .map(|m| m.len())
+            .unwrap_or(0)
+            > 10_000,
+        "the recording was written"
+    );
 }
