@@ -4,7 +4,7 @@
 //! publisher on `raw` cannot crash the estimator: whatever `decode::raw` accepts is stepped
 //! through an `Estimator`, whose outputs must be finite.
 //!
-//! Input: byte 0 picks the topic (`% 8`, in `Topic` order); the rest is the payload and also,
+//! Input: byte 0 picks the topic (`% 10`, in `Topic` order); the rest is the payload and also,
 //! read as UTF-8, a key.
 #![no_main]
 
@@ -17,7 +17,7 @@ use cpe_protocol::RobotId;
 use libfuzzer_sys::fuzz_target;
 use std::sync::OnceLock;
 
-const TOPICS: [Topic; 8] = [
+const TOPICS: [Topic; 10] = [
     Topic::Raw,
     Topic::Torque,
     Topic::Pose,
@@ -26,13 +26,15 @@ const TOPICS: [Topic; 8] = [
     Topic::Truth,
     Topic::Status,
     Topic::Log,
+    Topic::Push,
+    Topic::Cmd,
 ];
 
 fuzz_target!(|data: &[u8]| {
     let Some((&pick, bytes)) = data.split_first() else {
         return;
     };
-    let topic = TOPICS[usize::from(pick % 8)];
+    let topic = TOPICS[usize::from(pick) % TOPICS.len()];
 
     if let Ok(key) = std::str::from_utf8(bytes) {
         if let Ok(Some((robot, t))) = decode::split_key(key) {
@@ -57,6 +59,8 @@ fuzz_target!(|data: &[u8]| {
                 Payload::Truth(m) => serde_json::to_vec(m),
                 Payload::Status(m) => serde_json::to_vec(m),
                 Payload::Log(m) => serde_json::to_vec(m),
+                Payload::Push(m) => serde_json::to_vec(m),
+                Payload::Cmd(m) => serde_json::to_vec(m),
             }
             .expect("a decoded payload encodes");
             let again = Payload::decode(topic, &json).expect("a re-encoded payload decodes");

@@ -6,8 +6,10 @@
 //! subscriber uses (the estimator for `raw`, the logger for the rest), so a publisher that sends
 //! garbage is refused the same way everywhere; `fuzz/` runs it on arbitrary input.
 
+use crate::command::CmdMsg;
 use crate::keys::{self, RobotId, Topic};
 use crate::msg::{ContactMsg, LatestMsg, LogMsg, PoseMsg, RawMsg, TorqueMsg, TruthMsg};
+use crate::push::PushMsg;
 
 /// Why a sample could not be decoded.
 #[derive(Debug, thiserror::Error)]
@@ -46,6 +48,11 @@ pub enum Payload {
     Status(serde_json::Map<String, serde_json::Value>),
     /// `log`: a firmware text line.
     Log(LogMsg),
+    /// `push`: the pusher's state (20 Hz; the path in the first state after a new path and
+    /// then once a second).
+    Push(Box<PushMsg>),
+    /// `cmd`: a commander's body twist.
+    Cmd(CmdMsg),
 }
 
 /// Decode a `cpe/<robot>/raw` payload (what the estimator does for every sample).
@@ -77,6 +84,8 @@ impl Payload {
             Topic::Truth => Self::Truth(parse(topic, bytes)?),
             Topic::Status => Self::Status(parse(topic, bytes)?),
             Topic::Log => Self::Log(parse(topic, bytes)?),
+            Topic::Push => Self::Push(Box::new(parse(topic, bytes)?)),
+            Topic::Cmd => Self::Cmd(parse(topic, bytes)?),
         })
     }
 
@@ -91,24 +100,33 @@ impl Payload {
             Self::Truth(_) => Topic::Truth,
             Self::Status(_) => Topic::Status,
             Self::Log(_) => Topic::Log,
+            Self::Push(_) => Topic::Push,
+            Self::Cmd(_) => Topic::Cmd,
         }
     }
 
-    /// MBED time of the payload, if it has one.
+    /// MBED time of the payload, if it has one (the pusher's state: that of the newest
+    /// estimate it acted on).
     pub fn t_s(&self) -> Option<f64> {
         match self {
             Self::Torque(m) => Some(m.t_s),
             Self::Pose(m) => Some(m.t_s),
             Self::Contact(m) => Some(m.t_s),
             Self::Truth(m) => Some(m.t_s),
-            Self::Raw(_) | Self::Latest(_) | Self::Status(_) | Self::Log(_) => None,
+            Self::Push(m) => Some(m.t_s),
+            Self::Raw(_) | Self::Latest(_) | Self::Status(_) | Self::Log(_) | Self::Cmd(_) => None,
         }
     }
 
     /// Whether this is one of the per-sample estimate or truth streams (torque, pose, contact,
-    /// truth).
+    /// truth), one per MBED sample. Not the pusher's state or the commands, which come at the
+    /// control rate (and the state carries the path only now and then: a decimating logger must
+    /// not skip it).
     pub fn is_per_sample(&self) -> bool {
-        self.t_s().is_some()
+        matches!(
+            self,
+            Self::Torque(_) | Self::Pose(_) | Self::Contact(_) | Self::Truth(_)
+        )
     }
 }
 
@@ -170,5 +188,68 @@ mod tests {
                 ..
             })
         ));
+        for (topic, name) in [(Topic::Push, "push"), (Topic::Cmd, "cmd")] {
+            let err = Payload::decode(topic, b"{\"v_m_s\": \"fast\"}").expect_err(name);
+            assert!(
+                matches!(err, DecodeError::BadPayload { topic, .. } if topic == name),
+                "{err:?}"
+            );
+            assert!(
+                err.to_string().starts_with(&format!("bad {name} payload")),
+                "{err}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_pushers_state_and_the_commands_decode_on_their_topics() {
+        let (robot, topic) = split_key("cpe/r1/push").expect("ok").expect("topic");
+        assert_eq!((robot.as_str(), topic), ("r1", Topic::Push));
+        assert_eq!(
+            split_key("cpe/r1/cmd").expect("ok").map(|(_, t)| t),
+            Some(Topic::Cmd)
+        );
+        let cmd = CmdMsg {
+            seq: 7,
+            v_m_s: 0.2,
+            omega_rad_s: -0.5,
+            source: Some("pusher".into()),
+        };
+        let bytes = serde_json::to_vec(&cmd).expect("json");
+        let p = Payload::decode(Topic::Cmd, &bytes).expect("cmd");
+        assert_eq!(p, Payload::Cmd(cmd));
+        assert_eq!(
+            (p.topic(), p.t_s(), p.is_per_sample()),
+            (Topic::Cmd, None, false)
+        );
+        let push = crate::push::PushMsg {
+            t_s: 3.5,
+            mode: crate::push::PushMode::Push,
+            progress: 0.25,
+            s_m: 0.5,
+            length_m: 2.0,
+            lateral_error_m: Some(0.01),
+            heading_error_rad: Some(0.02),
+            box_estimate: None,
+            recoveries: 0,
+            dither: false,
+            v_m_s: 0.2,
+            omega_rad_s: 0.1,
+            reason: None,
+            path: Some(crate::push::PathMsg::polyline(vec![[0.5, 0.0], [2.5, 0.0]])),
+        };
+        let bytes = serde_json::to_vec(&push).expect("json");
+        let p = Payload::decode(Topic::Push, &bytes).expect("push");
+        assert_eq!(p, Payload::Push(Box::new(push)));
+        assert_eq!(p.t_s(), Some(3.5));
+        assert!(!p.is_per_sample(), "the control rate, never decimated");
+        assert!(
+            Payload::decode(Topic::Push, &serde_json::to_vec(&cmd_json()).expect("json")).is_err(),
+            "a command is not a push state"
+        );
+    }
+
+    fn cmd_json() -> serde_json::Value {
+        serde_json::json!({"seq": 1, "v_m_s": 0.1, "omega_rad_s": 0.0})
     }
 }

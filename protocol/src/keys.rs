@@ -193,11 +193,15 @@ pub enum Topic {
     Truth,
     /// `log`: firmware text lines ([`crate::msg::LogMsg`]).
     Log,
+    /// `push`: the pusher's state, one per control tick ([`crate::push::PushMsg`]).
+    Push,
+    /// `cmd`: a commander's body twist ([`crate::command::CmdMsg`]).
+    Cmd,
 }
 
 impl Topic {
     /// Every topic with a fixed name (`alive/<service>` is built by [`alive`]).
-    pub const ALL: [Topic; 8] = [
+    pub const ALL: [Topic; 10] = [
         Self::Raw,
         Self::Torque,
         Self::Pose,
@@ -206,6 +210,8 @@ impl Topic {
         Self::Status,
         Self::Truth,
         Self::Log,
+        Self::Push,
+        Self::Cmd,
     ];
 
     /// The last key segment.
@@ -219,6 +225,8 @@ impl Topic {
             Self::Status => "status",
             Self::Truth => "truth",
             Self::Log => "log",
+            Self::Push => "push",
+            Self::Cmd => "cmd",
         }
     }
 
@@ -272,7 +280,7 @@ pub fn log(robot: &RobotId) -> String {
 }
 /// `cpe/<robot>/cmd`: a commander's body twist ([`crate::command::CmdMsg`]).
 pub fn cmd(robot: &RobotId) -> String {
-    format!("{PREFIX}/{robot}/cmd")
+    Topic::Cmd.key(robot)
 }
 /// `cpe/<robot>/estop`: engage or release the e-stop ([`crate::command::EstopMsg`]).
 pub fn estop(robot: &RobotId) -> String {
@@ -284,7 +292,7 @@ pub fn path(robot: &RobotId) -> String {
 }
 /// `cpe/<robot>/push`: the pusher's state, one per control tick (`push::PushMsg`).
 pub fn push(robot: &RobotId) -> String {
-    format!("{PREFIX}/{robot}/push")
+    Topic::Push.key(robot)
 }
 /// `cpe/<robot>/alive/<service>`: liveliness token of a running service.
 pub fn alive(robot: &RobotId, service: &str) -> String {
@@ -348,6 +356,15 @@ mod tests {
     fn keys_and_patterns() {
         let r7 = RobotId::new("r7").expect("id");
         assert_eq!(contact(&r7), "cpe/r7/contact");
+        assert_eq!(push(&r7), "cpe/r7/push");
+        assert_eq!(cmd(&r7), "cpe/r7/cmd");
+        assert_eq!(Topic::from_name("push"), Some(Topic::Push));
+        assert_eq!(Topic::from_name("cmd"), Some(Topic::Cmd));
+        assert_eq!(
+            Topic::from_name("estop"),
+            None,
+            "a command, not a payload topic"
+        );
         assert_eq!(alive(&r7, "bridge"), "cpe/r7/alive/bridge");
         let all: RobotPattern = "*".parse().expect("star");
         assert_eq!(Topic::Latest.pattern(&all), "cpe/*/latest");
