@@ -19,6 +19,8 @@ use crate::web::{WebOptions, DEFAULT_WEB_PORT};
 use crate::writer::{Geometry, WriterOptions};
 
 /// The logger's subcommands.
+// Parsed once per process: the size of `LogArgs` beside the others costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum ViewerCommand {
     /// Stream cpe/<robot>/** into Rerun (file, remote viewer and/or gRPC server).
@@ -180,7 +182,8 @@ impl LogArgs {
         })
     }
 
-    /// The Zenoh flags without the viewer URLs of `--connect`.
+    /// The Zenoh flags without the viewer URLs of `--connect`; with no Zenoh flag, a peer
+    /// connecting to the robot's router (the bridge) on `tcp/127.0.0.1:7447`.
     pub fn zenoh(&self) -> ZenohArgs {
         ZenohArgs {
             connect: self
@@ -192,6 +195,7 @@ impl LogArgs {
                 .collect(),
             ..self.zenoh.clone()
         }
+        .or_default_for(cpe_runtime::zenoh_args::Role::ConnectsToRouter)
     }
 
     /// Logger options.

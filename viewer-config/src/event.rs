@@ -71,6 +71,11 @@ mod tests {
             .expect("ok")
             .expect("raw is kept for its receive time");
         assert!(matches!(ev.payload, Payload::Raw(r) if r.rx_unix_ns == 77));
+        let cmd = br#"{"seq": 4, "v_m_s": 0.2, "omega_rad_s": 0.0, "source": "pusher"}"#;
+        let ev = Event::decode("cpe/r9/cmd", cmd, 0)
+            .expect("ok")
+            .expect("the commands are logged");
+        assert!(matches!(ev.payload, Payload::Cmd(c) if c.seq == 4));
     }
 
     #[test]
@@ -92,6 +97,10 @@ mod tests {
                 topic: "status",
                 ..
             })
+        ));
+        assert!(matches!(
+            Event::decode("cpe/r1/push", b"{\"mode\": \"sideways\"}", 0),
+            Err(DecodeError::BadPayload { topic: "push", .. })
         ));
     }
 }

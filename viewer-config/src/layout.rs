@@ -4,9 +4,11 @@
 //! [`robot_views`] describes the views of one robot as plain data ([`RobotLayout`],
 //! [`ViewSpec`]), so the layout can be tested without a viewer; [`blueprint`] turns it into a
 //! rerun [`Blueprint`]: torque plots per wheel, the contact plot with its ±1σ band and the
-//! truth, force and in-contact state, the 2D world view (the contact as a point on the bumper
-//! with its ±1σ segment and a force arrow), the firmware text log, and the status: one tab per
-//! service, its rates in one plot and its counters in another. Many robots: one tab each.
+//! truth, force and in-contact state, the commands beside the measured speed with the pusher's
+//! progress, the 2D world view (the contact as a point on the bumper with its ±1σ segment and a
+//! force arrow; the pusher's path and box estimate, the true box), the text log (firmware lines
+//! and the pusher's mode changes), and the status: one tab per service, its rates in one plot
+//! and its counters in another. Many robots: one tab each.
 //!
 //! Three timelines: [`TIMELINE_MBED`] (the MBED clock as the estimator unwrapped it),
 //! [`TIMELINE_BRIDGE`] (the bridge's wall clock when the sample came off the serial port) and
@@ -28,7 +30,7 @@ pub const TIMELINE_BRIDGE: &str = "bridge_time";
 pub const TIMELINE_RX: &str = "rx_time";
 
 /// The services whose status gets a tab of its own (any other service shares one).
-pub const STATUS_SERVICES: [&str; 4] = ["bridge", "sim", "estimator", "viewer"];
+pub const STATUS_SERVICES: [&str; 5] = ["bridge", "sim", "estimator", "pusher", "viewer"];
 
 /// Which status plot a status number goes to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -160,6 +162,51 @@ pub mod paths {
     pub fn log(robot: &str) -> String {
         format!("/{robot}/log")
     }
+    /// One commander's body twist (`cpe/<robot>/cmd`, by its `source`): Scalars
+    /// [v_m_s, omega_rad_s].
+    pub fn command(robot: &str, source: &str) -> String {
+        format!("/{robot}/command/{source}")
+    }
+    /// Every commander's twist.
+    pub fn command_root(robot: &str) -> String {
+        format!("/{robot}/command")
+    }
+    /// The pusher's state (`cpe/<robot>/push`) outside the world view.
+    pub fn push_root(robot: &str) -> String {
+        format!("/{robot}/push")
+    }
+    /// The box's path progress, 0–1, Scalars.
+    pub fn push_progress(robot: &str) -> String {
+        format!("/{robot}/push/progress")
+    }
+    /// The box's signed distance from the path, m, Scalars (NaN before a box estimate).
+    pub fn push_lateral_error(robot: &str) -> String {
+        format!("/{robot}/push/lateral_error_m")
+    }
+    /// The pusher's mode, a TextLog line per change (with the reason when done or failed).
+    pub fn push_mode(robot: &str) -> String {
+        format!("/{robot}/push/mode")
+    }
+    /// The path the box is pushed along, LineStrips2D in world coordinates.
+    pub fn push_path(robot: &str) -> String {
+        format!("/{robot}/world/push/path")
+    }
+    /// The pusher's estimate of the box's centre, Points2D in world coordinates.
+    pub fn box_estimate(robot: &str) -> String {
+        format!("/{robot}/world/push/box_estimate")
+    }
+    /// Its heading (the face normal), Arrows2D from the centre.
+    pub fn box_estimate_heading(robot: &str) -> String {
+        format!("/{robot}/world/push/box_estimate_heading")
+    }
+    /// The box's true centre (`truth.object_pose`), Points2D in world coordinates.
+    pub fn truth_box(robot: &str) -> String {
+        format!("/{robot}/world/truth_box")
+    }
+    /// Its true heading (the depth axis), Arrows2D from the centre.
+    pub fn truth_box_heading(robot: &str) -> String {
+        format!("/{robot}/world/truth_box_heading")
+    }
 }
 
 /// Kind of a view.
@@ -211,7 +258,9 @@ pub struct StatusPanel {
 pub struct RobotLayout {
     /// Left column: torques, contact position, force.
     pub left: Vec<ViewSpec>,
-    /// Right column, above the status: the world and the firmware log.
+    /// Right column, above the status: the world, the commands and the pusher's progress, and
+    /// the text log (firmware, pusher). (The left column's four equal plots are where
+    /// tests/browser/check.mjs looks for the contact plot.)
     pub right: Vec<ViewSpec>,
     /// Bottom right: one tab per service.
     pub status: Vec<StatusPanel>,
@@ -272,10 +321,21 @@ pub fn robot_views(robot: &str) -> RobotLayout {
             vec!["$origin/**".into()],
         ),
         ViewSpec::new(
+            TimeSeries,
+            format!("{robot}: command, speed and pushing"),
+            paths::root(robot),
+            vec![
+                format!("{}/**", paths::command_root(robot)),
+                paths::speed(robot),
+                paths::push_progress(robot),
+                paths::push_lateral_error(robot),
+            ],
+        ),
+        ViewSpec::new(
             TextLog,
-            format!("{robot}: firmware log"),
-            paths::log(robot),
-            vec!["$origin/**".into()],
+            format!("{robot}: firmware log and pusher mode"),
+            paths::root(robot),
+            vec![paths::log(robot), paths::push_mode(robot)],
         ),
     ];
     let mut status: Vec<StatusPanel> = STATUS_SERVICES
@@ -355,7 +415,7 @@ fn robot_container(robot: &str) -> ContainerLike {
             .map(to_container)
             .chain(std::iter::once(status.into())),
     )
-    .with_row_shares([3.0, 1.0, 1.5]);
+    .with_row_shares([3.0, 1.2, 0.8, 1.5]);
     Horizontal::new([left.into(), right.into()])
         .with_name(robot.to_owned())
         .with_column_shares([1.2, 1.0])
@@ -397,10 +457,12 @@ mod tests {
                 .and_then(|c| c.strip_suffix("/**"))
                 .is_some_and(under)
         });
-        let included = v
-            .contents
-            .iter()
-            .any(|c| c == path || (c == "$origin/**" && under(&v.origin)));
+        let included = v.contents.iter().any(|c| {
+            c == path
+                || (c == "$origin/**" && under(&v.origin))
+                || c.strip_suffix("/**")
+                    .is_some_and(|root| !c.starts_with("- ") && under(root))
+        });
         included && !excluded
     }
 
@@ -410,7 +472,30 @@ mod tests {
         let all: Vec<&ViewSpec> = layout.views().collect();
         let count = |k: ViewKind| all.iter().filter(|v| v.kind == k).count();
         assert_eq!(count(ViewKind::Spatial2D), 1, "one world view");
-        assert_eq!(count(ViewKind::TextLog), 1, "one firmware log");
+        assert_eq!(count(ViewKind::TextLog), 1, "one text log");
+        assert_eq!(
+            layout.left.len(),
+            4,
+            "four equal plots on the left: tests/browser/check.mjs finds the contact plot there"
+        );
+        // The pusher's world entities are in the world view, its text in the text log.
+        let world = all
+            .iter()
+            .find(|v| v.kind == ViewKind::Spatial2D)
+            .expect("world view");
+        for p in [
+            paths::push_path("r1"),
+            paths::box_estimate("r1"),
+            paths::truth_box("r1"),
+        ] {
+            assert!(view_shows(world, &p), "the world view lacks {p}");
+        }
+        let text = all
+            .iter()
+            .find(|v| v.kind == ViewKind::TextLog)
+            .expect("text log");
+        assert!(view_shows(text, &paths::push_mode("r1")));
+        assert!(view_shows(text, &paths::log("r1")));
         assert!(
             count(ViewKind::TimeSeries) >= 4,
             "torque L/R, contact, force"
@@ -430,6 +515,17 @@ mod tests {
             paths::contact_sigma("r1"),
             paths::force_arrow("r1"),
             paths::log("r1"),
+            paths::command("r1", "pusher"),
+            paths::command("r1", "teleop"),
+            paths::speed("r1"),
+            paths::push_progress("r1"),
+            paths::push_lateral_error("r1"),
+            paths::push_mode("r1"),
+            paths::push_path("r1"),
+            paths::box_estimate("r1"),
+            paths::box_estimate_heading("r1"),
+            paths::truth_box("r1"),
+            paths::truth_box_heading("r1"),
             paths::status("r1", "viewer", StatusGroup::Counters, "dropped"),
             paths::status("r1", "someone", StatusGroup::Rates, "x_hz"),
         ] {
@@ -455,7 +551,10 @@ mod tests {
     fn status_has_a_tab_per_service_with_rates_apart_from_counters() {
         let layout = robot_views("r1");
         let names: Vec<&str> = layout.status.iter().map(|p| p.name.as_str()).collect();
-        assert_eq!(names, ["bridge", "sim", "estimator", "viewer", "other"]);
+        assert_eq!(
+            names,
+            ["bridge", "sim", "estimator", "pusher", "viewer", "other"]
+        );
         let status_views: Vec<&ViewSpec> = layout.status.iter().flat_map(|p| &p.views).collect();
         // Each status number is in exactly one plot: its service's plot of its group.
         for (service, name) in [
@@ -465,6 +564,7 @@ mod tests {
             ("estimator", "rates/samples_hz"),
             ("estimator", "samples"),
             ("viewer", "received"),
+            ("pusher", "ticks"),
             ("newcomer", "lost"),
             ("newcomer", "speed_hz"),
         ] {

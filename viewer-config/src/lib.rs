@@ -11,7 +11,8 @@
 //! * [`queue`]: the bounded drop-oldest queue that keeps Zenoh from ever waiting on Rerun.
 //! * [`writer`]: [`writer::RerunWriter`], events → entities, batched with `send_columns`.
 //! * [`sinks`]: one worker thread per destination, file flushing and rotation.
-//! * [`layout`]: entity paths and the blueprint (torque, contact, world, text log, status).
+//! * [`layout`]: entity paths and the blueprint (torque, contact, world, command and pushing,
+//!   text log, status).
 //! * [`logger`]: `cpe-viewer log`, [`logger::run`].
 //! * [`offline`]: `cpe-viewer offline`, [`offline::run`]: a capture → estimator core → `.rrd`.
 //! * [`web`]: `--web`, the Rerun web viewer served with a `Content-Security-Policy`.

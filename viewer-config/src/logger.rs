@@ -9,7 +9,9 @@
 //! outage and delivered in order, and a logger that starts late first gets the cache's history
 //! (`--history-s`); of `torque`, which is not cached, every sample missed is counted
 //! (`status.missed`). Everything else under `cpe/<robot>/**` comes through one plain
-//! subscriber. About once a
+//! subscriber, best effort: `raw`, `truth`, `status`, `log`, and the pushing loop's `push` (the
+//! pusher's state) and `cmd` (every commander's twist), which `--decimate` never thins. About
+//! once a
 //! second it publishes its own counters on `cpe/<robot>/status` (`"service": "viewer"`, with
 //! `dropped` = events the sinks lost) and warns when drops grow. On cancel it drains and closes
 //! the sinks (the `.rrd` gets its footer) and returns a [`LogReport`].
@@ -412,6 +414,12 @@ pub fn spawn_sinks(opts: &LogOptions) -> anyhow::Result<Vec<SinkWorker>> {
         .collect()
 }
 
+/// How long the logger may receive nothing before it says so (WARN, once).
+pub const NOTHING_RECEIVED_WARN_AFTER: Duration = Duration::from_secs(4);
+
+/// The shortest time between two progress lines (INFO, only when the count changed).
+pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
+
 /// Run until `cancel` fires, then drain and close every sink.
 pub async fn run(
     session: zenoh::Session,
@@ -460,10 +468,32 @@ pub async fn run(
     let mut last_dropped = 0u64;
     let mut tick = tokio::time::interval(opts.status_interval.unwrap_or(Duration::from_secs(1)));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // Nothing waits in silence: WARN once if nothing came, INFO at the first message after
+    // that, and a progress line at most every PROGRESS_EVERY when the count changed.
+    let mut silence_said = false;
+    let mut progress = (started, 0u64);
     loop {
         tokio::select! {
             _ = cancel.cancelled() => break,
             _ = tick.tick() => {}
+        }
+        let received = counters.received.load(Ordering::Relaxed);
+        if received == 0 && !silence_said && started.elapsed() >= NOTHING_RECEIVED_WARN_AFTER {
+            silence_said = true;
+            tracing::warn!(key = %key,
+                "nothing received on {key} after {} s (is the robot's bridge or estimator up, \
+                 for this --robot?); this session is {}",
+                NOTHING_RECEIVED_WARN_AFTER.as_secs(),
+                cpe_runtime::presence::whereabouts(&session).await);
+        }
+        if received > 0 && progress.1 == 0 && silence_said {
+            tracing::info!(key = %key, "the first message arrived; logging");
+        }
+        if received != progress.1 && progress.0.elapsed() >= PROGRESS_EVERY {
+            tracing::info!(key = %key, received, new = received - progress.1, "progress");
+            progress = (Instant::now(), received);
+        } else if progress.1 == 0 && received > 0 {
+            progress.1 = received;
         }
         let dropped: u64 = workers.iter().map(|w| w.queue_stats().dropped).sum();
         if dropped > last_dropped {
@@ -549,6 +579,8 @@ mod tests {
             "cpe/r1/raw",
             "cpe/r1/status",
             "cpe/r1/truth",
+            "cpe/r1/push",
+            "cpe/r1/cmd",
             "cpe/r1/contact/extra",
             "other/r1/contact",
             "cpe/contact",

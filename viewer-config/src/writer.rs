@@ -8,12 +8,20 @@
 //! [`WriterOptions::trajectory_period_s`]. Static data (series names and colours, the body box,
 //! the bumper line) is logged once per robot per stream ([`RerunWriter::replace_stream`] re-logs
 //! it into a new file after rotation).
+//!
+//! The pushing loop, where there is one: the pusher's path (`push.path`, drawn again only when
+//! it changes), its box estimate and the box's true pose (`truth.object_pose`) in the world view
+//! (at most every `world_period_s`), its progress and lateral error as series, a text line per
+//! change of mode, and each commander's twist (`cmd`) beside the measured speed. These entities
+//! appear on the first `push`, `cmd` or `object_pose` only: a robot without them gets none.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
+use cpe_protocol::command::CmdMsg;
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::msg::{ContactMsg, LogMsg, PoseMsg, TorqueMsg, TruthMsg};
+use cpe_protocol::push::{PathError, PathMsg, PushMode, PushMsg};
 use rerun::{
     Arrows2D, Boxes2D, LineStrips2D, Points2D, RecordingStream, RecordingStreamError, Scalars,
     SeriesLines, TextLog, TimeColumn, Transform3D,
@@ -260,6 +268,12 @@ impl BridgeClock {
             _ => last.map(|(t0, rx0)| rx0.saturating_add(((t_s - t0) * 1e9) as i64)),
         }
     }
+
+    /// The bridge time of MBED time `t_s` of `stream` (as placed), moved on from that stream's
+    /// last match: for rows without a seq of their own (the pusher's state).
+    fn follow(&self, t_s: f64, stream: Stream) -> Option<i64> {
+        self.last[stream as usize].map(|(t0, rx0)| rx0.saturating_add(((t_s - t0) * 1e9) as i64))
+    }
 }
 
 /// The MBED time of one robot's estimates across estimator restarts. A restarted estimator
@@ -338,6 +352,73 @@ struct RobotState {
     estimate_clock: [EstimateClock; 3],
     /// The ±1σ segment is on screen (cleared when the contact or its σ goes away).
     sigma_drawn: bool,
+    /// The pushing loop (pusher state, commands, the true box).
+    push: PushState,
+}
+
+/// What the writer keeps of one robot's pushing loop.
+#[derive(Debug)]
+struct PushState {
+    /// A `push` message arrived (its series' styling is logged).
+    seen: bool,
+    /// Commanders seen (their series' styling is logged), sanitized `source`s.
+    sources: BTreeSet<String>,
+    /// The path last drawn, and whether to draw it again (a new file).
+    path: Option<PathMsg>,
+    path_dirty: bool,
+    /// The mode last written to the text log.
+    mode: Option<PushMode>,
+    /// MBED time of the last box estimate row, and whether one is on screen.
+    last_box_t_s: f64,
+    box_drawn: bool,
+    /// Truth's MBED time of the last true box row, and whether one is on screen.
+    last_truth_box_t_s: f64,
+    truth_box_drawn: bool,
+}
+
+impl Default for PushState {
+    fn default() -> Self {
+        Self {
+            seen: false,
+            sources: BTreeSet::new(),
+            path: None,
+            path_dirty: false,
+            mode: None,
+            last_box_t_s: f64::NEG_INFINITY,
+            box_drawn: false,
+            last_truth_box_t_s: f64::NEG_INFINITY,
+            truth_box_drawn: false,
+        }
+    }
+}
+
+/// Spacing of the points of a drawn path's lines and arcs, m.
+pub const PATH_STEP_M: f64 = 0.01;
+/// The most points a drawn path has (a longer path is drawn with a coarser step).
+pub const MAX_PATH_POINTS: usize = 20_000;
+/// Length of the heading arrows of the box estimate and the true box, m.
+pub const BOX_ARROW_M: f32 = 0.1;
+
+/// The points of a path as a line strip: a polyline's own points; lines and arcs sampled by
+/// arc length every [`PATH_STEP_M`] (at most [`MAX_PATH_POINTS`]), from the start to the end.
+pub fn path_points(msg: &PathMsg) -> Result<Vec<[f32; 2]>, PathError> {
+    if !msg.points_m.is_empty() {
+        msg.validate()?;
+        return Ok(msg
+            .points_m
+            .iter()
+            .map(|p| [p[0] as f32, p[1] as f32])
+            .collect());
+    }
+    let path = cpe_pusher::path::Path::from_msg(msg)?;
+    let len = path.length_m();
+    let n = ((len / PATH_STEP_M).ceil() as usize).clamp(1, MAX_PATH_POINTS - 1);
+    Ok((0..=n)
+        .map(|i| {
+            let p = path.point_at(len * i as f64 / n as f64);
+            [p.x as f32, p.y as f32]
+        })
+        .collect())
 }
 
 impl RobotState {
@@ -368,6 +449,7 @@ impl RobotState {
             bridge: BridgeClock::new(),
             estimate_clock: Default::default(),
             sigma_drawn: false,
+            push: PushState::default(),
         }
     }
 
@@ -459,12 +541,37 @@ impl RerunWriter {
         for r in robots {
             let res = self.log_statics(&r);
             self.count(res);
+            let (truth_seen, push_seen, sources) = match self.robots.get(&r) {
+                Some(st) => (
+                    st.truth_seen,
+                    st.push.seen,
+                    st.push.sources.iter().cloned().collect::<Vec<_>>(),
+                ),
+                None => (false, false, Vec::new()),
+            };
+            if truth_seen {
+                let res = self.log_truth_statics(&r);
+                self.count(res);
+            }
+            if push_seen {
+                let res = self.log_push_statics(&r);
+                self.count(res);
+            }
+            for source in sources {
+                let res = self.log_command_statics(&r, &source);
+                self.count(res);
+            }
             if let Some(st) = self.robots.get_mut(&r) {
                 // Force a fresh world view and trajectory in the new file.
                 st.last_world_t_s = f64::NEG_INFINITY;
                 st.last_traj_t_s = f64::NEG_INFINITY;
                 st.traj.dirty = true;
                 st.truth_traj.dirty = true;
+                // And the path, the boxes and the current mode.
+                st.push.path_dirty = st.push.path.is_some();
+                st.push.mode = None;
+                st.push.last_box_t_s = f64::NEG_INFINITY;
+                st.push.last_truth_box_t_s = f64::NEG_INFINITY;
             }
         }
         old
@@ -568,6 +675,8 @@ impl RerunWriter {
             Payload::Truth(m) => self.on_truth(&ev.robot, rx_ns, m),
             Payload::Status(m) => self.on_status(&ev.robot, rx_ns, m),
             Payload::Log(m) => self.on_log(&ev.robot, rx_ns, m),
+            Payload::Push(m) => self.on_push(&ev.robot, rx_ns, m),
+            Payload::Cmd(m) => self.on_cmd(&ev.robot, rx_ns, m),
             // Not drawn: the raw samples only give the bridge's clock.
             Payload::Raw(m) => {
                 self.robot_state(&ev.robot)
@@ -774,10 +883,227 @@ impl RerunWriter {
             self.robot_state(robot).truth_open = false;
         }
         n += self.push_row(robot, |s| &mut s.truth_force, t, &[m.force_n])?;
+        let world_period = self.opts.world_period_s;
         let st = self.robot_state(robot);
         st.last_truth = Some(*m);
         st.truth_traj.push([m.x_m as f32, m.y_m as f32]);
+        // The true box, at the world view's rate (on the truth's own clock).
+        let p = &mut st.push;
+        let due = t.t_s - p.last_truth_box_t_s >= world_period || t.t_s < p.last_truth_box_t_s;
+        if !due || (m.object_pose.is_none() && !p.truth_box_drawn) {
+            return Ok(n);
+        }
+        p.last_truth_box_t_s = t.t_s;
+        p.truth_box_drawn = m.object_pose.is_some();
+        self.set_times(Some(t.t_s), rx_ns, t.bridge_ns);
+        n += self.log_box(
+            &paths::truth_box(robot),
+            &paths::truth_box_heading(robot),
+            m.object_pose.map(|b| (b.x_m, b.y_m, b.heading_rad)),
+            TRUTH_COLOR,
+            "box (truth)",
+        )?;
         Ok(n)
+    }
+
+    /// A box's centre and heading arrow, or (`None`) clear them.
+    fn log_box(
+        &self,
+        centre_path: &str,
+        heading_path: &str,
+        pose: Option<(f64, f64, f64)>,
+        color: [u8; 3],
+        label: &str,
+    ) -> Result<usize, RecordingStreamError> {
+        let rec = &self.rec;
+        match pose {
+            Some((x, y, h)) => {
+                let c = [x as f32, y as f32];
+                rec.log(
+                    centre_path,
+                    &Points2D::new([c])
+                        .with_radii([0.02])
+                        .with_colors([color])
+                        .with_labels([label]),
+                )?;
+                let h = h as f32;
+                rec.log(
+                    heading_path,
+                    &Arrows2D::from_vectors([[BOX_ARROW_M * h.cos(), BOX_ARROW_M * h.sin()]])
+                        .with_origins([c])
+                        .with_colors([color]),
+                )?;
+            }
+            None => {
+                rec.log(centre_path, &Points2D::clear_fields())?;
+                rec.log(heading_path, &Arrows2D::clear_fields())?;
+            }
+        }
+        Ok(2)
+    }
+
+    /// The pusher's series' styling, logged on a robot's first `push` (a robot without a
+    /// pusher gets no pushing entity).
+    fn log_push_statics(&self, robot: &str) -> Result<usize, RecordingStreamError> {
+        let rec = &self.rec;
+        rec.log_static(
+            paths::push_progress(robot),
+            &SeriesLines::new()
+                .with_names(["push progress (0–1)"])
+                .with_colors([PUSH_COLOR]),
+        )?;
+        rec.log_static(
+            paths::push_lateral_error(robot),
+            &SeriesLines::new()
+                .with_names(["box off the path (m)"])
+                .with_colors([[200, 80, 160]]),
+        )?;
+        Ok(2)
+    }
+
+    /// One commander's series' styling, logged on its first `cmd`.
+    fn log_command_statics(
+        &self,
+        robot: &str,
+        source: &str,
+    ) -> Result<usize, RecordingStreamError> {
+        self.rec.log_static(
+            paths::command(robot, source),
+            &SeriesLines::new()
+                .with_names([format!("{source} v (m/s)"), format!("{source} ω (rad/s)")])
+                .with_colors([[90, 90, 90], [170, 170, 170]])
+                .with_widths([1.5, 1.5]),
+        )?;
+        Ok(1)
+    }
+
+    /// MBED and bridge time of a pusher row stamped `t_s` (the estimator's clock of its newest
+    /// estimate): moved as the pose stream is across estimator restarts, and given the bridge
+    /// time the pose stream has there.
+    fn push_times(&mut self, robot: &Arc<str>, t_s: f64) -> (f64, Option<i64>) {
+        let st = self.robot_state(robot);
+        let placed = t_s + st.estimate_clock[Stream::Pose as usize].offset_s;
+        (placed, st.bridge.follow(placed, Stream::Pose))
+    }
+
+    fn on_push(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        m: &PushMsg,
+    ) -> Result<usize, RecordingStreamError> {
+        let (t_s, bridge_ns) = self.push_times(robot, m.t_s);
+        let mut n = 0;
+        if !self.robot_state(robot).push.seen {
+            self.robot_state(robot).push.seen = true;
+            n += self.log_push_statics(robot)?;
+        }
+        self.set_times(Some(t_s), rx_ns, bridge_ns);
+        let world_period = self.opts.world_period_s;
+        let st = self.robot_state(robot);
+        let p = &mut st.push;
+        // The path: when it changes (it comes again once a second), or into a new file.
+        let new_path = match &m.path {
+            Some(path) if p.path.as_ref() != Some(path) => {
+                p.path = Some(path.clone());
+                true
+            }
+            _ => false,
+        };
+        let draw_path = (new_path || p.path_dirty).then(|| p.path.clone()).flatten();
+        p.path_dirty = false;
+        let mode_changed = p.mode != Some(m.mode);
+        p.mode = Some(m.mode);
+        let due = t_s - p.last_box_t_s >= world_period || t_s < p.last_box_t_s;
+        let draw_box = due && (m.box_estimate.is_some() || p.box_drawn);
+        if draw_box {
+            p.last_box_t_s = t_s;
+            p.box_drawn = m.box_estimate.is_some();
+        }
+        let rec = &self.rec;
+        if let Some(path) = draw_path {
+            match path_points(&path) {
+                Ok(points) => {
+                    rec.log(
+                        paths::push_path(robot),
+                        &LineStrips2D::new([points])
+                            .with_colors([PUSH_COLOR])
+                            .with_radii([0.006])
+                            .with_labels(["path"]),
+                    )?;
+                    n += 1;
+                }
+                Err(err) => {
+                    tracing::warn!(robot = %robot, cause = %err, "the pusher's path cannot be drawn");
+                }
+            }
+        }
+        if mode_changed {
+            let mut text = format!("pusher: {}", m.mode.name());
+            if m.recoveries > 0 {
+                text.push_str(&format!(" (recoveries {})", m.recoveries));
+            }
+            if let Some(reason) = &m.reason {
+                text.push_str(&format!(": {reason}"));
+            }
+            let level = match m.mode {
+                PushMode::Failed => rerun::TextLogLevel::ERROR,
+                PushMode::Recover => rerun::TextLogLevel::WARN,
+                _ => rerun::TextLogLevel::INFO,
+            };
+            rec.log(
+                paths::push_mode(robot),
+                &TextLog::new(text).with_level(level),
+            )?;
+            n += 1;
+        }
+        rec.log(paths::push_progress(robot), &Scalars::new([m.progress]))?;
+        rec.log(
+            paths::push_lateral_error(robot),
+            &Scalars::new([m.lateral_error_m.unwrap_or(f64::NAN)]),
+        )?;
+        n += 2;
+        if draw_box {
+            let label = match m.box_estimate {
+                Some(b) if !b.live => "box (estimate, held)",
+                _ => "box (estimate)",
+            };
+            n += self.log_box(
+                &paths::box_estimate(robot),
+                &paths::box_estimate_heading(robot),
+                m.box_estimate.map(|b| (b.x_m, b.y_m, b.heading_rad)),
+                PUSH_COLOR,
+                label,
+            )?;
+        }
+        Ok(n)
+    }
+
+    fn on_cmd(
+        &mut self,
+        robot: &Arc<str>,
+        rx_ns: i64,
+        m: &CmdMsg,
+    ) -> Result<usize, RecordingStreamError> {
+        let source = sanitize(m.source.as_deref().unwrap_or("unnamed"));
+        let mut n = 0;
+        if self.robot_state(robot).push.sources.insert(source.clone()) {
+            n += self.log_command_statics(robot, &source)?;
+        }
+        // A command carries no MBED time: it is placed at the newest pose (or, without one, the
+        // newest sample), and on the bridge's clock there.
+        let st = self.robot_state(robot);
+        let t_s = st.estimate_clock[Stream::Pose as usize]
+            .last
+            .map(|(_, t, _)| t)
+            .or(st.latest_t_s);
+        let bridge_ns = t_s.and_then(|t| st.bridge.follow(t, Stream::Pose));
+        self.set_times(t_s, rx_ns, bridge_ns);
+        self.rec.log(
+            paths::command(robot, &source),
+            &Scalars::new([m.v_m_s, m.omega_rad_s]),
+        )?;
+        Ok(n + 1)
     }
 
     fn on_pose(
@@ -991,6 +1317,11 @@ impl RerunWriter {
         (self.stats.rows - before) as usize
     }
 }
+
+/// The colour of the pusher's entities (path, box estimate, progress).
+const PUSH_COLOR: [u8; 3] = [240, 140, 20];
+/// The colour of every truth entity.
+const TRUTH_COLOR: [u8; 3] = [40, 180, 80];
 
 /// Entity-path-safe name.
 fn sanitize(s: &str) -> String {
