@@ -17,9 +17,23 @@
 //!   listens on `tcp/127.0.0.1:0` and a router on `tcp/127.0.0.1:7447`, instead of zenoh's
 //!   default of every interface. To be reachable from another host, pass `--listen`.
 //! * **Listening is strict.** A listen endpoint that is malformed or already in use is an error
-//!   at open (zenoh's default `listen/exit_on_failure = true` is kept).
+//!   at open (zenoh's default `listen/exit_on_failure = true` is kept). An endpoint that cannot
+//!   be valid (a port above 65535, no port, a link protocol this build lacks) is an error naming
+//!   its flag, for `--connect` as for `--listen`.
+//! * **One host works with no flags** (the command line only, [`ZenohArgs::or_default_for`]):
+//!   a command given none of `--connect`, `--listen`, `--mode`, `--zenoh-config` takes its
+//!   [`Role`]'s place in the one documented topology. The bridge is the robot's *router* on
+//!   [`ROBOT_ROUTER_ENDPOINT`]; every other service is a *peer* that connects to it (and listens
+//!   on `tcp/127.0.0.1:0`, so that local peers also link directly). [`ZenohArgs::default`] and
+//!   [`ZenohArgs::loopback`] keep their meaning (a loopback peer on a port the OS picks): the
+//!   tests and the in-process demo never touch the fixed port.
+//! * **Nothing waits in silence.** [`ZenohArgs::open_watched`] says at WARN, once, when a
+//!   session has reached none of its `--connect` endpoints after [`CONNECT_WARN_AFTER`] (a
+//!   client still waiting for its router, a peer whose router is not there), naming them, and
+//!   at INFO when it gets through.
 
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
@@ -29,6 +43,27 @@ use crate::error::{without_source_locations, ZenohContext};
 pub const RETRY_INIT_MS: i64 = 250;
 /// Largest retry delay for unreachable connect endpoints, ms.
 pub const RETRY_MAX_MS: i64 = 2000;
+
+/// The robot's router on one host: where the bridge listens and every other service connects
+/// when given no Zenoh flag.
+pub const ROBOT_ROUTER_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// How long a session may have reached none of its `--connect` endpoints before it says so.
+pub const CONNECT_WARN_AFTER: Duration = Duration::from_secs(3);
+
+/// The link protocols this build of zenoh has (the workspace's `transport_*` features).
+pub const LINK_PROTOCOLS: &[&str] = &["tcp", "udp", "tls", "unixsock-stream"];
+
+/// A command's place in the one-host topology, used only when it is given no Zenoh flag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The robot's router (`cpe-bridge serial|replay|sim`): router mode, listening on
+    /// [`ROBOT_ROUTER_ENDPOINT`].
+    Router,
+    /// Everything else (estimator, query, logger, pusher): a peer connecting to
+    /// [`ROBOT_ROUTER_ENDPOINT`].
+    ConnectsToRouter,
+}
 
 /// Zenoh session mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -102,16 +137,49 @@ impl ZenohArgs {
         self
     }
 
+    /// Whether none of `--connect`, `--listen`, `--mode`, `--zenoh-config` was given.
+    pub fn is_unset(&self) -> bool {
+        self.connect.is_empty()
+            && self.listen.is_empty()
+            && self.mode.is_none()
+            && self.zenoh_config.is_none()
+    }
+
+    /// The command line's defaults: when [`ZenohArgs::is_unset`], the place of `role` in the
+    /// one-host topology (the bridge a router on [`ROBOT_ROUTER_ENDPOINT`], the others peers
+    /// connecting to it); else the flags exactly as given.
+    pub fn or_default_for(mut self, role: Role) -> Self {
+        if self.is_unset() {
+            match role {
+                Role::Router => {
+                    self.mode = Some(Mode::Router);
+                    self.listen = vec![ROBOT_ROUTER_ENDPOINT.to_owned()];
+                }
+                Role::ConnectsToRouter => {
+                    self.connect = vec![ROBOT_ROUTER_ENDPOINT.to_owned()];
+                }
+            }
+        }
+        self
+    }
+
+    /// The session mode (peer unless `--mode` or the file says otherwise).
+    fn mode_name(&self, config: &zenoh::Config) -> String {
+        match self.mode {
+            Some(m) => m.as_str().to_owned(),
+            None => config
+                .get_json("mode")
+                .ok()
+                .and_then(|v| serde_json::from_str::<Option<String>>(&v).ok().flatten())
+                .unwrap_or_else(|| "peer".to_owned()),
+        }
+    }
+
     /// Build the zenoh configuration.
     pub fn to_config(&self) -> anyhow::Result<zenoh::Config> {
         for (flag, endpoints) in [("--connect", &self.connect), ("--listen", &self.listen)] {
             for ep in endpoints {
-                if let Err(e) = ep.parse::<zenoh::config::EndPoint>() {
-                    anyhow::bail!(
-                        "{flag} {ep}: not a zenoh endpoint ({}); expected e.g. tcp/192.168.1.10:7447",
-                        without_source_locations(&e.to_string())
-                    );
-                }
+                check_endpoint(flag, ep)?;
             }
         }
         let mut config = match &self.zenoh_config {
@@ -188,6 +256,14 @@ impl ZenohArgs {
     /// opens after that is closed at once).
     pub async fn open(&self) -> anyhow::Result<zenoh::Session> {
         let config = self.to_config()?;
+        let mode = self.mode_name(&config);
+        let connect = json_list(&config, "connect/endpoints");
+        tracing::info!(
+            mode = %mode,
+            listen = ?json_list(&config, "listen/endpoints"),
+            connect = ?connect,
+            "opening zenoh session"
+        );
         let (tx, rx) = tokio::sync::oneshot::channel();
         std::thread::Builder::new()
             .name("zenoh-open".into())
@@ -195,26 +271,57 @@ impl ZenohArgs {
                 let _ = tx.send(zenoh::Wait::wait(zenoh::open(config)));
             })
             .context("cannot start a thread to open the zenoh session")?;
-        let opened = rx
-            .await
-            .context("the thread opening the zenoh session ended without a result")?;
+        // A client waits in there for its router: say so, naming it, instead of nothing.
+        tokio::pin!(rx);
+        let mut waited = false;
+        let opened = loop {
+            tokio::select! {
+                r = &mut rx => break r,
+                () = tokio::time::sleep(CONNECT_WARN_AFTER), if !waited => {
+                    waited = true;
+                    tracing::warn!(mode = %mode, connect = ?connect,
+                        "no zenoh router answers at {} after {} s: is it up (on one host: \
+                         the robot's cpe-bridge), and does --connect name it? Still trying",
+                        connect.join(", "), CONNECT_WARN_AFTER.as_secs());
+                }
+            }
+        }
+        .context("the thread opening the zenoh session ended without a result")?;
         let session = opened.zenoh_context(|| {
             format!(
-                "cannot open zenoh session (mode {}, listen {:?}, connect {:?})",
-                self.mode.unwrap_or(Mode::Peer).as_str(),
-                self.listen,
-                self.connect,
+                "cannot open zenoh session (mode {mode}, listen {:?}, connect {:?})",
+                self.listen, self.connect,
             )
         })?;
+        if waited {
+            tracing::info!(connect = ?connect, "reached the zenoh router; connected");
+        }
+        crate::presence::remember_connect(&session, connect.clone());
         // The addresses really bound (a `:0` listener's port, a router's default 7447), not
         // the flags: what another process on this host or the lab must connect to.
         let listening = crate::presence::listening_endpoints(&session).await;
         tracing::info!(
-            mode = self.mode.unwrap_or(Mode::Peer).as_str(),
+            mode = %mode,
             listening = ?listening,
-            connect = ?self.connect,
+            connect = ?connect,
             "zenoh session open"
         );
+        Ok(session)
+    }
+
+    /// [`ZenohArgs::open`], then, until `cancel` fires, watch the session's links: if it has
+    /// `--connect` endpoints and has reached none of them after [`CONNECT_WARN_AFTER`], say so
+    /// once at WARN naming them; say at INFO when it gets through. (A peer opens at once and
+    /// connects in the background, so without this it would wait in silence.)
+    pub async fn open_watched(
+        &self,
+        cancel: tokio_util::sync::CancellationToken,
+    ) -> anyhow::Result<zenoh::Session> {
+        let session = self.open().await?;
+        let connect = crate::presence::connect_endpoints(&session);
+        if !connect.is_empty() {
+            tokio::spawn(watch_links(session.clone(), connect, cancel));
+        }
         Ok(session)
     }
 
@@ -227,9 +334,88 @@ impl ZenohArgs {
     ) -> anyhow::Result<Option<zenoh::Session>> {
         tokio::select! {
             () = cancel.cancelled() => Ok(None),
-            opened = self.open() => opened.map(Some),
+            opened = self.open_watched(cancel.clone()) => opened.map(Some),
         }
     }
+}
+
+/// Until `cancel` or the session's close: WARN once if no router or peer is linked after
+/// [`CONNECT_WARN_AFTER`], INFO when one is (after such a warning).
+async fn watch_links(
+    session: zenoh::Session,
+    connect: Vec<String>,
+    cancel: tokio_util::sync::CancellationToken,
+) {
+    let started = Instant::now();
+    let mut warned = false;
+    loop {
+        tokio::select! {
+            () = cancel.cancelled() => return,
+            () = tokio::time::sleep(Duration::from_millis(200)) => {}
+        }
+        if session.is_closed() {
+            return;
+        }
+        let links = crate::presence::linked(&session).await;
+        if links > 0 {
+            if warned {
+                tracing::info!(connect = ?connect, links, "zenoh connected");
+            } else {
+                tracing::debug!(connect = ?connect, links, "zenoh connected");
+            }
+            return;
+        }
+        if !warned && started.elapsed() >= CONNECT_WARN_AFTER {
+            warned = true;
+            tracing::warn!(connect = ?connect,
+                "nothing answers at {} after {} s: no zenoh router or peer reached. Is it up (on \
+                 one host: the robot's cpe-bridge), and does --connect name it? Still trying",
+                connect.join(", "), CONNECT_WARN_AFTER.as_secs());
+        }
+    }
+}
+
+/// The string list at `key` of `config` (empty if absent).
+fn json_list(config: &zenoh::Config, key: &str) -> Vec<String> {
+    config
+        .get_json(key)
+        .ok()
+        .and_then(|v| serde_json::from_str(&v).ok())
+        .unwrap_or_default()
+}
+
+/// Reject at start-up what cannot be an endpoint: malformed, a link protocol this build lacks,
+/// an IP endpoint without a port or with one above 65535.
+fn check_endpoint(flag: &str, ep: &str) -> anyhow::Result<()> {
+    let parsed = match ep.parse::<zenoh::config::EndPoint>() {
+        Ok(parsed) => parsed,
+        Err(e) => anyhow::bail!(
+            "{flag} {ep}: not a zenoh endpoint ({}); expected e.g. tcp/192.168.1.10:7447",
+            without_source_locations(&e.to_string())
+        ),
+    };
+    let protocol = parsed.protocol();
+    let protocol = protocol.as_str();
+    anyhow::ensure!(
+        LINK_PROTOCOLS.contains(&protocol),
+        "{flag} {ep}: unknown link protocol {protocol:?}; this build speaks {}",
+        LINK_PROTOCOLS.join(", ")
+    );
+    if protocol != "unixsock-stream" {
+        let address = parsed.address();
+        let address = address.as_str();
+        let port = address.rsplit_once(':').map(|(_, p)| p);
+        match port {
+            Some(p) if p.parse::<u16>().is_ok() => {}
+            Some(p) if !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()) => anyhow::bail!(
+                "{flag} {ep}: port {p} is out of range (a TCP/UDP port is 0 to 65535)"
+            ),
+            _ => anyhow::bail!(
+                "{flag} {ep}: no port in {address:?}; expected e.g. {protocol}/192.168.1.10:7447"
+            ),
+        }
+    }
+    Ok(())
 }
 
 /// The id of the QoS rule that `--lossy-interface` adds.
@@ -410,6 +596,73 @@ mod tests {
             .to_config()
             .expect_err("must fail");
         assert!(format!("{err:#}").contains("--connect tcp"), "{err:#}");
+    }
+
+    #[test]
+    fn the_command_line_defaults_apply_only_without_any_zenoh_flag() {
+        let router = ZenohArgs::default().or_default_for(Role::Router);
+        assert_eq!(router.mode, Some(Mode::Router));
+        assert_eq!(router.listen, vec![ROBOT_ROUTER_ENDPOINT.to_owned()]);
+        let peer = ZenohArgs::default().or_default_for(Role::ConnectsToRouter);
+        assert_eq!(peer.mode, None);
+        assert_eq!(peer.connect, vec![ROBOT_ROUTER_ENDPOINT.to_owned()]);
+        let c = peer.to_config().expect("config");
+        assert_eq!(
+            json(&c, "listen/endpoints"),
+            serde_json::json!(["tcp/127.0.0.1:0"])
+        );
+        assert_eq!(json(&c, "scouting/multicast/enabled"), false);
+        // Any flag: used exactly as given.
+        for given in [
+            ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[]),
+            ZenohArgs::loopback(&[], &["tcp/10.0.0.1:7447"]),
+            ZenohArgs::default().with_mode(Mode::Peer),
+        ] {
+            for role in [Role::Router, Role::ConnectsToRouter] {
+                let after = given.clone().or_default_for(role);
+                assert_eq!(
+                    (after.mode, &after.listen, &after.connect),
+                    (given.mode, &given.listen, &given.connect)
+                );
+            }
+        }
+        // Not in the in-process defaults: tests and the demo keep ports the OS picks.
+        assert!(ZenohArgs::default().connect.is_empty());
+    }
+
+    #[test]
+    fn impossible_endpoints_are_rejected_with_the_flag() {
+        for (listen, connect, says) in [
+            (
+                &[][..],
+                &["tcp/127.0.0.1:99999"][..],
+                "--connect tcp/127.0.0.1:99999: port 99999 is out of range",
+            ),
+            (
+                &["tcp/127.0.0.1:99999"][..],
+                &[][..],
+                "--listen tcp/127.0.0.1:99999: port 99999",
+            ),
+            (
+                &[][..],
+                &["quic/127.0.0.1:7447"][..],
+                "unknown link protocol \"quic\"",
+            ),
+            (&[][..], &["tcp/127.0.0.1"][..], "no port"),
+        ] {
+            let err = ZenohArgs::loopback(listen, connect)
+                .to_config()
+                .expect_err("must fail");
+            assert!(format!("{err:#}").contains(says), "{err:#}");
+        }
+        for ok in [
+            "udp/127.0.0.1:7447",
+            "tcp/[::1]:7447",
+            "tls/localhost:7447",
+            "tcp/127.0.0.1:0",
+        ] {
+            ZenohArgs::loopback(&[], &[ok]).to_config().expect(ok);
+        }
     }
 
     #[test]
