@@ -15,6 +15,7 @@ use clap::{Parser, Subcommand};
 use cpe_bridge::serial::DEFAULT_BAUD;
 use cpe_protocol::RobotId;
 use cpe_runtime::flags::positive_number;
+use cpe_runtime::zenoh_args::Role;
 use cpe_runtime::{StatusArgs, ZenohArgs};
 use tokio_util::sync::CancellationToken;
 
@@ -24,7 +25,10 @@ use tokio_util::sync::CancellationToken;
     version,
     about = "MBED serial stream → Zenoh raw samples (cpe/<robot>/raw)",
     after_help = "Every networked command takes --connect/--listen (repeatable), --mode, \
-                  --zenoh-config and --scout. Multicast scouting is off unless --scout is given."
+                  --zenoh-config and --scout. With none of --connect/--listen/--mode/--zenoh-config \
+                  the bridge is the robot's Zenoh router on tcp/127.0.0.1:7447, where the other \
+                  services connect by default; any of them and the flags are used as given. \
+                  Multicast scouting is off unless --scout is given."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -201,21 +205,18 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
         .block_on(serve(cli.command))
 }
 
-async fn serve(command: Command) -> anyhow::Result<()> {
+async fn serve(mut command: Command) -> anyhow::Result<()> {
     let cancel = CancellationToken::new();
     cpe_runtime::app::cancel_on_signals(cancel.clone());
-    let zenoh = match &command {
-        Command::Serial(a) => &a.zenoh,
-        Command::Replay(a) => &a.zenoh,
+    // No Zenoh flag: the bridge is the robot's router on 127.0.0.1:7447, where every other
+    // service connects by default (docs/interface.md §4).
+    let zenoh = match &mut command {
+        Command::Serial(a) => &mut a.zenoh,
+        Command::Replay(a) => &mut a.zenoh,
         #[cfg(feature = "sim")]
-        Command::Sim(a) => &a.zenoh,
+        Command::Sim(a) => &mut a.zenoh,
     };
-    tracing::info!(
-        mode = zenoh.mode.map_or("peer", |m| m.as_str()),
-        listen = ?zenoh.listen,
-        connect = ?zenoh.connect,
-        "opening zenoh session"
-    );
+    *zenoh = std::mem::take(zenoh).or_default_for(Role::Router);
     match command {
         Command::Serial(a) => {
             // The port is read and recorded while the session opens (a client waits for its
@@ -226,7 +227,12 @@ async fn serve(command: Command) -> anyhow::Result<()> {
                 downlink: a.commands.gate(&a.robot)?,
                 ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
             };
-            let stats = cpe_bridge::serial::run_connecting(a.zenoh.open(), opts, cancel).await?;
+            let stats = cpe_bridge::serial::run_connecting(
+                a.zenoh.open_watched(cancel.clone()),
+                opts,
+                cancel,
+            )
+            .await?;
             print_json(&stats);
             Ok(())
         }

@@ -5,12 +5,18 @@
 //! over a bounded tokio channel. [`Outlet::run`] publishes them:
 //! * samples as [`RawMsg`] on `cpe/<robot>/raw`, with `CongestionControl::Block` so that Zenoh
 //!   never drops a raw sample between the bridge and the estimator;
-//! * firmware text as [`LogMsg`] on `cpe/<robot>/log` (and an INFO log line);
+//! * firmware text as [`LogMsg`] on `cpe/<robot>/log`, and a log line at the level of
+//!   [`firmware_level`] (the firmware's periodic `dbg:`/`status` lines at DEBUG);
 //! * truth as [`TruthMsg`] on `cpe/<robot>/truth` (simulator only);
 //! * every `status_interval`, a [`BridgeStatus`] on `cpe/<robot>/status`.
 //!
 //! It also holds the liveliness token `cpe/<robot>/alive/<service>` while it runs. When the
 //! reader drops its sender, the outlet drains the channel, publishes a last status and returns.
+//!
+//! Nothing waits in silence: a bridge that publishes `raw` says at WARN when no estimator
+//! holds `cpe/<robot>/alive/estimator` after [`NO_ESTIMATOR_WARN_AFTER`] (naming the robots
+//! whose estimators are up: a `--robot` that is not the config's `robot.id`), and every
+//! [`PROGRESS_EVERY`] at most it logs one INFO line of its counts when they changed.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -66,6 +72,34 @@ impl OutletConfig {
     }
 }
 
+/// How long a bridge publishes `raw` with no estimator for its robot before it says so.
+pub const NO_ESTIMATOR_WARN_AFTER: Duration = Duration::from_secs(4);
+
+/// The shortest time between two progress lines (INFO, only when the counts changed).
+pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
+
+/// The log level of a firmware text line. The firmware prefixes every line with `cpe-fw: `
+/// (the QEMU build with `cpe-qemu: `); after that prefix, its periodic lines (`dbg: …` from the
+/// simulated firmware, `status …` from the MBED's once-a-second report) are DEBUG, a line that
+/// starts `ERROR`/`WARNING` is WARN, and every other line (boot banner, watchdog, refused
+/// commands, bring-up replies) is INFO. All of them go to `cpe/<robot>/log` whatever the level.
+pub fn firmware_level(text: &str) -> tracing::Level {
+    let body = text.trim_start();
+    let body = ["cpe-fw:", "cpe-qemu:"]
+        .iter()
+        .find_map(|p| body.strip_prefix(p))
+        .unwrap_or(body)
+        .trim_start();
+    let lower = body.to_ascii_lowercase();
+    if lower.starts_with("dbg:") || lower.starts_with("debug") || lower.starts_with("status ") {
+        tracing::Level::DEBUG
+    } else if lower.starts_with("error") || lower.starts_with("warning") {
+        tracing::Level::WARN
+    } else {
+        tracing::Level::INFO
+    }
+}
+
 /// A stream above this fraction of its line's capacity is warned about: a UART that full
 /// delays and drops bytes.
 pub const LINE_CAPACITY_WARN_FRACTION: f64 = 0.9;
@@ -79,6 +113,7 @@ pub struct Outlet {
     status: zenoh::pubsub::Publisher<'static>,
     token: zenoh::liveliness::LivelinessToken,
     started: Instant,
+    session: zenoh::Session,
 }
 
 impl Outlet {
@@ -104,6 +139,7 @@ impl Outlet {
             status,
             token,
             started: Instant::now(),
+            session: session.clone(),
         })
     }
 
@@ -116,6 +152,19 @@ impl Outlet {
         let mut tick = tokio::time::interval(self.cfg.status_interval);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let mut last = Last::new(&counters);
+        let watching = tokio_util::sync::CancellationToken::new();
+        let _stop_watching = watching.clone().drop_guard();
+        if self.cfg.publish_raw {
+            tokio::spawn(cpe_runtime::presence::warn_until_alive(
+                self.session.clone(),
+                self.cfg.robot.clone(),
+                &["estimator"],
+                NO_ESTIMATOR_WARN_AFTER,
+                "nobody estimates what this bridge publishes: start `cpe-estimator run --config \
+                 <robot>.toml` (its robot.id must be this --robot)",
+                watching,
+            ));
+        }
         loop {
             tokio::select! {
                 ev = rx.recv() => match ev {
@@ -150,7 +199,11 @@ impl Outlet {
                 tracing::trace!(%robot, seq = sample.seq, "raw sample published");
             }
             Event::Text(text, rx_unix_ns) => {
-                tracing::info!(%robot, text = %text, "firmware");
+                match firmware_level(&text) {
+                    tracing::Level::DEBUG => tracing::debug!(%robot, text = %text, "firmware"),
+                    tracing::Level::WARN => tracing::warn!(%robot, text = %text, "firmware"),
+                    _ => tracing::info!(%robot, text = %text, "firmware"),
+                }
                 put_json_or_warn(&self.log, &LogMsg { rx_unix_ns, text }).await;
             }
             Event::Truth(truth) => {
@@ -177,11 +230,30 @@ impl Outlet {
         };
         let rate_hz = per_s(stats.samples, last.samples);
         let bytes_per_s = per_s(stats.bytes, last.bytes);
+        let changed =
+            (stats.samples, stats.lost, stats.bad_lines, stats.dropped) != last.progress.1;
+        if changed && now.duration_since(last.progress.0) >= PROGRESS_EVERY {
+            tracing::info!(
+                robot = %self.cfg.robot,
+                samples = stats.samples,
+                new = stats.samples.saturating_sub(last.progress.1 .0),
+                lost = stats.lost,
+                bad_lines = stats.bad_lines,
+                text_lines = stats.text_lines,
+                dropped = stats.dropped,
+                "progress"
+            );
+            last.progress = (
+                now,
+                (stats.samples, stats.lost, stats.bad_lines, stats.dropped),
+            );
+        }
         *last = Last {
             at: now,
             samples: stats.samples,
             bytes: stats.bytes,
             warned_capacity: last.warned_capacity,
+            progress: last.progress,
         };
         if let Some(capacity) = self.cfg.line_capacity_bytes_per_s {
             let full = bytes_per_s > LINE_CAPACITY_WARN_FRACTION * capacity;
@@ -233,16 +305,59 @@ struct Last {
     samples: u64,
     bytes: u64,
     warned_capacity: Option<Instant>,
+    /// When the last progress line was logged, and the counts it showed (samples, lost, bad
+    /// lines, dropped).
+    progress: (Instant, (u64, u64, u64, u64)),
 }
 
 impl Last {
     fn new(counters: &Counters) -> Self {
         let s = counters.snapshot();
+        let now = Instant::now();
         Self {
-            at: Instant::now(),
+            at: now,
             samples: s.samples,
             bytes: s.bytes,
             warned_capacity: None,
+            // The first progress line comes after the first PROGRESS_EVERY.
+            progress: (now, (s.samples, s.lost, s.bad_lines, s.dropped)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn periodic_firmware_lines_are_debug_and_errors_are_warnings() {
+        use tracing::Level;
+        for (line, level) in [
+            ("dbg: seq=100 vbat=24.01V loop_us=71", Level::DEBUG),
+            (
+                "cpe-fw: status seq=1000 dropped=0 enc_err_l=0 enc_err_r=0",
+                Level::DEBUG,
+            ),
+            ("cpe-qemu: status samples=1000 seq=999", Level::DEBUG),
+            (
+                "cpe-fw: boot: cpe firmware, wire format CPE1 v1",
+                Level::INFO,
+            ),
+            ("MBED CPE firmware 1.4.2 boot", Level::INFO),
+            (
+                "cpe-fw: watchdog: no command for 200 ms, stopping",
+                Level::INFO,
+            ),
+            (
+                "cpe-fw: ERROR: speed loop parameter 3 out of range",
+                Level::WARN,
+            ),
+            (
+                "cpe-fw: WARNING: left current sensor zero is far from mid-scale",
+                Level::WARN,
+            ),
+        ] {
+            assert_eq!(firmware_level(line), level, "{line}");
         }
     }
 }

@@ -404,6 +404,11 @@ fn bad_arguments_are_one_clear_error() {
             "no valid sample",
         ),
     ] {
+        // Explicit flags: with none, the bridge would be the router on the fixed 7447.
+        let mut args = args;
+        if args[0] != "sim" {
+            args.extend(["--listen", ANY_PORT]);
+        }
         let child = bridge(&args)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -423,4 +428,71 @@ fn the_default_baud_is_the_firmwares() {
     let out = bridge(&["serial", "--help"]).output().expect("run");
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("default: 921600"), "{text}");
+}
+
+/// An endpoint that cannot be valid is refused at once, naming its flag: a port above 65535,
+/// a link protocol this build does not have.
+#[test]
+fn impossible_endpoints_are_refused_at_start_naming_the_flag() {
+    for (flags, says) in [
+        (["--connect", "tcp/127.0.0.1:99999"], "out of range"),
+        (["--listen", "tcp/127.0.0.1:99999"], "out of range"),
+        (
+            ["--connect", "quic/127.0.0.1:7447"],
+            "unknown link protocol",
+        ),
+    ] {
+        let mut args = vec!["sim", "--robot", "r1"];
+        args.extend(flags);
+        let child = bridge(&args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        let out = wait_exit(child, Duration::from_secs(10));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} exited 0:\n{err}");
+        assert!(
+            err.contains(&format!("{} {}", flags[0], flags[1])) && err.contains(says),
+            "{args:?}: {err}"
+        );
+    }
+}
+
+/// A bridge that publishes for a robot no estimator serves says so, naming the token it waits
+/// for; it logs a progress line of its counts; the simulated firmware's periodic `dbg:` lines
+/// are DEBUG (not in an INFO log) while its boot banner is INFO.
+#[test]
+fn a_bridge_without_its_estimator_warns_and_reports_progress() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let log = tmp.path().join("sim.stderr");
+    let mut child = bridge(&["sim", "--robot", "r1", "--listen", ANY_PORT])
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).expect("log file"))
+        .spawn()
+        .expect("spawn");
+    wait_logged(&mut child, &log, "no estimator for robot r1 after 4 s", 1);
+    let err = wait_logged(&mut child, &log, "progress", 1);
+    let _ = child.kill();
+    let _ = child.wait();
+    let warning = err
+        .lines()
+        .find(|l| l.contains("no estimator for robot r1"))
+        .expect("the warning");
+    assert!(warning.contains(" WARN "), "{warning}");
+    assert!(warning.contains("cpe/r1/alive/estimator"), "{warning}");
+    assert!(warning.contains("listening on"), "{warning}");
+    let progress = err
+        .lines()
+        .find(|l| l.contains("progress"))
+        .expect("progress");
+    assert!(progress.contains("samples="), "{progress}");
+    assert!(
+        err.contains("MBED CPE firmware"),
+        "the boot banner is INFO:\n{err}"
+    );
+    assert!(
+        !err.contains("dbg:"),
+        "periodic firmware lines are DEBUG:\n{err}"
+    );
 }
