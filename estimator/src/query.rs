@@ -3,13 +3,18 @@
 //! [`query_latest`] does the asking: it repeats the `get` until at least one estimator answers
 //! or the timeout passes (a fresh session needs a moment to connect and learn the queryables).
 //! `ROBOT` may be a key chunk such as `*`, and then every robot answers once. [`run`] prints
-//! one JSON object per robot on stdout and fails with a clear message when nobody answers.
+//! one JSON object per robot on stdout and fails with a clear message when nobody answers,
+//! telling "nothing reachable at the endpoints" (no router or peer linked: the bridge is not up,
+//! or `--connect` names the wrong place) from "connected, but no estimator answered" (naming
+//! the robots whose estimators are up). With no Zenoh flag it connects to the robot's router,
+//! `tcp/127.0.0.1:7447`.
 
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use cpe_protocol::keys::Topic;
 use cpe_protocol::RobotPattern;
+use cpe_runtime::zenoh_args::Role;
 use cpe_runtime::{ZenohArgs, ZenohContext};
 
 /// `cpe-estimator query` arguments.
@@ -96,17 +101,31 @@ pub async fn query_latest(
 /// `cpe-estimator query`: print each answer as JSON; fail when nothing answers in time.
 pub async fn run(args: QueryArgs) -> anyhow::Result<()> {
     let timeout = Duration::from_millis(args.timeout_ms);
+    let zenoh = args.zenoh.clone().or_default_for(Role::ConnectsToRouter);
+    let unreachable = |connect: &[String]| {
+        anyhow::anyhow!(
+            "cannot reach {}: no zenoh router or peer answered there within {} ms (is the \
+             robot's cpe-bridge, or the router, up there, and does --connect name it?)",
+            if connect.is_empty() {
+                String::from("any zenoh router or peer (no --connect given)")
+            } else {
+                connect.join(", ")
+            },
+            args.timeout_ms
+        )
+    };
     // A client's open waits for its router: bound it by the same timeout.
-    let session = tokio::time::timeout(timeout, args.zenoh.open())
-        .await
-        .map_err(|_| {
-            anyhow::anyhow!(
-                "no zenoh router answered at {:?} within {} ms: is it up, and does --connect reach it?",
-                args.zenoh.connect,
-                args.timeout_ms
-            )
-        })??;
+    let session = match tokio::time::timeout(timeout, zenoh.open()).await {
+        Ok(opened) => opened?,
+        Err(_) => return Err(unreachable(&zenoh.connect)),
+    };
     let answers = query_latest(&session, &args.robot, timeout).await;
+    let links = cpe_runtime::presence::linked(&session).await;
+    let estimators = if answers.as_ref().is_ok_and(|a| a.ok.is_empty()) && links > 0 {
+        cpe_runtime::presence::alive_robots(&session, "estimator").await
+    } else {
+        Vec::new()
+    };
     if let Err(e) = session.close().await {
         tracing::debug!(cause = %e, "closing the zenoh session");
     }
@@ -115,10 +134,21 @@ pub async fn run(args: QueryArgs) -> anyhow::Result<()> {
         tracing::warn!(reply = %e, "an estimator answered with an error");
     }
     if answers.ok.is_empty() {
-        let why = if answers.errors.is_empty() {
-            String::from("is an estimator (`cpe-estimator run`) up for this robot, and do --connect/--listen reach it?")
-        } else {
+        if answers.errors.is_empty() && links == 0 {
+            return Err(unreachable(&zenoh.connect));
+        }
+        let why = if !answers.errors.is_empty() {
             format!("the answers were errors: {}", answers.errors.join("; "))
+        } else if estimators.is_empty() {
+            format!(
+                "connected ({links} zenoh router(s)/peer(s) linked), but no estimator is up for \
+                 any robot: is `cpe-estimator run` running, and connected to the same router?"
+            )
+        } else {
+            format!(
+                "connected, but estimators are up only for: {} (is the robot id right?)",
+                estimators.join(", ")
+            )
         };
         anyhow::bail!(
             "no estimator answered {} within {} ms: {why}",

@@ -16,7 +16,14 @@
 //! * Outputs use [`OutputCongestion::Block`] by default: nothing the estimator publishes is
 //!   dropped silently; a stalled consumer applies back-pressure instead. Whatever this service
 //!   does drop (undecodable payloads, failed `put`s) is counted in `status` and logged at ERROR.
-//! * [`RunArgs`] and [`run_cli`] are the command line; `main` stays thin.
+//! * Nothing waits in silence: a robot whose `raw` has brought nothing after
+//!   [`ServiceOptions::silence_warn_after`] is said once at WARN, with the key, where the
+//!   session listens and connects, and the robots whose bridges *are* up (a `--robot` that is
+//!   not the config's `robot.id`); its first sample is said at INFO. Every [`PROGRESS_EVERY`]
+//!   at most, a robot whose counts changed gets one INFO line (samples in, estimates out,
+//!   contacts).
+//! * [`RunArgs`] and [`run_cli`] are the command line; `main` stays thin. With no Zenoh flag
+//!   the service is a peer connecting to the robot's router, `tcp/127.0.0.1:7447`.
 //!
 //! The per-robot logic is in [`robot`], free of Zenoh, and unit-tested there.
 
@@ -35,6 +42,7 @@ use cpe_protocol::status::{Dropped, EstimatorStatus, Published, Rates, StatusMsg
 use cpe_runtime::publish::{
     advanced_json_publisher, json_publisher, liveliness_token, put_json_or_warn, Recovery,
 };
+use cpe_runtime::zenoh_args::Role;
 use cpe_runtime::{StatusArgs, ZenohArgs, ZenohContext};
 use tokio_util::sync::CancellationToken;
 use tracing::{debug, error, info, trace, warn};
@@ -86,6 +94,9 @@ pub struct ServiceOptions {
     /// off, they are only counted in `status.lost` (the demo, whose simulated firmware drops
     /// samples on purpose, shows them in its status line instead).
     pub warn_lost: bool,
+    /// WARN when a robot's `raw` has brought nothing for this long (once; INFO when the first
+    /// sample comes); `None`: never.
+    pub silence_warn_after: Option<Duration>,
 }
 
 impl Default for ServiceOptions {
@@ -97,9 +108,17 @@ impl Default for ServiceOptions {
             status_interval: Duration::from_secs(1),
             cache_samples: DEFAULT_CACHE_SAMPLES,
             warn_lost: true,
+            silence_warn_after: Some(SILENCE_WARN_AFTER),
         }
     }
 }
+
+/// Default of [`ServiceOptions::silence_warn_after`].
+pub const SILENCE_WARN_AFTER: Duration = Duration::from_secs(4);
+
+/// The shortest time between two progress lines of a robot (INFO, only when its counts
+/// changed).
+pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
 
 /// Default of `--cache-samples`: 30 s of `contact` and of `pose` at 1 kHz, the longest lab-link
 /// outage after which a lab recording is still complete (docs/interface.md, "Lossy links").
@@ -222,6 +241,18 @@ struct Previous {
     /// Lost samples already reported, and when.
     lost_said: u64,
     lost_said_at: Option<Instant>,
+}
+
+/// What the service has said about one robot's input and progress.
+#[derive(Debug, Clone, Copy, Default)]
+struct Said {
+    /// The "nothing on raw" warning was given.
+    silence: bool,
+    /// The first sample was seen.
+    first_sample: bool,
+    /// When the last progress line was logged, and the samples, outputs and contacts it showed.
+    progress_at: Option<Instant>,
+    progress: (u64, u64, u64),
 }
 
 fn status_of(
@@ -401,11 +432,19 @@ pub async fn run(
             .map(|(io, p)| StatusMsg::Estimator(status_of(io, p, dt_s, uptime_s, opts.warn_lost)))
             .collect::<Vec<_>>()
     };
+    let mut said = vec![Said::default(); ios.len()];
+    let mut watch = tokio::time::interval(Duration::from_millis(500));
+    watch.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tokio::select! {
             _ = cancel.cancelled() => break,
             _ = interval.tick() => {
                 publish_all(publish_status(&mut prev, &mut last_tick), &status_pubs).await;
+            }
+            _ = watch.tick() => {
+                for (io, said) in ios.iter().zip(said.iter_mut()) {
+                    watch_robot(&session, io, said, started, opts.silence_warn_after).await;
+                }
             }
         }
     }
@@ -432,9 +471,78 @@ pub async fn run(
     for io in &ios {
         let st = lock(&io.state);
         let stats = st.stats();
-        info!(robot = %st.id, samples = stats.samples, lost = stats.lost, dropped = io.dropped(&st).total(), "robot done");
+        if stats.samples == 0 && st.bad_payloads == 0 {
+            warn!(robot = %st.id, key = %keys::raw(&st.id), samples = 0,
+                "robot done: no raw sample ever arrived on {}", keys::raw(&st.id));
+        } else {
+            info!(robot = %st.id, samples = stats.samples, lost = stats.lost, dropped = io.dropped(&st).total(), "robot done");
+        }
     }
     Ok(())
+}
+
+/// Say what one robot's input is doing: WARN once when nothing came for `silence_after`
+/// (naming the key, the session's endpoints and the robots whose bridges are up), INFO at the
+/// first sample after that, and a progress line at most every [`PROGRESS_EVERY`] when the
+/// counts changed.
+async fn watch_robot(
+    session: &zenoh::Session,
+    io: &RobotIo,
+    said: &mut Said,
+    started: Instant,
+    silence_after: Option<Duration>,
+) {
+    let (id, samples, contacts) = {
+        let st = lock(&io.state);
+        let stats = st.stats();
+        (
+            st.id.clone(),
+            stats.samples + st.bad_payloads,
+            stats.contacts,
+        )
+    };
+    let published = io.puts.published();
+    let outputs = published.torque + published.pose + published.contact;
+    let raw = keys::raw(&id);
+    if samples > 0 && !said.first_sample {
+        said.first_sample = true;
+        said.progress_at = Some(Instant::now());
+        if said.silence {
+            info!(robot = %id, key = %raw, "the first raw sample arrived; estimating");
+        } else {
+            debug!(robot = %id, key = %raw, "the first raw sample arrived");
+        }
+    }
+    if let Some(after) = silence_after {
+        if samples == 0 && !said.silence && started.elapsed() >= after {
+            said.silence = true;
+            let bridges = cpe_runtime::presence::alive_robots(session, "bridge").await;
+            let others = if bridges.is_empty() {
+                String::from("no bridge is up for any robot")
+            } else if bridges.iter().any(|r| r == id.as_str()) {
+                format!("the bridge of {id} is up (is its port or capture sending?)")
+            } else {
+                format!(
+                    "bridges are up only for other robots: {} (is the bridge's --robot this \
+                     config's robot.id?)",
+                    bridges.join(", ")
+                )
+            };
+            warn!(robot = %id, key = %raw,
+                "no raw sample on {raw} after {} s: {others}; this session is {}",
+                after.as_secs(), cpe_runtime::presence::whereabouts(session).await);
+        }
+    }
+    let now_counts = (samples, outputs, contacts);
+    if let Some(at) = said.progress_at {
+        if now_counts != said.progress && at.elapsed() >= PROGRESS_EVERY {
+            info!(robot = %id, samples, new = samples.saturating_sub(said.progress.0),
+                torque = published.torque, pose = published.pose, contact = published.contact,
+                contacts, "progress");
+            said.progress = now_counts;
+            said.progress_at = Some(Instant::now());
+        }
+    }
 }
 
 /// Publish each robot's status on its own publisher.
@@ -491,6 +599,7 @@ impl RunArgs {
             status_interval: self.status.status_interval,
             cache_samples: self.cache_samples,
             warn_lost: true,
+            silence_warn_after: Some(SILENCE_WARN_AFTER),
         }
     }
 }
@@ -527,17 +636,12 @@ fn load_one(path: &Path) -> anyhow::Result<RobotConfig> {
 pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result<()> {
     let robots = load_configs(&args.config)?;
     let opts = args.options();
-    // Timestamped outputs: a late subscriber's `--history-s` is cut by age at the cache.
+    // Timestamped outputs: a late subscriber's `--history-s` is cut by age at the cache. No
+    // Zenoh flag: a peer connecting to the robot's router (the bridge) on 127.0.0.1:7447.
     let zenoh = ZenohArgs {
         timestamps: true,
-        ..args.zenoh.clone()
+        ..args.zenoh.clone().or_default_for(Role::ConnectsToRouter)
     };
-    info!(
-        mode = zenoh.mode.map_or("peer", |m| m.as_str()),
-        listen = ?zenoh.listen,
-        connect = ?zenoh.connect,
-        "opening zenoh session"
-    );
     // A client waits here for its router (retrying forever); Ctrl-C/SIGTERM still ends it.
     let Some(session) = zenoh.open_until_cancelled(&cancel).await? else {
         return Ok(());

@@ -81,14 +81,123 @@ fn failing_query(zenoh: &[&str]) -> String {
 }
 
 #[test]
-fn query_with_nothing_answering_fails_clearly_within_the_timeout() {
+fn query_to_an_unreachable_endpoint_says_it_is_unreachable() {
     // Nothing listens there (connections are refused), and no other test can start to.
     let nobody = ReservedPort::new().expect("reserve a port");
     let err = failing_query(&["--connect", &nobody.endpoint()]);
     assert!(
-        err.contains("no estimator answered cpe/r1/latest within 700 ms"),
+        err.contains(&format!("cannot reach {}", nobody.endpoint()))
+            && err.contains("within 700 ms"),
         "stderr: {err}"
     );
+    assert!(!err.contains("no estimator answered"), "stderr: {err}");
+}
+
+/// Reaching a router where no estimator runs is another failure than reaching nothing: the
+/// message says it is connected, and that no estimator is up.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn query_connected_to_a_router_without_an_estimator_says_so() {
+    let router = ZenohArgs::loopback(&[ANY_PORT], &[])
+        .with_mode(Mode::Router)
+        .open()
+        .await
+        .expect("router");
+    let ep = cpe_runtime::presence::tcp_endpoint(&router)
+        .await
+        .expect("tcp");
+    let err = tokio::task::spawn_blocking(move || failing_query(&["--connect", &ep]))
+        .await
+        .expect("join");
+    assert!(
+        err.contains("no estimator answered cpe/r1/latest within 700 ms")
+            && err.contains("connected")
+            && err.contains("no estimator is up"),
+        "stderr: {err}"
+    );
+    router.close().await.expect("close");
+}
+
+/// An endpoint that cannot be valid is refused at once, naming its flag, by `run` and by
+/// `query`: a port above 65535, a link protocol this build does not have, no port.
+#[test]
+fn impossible_endpoints_are_refused_at_start_naming_the_flag() {
+    let path = write_config("impossible", REFERENCE_TOML);
+    let config = path.to_str().expect("utf-8 path");
+    for (flags, says) in [
+        (vec!["--connect", "tcp/127.0.0.1:99999"], "out of range"),
+        (vec!["--listen", "tcp/127.0.0.1:99999"], "out of range"),
+        (
+            vec!["--connect", "quic/127.0.0.1:7447"],
+            "unknown link protocol",
+        ),
+        (vec!["--connect", "tcp/127.0.0.1"], "no port"),
+    ] {
+        for command in [vec!["run", "--config", config], vec!["query", "r1"]] {
+            let args: Vec<&str> = command.iter().chain(&flags).copied().collect();
+            let (out, elapsed) = run_bounded(&args, Duration::from_secs(20));
+            let err = stderr_of(&out);
+            assert!(!out.status.success(), "{args:?} must fail: {err}");
+            assert!(
+                err.contains(&format!("{} {}", flags[0], flags[1])) && err.contains(says),
+                "{args:?}: {err}"
+            );
+            assert!(
+                elapsed < Duration::from_secs(5),
+                "{args:?} took {elapsed:?}"
+            );
+        }
+    }
+}
+
+/// A peer whose endpoint answers nothing does not wait in silence: after a few seconds it says
+/// so, naming the endpoint, and that no raw sample came on its robot's key; a run that ends
+/// without a sample says that too.
+#[test]
+fn a_run_with_nobody_at_its_endpoint_warns_naming_it_and_the_key() {
+    let path = write_config("nobody", REFERENCE_TOML);
+    let nobody = ReservedPort::new().expect("reserve a port");
+    let log = path.with_file_name("nobody.stderr");
+    let mut child = spawn_run(
+        &path,
+        &["--connect", &nobody.endpoint(), "--listen", ANY_PORT],
+        &log,
+    );
+    wait_logged(
+        &mut child,
+        &log,
+        &format!("nothing answers at {}", nobody.endpoint()),
+    );
+    wait_logged(&mut child, &log, "no raw sample on cpe/r1/raw after 4 s");
+    terminate(child, &log);
+    let err = std::fs::read_to_string(&log).expect("log");
+    for line in ["nothing answers at", "no raw sample on cpe/r1/raw"] {
+        let found = err.lines().find(|l| l.contains(line)).expect("line");
+        assert!(found.contains(" WARN "), "{found}");
+        assert_eq!(err.matches(line).count(), 1, "said once: {err}");
+    }
+    assert!(
+        err.contains("robot done: no raw sample ever arrived on cpe/r1/raw"),
+        "{err}"
+    );
+}
+
+/// A client whose router is not up says so after a few seconds, naming the endpoint.
+#[test]
+fn a_client_whose_router_is_down_warns_naming_it() {
+    let path = write_config("router-down", REFERENCE_TOML);
+    let router = ReservedPort::new().expect("reserve a port");
+    let log = path.with_file_name("router-down.stderr");
+    let mut child = spawn_run(
+        &path,
+        &["--mode", "client", "--connect", &router.endpoint()],
+        &log,
+    );
+    wait_logged(
+        &mut child,
+        &log,
+        &format!("no zenoh router answers at {}", router.endpoint()),
+    );
+    terminate(child, &log);
 }
 
 #[test]
@@ -379,7 +488,7 @@ fn a_client_query_without_its_router_fails_within_the_timeout() {
     let router = ReservedPort::new().expect("reserve a port");
     let err = failing_query(&["--mode", "client", "--connect", &router.endpoint()]);
     assert!(
-        err.contains("no zenoh router answered") && err.contains("700 ms"),
+        err.contains(&format!("cannot reach {}", router.endpoint())) && err.contains("700 ms"),
         "stderr: {err}"
     );
 }
