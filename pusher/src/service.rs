@@ -399,13 +399,12 @@ pub async fn run_cli(args: RunArgs, cancel: CancellationToken) -> anyhow::Result
         status_interval: args.status.status_interval,
         ..base
     };
-    tracing::info!(
-        mode = args.zenoh.mode.map_or("peer", |m| m.as_str()),
-        listen = ?args.zenoh.listen,
-        connect = ?args.zenoh.connect,
-        "opening zenoh session"
-    );
-    let Some(session) = args.zenoh.open_until_cancelled(&cancel).await? else {
+    // No Zenoh flag: a peer connecting to the robot's router (the bridge) on 127.0.0.1:7447.
+    let zenoh = args
+        .zenoh
+        .clone()
+        .or_default_for(cpe_runtime::zenoh_args::Role::ConnectsToRouter);
+    let Some(session) = zenoh.open_until_cancelled(&cancel).await? else {
         return Ok(());
     };
     let result = run(session.clone(), opts, cancel).await;
