@@ -36,6 +36,61 @@ static COUNTER: AtomicU32 = AtomicU32::new(0);
 const ROBOT_NS_PREFIX: &str = "cpe-robot-";
 /// Prefix of the lab namespaces' names (`cpe-lab-<pid>-<n>`).
 const LAB_NS_PREFIX: &str = "cpe-lab-";
+/// Prefix of the one-host namespaces' names (`cpe-host-<pid>-<n>`, [`OneHost`]).
+const HOST_NS_PREFIX: &str = "cpe-host-";
+
+/// One namespace with only `lo`, up: a host of its own, where a test may bind fixed ports
+/// (the one-host defaults' `127.0.0.1:7447`) without touching the machine or the tests that run
+/// beside it. Dropping it deletes the namespace (kill its children first, as for [`TwoHosts`]).
+#[derive(Debug)]
+pub struct OneHost {
+    /// The namespace's name (`cpe-host-<pid>-<n>`).
+    pub name: String,
+}
+
+impl OneHost {
+    /// Create the namespace and bring `lo` up in it. `None`, with an `eprintln!` saying why the
+    /// test is skipped, when not root, without `ip`, or when `ip netns add` fails.
+    pub fn create() -> Option<Self> {
+        if !is_root() {
+            eprintln!("SKIPPED: this test binds fixed ports in a network namespace of its own, which needs root (`ip netns add`), and this is not root");
+            return None;
+        }
+        if !has("ip") {
+            eprintln!("SKIPPED: network-namespace test needs `ip` (apt-get install -y iproute2), not found");
+            return None;
+        }
+        static SWEEP: Once = Once::new();
+        SWEEP.call_once(delete_stale_namespaces);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let name = format!("{HOST_NS_PREFIX}{}-{n}", std::process::id());
+        if let Err(e) = ip_netns("add", &name) {
+            eprintln!("SKIPPED: cannot create a network namespace (no CAP_SYS_ADMIN?): {e:#}");
+            return None;
+        }
+        let host = OneHost { name };
+        match TwoHosts::run(&host.name, &["ip", "link", "set", "lo", "up"]) {
+            Ok(_) => Some(host),
+            Err(e) => {
+                eprintln!("SKIPPED: cannot bring lo up in {}: {e:#}", host.name);
+                None
+            }
+        }
+    }
+
+    /// A `Command` that runs `program` in this namespace.
+    pub fn command(&self, program: impl AsRef<OsStr>) -> Command {
+        TwoHosts::command(&self.name, program)
+    }
+}
+
+impl Drop for OneHost {
+    fn drop(&mut self) {
+        if let Err(e) = ip_netns("del", &self.name) {
+            eprintln!("netns: could not delete namespace {}: {e:#}", self.name);
+        }
+    }
+}
 
 /// The statistics of a root qdisc, from its `Sent X bytes Y pkt (dropped Z, …)` line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -439,6 +494,7 @@ fn delete_stale_namespaces() {
         let Some(rest) = name
             .strip_prefix(ROBOT_NS_PREFIX)
             .or_else(|| name.strip_prefix(LAB_NS_PREFIX))
+            .or_else(|| name.strip_prefix(HOST_NS_PREFIX))
         else {
             continue;
         };
