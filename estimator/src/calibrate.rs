@@ -6,6 +6,10 @@
 //! output is the input config with the identified values, written with
 //! [`RobotConfig::to_toml_string`] to a temporary file, loaded back and compared, then renamed
 //! over the output; the capture and the config themselves are never overwritten.
+//!
+//! A `--centred-push` that makes the fit refuse while the free run alone calibrates is the
+//! cause, and the error says so: where its contact is, estimated with the free run's
+//! calibration (e.g. "59 mm right of the bumper's centre"), not a parameter of the free run.
 
 use std::fmt::Write as _;
 use std::io::{Read, Write};
@@ -77,12 +81,86 @@ pub fn calibrate_reader(
         on_progress(b);
     })?;
     let push = match push {
-        Some(p) => Some(record(nominal, p, "centred push", |b| {
-            on_progress(first + b)
-        })?),
+        Some(p) => {
+            let mut samples = Vec::new();
+            let mut keep = std::io::Cursor::new(Vec::new());
+            std::io::copy(p, &mut keep).context("reading the centred push")?;
+            keep.set_position(0);
+            let rec = record(nominal, &mut keep, "centred push", |b| {
+                on_progress(first + b)
+            })?;
+            keep.set_position(0);
+            read_samples(
+                &mut keep,
+                |_| {},
+                |s| {
+                    samples.push(*s);
+                    Ok(())
+                },
+            )?;
+            Some((rec, samples))
+        }
         None => None,
     };
-    Ok(calibrate(nominal, &rec, push.as_ref())?)
+    let with_push = match calibrate(nominal, &rec, push.as_ref().map(|(r, _)| r)) {
+        Ok(cal) => return Ok(cal),
+        Err(e) => e,
+    };
+    // A refusal with a push, where the free run alone calibrates: the push is the cause.
+    let (Some((_, samples)), Ok(free)) = (&push, calibrate(nominal, &rec, None)) else {
+        return Err(with_push.into());
+    };
+    Err(blame_the_push(&free.config, samples, &with_push))
+}
+
+/// A contact this far from the bumper's centre is not a centred push, m.
+pub const CENTRED_PUSH_TOLERANCE_M: f64 = 0.01;
+
+/// The error for a `--centred-push` that breaks a fit the free run passes alone: where its
+/// contact is, estimated with the free run's calibration (the median over the samples in
+/// contact, as an offset from the bumper's centre).
+fn blame_the_push(
+    free: &RobotConfig,
+    samples: &[cpe_protocol::wire::Sample],
+    with_push: &CalibrateError,
+) -> anyhow::Error {
+    let mut est = crate::core::Estimator::new(free, crate::core::PipelineKind::DEFAULT);
+    let mut offsets: Vec<f64> = samples
+        .iter()
+        .filter_map(|s| {
+            let c = est.step(s).contact;
+            match (c.in_contact, c.from_left_m, c.from_right_m) {
+                (true, Some(l), Some(r)) => Some((l - r) / 2.0),
+                _ => None,
+            }
+        })
+        .collect();
+    let tail = format!(
+        "the free-motion capture calibrates on its own, and with this push the fit is refused \
+         ({with_push}). Record a straight push of a box placed at the bumper's centre, or leave \
+         --centred-push out"
+    );
+    if offsets.is_empty() {
+        return anyhow::anyhow!(
+            "the --centred-push capture is not a centred push: no contact is seen in it; {tail}"
+        );
+    }
+    offsets.sort_by(f64::total_cmp);
+    let off = offsets[offsets.len() / 2];
+    if off.abs() > CENTRED_PUSH_TOLERANCE_M {
+        anyhow::anyhow!(
+            "the --centred-push capture is not a centred push: its contact is {:.0} mm {} of the \
+             bumper's centre (estimated with the free run's calibration); {tail}",
+            off.abs() * 1e3,
+            if off > 0.0 { "right" } else { "left" }
+        )
+    } else {
+        anyhow::anyhow!(
+            "the --centred-push capture breaks the fit: its contact is {:.0} mm from the bumper's \
+             centre, but the push is not straight and steady enough; {tail}",
+            off.abs() * 1e3
+        )
+    }
 }
 
 /// The same file, for an output that may not exist yet.

@@ -163,3 +163,42 @@ fn calibrate_with_a_centred_push_fits_the_torque_constant_ratio() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--centred-push"));
 }
+
+/// A push that is not centred, given as `--centred-push`, is refused naming the push and how
+/// far off the centre its contact is, not a parameter of the free run (which calibrates fine
+/// on its own).
+#[test]
+fn an_off_centre_push_is_refused_naming_the_push() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let (wire, config) = capture(tmp.path(), "kt_calibration");
+    // The same robot, its box pushed straight at 0.24 m from the left: 52 mm right of centre.
+    let (push, _) = capture(tmp.path(), "kt_push_tuning");
+    let out = tmp.path().join("calibrated.toml");
+    let o = Command::new(BIN)
+        .arg("calibrate")
+        .arg("--config")
+        .arg(&config)
+        .arg("--input")
+        .arg(&wire)
+        .arg("--centred-push")
+        .arg(&push)
+        .arg("--output")
+        .arg(&out)
+        .output()
+        .expect("run cpe-estimator");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("the --centred-push capture is not a centred push"),
+        "{err}"
+    );
+    let mm: f64 = err
+        .split("its contact is ")
+        .nth(1)
+        .and_then(|rest| rest.split(" mm").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no offset in: {err}"));
+    assert!((mm - 52.0).abs() < 15.0, "offset {mm} mm: {err}");
+    assert!(err.contains("right of the bumper's centre"), "{err}");
+    assert!(!out.exists(), "nothing written");
+}
