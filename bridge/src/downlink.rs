@@ -36,7 +36,7 @@ pub trait LineSink: Send + Sync + 'static {
 
 impl LineSink for std::sync::mpsc::SyncSender<Command> {
     fn send(&self, cmd: &Command) -> bool {
-        self.try_send(cmd.clone()).is_ok()
+        self.try_send(*cmd).is_ok()
     }
 }
 

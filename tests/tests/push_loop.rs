@@ -211,8 +211,8 @@ impl Rig {
         let st = self.seen.lock().expect("seen");
         st.truth
             .iter()
+            .next_back()
             .filter(|(at, _)| *at >= since)
-            .last()
             .is_some_and(|(_, t)| t.v_m_s.abs() < 0.005 && t.omega_rad_s.abs() < 0.02)
     }
 

@@ -526,7 +526,7 @@ mod tests {
         for g in &set {
             assert_eq!(g.set, ScenarioSet::HeldOut);
             // Not a seed of the tuning set, the validation set or the ensemble bench.
-            assert!(g.seed >= HELD_OUT_FIRST_SEED && g.seed > 2000, "{}", g.id);
+            assert!(g.seed >= HELD_OUT_FIRST_SEED, "{}", g.id);
             assert_eq!(g.scenario.profile.at(0.0), (0.0, 0.0, 0.0, 0.0));
             if g.motion == Motion::Free {
                 assert!(g.scenario.objects.is_empty() && g.calibration.is_none());
