@@ -27,6 +27,7 @@
 //! `cpe/<robot>/latest` queryable. The full description of each surface is in
 //! `docs/interface.md`.
 
+pub mod banner;
 pub mod command;
 pub mod config;
 pub mod decode;
