@@ -43,6 +43,9 @@ pub struct CalibrateArgs {
     /// Where to write the calibrated config (never the config or the captures themselves).
     #[arg(long)]
     pub output: PathBuf,
+    /// Overwrite an existing --output.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Read a capture into a [`Recorder`]; `what` names it in errors.
@@ -232,6 +235,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
             );
         }
     }
+    crate::output::check_output(&args.output, "--output", args.force)?;
     let nominal = RobotConfig::load(&args.config)?;
     let (mut input, size) = open_input(&args.input)?;
     let mut push = match &args.centred_push {

@@ -15,6 +15,7 @@
 //! * `query`: ask a running service for `cpe/<robot>/latest` (`cpe-estimator query`).
 //! * `calibrate`: read a free-motion capture, identify the robot's drive parameters with
 //!   [`core::identify`] and write the calibrated config (`cpe-estimator calibrate`).
+//! * `output`: output files that refuse to overwrite without `--force` and never stay partial.
 //! * `contact_log`: one INFO line when a contact starts and when it ends.
 //!
 //! Data flows: `Sample` → counter unwrapping → observer pipeline (paper, coupled or kalman) →
@@ -29,6 +30,8 @@ pub mod calibrate;
 pub mod contact_log;
 #[cfg(feature = "offline")]
 pub mod offline;
+#[cfg(feature = "offline")]
+pub mod output;
 #[cfg(feature = "app")]
 pub mod query;
 #[cfg(feature = "app")]

@@ -45,6 +45,10 @@ pub struct CaptureArgs {
     /// config, else kalman).
     #[arg(long, value_name = "NAME")]
     pub pipeline: Option<PipelineKind>,
+    /// Go on (with a WARN) when the firmware's boot banner contradicts the config (its encoder
+    /// counts per revolution); without it that is an error.
+    #[arg(long)]
+    pub ignore_banner: bool,
 }
 
 /// A capture opened by [`CaptureArgs::open`].
@@ -57,6 +61,8 @@ pub struct Capture {
     pub input: Box<dyn Read>,
     /// Its size in bytes, when known (not for stdin).
     pub size: Option<u64>,
+    /// `--ignore-banner`.
+    pub ignore_banner: bool,
 }
 
 impl CaptureArgs {
@@ -70,6 +76,7 @@ impl CaptureArgs {
             pipeline,
             input,
             size,
+            ignore_banner: self.ignore_banner,
         })
     }
 }
@@ -80,9 +87,13 @@ pub struct OfflineArgs {
     /// The config, the capture and the pipeline.
     #[command(flatten)]
     pub capture: CaptureArgs,
-    /// Where to write the JSON lines (default: stdout).
+    /// Where to write the JSON lines (default: stdout). Its folder must exist; a run that
+    /// fails (no sample decodes) leaves no file.
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// Overwrite an existing --output.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// What an offline run saw.
@@ -213,13 +224,45 @@ pub fn read_samples(
     })
 }
 
+/// Check a firmware text line against `cfg` when it is the boot banner
+/// ([`cpe_protocol::banner::Banner`]): a contradiction is an error, or with `ignore` (the
+/// `--ignore-banner` flag) a WARN.
+pub fn check_banner(cfg: &RobotConfig, line: &str, ignore: bool) -> anyhow::Result<()> {
+    let Some(banner) = cpe_protocol::banner::Banner::parse(line) else {
+        return Ok(());
+    };
+    match banner.check(cfg) {
+        Ok(()) => Ok(()),
+        Err(why) if ignore => {
+            tracing::warn!(banner = line, "{why}; going on (--ignore-banner)");
+            Ok(())
+        }
+        Err(why) => {
+            bail!("{why}; give the robot's config, or --ignore-banner to go on with a warning")
+        }
+    }
+}
+
 /// The one offline loop: decode `input` in chunks, step the estimator on every sample and hand
 /// each output (and each firmware text line) to `on_step`. `on_progress` gets the bytes read so
 /// far after each chunk. `cpe-estimator offline` writes JSON lines from it ([`process`]);
-/// `cpe-viewer offline` writes a Rerun recording.
+/// `cpe-viewer offline` writes a Rerun recording. A boot banner that contradicts `cfg` is an
+/// error ([`check_banner`]; [`estimate_with`] can make it a warning).
 pub fn estimate(
     cfg: &RobotConfig,
     pipeline: PipelineKind,
+    input: &mut dyn Read,
+    on_step: impl FnMut(Step<'_>) -> anyhow::Result<()>,
+    on_progress: impl FnMut(u64),
+) -> anyhow::Result<Summary> {
+    estimate_with(cfg, pipeline, false, input, on_step, on_progress)
+}
+
+/// [`estimate`], a contradicting boot banner only a WARN if `ignore_banner`.
+pub fn estimate_with(
+    cfg: &RobotConfig,
+    pipeline: PipelineKind,
+    ignore_banner: bool,
     input: &mut dyn Read,
     mut on_step: impl FnMut(Step<'_>) -> anyhow::Result<()>,
     on_progress: impl FnMut(u64),
@@ -232,7 +275,10 @@ pub fn estimate(
             contacts.observe(&o.contact);
             on_step(Step::Output(&o))
         }
-        Item::Text(t) => on_step(Step::Text(t)),
+        Item::Text(t) => {
+            check_banner(cfg, t, ignore_banner)?;
+            on_step(Step::Text(t))
+        }
     })?;
     Ok(Summary {
         bytes: read.bytes,
@@ -250,9 +296,22 @@ pub fn process(
     output: &mut dyn Write,
     on_progress: impl FnMut(u64),
 ) -> anyhow::Result<Summary> {
-    let summary = estimate(
+    process_with(cfg, pipeline, false, input, output, on_progress)
+}
+
+/// [`process`], a contradicting boot banner only a WARN if `ignore_banner`.
+pub fn process_with(
+    cfg: &RobotConfig,
+    pipeline: PipelineKind,
+    ignore_banner: bool,
+    input: &mut dyn Read,
+    output: &mut dyn Write,
+    on_progress: impl FnMut(u64),
+) -> anyhow::Result<Summary> {
+    let summary = estimate_with(
         cfg,
         pipeline,
+        ignore_banner,
         input,
         |step| {
             if let Step::Output(o) = step {
@@ -337,25 +396,45 @@ pub fn ensure_samples(summary: &Summary, input: &Path) -> anyhow::Result<()> {
 
 /// Run offline estimation (the `offline` subcommand).
 pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
+    if let Some(p) = &args.output {
+        crate::output::check_output(p, "--output", args.force)?;
+    }
     let Capture {
         cfg,
         pipeline,
         mut input,
         size,
+        ignore_banner,
     } = args.capture.open()?;
-    let mut output: Box<dyn Write> = match &args.output {
-        Some(p) => Box::new(BufWriter::with_capacity(
-            1 << 16,
-            File::create(p).with_context(|| format!("cannot create output {}", p.display()))?,
-        )),
-        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
+    // Written beside the destination and renamed at the end: a failed run leaves nothing.
+    let (file_out, mut output): (_, Box<dyn Write>) = match &args.output {
+        Some(p) => {
+            let (out, f) = crate::output::AtomicOutput::create(p, "--output", args.force)?;
+            (Some(out), Box::new(BufWriter::with_capacity(1 << 16, f)))
+        }
+        None => (
+            None,
+            Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
+        ),
     };
     let summary = with_progress(size, PROGRESS_MIN_BYTES, |progress| {
-        process(&cfg, pipeline, &mut input, &mut output, progress)
+        process_with(
+            &cfg,
+            pipeline,
+            ignore_banner,
+            &mut input,
+            &mut output,
+            progress,
+        )
     })
     .with_context(|| format!("offline estimation of {}", args.capture.input.display()))?;
+    drop(output);
     eprintln!("{}", summary.describe(pipeline));
-    ensure_samples(&summary, &args.capture.input)
+    ensure_samples(&summary, &args.capture.input)?;
+    match file_out {
+        Some(out) => out.commit(),
+        None => Ok(()),
+    }
 }
 
 #[cfg(test)]

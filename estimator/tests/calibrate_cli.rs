@@ -144,6 +144,7 @@ fn calibrate_with_a_centred_push_fits_the_torque_constant_ratio() {
         .arg(&push)
         .arg("--output")
         .arg(&out)
+        .arg("--force")
         .output()
         .expect("run cpe-estimator");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
