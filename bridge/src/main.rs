@@ -157,6 +157,10 @@ struct SimArgs {
     /// Write the scenario's nominal robot config (TOML) here (then run live unless --output).
     #[arg(long)]
     config_out: Option<PathBuf>,
+    /// Overwrite an existing --output, --truth or --config-out (without it, an existing file
+    /// is an error; a missing folder always is).
+    #[arg(long)]
+    force: bool,
     /// Robot id (letters, digits, '-', '_'): live samples go to cpe/<ID>/raw and
     /// cpe/<ID>/truth.
     #[arg(long, default_value = "r1")]
@@ -314,6 +318,17 @@ fn sim_files(args: &SimArgs) -> anyhow::Result<bool> {
         }
         return Ok(true);
     }
+    // Every output is checked before any is written: a refusal writes nothing.
+    let outputs = [
+        ("--config-out", &args.config_out),
+        ("--output", &args.output),
+        ("--truth", &args.truth),
+    ];
+    for (flag, path) in outputs {
+        if let Some(p) = path {
+            check_output(p, flag, args.force)?;
+        }
+    }
     if let Some(path) = &args.config_out {
         let sim = Simulator::new(&args.scenario, args.seed)?;
         let text = sim
@@ -325,23 +340,101 @@ fn sim_files(args: &SimArgs) -> anyhow::Result<bool> {
              told it is.\n",
             args.scenario
         );
-        std::fs::write(path, header + &text)
+        let tmp = TempOutput::new(path)?;
+        std::fs::write(&tmp.0, header + &text)
             .with_context(|| format!("cannot write {}", path.display()))?;
+        tmp.commit(path)?;
     }
     let Some(output) = &args.output else {
         return Ok(false);
     };
-    let create = |p: &PathBuf| {
-        File::create(p)
+    let create = |p: &PathBuf| -> anyhow::Result<(TempOutput, BufWriter<File>)> {
+        let tmp = TempOutput::new(p)?;
+        let f = File::create(&tmp.0)
             .map(BufWriter::new)
-            .with_context(|| format!("cannot create {}", p.display()))
+            .with_context(|| format!("cannot create {}", p.display()))?;
+        Ok((tmp, f))
     };
-    let mut wire = create(output)?;
+    let (wire_tmp, mut wire) = create(output)?;
+    let mut truth_tmp = None;
     let mut truth: Box<dyn std::io::Write> = match &args.truth {
-        Some(p) => Box::new(create(p)?),
+        Some(p) => {
+            let (t, f) = create(p)?;
+            truth_tmp = Some(t);
+            Box::new(f)
+        }
         None => Box::new(std::io::sink()),
     };
     let summary = write_capture(&args.scenario, args.seed, &mut wire, &mut truth)?;
+    use std::io::Write as _;
+    wire.flush()
+        .with_context(|| format!("cannot write {}", output.display()))?;
+    truth.flush().context("cannot write --truth")?;
+    drop((wire, truth));
+    wire_tmp.commit(output)?;
+    if let (Some(t), Some(p)) = (truth_tmp, &args.truth) {
+        t.commit(p)?;
+    }
     eprintln!("wrote {} samples to {}", summary.samples, output.display());
     Ok(true)
+}
+
+#[cfg(feature = "sim")]
+/// Refuse an output `path` of `flag` whose folder is missing (never created) or that exists
+/// without `--force`.
+fn check_output(path: &std::path::Path, flag: &str, force: bool) -> anyhow::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => std::path::Path::new("."),
+    };
+    anyhow::ensure!(
+        dir.is_dir(),
+        "cannot write {flag} {}: its folder {} does not exist; create it first",
+        path.display(),
+        dir.display()
+    );
+    anyhow::ensure!(
+        force || std::fs::symlink_metadata(path).is_err(),
+        "refusing to overwrite {} ({flag}): it exists; give --force to overwrite it",
+        path.display()
+    );
+    Ok(())
+}
+
+#[cfg(feature = "sim")]
+/// A temporary file beside an output, renamed over it by `commit` and removed if dropped
+/// before: a failed run leaves no partial output.
+struct TempOutput(PathBuf, bool);
+
+#[cfg(feature = "sim")]
+impl TempOutput {
+    fn new(path: &std::path::Path) -> anyhow::Result<Self> {
+        let name = path
+            .file_name()
+            .with_context(|| format!("{} is not a file name", path.display()))?;
+        Ok(Self(
+            path.with_file_name(format!(
+                ".{}.tmp-{}",
+                name.to_string_lossy(),
+                std::process::id()
+            )),
+            false,
+        ))
+    }
+
+    fn commit(mut self, path: &std::path::Path) -> anyhow::Result<()> {
+        std::fs::rename(&self.0, path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        self.1 = true;
+        Ok(())
+    }
+}
+
+#[cfg(feature = "sim")]
+impl Drop for TempOutput {
+    fn drop(&mut self) {
+        if !self.1 {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
 }

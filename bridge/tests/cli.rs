@@ -496,3 +496,62 @@ fn a_bridge_without_its_estimator_warns_and_reports_progress() {
         "periodic firmware lines are DEBUG:\n{err}"
     );
 }
+
+/// `sim`'s outputs (`--output`, `--truth`, `--config-out`) refuse an existing file unless
+/// `--force` (and then nothing is written: the others are left as they were), and a missing
+/// folder is an error (not created).
+#[test]
+fn sim_outputs_refuse_to_overwrite_unless_forced_and_never_create_folders() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let s = |p: &Path| p.to_str().expect("utf8").to_owned();
+    let (wire, truth, config) = (dir.join("w.txt"), dir.join("t.jsonl"), dir.join("c.toml"));
+    let sim = |force: bool| {
+        let (w, t, c) = (s(&wire), s(&truth), s(&config));
+        let mut a = vec![
+            "sim",
+            "--scenario",
+            "straight_paper",
+            "--output",
+            &w,
+            "--truth",
+            &t,
+            "--config-out",
+            &c,
+        ];
+        if force {
+            a.push("--force");
+        }
+        bridge(&a).output().expect("run")
+    };
+    std::fs::write(&truth, b"old truth").expect("old");
+    let o = sim(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("t.jsonl") && err.contains("--force"), "{err}");
+    assert_eq!(std::fs::read(&truth).expect("read"), b"old truth");
+    assert!(!wire.exists() && !config.exists(), "a refused run wrote");
+
+    let o = sim(true);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&truth).expect("read").len() > 1000);
+    assert!(wire.exists() && config.exists());
+
+    let nested = dir.join("nope").join("w.txt");
+    let o = bridge(&["sim", "--output", &s(&nested)])
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("--output") && err.contains("does not exist"),
+        "{err}"
+    );
+    assert!(!dir.join("nope").exists());
+    let mut left: Vec<String> = std::fs::read_dir(dir)
+        .expect("ls")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["c.toml", "t.jsonl", "w.txt"], "temporary files left");
+}
