@@ -41,12 +41,13 @@ pub struct DemoArgs {
     /// estimates, with its commands going down the serial line; the demo ends with the push.
     #[arg(long)]
     pub push: bool,
-    /// Output recording.
+    /// Output recording (overwritten: the demo rewrites its own recording on every run; its
+    /// folder must exist).
     #[arg(long, default_value = "cpe-demo.rrd")]
     pub save: PathBuf,
     /// Also stream live to a Rerun viewer (rerun+http://HOST:9876/proxy).
-    #[arg(long, value_name = "URL")]
-    pub connect: Option<String>,
+    #[arg(long, value_name = "URL", alias = "connect")]
+    pub rerun: Option<String>,
     /// Simulator seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -81,7 +82,7 @@ pub async fn run(cli: Cli, cancel: CancellationToken) -> anyhow::Result<()> {
                 web: args.web_options(),
                 scenario: args.scenario,
                 save: args.save,
-                connect: args.connect,
+                rerun: args.rerun,
                 seed: args.seed,
                 push: args.push,
                 ..crate::demo::DemoOptions::default()

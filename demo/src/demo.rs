@@ -42,10 +42,10 @@ pub struct DemoOptions {
     pub seconds: Option<f64>,
     /// Scenario (default `demo` if the simulator has it, else `straight_paper`).
     pub scenario: Option<String>,
-    /// Output recording.
+    /// Output recording (overwritten if it exists: the demo rewrites its own recording).
     pub save: PathBuf,
-    /// Also stream to a viewer at this URL.
-    pub connect: Option<String>,
+    /// Also stream to a viewer at this URL (`--rerun`).
+    pub rerun: Option<String>,
     /// Simulator seed.
     pub seed: u64,
     /// Robot id.
@@ -68,7 +68,7 @@ impl Default for DemoOptions {
             seconds: None,
             scenario: None,
             save: PathBuf::from("cpe-demo.rrd"),
-            connect: None,
+            rerun: None,
             seed: 1,
             robot: RobotId::new("r1").unwrap_or_else(|_| unreachable!("a valid id")),
             speed: 1.0,
@@ -224,8 +224,8 @@ impl Services {
         let log_opts = LogOptions {
             robot: RobotPattern::One(opts.robot.clone()),
             save: Some(opts.save.clone()),
-            connect: opts
-                .connect
+            rerun: opts
+                .rerun
                 .clone()
                 .into_iter()
                 .chain(web.map(cpe_viewer::web::WebViewer::grpc_url))
@@ -411,7 +411,8 @@ async fn run_serving(
         cpe_sim::commanded_names().join(", ")
     );
     let config = Simulator::new(&scenario, opts.seed)?.nominal_config(opts.robot.clone());
-    cpe_viewer::sinks::check_writable(&opts.save)?;
+    // The demo overwrites its own recording (the README's first command, run again).
+    cpe_viewer::sinks::check_writable(&opts.save, true)?;
     let web = match (started, &opts.web) {
         (Some(w), _) => Some(w),
         (None, Some(w)) => Some(

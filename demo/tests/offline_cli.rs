@@ -63,7 +63,8 @@ fn a_capture_becomes_a_complete_recording_with_a_summary() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let (wire, truth, config) = capture(dir);
-    let rrd = dir.join("out").join("capture.rrd"); // the folder is created
+    std::fs::create_dir(dir.join("out")).expect("mkdir"); // never created by the command
+    let rrd = dir.join("out").join("capture.rrd");
     let o = offline(&flags(&config, &wire, Some(&truth), &rrd));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");

@@ -212,9 +212,11 @@ fn offline_cases(dir: &std::path::Path, reps: usize) -> (String, Vec<OfflineCase
                     config: files.config.clone(),
                     input: files.wire.clone(),
                     pipeline: None,
+                    ignore_banner: false,
                 },
                 truth,
                 save: save.clone(),
+                force: true,
             })
             .expect("viewer offline");
             assert_eq!(report.writer.errors, 0, "{name}: rerun errors");

@@ -254,9 +254,11 @@ async fn offline_recording_has_the_live_loggers_entities() {
             config: files.config.clone(),
             input: files.wire.clone(),
             pipeline: None,
+            ignore_banner: false,
         },
         truth: truth.then(|| files.truth.clone()),
         save: save.to_owned(),
+        force: false,
     };
     let report = cpe_viewer::offline::run(&args(true, &with_truth)).expect("offline with truth");
     eprintln!("{}", report.describe(&with_truth));
@@ -418,7 +420,7 @@ async fn absent_viewer_does_not_stall_the_file() {
     let opts = LogOptions {
         robot: robot("r1").into(),
         save: Some(rrd.clone()),
-        connect: vec![format!("rerun+http://127.0.0.1:{}/proxy", closed.port())],
+        rerun: vec![format!("rerun+http://127.0.0.1:{}/proxy", closed.port())],
         queue_capacity: 1000,
         ..LogOptions::default()
     };
@@ -538,7 +540,7 @@ impl Drop for ProcessGroup {
     }
 }
 
-/// `--connect URL` really reaches a Rerun viewer: the official `rerun` CLI (from the
+/// `--rerun URL` really reaches a Rerun viewer: the official `rerun` CLI (from the
 /// rerun-sdk wheel, `python -m rerun`) runs as a gRPC server saving what it receives.
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn connect_streams_to_a_real_rerun_server() {
@@ -585,7 +587,7 @@ async fn connect_streams_to_a_real_rerun_server() {
     let msgs = synthetic_robot("r1", 2000, SyntheticContact::default());
     let opts = LogOptions {
         robot: robot("r1").into(),
-        connect: vec![format!("rerun+http://127.0.0.1:{port}/proxy")],
+        rerun: vec![format!("rerun+http://127.0.0.1:{port}/proxy")],
         ..LogOptions::default()
     };
     let report = run_logger_with(opts, msgs, 4).await;

@@ -1,8 +1,8 @@
 //! The logger's own subcommands of `cpe-viewer` (clap derive), their mapping to the library's
 //! option structs, and [`run`], which carries one out. The `cpe-viewer` binary (the app crate
-//! `cpe-demo`) flattens [`ViewerCommand`] beside its `demo` subcommand. `--connect` is shared
-//! between Zenoh and Rerun: a value with a `rerun` or `http(s)` scheme is a viewer URL,
-//! anything else (`tcp/…`, `udp/…`, …) a Zenoh endpoint.
+//! `cpe-demo`) flattens [`ViewerCommand`] beside its `demo` subcommand. `--connect` is the Zenoh
+//! endpoint, as for every service; a Rerun viewer URL goes to `--rerun` (one given to
+//! `--connect` is an error that says so).
 
 use std::path::PathBuf;
 
@@ -37,11 +37,14 @@ pub async fn run(command: ViewerCommand, cancel: CancellationToken) -> anyhow::R
     match command {
         ViewerCommand::Log(args) => {
             let mut opts = args.options()?;
-            // The web viewer first: a busy port is an error before anything else starts.
+            // Every server port first: a busy one is an error before anything else starts.
+            if let Some(s) = &opts.serve {
+                crate::sinks::check_serve_port("--serve", &s.bind_ip, s.port)?;
+            }
             let web = match args.web_options() {
                 Some(w) => {
                     let viewer = crate::web::WebViewer::start(&w).await.context("--web")?;
-                    opts.connect.push(viewer.grpc_url());
+                    opts.rerun.push(viewer.grpc_url());
                     tracing::info!(grpc = %viewer.grpc_url(), "{}", viewer.invitation());
                     Some(viewer)
                 }
@@ -66,7 +69,11 @@ pub async fn run(command: ViewerCommand, cancel: CancellationToken) -> anyhow::R
             }
         }
         ViewerCommand::Blueprint(args) => {
-            let n = crate::blueprint_file::write(&args.out, &args.robots)?;
+            // Written beside --out and renamed: an existing file needs --force, a missing
+            // folder is an error, a failure leaves nothing.
+            let out = cpe_estimator::output::AtomicOutput::new(&args.out, "--out", args.force)?;
+            let n = crate::blueprint_file::write(out.temp(), &args.robots)?;
+            out.commit()?;
             println!("wrote {} ({n} blueprint messages)", args.out.display());
         }
         ViewerCommand::Offline(args) => {
@@ -84,9 +91,16 @@ pub struct LogArgs {
     /// Robot id, or '*' for every robot (each under its own entity root).
     #[arg(long)]
     pub robot: RobotPattern,
-    /// Save to this .rrd file.
+    /// Save to this .rrd file (its folder must exist; with rotation, the first file is
+    /// FILE-0001.rrd).
     #[arg(long, value_name = "FILE.rrd")]
     pub save: Option<PathBuf>,
+    /// Overwrite an existing --save file (without it, an existing file is an error).
+    #[arg(long, requires = "save")]
+    pub force: bool,
+    /// Stream to this Rerun viewer (rerun+http://HOST:9876/proxy; repeatable).
+    #[arg(long, value_name = "URL")]
+    pub rerun: Vec<String>,
     /// Serve a gRPC server that viewers connect to (`rerun --connect`).
     #[arg(long)]
     pub serve: bool,
@@ -126,8 +140,7 @@ pub struct LogArgs {
     /// reference robot).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// The Zenoh flags, as every networked command has them. Here `--connect` also takes a
-    /// Rerun viewer URL (rerun+http://HOST:9876/proxy): the logger streams to it.
+    /// The Zenoh flags, as every networked command has them.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
     /// How often the viewer's own status is published.
@@ -164,7 +177,7 @@ impl WebFlags {
     }
 }
 
-/// Whether a `--connect` value is a Rerun viewer URL (else a Zenoh endpoint).
+/// Whether a value looks like a Rerun viewer URL (not a Zenoh endpoint).
 pub fn is_viewer_url(s: &str) -> bool {
     let lower = s.to_ascii_lowercase();
     lower.starts_with("rerun") || lower.starts_with("http://") || lower.starts_with("https://")
@@ -182,20 +195,12 @@ impl LogArgs {
         })
     }
 
-    /// The Zenoh flags without the viewer URLs of `--connect`; with no Zenoh flag, a peer
-    /// connecting to the robot's router (the bridge) on `tcp/127.0.0.1:7447`.
+    /// The Zenoh flags; with none, a peer connecting to the robot's router (the bridge) on
+    /// `tcp/127.0.0.1:7447`.
     pub fn zenoh(&self) -> ZenohArgs {
-        ZenohArgs {
-            connect: self
-                .zenoh
-                .connect
-                .iter()
-                .filter(|c| !is_viewer_url(c))
-                .cloned()
-                .collect(),
-            ..self.zenoh.clone()
-        }
-        .or_default_for(cpe_runtime::zenoh_args::Role::ConnectsToRouter)
+        self.zenoh
+            .clone()
+            .or_default_for(cpe_runtime::zenoh_args::Role::ConnectsToRouter)
     }
 
     /// Logger options.
@@ -204,8 +209,15 @@ impl LogArgs {
             Some(p) => Geometry::from_config(&RobotConfig::load(p)?),
             None => Geometry::default(),
         };
-        if let Some(path) = &self.save {
-            crate::sinks::check_writable(path)?;
+        anyhow::ensure!(
+            self.save.is_some() || !self.rerun.is_empty() || self.serve || self.web,
+            "no sink: give --save FILE.rrd, --rerun URL, --serve and/or --web"
+        );
+        if let Some(url) = self.zenoh.connect.iter().find(|c| is_viewer_url(c)) {
+            anyhow::bail!(
+                "--connect {url} is a Rerun viewer URL: --connect takes the Zenoh endpoint; \
+                 give the viewer to --rerun {url}"
+            );
         }
         for (flag, v) in [
             ("--rotate-minutes", self.rotate_minutes),
@@ -228,16 +240,21 @@ impl LogArgs {
             !rotation.is_enabled() || self.save.is_some(),
             "--rotate-minutes/--rotate-mb need --save FILE.rrd"
         );
+        if let Some(path) = &self.save {
+            // With rotation the first file is the numbered one: that is the one that may not
+            // be overwritten.
+            let first = if rotation.is_enabled() {
+                crate::sinks::numbered_path(path, 1)
+            } else {
+                path.clone()
+            };
+            crate::sinks::check_writable(&first, self.force)?;
+        }
+        crate::sinks::check_viewer_urls(&self.rerun)?;
         Ok(LogOptions {
             robot: self.robot.clone(),
             save: self.save.clone(),
-            connect: self
-                .zenoh
-                .connect
-                .iter()
-                .filter(|c| is_viewer_url(c))
-                .cloned()
-                .collect(),
+            rerun: self.rerun.clone(),
             // With --web, the web viewer's gRPC server is the one viewers connect to.
             serve: (self.serve && !self.web).then(|| ServeSpec {
                 bind_ip: self.serve_bind.clone(),
@@ -263,6 +280,9 @@ pub struct BlueprintArgs {
     /// Output .rbl file.
     #[arg(long, value_name = "FILE.rbl")]
     pub out: PathBuf,
+    /// Overwrite an existing --out.
+    #[arg(long)]
+    pub force: bool,
     /// Robots to lay out (repeatable).
     #[arg(long = "robot", default_value = "r1")]
     pub robots: Vec<RobotId>,
@@ -283,7 +303,7 @@ mod tests {
     use ViewerCommand as Command;
 
     #[test]
-    fn connect_splits_between_rerun_and_zenoh() {
+    fn connect_is_zenoh_and_rerun_is_the_viewer() {
         let dir = tempfile::tempdir().expect("temp dir");
         let save = dir.path().join("x.rrd");
         let save = save.to_str().expect("utf-8 path");
@@ -292,7 +312,7 @@ mod tests {
             "log",
             "--robot",
             "r1",
-            "--connect",
+            "--rerun",
             "rerun+http://10.0.0.2:9876/proxy",
             "--connect",
             "tcp/127.0.0.1:7447",
@@ -309,11 +329,30 @@ mod tests {
         assert!(!args.zenoh().scout, "scouting stays off by default");
         let opts = args.options().expect("options");
         assert_eq!(
-            opts.connect,
+            opts.rerun,
             vec!["rerun+http://10.0.0.2:9876/proxy".to_owned()]
         );
         assert_eq!(opts.rotation.max_bytes, Some(100_000_000));
         assert!(opts.serve.is_none());
+
+        let cli = Cli::try_parse_from([
+            "cpe-viewer",
+            "log",
+            "--robot",
+            "r1",
+            "--serve",
+            "--connect",
+            "rerun+http://10.0.0.2:9876/proxy",
+        ])
+        .expect("parse");
+        let Command::Log(args) = cli.command else {
+            panic!("not log")
+        };
+        let err = format!(
+            "{:#}",
+            args.options().expect_err("a viewer URL to --connect")
+        );
+        assert!(err.contains("--rerun"), "{err}");
     }
 
     #[test]

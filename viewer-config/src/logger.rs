@@ -43,8 +43,8 @@ pub struct LogOptions {
     pub robot: RobotPattern,
     /// `--save FILE.rrd`.
     pub save: Option<PathBuf>,
-    /// `--connect URL` (repeatable).
-    pub connect: Vec<String>,
+    /// `--rerun URL` (repeatable).
+    pub rerun: Vec<String>,
     /// `--serve`.
     pub serve: Option<ServeSpec>,
     /// File rotation.
@@ -67,7 +67,7 @@ impl Default for LogOptions {
         Self {
             robot: RobotPattern::All,
             save: None,
-            connect: Vec::new(),
+            rerun: Vec::new(),
             serve: None,
             rotation: Rotation::default(),
             decimate: 1,
@@ -383,6 +383,12 @@ pub fn spawn_sinks(opts: &LogOptions) -> anyhow::Result<Vec<SinkWorker>> {
         .map(RobotId::to_string)
         .into_iter()
         .collect();
+    // The remote sinks are checked before the file is created: a bad URL or a busy port
+    // leaves no file behind.
+    crate::sinks::check_viewer_urls(&opts.rerun)?;
+    if let Some(s) = &opts.serve {
+        crate::sinks::check_serve_port("--serve", &s.bind_ip, s.port)?;
+    }
     let mut targets = Vec::new();
     if let Some(path) = &opts.save {
         targets.push(SinkTarget::File {
@@ -390,15 +396,15 @@ pub fn spawn_sinks(opts: &LogOptions) -> anyhow::Result<Vec<SinkWorker>> {
             rotation: opts.rotation,
         });
     }
-    if !opts.connect.is_empty() || opts.serve.is_some() {
+    if !opts.rerun.is_empty() || opts.serve.is_some() {
         targets.push(SinkTarget::Remote {
-            connect: opts.connect.clone(),
+            connect: opts.rerun.clone(),
             serve: opts.serve.clone(),
         });
     }
     anyhow::ensure!(
         !targets.is_empty(),
-        "no sink: give --save FILE.rrd, --connect URL and/or --serve"
+        "no sink: give --save FILE.rrd, --rerun URL, --serve and/or --web"
     );
     targets
         .into_iter()
@@ -428,7 +434,7 @@ pub async fn run(
 ) -> anyhow::Result<LogReport> {
     let workers = Arc::new(spawn_sinks(&opts)?);
     let viewers_watch = cancel.child_token();
-    crate::sinks::watch_viewers(&opts.connect, viewers_watch.clone());
+    crate::sinks::watch_viewers(&opts.rerun, viewers_watch.clone());
     let counters = Arc::new(Counters::default());
     let seen: Arc<Mutex<Vec<RobotId>>> = Arc::new(Mutex::new(Vec::new()));
     let key = keys::everything(&opts.robot);

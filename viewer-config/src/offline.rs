@@ -46,9 +46,12 @@ pub struct OfflineArgs {
     /// the estimate.
     #[arg(long, value_name = "FILE")]
     pub truth: Option<PathBuf>,
-    /// The recording to write.
+    /// The recording to write (its folder must exist; a failed run leaves no file).
     #[arg(long, value_name = "OUT.rrd")]
     pub save: PathBuf,
+    /// Overwrite an existing --save.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// What an offline recording run did.
@@ -166,6 +169,7 @@ impl TruthReader {
 fn record(
     cfg: &RobotConfig,
     pipeline: PipelineKind,
+    ignore_banner: bool,
     input: &mut dyn std::io::Read,
     mut truth: Option<TruthReader>,
     writer: &mut RerunWriter,
@@ -180,9 +184,10 @@ fn record(
         rx_unix_ns: 0, // no wall clock in a capture (the writer has no rx timeline here)
         payload,
     };
-    let summary = est_offline::estimate(
+    let summary = est_offline::estimate_with(
         cfg,
         pipeline,
+        ignore_banner,
         input,
         |step| {
             match step {
@@ -231,13 +236,17 @@ pub fn run(args: &OfflineArgs) -> anyhow::Result<OfflineReport> {
         pipeline,
         mut input,
         size,
+        ignore_banner,
     } = args.capture.open()?;
     // A bad truth file fails before the recording is created.
     let truth = args.truth.as_deref().map(TruthReader::open).transpose()?;
-    crate::sinks::check_writable(&args.save)?;
+    // Written beside the destination and renamed at the end: a failed run leaves nothing and
+    // a refused one leaves the old file as it was.
+    crate::sinks::check_writable(&args.save, args.force)?;
+    let out = cpe_estimator::output::AtomicOutput::new(&args.save, "--save", args.force)?;
     let robots = vec![cfg.robot.id.to_string()];
     let rec = crate::sinks::open_file(
-        &args.save,
+        out.temp(),
         &format!("cpe-offline-{}", cpe_runtime::io::unix_ns_now()),
         &robots,
     )?;
@@ -248,7 +257,15 @@ pub fn run(args: &OfflineArgs) -> anyhow::Result<OfflineReport> {
     };
     let mut writer = RerunWriter::new(rec, opts);
     let result = est_offline::with_progress(size, PROGRESS_MIN_BYTES, |progress| {
-        record(&cfg, pipeline, &mut input, truth, &mut writer, progress)
+        record(
+            &cfg,
+            pipeline,
+            ignore_banner,
+            &mut input,
+            truth,
+            &mut writer,
+            progress,
+        )
     });
     let checked = result
         .with_context(|| format!("offline recording of {}", args.capture.input.display()))
@@ -260,8 +277,8 @@ pub fn run(args: &OfflineArgs) -> anyhow::Result<OfflineReport> {
         Ok(r) => r,
         Err(e) => {
             drop(writer);
-            // Not a recording of anything: leave no file that looks like one.
-            let _ = std::fs::remove_file(&args.save);
+            // Not a recording of anything: leave no file that looks like one (`out` removes
+            // the temporary file).
             return Err(e);
         }
     };
@@ -271,6 +288,7 @@ pub fn run(args: &OfflineArgs) -> anyhow::Result<OfflineReport> {
         .flush_with_timeout(Duration::from_secs(60))
         .with_context(|| format!("cannot write {}", args.save.display()))?;
     drop(writer); // closes the file: footer written
+    out.commit()?;
     Ok(OfflineReport {
         pipeline,
         estimation,

@@ -1,7 +1,7 @@
 //! Sink workers: one thread per Rerun destination, each behind its own [`DropOldestQueue`].
 //!
 //! [`SinkWorker::spawn`] opens a [`SinkTarget`]: a `.rrd` file (optionally rotated into
-//! numbered files, see [`Rotation`] and [`numbered_path`]) or the remote sinks (`--connect`
+//! numbered files, see [`Rotation`] and [`numbered_path`]) or the remote sinks (`--rerun`
 //! gRPC clients and a `--serve` gRPC server, as one rerun multi-sink). The Zenoh callback only
 //! calls [`SinkWorker::push`], which never waits. The worker drains its queue in batches into a
 //! [`RerunWriter`], sends buffered columns every [`FLUSH_PERIOD`], flushes the file to disk every
@@ -90,7 +90,7 @@ pub enum SinkTarget {
         /// Rotation limits.
         rotation: Rotation,
     },
-    /// Remote viewers: gRPC clients (`--connect URL`) and/or a gRPC server (`--serve`).
+    /// Remote viewers: gRPC clients (`--rerun URL`) and/or a gRPC server (`--serve`).
     Remote {
         /// `rerun+http://HOST:PORT/proxy` URLs.
         connect: Vec<String>,
@@ -144,28 +144,43 @@ pub struct SinkWorker {
     finish_timeout: Duration,
 }
 
-/// Check that a recording can be written at `path` (creating its folder), before any service
-/// starts: an unwritable `--save` is then one clear error, said once.
-pub fn check_writable(path: &Path) -> anyhow::Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| {
-            format!(
-                "cannot write {}: cannot create {}",
-                path.display(),
-                dir.display()
-            )
-        })?;
-    }
+/// Check that a recording can be written at `path` by `--save`, before any service starts: its
+/// folder exists (it is never created), the file does not exist unless `force`, and the folder
+/// takes a new file (a probe, removed at once). An unwritable `--save` is then one clear
+/// error, said once, and nothing is left behind.
+pub fn check_writable(path: &Path, force: bool) -> anyhow::Result<()> {
+    cpe_estimator::output::check_output(path, "--save", force)?;
+    let probe = cpe_estimator::output::temp_path(path);
     std::fs::OpenOptions::new()
         .write(true)
-        .create(true)
-        .truncate(false)
-        .open(path)
+        .create_new(true)
+        .open(&probe)
         .with_context(|| format!("cannot write {}", path.display()))?;
+    let _ = std::fs::remove_file(&probe);
     Ok(())
 }
 
-/// Watch that the viewers of `--connect URL` answer: a WARN as soon as one does not (and again
+/// Check that `--serve` can listen on `bind_ip:port` (Rerun's server binds in the background
+/// and only logs when it cannot): a port in use is an error at start-up naming the flag.
+pub fn check_serve_port(flag: &str, bind_ip: &str, port: u16) -> anyhow::Result<()> {
+    let ip: std::net::IpAddr = bind_ip
+        .parse()
+        .with_context(|| format!("{flag}: {bind_ip:?} is not an IP address"))?;
+    std::net::TcpListener::bind((ip, port)).map(drop).with_context(|| {
+        format!("{flag}: cannot listen on {bind_ip}:{port} (port {port}; --serve-port picks another)")
+    })
+}
+
+/// Check that every `--rerun` value is a viewer URL, before any sink starts.
+pub fn check_viewer_urls(urls: &[String]) -> anyhow::Result<()> {
+    for url in urls {
+        url.parse::<rerun::external::re_uri::ProxyUri>()
+            .with_context(|| format!("--rerun {url:?} is not rerun+http://HOST:PORT/proxy"))?;
+    }
+    Ok(())
+}
+
+/// Watch that the viewers of `--rerun URL` answer: a WARN as soon as one does not (and again
 /// every 30 s while it does not), an INFO when it does. Events for it are queued and, when the
 /// queue is full, dropped (counted in the status); the file is never held up.
 pub fn watch_viewers(urls: &[String], stop: tokio_util::sync::CancellationToken) {
@@ -231,15 +246,12 @@ fn builder(recording_id: &str) -> RecordingStreamBuilder {
         .recording_name("cpe")
 }
 
-/// Create the recording file `path` (and its folder) and send the layout for `robots`.
+/// Create the recording file `path` (its folder must exist) and send the layout for `robots`.
 pub(crate) fn open_file(
     path: &Path,
     recording_id: &str,
     robots: &[String],
 ) -> anyhow::Result<RecordingStream> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
     let rec = builder(recording_id)
         .save(path)
         .with_context(|| format!("cannot create recording {}", path.display()))?;
@@ -257,10 +269,11 @@ fn open_remote(
     for url in connect {
         let uri: rerun::external::re_uri::ProxyUri = url
             .parse()
-            .with_context(|| format!("--connect {url:?} is not rerun+http://HOST:PORT/proxy"))?;
+            .with_context(|| format!("--rerun {url:?} is not rerun+http://HOST:PORT/proxy"))?;
         sinks.push(Box::new(rerun::sink::GrpcSink::new(uri)));
     }
     if let Some(s) = serve {
+        check_serve_port("--serve", &s.bind_ip, s.port)?;
         let opts = rerun::ServerOptions {
             memory_limit: rerun::MemoryLimit::from_bytes(s.memory_limit_bytes),
             ..Default::default()
