@@ -151,6 +151,7 @@ pub async fn run_summary(
             publish_raw: !serial_out,
             status_interval: opts.status_interval,
             line_capacity_bytes_per_s: None,
+            banner: None,
         },
     )
     .await?;

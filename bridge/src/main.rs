@@ -89,9 +89,24 @@ struct CommandArgs {
     /// source may drive, at one priority.
     #[arg(long = "commander", value_name = "NAME", requires = "config")]
     commanders: Vec<String>,
+    /// With --config, a firmware boot banner that contradicts it (its encoder counts per
+    /// revolution) is a WARN instead of an error that stops the bridge.
+    #[arg(long, requires = "config")]
+    ignore_banner: bool,
 }
 
 impl CommandArgs {
+    /// The banner check of `--config` (`--ignore-banner`), if given.
+    fn banner(&self) -> anyhow::Result<Option<cpe_bridge::outlet::BannerCheck>> {
+        let Some(path) = &self.config else {
+            return Ok(None);
+        };
+        Ok(Some(cpe_bridge::outlet::BannerCheck {
+            config: cpe_protocol::config::RobotConfig::load(path)?,
+            ignore: self.ignore_banner,
+        }))
+    }
+
     /// The gate of `--config` for `robot`, if given.
     fn gate(&self, robot: &RobotId) -> anyhow::Result<Option<cpe_bridge::gate::GateConfig>> {
         let Some(path) = &self.config else {
@@ -229,6 +244,7 @@ async fn serve(mut command: Command) -> anyhow::Result<()> {
                 record: a.record,
                 status_interval: a.status.status_interval,
                 downlink: a.commands.gate(&a.robot)?,
+                banner: a.commands.banner()?,
                 ..cpe_bridge::serial::SerialOptions::new(a.port, a.baud, a.robot)
             };
             let stats = cpe_bridge::serial::run_connecting(

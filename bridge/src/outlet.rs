@@ -59,6 +59,17 @@ pub struct OutletConfig {
     /// Bytes per second the source can carry (a serial line: baud / 10), to warn when the stream
     /// comes close to it; `None` for sources without a limit.
     pub line_capacity_bytes_per_s: Option<f64>,
+    /// Check the firmware's boot banner against this config (`cpe-bridge serial --config`).
+    pub banner: Option<BannerCheck>,
+}
+
+/// What to do with the firmware's boot banner ([`cpe_protocol::banner::Banner`]).
+#[derive(Debug, Clone)]
+pub struct BannerCheck {
+    /// The robot config the banner must agree with.
+    pub config: cpe_protocol::config::RobotConfig,
+    /// `--ignore-banner`: a contradiction is a WARN; otherwise the bridge stops with an error.
+    pub ignore: bool,
 }
 
 impl OutletConfig {
@@ -199,6 +210,18 @@ impl Outlet {
                 tracing::trace!(%robot, seq = sample.seq, "raw sample published");
             }
             Event::Text(text, rx_unix_ns) => {
+                if let Some(check) = &self.cfg.banner {
+                    let verdict =
+                        cpe_protocol::banner::Banner::parse(&text).map(|b| b.check(&check.config));
+                    if let Some(Err(why)) = verdict {
+                        if check.ignore {
+                            tracing::warn!(%robot, "{why} (--ignore-banner: running anyway)");
+                        } else {
+                            put_json_or_warn(&self.log, &LogMsg { rx_unix_ns, text }).await;
+                            anyhow::bail!("{why}; give the right --config, or --ignore-banner");
+                        }
+                    }
+                }
                 match firmware_level(&text) {
                     tracing::Level::DEBUG => tracing::debug!(%robot, text = %text, "firmware"),
                     tracing::Level::WARN => tracing::warn!(%robot, text = %text, "firmware"),

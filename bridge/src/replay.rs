@@ -118,6 +118,7 @@ pub async fn run(
             publish_raw: true,
             status_interval: opts.status_interval,
             line_capacity_bytes_per_s: None,
+            banner: None,
         },
     )
     .await?;

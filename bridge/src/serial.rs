@@ -67,6 +67,8 @@ pub struct SerialOptions {
     /// Forward `cpe/<robot>/cmd` and `estop` down the port through this gate (`--config`);
     /// `None`: the bridge only listens.
     pub downlink: Option<crate::gate::GateConfig>,
+    /// Check the firmware's boot banner against the config (`--config`); `None`: no check.
+    pub banner: Option<crate::outlet::BannerCheck>,
 }
 
 impl SerialOptions {
@@ -83,6 +85,7 @@ impl SerialOptions {
             read_timeout: Duration::from_millis(100),
             queue_capacity: 16_384,
             downlink: None,
+            banner: None,
         }
     }
 }
@@ -149,6 +152,7 @@ struct Reading {
     baud: u32,
     status_interval: Duration,
     downlink: Option<crate::gate::GateConfig>,
+    banner: Option<crate::outlet::BannerCheck>,
     port: PortSlot,
     counters: Arc<Counters>,
     rx: mpsc::Receiver<Event>,
@@ -174,6 +178,7 @@ impl Reading {
         let stop = cancel.child_token();
         let (robot, baud, status_interval) = (opts.robot.clone(), opts.baud, opts.status_interval);
         let downlink = opts.downlink.clone();
+        let banner = opts.banner.clone();
         let port = PortSlot::default();
         let thread = {
             let (counters, stop, port) = (counters.clone(), stop.clone(), port.clone());
@@ -187,6 +192,7 @@ impl Reading {
             baud,
             status_interval,
             downlink,
+            banner,
             port,
             counters,
             rx,
@@ -229,6 +235,7 @@ impl Reading {
                 status_interval: self.status_interval,
                 // 8N1: ten bits on the line per byte.
                 line_capacity_bytes_per_s: Some(f64::from(self.baud) / 10.0),
+                banner: self.banner.clone(),
             },
         )
         .await;

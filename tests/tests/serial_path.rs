@@ -4,7 +4,9 @@
 //! A pty pair stands in for the MBED's USB serial port: the test writes into the master, the
 //! bridge opens the slave's path exactly as it would open `/dev/serial/by-id/…`. The expected
 //! samples and line counts come from decoding the very bytes written with an independent
-//! `LineDecoder`, so "every valid sample, in order, nothing dropped" is checked exactly.
+//! `LineDecoder`, so "every valid sample, in order, nothing dropped" is checked exactly. With
+//! `--config`, a boot banner whose encoder counts contradict the config stops the bridge with
+//! an error naming both (`--ignore-banner`: a WARN, and it keeps bridging).
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -412,4 +414,76 @@ async fn simulated_robot_over_the_serial_path_gives_the_right_contact_position()
         "median contact position error {:.1} mm",
         median_m * 1e3
     );
+}
+
+/// The bridge on a pty with a banner check against the reference config (4096 counts per
+/// revolution); the firmware's boot line says 1024/1024, then a sample follows.
+async fn banner_rig(
+    ignore: bool,
+) -> (
+    TTYPort,
+    tokio::task::JoinHandle<anyhow::Result<SerialStats>>,
+    Bus,
+    zenoh::Session,
+    TTYPort,
+) {
+    let (mut master, slave) = TTYPort::pair().expect("pty pair");
+    master
+        .set_timeout(Duration::from_millis(200))
+        .expect("timeout");
+    let path = slave.name().expect("slave tty name");
+    let (bridge_session, port) = open_listener().await;
+    let test_session = open_peer(&[port]).await;
+    let bus = Bus::listen(&test_session, "r1").await;
+    let opts = SerialOptions {
+        status_interval: Duration::from_millis(100),
+        banner: Some(cpe_bridge::outlet::BannerCheck {
+            config: RobotConfig::reference(),
+            ignore,
+        }),
+        ..SerialOptions::new(path, 921_600, id("r1"))
+    };
+    let bridge = tokio::spawn(cpe_bridge::serial::run(
+        bridge_session,
+        opts,
+        CancellationToken::new(),
+    ));
+    let ready = wait_for(Duration::from_secs(15), || {
+        bus.last_status().filter(|s| s.port_connected).map(|_| ())
+    })
+    .await;
+    assert!(ready.is_some(), "the bridge never reported an open port");
+    let mut bytes = b"boot: wire v1, 1000 Hz, cpr 1024/1024\r\n".to_vec();
+    bytes.extend(wire::encode(&cpe_tests::pty::sample(1)).into_bytes());
+    cpe_tests::pty::write_all(&mut master, &bytes);
+    (master, bridge, bus, test_session, slave)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_boot_banner_that_contradicts_the_config_stops_the_bridge() {
+    let (_master, bridge, _bus, session, _slave) = banner_rig(false).await;
+    let result = tokio::time::timeout(Duration::from_secs(10), bridge)
+        .await
+        .expect("the bridge stops on the banner")
+        .expect("join");
+    let err = format!("{:#}", result.expect_err("an error"));
+    assert!(
+        err.contains("cpr 1024/1024") && err.contains("counts_per_rev = 4096"),
+        "{err}"
+    );
+    assert!(err.contains("--ignore-banner"), "{err}");
+    let _ = session.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_ignore_banner_a_contradicting_banner_is_a_warning() {
+    let (_master, bridge, bus, session, _slave) = banner_rig(true).await;
+    let got = wait_for(Duration::from_secs(10), || {
+        (bus.raw_len() >= 1).then_some(())
+    })
+    .await;
+    assert!(got.is_some(), "the sample after the banner is bridged");
+    assert!(!bridge.is_finished(), "the bridge keeps running");
+    bridge.abort();
+    let _ = session.close().await;
 }
