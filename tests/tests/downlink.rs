@@ -324,24 +324,25 @@ async fn a_commanded_twist_is_reached_within_5_percent_through_the_serial_line()
     tokio::time::sleep(Duration::from_secs(1)).await;
     commander.stop().await;
 
-    let st = seen.lock().expect("seen");
-    for ((v, w), from_s) in [((0.3, 0.0), 2.5), ((0.2, 0.8), 6.5)] {
-        let (v_ss, w_ss) = mean_twist(&st, t0, from_s, from_s + 1.4);
-        assert!(
-            (v_ss - v).abs() <= 0.05 * v,
-            "v: commanded {v} m/s, the true robot {v_ss:.4}"
-        );
-        assert!(
-            (w_ss - w).abs() <= 0.05 * f64::max(w, 0.3),
-            "ω: commanded {w} rad/s, the true robot {w_ss:.4}"
-        );
+    {
+        let st = seen.lock().expect("seen");
+        for ((v, w), from_s) in [((0.3, 0.0), 2.5), ((0.2, 0.8), 6.5)] {
+            let (v_ss, w_ss) = mean_twist(&st, t0, from_s, from_s + 1.4);
+            assert!(
+                (v_ss - v).abs() <= 0.05 * v,
+                "v: commanded {v} m/s, the true robot {v_ss:.4}"
+            );
+            assert!(
+                (w_ss - w).abs() <= 0.05 * f64::max(w, 0.3),
+                "ω: commanded {w} rad/s, the true robot {w_ss:.4}"
+            );
+        }
+        let (v_end, _) = mean_twist(&st, t0, 8.7, 9.0);
+        assert!(v_end.abs() < 0.01, "stopped on a zero twist: {v_end}");
+        let c = st.commands.clone().expect("the bridge's command counters");
+        assert!(c.forwarded > 150, "{c:?}");
+        assert_eq!(c.received, c.forwarded + c.preempted + c.refused.total());
     }
-    let (v_end, _) = mean_twist(&st, t0, 8.7, 9.0);
-    assert!(v_end.abs() < 0.01, "stopped on a zero twist: {v_end}");
-    let c = st.commands.clone().expect("the bridge's command counters");
-    assert!(c.forwarded > 150, "{c:?}");
-    assert_eq!(c.received, c.forwarded + c.preempted + c.refused.total());
-    drop(st);
     stop.cancel();
     bridge.await.expect("join").expect("bridge");
     rig.stop().await;
@@ -465,26 +466,30 @@ async fn the_bridge_stops_the_robot_when_its_commander_hangs_or_is_killed() {
     let killed = Instant::now();
     tokio::time::sleep(Duration::from_secs(2)).await;
 
-    let st = seen.lock().expect("seen");
-    let last_cmd = *st
-        .cmd_at
-        .iter()
-        .rev()
-        .find(|at| **at <= killed + Duration::from_millis(100))
-        .expect("commands");
-    let (braking_s, rest_s) = assert_stopped_in_time(&st, last_cmd, 0.2, "a killed commander");
-    let c = st.commands.clone().expect("counters");
-    assert!(
-        c.estop_engaged && c.deadman_stops == 2 && c.watchdog_stops == 1 && c.estop_messages == 1,
-        "the dead-man switch stopped it and latched the e-stop: {c:?}"
-    );
-    assert!(
-        !st.log.iter().any(|l| l.contains("cpe-fw: watchdog")),
-        "the bridge stopped it, never the firmware's own watchdog: {:?}",
-        st.log
-    );
-    eprintln!("a killed commander: braking {braking_s:.3} s, at rest {rest_s:.3} s after its last command");
-    drop(st);
+    {
+        let st = seen.lock().expect("seen");
+        let last_cmd = *st
+            .cmd_at
+            .iter()
+            .rev()
+            .find(|at| **at <= killed + Duration::from_millis(100))
+            .expect("commands");
+        let (braking_s, rest_s) = assert_stopped_in_time(&st, last_cmd, 0.2, "a killed commander");
+        let c = st.commands.clone().expect("counters");
+        assert!(
+            c.estop_engaged
+                && c.deadman_stops == 2
+                && c.watchdog_stops == 1
+                && c.estop_messages == 1,
+            "the dead-man switch stopped it and latched the e-stop: {c:?}"
+        );
+        assert!(
+            !st.log.iter().any(|l| l.contains("cpe-fw: watchdog")),
+            "the bridge stopped it, never the firmware's own watchdog: {:?}",
+            st.log
+        );
+        eprintln!("a killed commander: braking {braking_s:.3} s, at rest {rest_s:.3} s after its last command");
+    }
     stop.cancel();
     bridge.await.expect("join").expect("bridge");
     rig.stop().await;
@@ -531,26 +536,27 @@ async fn the_firmware_stops_the_robot_when_the_bridge_is_killed() {
     tokio::time::sleep(Duration::from_secs(2)).await;
     commander.stop().await;
 
-    let st = seen.lock().expect("seen");
-    // The firmware took its last command before the kill; its own 0.5 s timeout stops it.
-    let fw_timeout_s = cpe_sim::speed_loop::SpeedLoopParams::default().timeout_us as f64 * 1e-6;
-    let half = slowed_below(&st, killed, 0.15).expect("the robot slowed");
-    let stop_s = half.duration_since(killed).as_secs_f64();
-    assert!(
-        stop_s <= fw_timeout_s + 0.1,
-        "half speed {stop_s:.3} s after the bridge died (firmware timeout {fw_timeout_s} s)"
-    );
-    let moving_after = st
-        .truth
-        .iter()
-        .filter(|(at, _)| at.duration_since(killed).as_secs_f64() > fw_timeout_s + 0.3)
-        .map(|(_, t)| t.v_m_s.abs())
-        .fold(0.0, f64::max);
-    assert!(
-        moving_after < 0.005,
-        "at rest after the firmware's stop: {moving_after}"
-    );
-    drop(st);
+    {
+        let st = seen.lock().expect("seen");
+        // The firmware took its last command before the kill; its own 0.5 s timeout stops it.
+        let fw_timeout_s = cpe_sim::speed_loop::SpeedLoopParams::default().timeout_us as f64 * 1e-6;
+        let half = slowed_below(&st, killed, 0.15).expect("the robot slowed");
+        let stop_s = half.duration_since(killed).as_secs_f64();
+        assert!(
+            stop_s <= fw_timeout_s + 0.1,
+            "half speed {stop_s:.3} s after the bridge died (firmware timeout {fw_timeout_s} s)"
+        );
+        let moving_after = st
+            .truth
+            .iter()
+            .filter(|(at, _)| at.duration_since(killed).as_secs_f64() > fw_timeout_s + 0.3)
+            .map(|(_, t)| t.v_m_s.abs())
+            .fold(0.0, f64::max);
+        assert!(
+            moving_after < 0.005,
+            "at rest after the firmware's stop: {moving_after}"
+        );
+    }
     rig.stop().await;
 }
 
@@ -623,14 +629,15 @@ async fn estop_holds_while_commands_keep_coming_until_an_explicit_release() {
     let released = Instant::now();
     tokio::time::sleep(Duration::from_secs(2)).await;
     commander.stop().await;
-    let st = seen.lock().expect("seen");
-    assert!(
-        st.truth
-            .iter()
-            .any(|(at, t)| *at > released && t.v_m_s > 0.25),
-        "moves again on fresh commands after the release"
-    );
-    drop(st);
+    {
+        let st = seen.lock().expect("seen");
+        assert!(
+            st.truth
+                .iter()
+                .any(|(at, t)| *at > released && t.v_m_s > 0.25),
+            "moves again on fresh commands after the release"
+        );
+    }
     sim_stop.cancel();
     sim.await.expect("join").expect("sim");
     hub.close().await.expect("close");
@@ -690,32 +697,33 @@ async fn a_hundred_thousand_bad_commands_in_10_s_move_nothing_and_each_is_counte
         "every command reached the gate: {:?}",
         seen.lock().expect("seen").commands
     );
-    let st = seen.lock().expect("seen");
-    let c = st.commands.clone().expect("counters");
-    assert_eq!(c.received, N as u64, "{c:?}");
-    assert_eq!(
-        c.refused.total(),
-        N as u64,
-        "every one refused and counted: {c:?}"
-    );
-    assert_eq!(c.forwarded, 0);
-    assert!(c.refused.malformed > 0 && c.refused.over_limit > 0, "{c:?}");
-    let vmax = st
-        .truth
-        .iter()
-        .map(|(_, t)| t.v_m_s.abs())
-        .fold(0.0, f64::max);
-    let wmax = st
-        .truth
-        .iter()
-        .map(|(_, t)| t.omega_rad_s.abs())
-        .fold(0.0, f64::max);
-    assert!(
-        vmax < 1e-4 && wmax < 1e-3,
-        "nothing moved: v ≤ {vmax}, ω ≤ {wmax}"
-    );
-    eprintln!("{N} bad commands in {sent_s:.1} s: {:?}", c.refused);
-    drop(st);
+    {
+        let st = seen.lock().expect("seen");
+        let c = st.commands.clone().expect("counters");
+        assert_eq!(c.received, N as u64, "{c:?}");
+        assert_eq!(
+            c.refused.total(),
+            N as u64,
+            "every one refused and counted: {c:?}"
+        );
+        assert_eq!(c.forwarded, 0);
+        assert!(c.refused.malformed > 0 && c.refused.over_limit > 0, "{c:?}");
+        let vmax = st
+            .truth
+            .iter()
+            .map(|(_, t)| t.v_m_s.abs())
+            .fold(0.0, f64::max);
+        let wmax = st
+            .truth
+            .iter()
+            .map(|(_, t)| t.omega_rad_s.abs())
+            .fold(0.0, f64::max);
+        assert!(
+            vmax < 1e-4 && wmax < 1e-3,
+            "nothing moved: v ≤ {vmax}, ω ≤ {wmax}"
+        );
+        eprintln!("{N} bad commands in {sent_s:.1} s: {:?}", c.refused);
+    }
     sim_stop.cancel();
     sim.await.expect("join").expect("sim");
     hub.close().await.expect("close");
@@ -782,34 +790,35 @@ async fn the_readme_python_teleop_drives_forward_turns_and_stops() {
         String::from_utf8_lossy(&out.stderr)
     );
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let st = seen.lock().expect("seen");
-    let last = st.truth.last().expect("truth").1;
-    // 3 s at 0.2 m/s (a 0.4 s ramp at 0.5 m/s² costs 4 cm), then 2 s at 1 rad/s in place.
-    assert!(
-        (0.5..0.62).contains(&last.x_m),
-        "forward about 0.56 m: x = {:.3} m",
-        last.x_m
-    );
-    assert!(
-        last.y_m.abs() < 0.03,
-        "straight, then turned in place: y = {:.3}",
-        last.y_m
-    );
-    assert!(
-        (1.7..2.05).contains(&last.heading_rad),
-        "turned left about 1.9 rad: {:.3}",
-        last.heading_rad
-    );
-    assert!(
-        last.v_m_s.abs() < 0.005 && last.omega_rad_s.abs() < 0.01,
-        "stopped"
-    );
-    let c = st.commands.clone().expect("counters");
-    assert!(
-        !c.estop_engaged,
-        "a commander that stops before it leaves latches no e-stop: {c:?}"
-    );
-    drop(st);
+    {
+        let st = seen.lock().expect("seen");
+        let last = st.truth.last().expect("truth").1;
+        // 3 s at 0.2 m/s (a 0.4 s ramp at 0.5 m/s² costs 4 cm), then 2 s at 1 rad/s in place.
+        assert!(
+            (0.5..0.62).contains(&last.x_m),
+            "forward about 0.56 m: x = {:.3} m",
+            last.x_m
+        );
+        assert!(
+            last.y_m.abs() < 0.03,
+            "straight, then turned in place: y = {:.3}",
+            last.y_m
+        );
+        assert!(
+            (1.7..2.05).contains(&last.heading_rad),
+            "turned left about 1.9 rad: {:.3}",
+            last.heading_rad
+        );
+        assert!(
+            last.v_m_s.abs() < 0.005 && last.omega_rad_s.abs() < 0.01,
+            "stopped"
+        );
+        let c = st.commands.clone().expect("counters");
+        assert!(
+            !c.estop_engaged,
+            "a commander that stops before it leaves latches no e-stop: {c:?}"
+        );
+    }
     sim_stop.cancel();
     sim.await.expect("join").expect("sim");
     hub.close().await.expect("close");
