@@ -33,8 +33,9 @@
 //!   the box has settled on the bumper). On a constant radius λ' = λ while braking; through an
 //!   S-curve's change of direction λ' leads λ. The depth is learnt from λ alone (see
 //!   `box_lambda`).
-//! * The paper's method ([`PositionMethod::Instant`]) instead applies eq. (7) to each sample, with
-//!   a fixed threshold and no re-zeroing or curve correction.
+//! * The paper's method ([`PositionMethod::Instant`]) instead applies eq. (7) to each sample,
+//!   with no re-zeroing or curve correction; the paper does not say how it detects contact, and
+//!   this rendering of it uses a fixed force threshold.
 //!
 //! The files follow those parts: `gate` (re-zeroing and the gate), `tracker` (the position
 //! filter) and `curve` (the curve factor, the box's centre of pressure and inertia, and the
