@@ -42,3 +42,21 @@ pub fn require(programs: &[&str], apt_package: &str) -> bool {
     );
     false
 }
+
+/// Whether `python` has the zenoh client. Where it does not, a test skips with a message when
+/// this is not root, and fails as root (tests/setup.sh installs it).
+pub fn python_zenoh(python: &str) -> bool {
+    let ok = Command::new(python)
+        .args(["-c", "import zenoh"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            !is_root(),
+            "the Python zenoh client is missing: pip install -r tests/python/requirements.txt \
+             (tests/setup.sh does)"
+        );
+        eprintln!("SKIPPED: the Python zenoh client is missing and this is not root");
+    }
+    ok
+}

@@ -89,3 +89,27 @@ pub fn workspace_root() -> PathBuf {
 pub fn python() -> String {
     std::env::var("CPE_PYTHON").unwrap_or_else(|_| "python3".to_owned())
 }
+
+/// A router listening on a loopback port the OS picks, and that port's endpoint. Sessions that
+/// are all its clients ([`client_of`]) take the one route through it (peers would also link to
+/// each other directly, and a sample sent while such a link comes up can be lost).
+pub async fn hub() -> (zenoh::Session, String) {
+    let s = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
+        .with_mode(cpe_runtime::Mode::Router)
+        .open()
+        .await
+        .expect("hub session");
+    let ep = cpe_runtime::presence::tcp_endpoint(&s)
+        .await
+        .expect("endpoint");
+    (s, ep)
+}
+
+/// A client of the router at `endpoint` ([`hub`]).
+pub async fn client_of(endpoint: &str) -> zenoh::Session {
+    ZenohArgs::loopback(&[], &[endpoint])
+        .with_mode(cpe_runtime::Mode::Client)
+        .open()
+        .await
+        .expect("client session")
+}

@@ -22,8 +22,9 @@ use cpe_protocol::command::{CmdMsg, EstopMsg};
 use cpe_protocol::msg::TruthMsg;
 use cpe_protocol::status::{CommandStats, StatusMsg};
 use cpe_protocol::{keys, RobotId};
-use cpe_runtime::ZenohArgs;
 use cpe_sim::Simulator;
+use cpe_tests::env::python_zenoh;
+use cpe_tests::net::{client_of as peer, hub};
 use cpe_tests::process::{bin, Child};
 use tokio_util::sync::CancellationToken;
 
@@ -31,31 +32,6 @@ const BAUD: u32 = 921_600;
 
 fn robot() -> RobotId {
     RobotId::new("r1").expect("id")
-}
-
-/// A router listening on a loopback port the OS picks, and that port's endpoint. Every other
-/// session is its client, so that all traffic takes the one route through it (peers would
-/// also connect to each other directly, and a sample sent while a direct link comes up can be
-/// lost on the way).
-async fn hub() -> (zenoh::Session, String) {
-    let s = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
-        .with_mode(cpe_runtime::Mode::Router)
-        .open()
-        .await
-        .expect("hub session");
-    let ep = cpe_runtime::presence::tcp_endpoint(&s)
-        .await
-        .expect("endpoint");
-    (s, ep)
-}
-
-/// A client of the hub.
-async fn peer(endpoint: &str) -> zenoh::Session {
-    ZenohArgs::loopback(&[], &[endpoint])
-        .with_mode(cpe_runtime::Mode::Client)
-        .open()
-        .await
-        .expect("client session")
 }
 
 /// The commanded scenario's nominal config, for robot r1.
@@ -731,23 +707,6 @@ async fn a_hundred_thousand_bad_commands_in_10_s_move_nothing_and_each_is_counte
 
 fn teleop_script() -> PathBuf {
     cpe_tests::net::workspace_root().join("tests/python/teleop.py")
-}
-
-/// Whether `python` has the zenoh client; skips with a message where it cannot be installed.
-fn python_zenoh(python: &str) -> bool {
-    let ok = std::process::Command::new(python)
-        .args(["-c", "import zenoh"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            !cpe_tests::env::is_root(),
-            "the Python zenoh client is missing: pip install -r tests/python/requirements.txt \
-             (tests/setup.sh does)"
-        );
-        eprintln!("SKIPPED: the Python zenoh client is missing and this is not root");
-    }
-    ok
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use cpe_tests::env::python_zenoh;
 use cpe_tests::net::{python, workspace_root};
 use cpe_tests::netns::TwoHosts;
 use cpe_tests::process::{bin, Child};
@@ -78,23 +79,6 @@ fn wait_speed(
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-}
-
-/// Whether `python` has the zenoh client; skips with a message where it cannot be installed.
-fn python_zenoh(python: &str) -> bool {
-    let ok = Command::new(python)
-        .args(["-c", "import zenoh"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            !cpe_tests::env::is_root(),
-            "the Python zenoh client is missing: pip install -r tests/python/requirements.txt \
-             (tests/setup.sh does)"
-        );
-        eprintln!("SKIPPED: the Python zenoh client is missing and this is not root");
-    }
-    ok
 }
 
 #[test]

@@ -19,8 +19,8 @@ use cpe_protocol::push::{PathMsg, PathSegment, PathStart, PushMode, PushMsg};
 use cpe_protocol::{keys, RobotId};
 use cpe_pusher::path::Path;
 use cpe_pusher::service::{run as run_pusher, RunOptions, RunReport};
-use cpe_runtime::ZenohArgs;
 use cpe_sim::Simulator;
+use cpe_tests::net::{client_of as client, hub};
 use cpe_tests::pushing::{LOST_OFF_PATH_M, SUCCESS_FINAL_M};
 use nalgebra::Vector2;
 use tokio_util::sync::CancellationToken;
@@ -29,26 +29,6 @@ const SCENARIO: &str = "commanded_box";
 
 fn robot() -> RobotId {
     RobotId::new("r1").expect("id")
-}
-
-async fn hub() -> (zenoh::Session, String) {
-    let s = ZenohArgs::loopback(&["tcp/127.0.0.1:0"], &[])
-        .with_mode(cpe_runtime::Mode::Router)
-        .open()
-        .await
-        .expect("hub session");
-    let ep = cpe_runtime::presence::tcp_endpoint(&s)
-        .await
-        .expect("endpoint");
-    (s, ep)
-}
-
-async fn client(endpoint: &str) -> zenoh::Session {
-    ZenohArgs::loopback(&[], &[endpoint])
-        .with_mode(cpe_runtime::Mode::Client)
-        .open()
-        .await
-        .expect("client session")
 }
 
 #[derive(Default)]
