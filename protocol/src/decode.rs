@@ -1,11 +1,13 @@
-//! Decoding what arrives on a key: `cpe/<robot>/<topic>` and its JSON bytes → a typed
-//! [`Payload`], check-first.
+//! Decoding what arrives on a key: `cpe/<robot>/<topic>` and its bytes (JSON or CBOR, by the
+//! sample's encoding: [`crate::codec`]) → a typed [`Payload`], check-first.
 //!
 //! The key must have the `cpe/<robot>/<topic>` shape with a valid robot id, and the bytes must
 //! parse as that topic's payload, or a [`DecodeError`] says why. This is the one decoder every
 //! subscriber uses (the estimator for `raw`, the logger for the rest), so a publisher that sends
 //! garbage is refused the same way everywhere; `fuzz/` runs it on arbitrary input.
 
+use crate::batch::{ContactBatch, PoseBatch, TorqueBatch};
+use crate::codec::{Codec, CodecError};
 use crate::command::CmdMsg;
 use crate::keys::{self, RobotId, Topic};
 use crate::msg::{ContactMsg, LatestMsg, LogMsg, PoseMsg, RawMsg, TorqueMsg, TruthMsg};
@@ -17,15 +19,27 @@ pub enum DecodeError {
     /// The key is not `cpe/<robot>/<topic>` with a valid robot id.
     #[error("key {0:?} is not cpe/<robot>/<topic>")]
     BadKey(String),
-    /// The payload is not the JSON the topic requires.
+    /// The payload is not the JSON (or CBOR) the topic requires.
     #[error("bad {topic} payload: {source}")]
     BadPayload {
         /// The topic.
         topic: &'static str,
-        /// The JSON error.
+        /// The decoder's error.
         #[source]
-        source: serde_json::Error,
+        source: CodecError,
     },
+    /// A batch whose columns differ in length.
+    #[error("bad {topic} payload: {source}")]
+    Ragged {
+        /// The topic.
+        topic: &'static str,
+        /// Which column.
+        #[source]
+        source: crate::batch::RaggedBatch,
+    },
+    /// A batch topic given to [`Payload::decode`], which decodes one sample.
+    #[error("{0} holds several samples: decode it with decode::all")]
+    IsBatch(&'static str),
 }
 
 /// What a sample carries.
@@ -55,37 +69,87 @@ pub enum Payload {
     Cmd(CmdMsg),
 }
 
-/// Decode a `cpe/<robot>/raw` payload (what the estimator does for every sample).
+/// Decode a JSON `cpe/<robot>/raw` payload (what the estimator does for every sample).
 pub fn raw(bytes: &[u8]) -> Result<RawMsg, DecodeError> {
-    serde_json::from_slice(bytes).map_err(|source| DecodeError::BadPayload {
-        topic: Topic::Raw.name(),
-        source,
-    })
+    raw_as(Codec::Json, bytes)
+}
+
+/// Decode a `cpe/<robot>/raw` payload in `codec`.
+pub fn raw_as(codec: Codec, bytes: &[u8]) -> Result<RawMsg, DecodeError> {
+    match codec {
+        // The hot path: straight from the bytes, as before codecs existed.
+        Codec::Json => serde_json::from_slice(bytes).map_err(|e| DecodeError::BadPayload {
+            topic: Topic::Raw.name(),
+            source: CodecError::Json(e),
+        }),
+        Codec::Cbor => parse(codec, Topic::Raw, bytes),
+    }
+}
+
+fn parse<T: serde::de::DeserializeOwned>(
+    codec: Codec,
+    topic: Topic,
+    bytes: &[u8],
+) -> Result<T, DecodeError> {
+    codec
+        .decode(bytes)
+        .map_err(|source| DecodeError::BadPayload {
+            topic: topic.name(),
+            source,
+        })
+}
+
+/// Decode `bytes` of `topic` into the samples they hold: one for a per-sample topic, a batch's
+/// rows for `batch/…` (as the per-sample messages, [`crate::batch`]).
+pub fn all(codec: Codec, topic: Topic, bytes: &[u8]) -> Result<Vec<Payload>, DecodeError> {
+    fn rows<B, R>(
+        codec: Codec,
+        topic: Topic,
+        bytes: &[u8],
+        rows: impl Fn(&B) -> Result<Vec<R>, crate::batch::RaggedBatch>,
+        wrap: impl Fn(R) -> Payload,
+    ) -> Result<Vec<Payload>, DecodeError>
+    where
+        B: serde::de::DeserializeOwned,
+    {
+        let batch: B = parse(codec, topic, bytes)?;
+        let rows = rows(&batch).map_err(|source| DecodeError::Ragged {
+            topic: topic.name(),
+            source,
+        })?;
+        Ok(rows.into_iter().map(wrap).collect())
+    }
+    match topic {
+        Topic::TorqueBatch => rows(codec, topic, bytes, TorqueBatch::rows, Payload::Torque),
+        Topic::PoseBatch => rows(codec, topic, bytes, PoseBatch::rows, Payload::Pose),
+        Topic::ContactBatch => rows(codec, topic, bytes, ContactBatch::rows, Payload::Contact),
+        _ => Ok(vec![Payload::decode_as(codec, topic, bytes)?]),
+    }
 }
 
 impl Payload {
-    /// Decode `bytes` as the payload of `topic`.
+    /// Decode JSON `bytes` as the payload of `topic`.
     pub fn decode(topic: Topic, bytes: &[u8]) -> Result<Self, DecodeError> {
-        fn parse<T: serde::de::DeserializeOwned>(
-            topic: Topic,
-            bytes: &[u8],
-        ) -> Result<T, DecodeError> {
-            serde_json::from_slice(bytes).map_err(|source| DecodeError::BadPayload {
-                topic: topic.name(),
-                source,
-            })
-        }
+        Self::decode_as(Codec::Json, topic, bytes)
+    }
+
+    /// Decode `bytes` in `codec` as the payload of `topic` (one sample: a batch topic is an
+    /// error, [`all`] decodes those).
+    pub fn decode_as(codec: Codec, topic: Topic, bytes: &[u8]) -> Result<Self, DecodeError> {
         Ok(match topic {
-            Topic::Raw => Self::Raw(raw(bytes)?),
-            Topic::Torque => Self::Torque(parse(topic, bytes)?),
-            Topic::Pose => Self::Pose(parse(topic, bytes)?),
-            Topic::Contact => Self::Contact(parse(topic, bytes)?),
-            Topic::Latest => Self::Latest(parse(topic, bytes)?),
-            Topic::Truth => Self::Truth(parse(topic, bytes)?),
-            Topic::Status => Self::Status(parse(topic, bytes)?),
-            Topic::Log => Self::Log(parse(topic, bytes)?),
-            Topic::Push => Self::Push(Box::new(parse(topic, bytes)?)),
-            Topic::Cmd => Self::Cmd(parse(topic, bytes)?),
+            Topic::TorqueBatch | Topic::PoseBatch | Topic::ContactBatch => {
+                return Err(DecodeError::IsBatch(topic.name()))
+            }
+            Topic::Raw => Self::Raw(raw_as(codec, bytes)?),
+            Topic::Torque => Self::Torque(parse(codec, topic, bytes)?),
+            Topic::Pose => Self::Pose(parse(codec, topic, bytes)?),
+            Topic::Contact => Self::Contact(parse(codec, topic, bytes)?),
+            Topic::Latest => Self::Latest(parse(codec, topic, bytes)?),
+            Topic::Truth => Self::Truth(parse(codec, topic, bytes)?),
+            Topic::Status => Self::Status(parse(codec, topic, bytes)?),
+            Topic::Log => Self::Log(parse(codec, topic, bytes)?),
+            Topic::Push => Self::Push(Box::new(parse(codec, topic, bytes)?)),
+            Topic::Cmd => Self::Cmd(parse(codec, topic, bytes)?),
         })
     }
 
@@ -140,6 +204,43 @@ pub fn split_key(key: &str) -> Result<Option<(RobotId, Topic)>, DecodeError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_batch_decodes_into_its_samples_in_either_codec_and_only_through_all() {
+        let mut b = crate::batch::PoseBatch::default();
+        for i in 0..3u64 {
+            b.push(&PoseMsg {
+                t_s: i as f64 * 1e-3,
+                seq: 10 + i,
+                x_m: 0.5,
+                ..PoseMsg::default()
+            });
+        }
+        for codec in Codec::ALL {
+            let bytes = codec.encode(&b).expect("encode");
+            let rows = all(codec, Topic::PoseBatch, &bytes).expect("rows");
+            let seqs: Vec<u64> = rows
+                .iter()
+                .map(|p| match p {
+                    Payload::Pose(p) => p.seq,
+                    other => panic!("{other:?}"),
+                })
+                .collect();
+            assert_eq!(seqs, [10, 11, 12], "{codec}");
+            assert!(matches!(
+                Payload::decode_as(codec, Topic::PoseBatch, &bytes),
+                Err(DecodeError::IsBatch("batch/pose"))
+            ));
+        }
+        // A per-sample topic through `all`: one payload. CBOR given as JSON: an error.
+        let one = Codec::Cbor.encode(&PoseMsg::default()).expect("cbor");
+        assert_eq!(all(Codec::Cbor, Topic::Pose, &one).expect("one").len(), 1);
+        assert!(all(Codec::Json, Topic::Pose, &one).is_err());
+        b.x_m.pop();
+        let bytes = Codec::Cbor.encode(&b).expect("ragged");
+        let err = all(Codec::Cbor, Topic::PoseBatch, &bytes).expect_err("ragged");
+        assert!(err.to_string().contains("x_m"), "{err}");
+    }
 
     #[test]
     fn each_topic_decodes_its_own_payload() {

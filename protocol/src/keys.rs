@@ -197,11 +197,17 @@ pub enum Topic {
     Push,
     /// `cmd`: a commander's body twist ([`crate::command::CmdMsg`]).
     Cmd,
+    /// `batch/torque`: consecutive torques as columns ([`crate::batch::TorqueBatch`]).
+    TorqueBatch,
+    /// `batch/pose`: consecutive poses as columns ([`crate::batch::PoseBatch`]).
+    PoseBatch,
+    /// `batch/contact`: consecutive contacts as columns ([`crate::batch::ContactBatch`]).
+    ContactBatch,
 }
 
 impl Topic {
     /// Every topic with a fixed name (`alive/<service>` is built by [`alive`]).
-    pub const ALL: [Topic; 10] = [
+    pub const ALL: [Topic; 13] = [
         Self::Raw,
         Self::Torque,
         Self::Pose,
@@ -212,9 +218,12 @@ impl Topic {
         Self::Log,
         Self::Push,
         Self::Cmd,
+        Self::TorqueBatch,
+        Self::PoseBatch,
+        Self::ContactBatch,
     ];
 
-    /// The last key segment.
+    /// The key after `cpe/<robot>/` (one segment, or `batch/<stream>`).
     pub fn name(self) -> &'static str {
         match self {
             Self::Raw => "raw",
@@ -227,6 +236,9 @@ impl Topic {
             Self::Log => "log",
             Self::Push => "push",
             Self::Cmd => "cmd",
+            Self::TorqueBatch => "batch/torque",
+            Self::PoseBatch => "batch/pose",
+            Self::ContactBatch => "batch/contact",
         }
     }
 

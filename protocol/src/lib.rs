@@ -10,6 +10,8 @@
 //!   sans-IO [`downlink::CommandDecoder`] and [`downlink::encode`].
 //! * [`keys`]: the validated [`keys::RobotId`] and the Zenoh keys `cpe/<robot>/…`.
 //! * [`msg`]: the JSON payloads of those keys ([`msg::RawMsg`], [`msg::ContactMsg`], …).
+//! * [`codec`]: the payload encodings, JSON (the default) and CBOR ([`codec::Codec`]).
+//! * [`batch`]: consecutive estimates as columns, for `cpe/<robot>/batch/…` (the lab link).
 //! * [`status`]: the `cpe/<robot>/status` payloads of every service, as one tagged enum.
 //! * [`decode`]: a received key and its bytes → a typed [`decode::Payload`], check-first.
 //! * [`command`]: commands over Zenoh ([`command::CmdMsg`] on `cpe/<robot>/cmd`,
@@ -28,6 +30,8 @@
 //! `docs/interface.md`.
 
 pub mod banner;
+pub mod batch;
+pub mod codec;
 pub mod command;
 pub mod config;
 pub mod decode;
