@@ -45,9 +45,27 @@ pub async fn advanced_json_publisher(
     congestion: CongestionControl,
     recovery: Recovery,
 ) -> anyhow::Result<AdvancedPublisher<'static>> {
+    advanced_publisher(
+        session,
+        key,
+        Encoding::APPLICATION_JSON,
+        congestion,
+        recovery,
+    )
+    .await
+}
+
+/// [`advanced_json_publisher`] for payloads in `encoding` (`application/cbor`, …).
+pub async fn advanced_publisher(
+    session: &zenoh::Session,
+    key: String,
+    encoding: Encoding,
+    congestion: CongestionControl,
+    recovery: Recovery,
+) -> anyhow::Result<AdvancedPublisher<'static>> {
     let builder = session
         .declare_publisher(key.clone())
-        .encoding(Encoding::APPLICATION_JSON)
+        .encoding(encoding)
         .congestion_control(congestion)
         .sample_miss_detection(MissDetectionConfig::default().heartbeat(recovery.heartbeat))
         .publisher_detection();

@@ -115,6 +115,11 @@ pub struct ZenohArgs {
     /// estimator's cache (docs/interface.md, "Lossy links").
     #[arg(long = "lossy-interface", value_name = "IFACE")]
     pub lossy_interfaces: Vec<String>,
+    /// Compress this session's links (Zenoh's transport compression, LZ4 per batch). Only a
+    /// link whose two ends both ask for it is compressed; with one end alone, the link stays
+    /// uncompressed and works as before (docs/interface.md, "Encodings").
+    #[arg(long)]
+    pub compress: bool,
     /// Stamp every publication with the session's clock (not a flag: the estimator sets it,
     /// so that a late subscriber's history can be cut by age).
     #[arg(skip)]
@@ -234,6 +239,13 @@ impl ZenohArgs {
         }
         if !self.lossy_interfaces.is_empty() {
             add_lossy_interfaces(&mut config, &self.lossy_interfaces)?;
+        }
+        if self.compress {
+            set(
+                &mut config,
+                "transport/unicast/compression/enabled",
+                "true".into(),
+            )?;
         }
         set_unless_given(
             &mut config,
