@@ -35,12 +35,13 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use cpe_protocol::codec::Codec;
 use cpe_protocol::config::RobotConfig;
-use cpe_protocol::keys;
+use cpe_protocol::keys::{self, Topic};
 use cpe_protocol::msg::ENCODING_JSON;
 use cpe_protocol::status::{Dropped, EstimatorStatus, Published, Rates, StatusMsg};
 use cpe_runtime::publish::{
-    advanced_json_publisher, json_publisher, liveliness_token, put_json_or_warn, Recovery,
+    advanced_publisher, json_publisher, liveliness_token, put_json_or_warn, Recovery,
 };
 use cpe_runtime::zenoh_args::Role;
 use cpe_runtime::{StatusArgs, ZenohArgs, ZenohContext};
@@ -82,6 +83,14 @@ pub struct ServiceOptions {
     pub pipeline_override: Option<PipelineKind>,
     /// Publish every n-th output per key.
     pub decimation: Decimation,
+    /// Encoding of `torque`, `pose`, `contact` and their batches (`latest` and `status` stay
+    /// JSON).
+    pub encoding: Codec,
+    /// Samples per `batch/…` message (0: no batches). A partial batch goes out when no sample
+    /// came for [`BATCH_FLUSH_AFTER`], and at the end.
+    pub batch_samples: usize,
+    /// Samples of `batch/contact` and of `batch/pose` each kept, in whole batches (0: none).
+    pub batch_cache_samples: usize,
     /// Congestion control of the outputs.
     pub output_congestion: OutputCongestion,
     /// Period of `status`.
@@ -104,6 +113,9 @@ impl Default for ServiceOptions {
         Self {
             pipeline_override: None,
             decimation: Decimation::default(),
+            encoding: Codec::Json,
+            batch_samples: DEFAULT_BATCH_SAMPLES,
+            batch_cache_samples: DEFAULT_CACHE_SAMPLES,
             output_congestion: OutputCongestion::default(),
             status_interval: Duration::from_secs(1),
             cache_samples: DEFAULT_CACHE_SAMPLES,
@@ -123,6 +135,13 @@ pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
 /// Default of `--cache-samples`: 30 s of `contact` and of `pose` at 1 kHz, the longest lab-link
 /// outage after which a lab recording is still complete (docs/interface.md, "Lossy links").
 pub const DEFAULT_CACHE_SAMPLES: usize = 30_000;
+
+/// Default of `--batch-samples`: 50 ms of samples at 1 kHz per `batch/…` message.
+pub const DEFAULT_BATCH_SAMPLES: usize = 50;
+
+/// A partial batch is published once no sample has filled it for this long (a robot that
+/// stopped sending still has its last samples in the lab's recording).
+pub const BATCH_FLUSH_AFTER: Duration = Duration::from_millis(100);
 
 /// Period of the outputs' heartbeat (their last sequence number): a subscriber learns within
 /// this time that it missed the last samples before a silence.
@@ -153,6 +172,17 @@ struct RobotIo {
     /// Held from the end of a sample's estimation to the end of its puts (see `on_raw`).
     publish_turn: Mutex<()>,
     puts: Puts,
+    torque: zenoh_ext::AdvancedPublisher<'static>,
+    pose: zenoh_ext::AdvancedPublisher<'static>,
+    contact: zenoh_ext::AdvancedPublisher<'static>,
+    /// `batch/torque`, `batch/pose`, `batch/contact`; `None` without batches.
+    batches: Option<BatchPublishers>,
+    /// Samples estimated when a batch was last published or looked at by the flush.
+    batch_mark: AtomicU64,
+}
+
+/// The three batch publishers of a robot.
+struct BatchPublishers {
     torque: zenoh_ext::AdvancedPublisher<'static>,
     pose: zenoh_ext::AdvancedPublisher<'static>,
     contact: zenoh_ext::AdvancedPublisher<'static>,
@@ -207,16 +237,62 @@ impl RobotIo {
             (&self.pose, emit.pose, &self.puts.pose),
         ] {
             let Some(payload) = payload else { continue };
-            match publisher.put(payload).wait() {
-                Ok(()) => {
+            self.put(publisher, payload, Some(counter));
+        }
+        if let Some(batches) = emit.batches {
+            self.put_batches(batches);
+        }
+    }
+
+    fn put(
+        &self,
+        publisher: &zenoh_ext::AdvancedPublisher<'static>,
+        payload: Vec<u8>,
+        counter: Option<&AtomicU64>,
+    ) {
+        match publisher.put(payload).wait() {
+            Ok(()) => {
+                if let Some(counter) = counter {
                     counter.fetch_add(1, Ordering::Relaxed);
                 }
-                Err(e) => {
-                    if self.puts.errors.fetch_add(1, Ordering::Relaxed) == 0 {
-                        error!(key = %publisher.key_expr(), cause = %e, "dropped an output (counted in status.dropped.publish_error)");
-                    }
+            }
+            Err(e) => {
+                if self.puts.errors.fetch_add(1, Ordering::Relaxed) == 0 {
+                    error!(key = %publisher.key_expr(), cause = %e, "dropped an output (counted in status.dropped.publish_error)");
                 }
             }
+        }
+    }
+
+    /// Publish encoded batches (called with the publish turn held, or from the flush).
+    fn put_batches(&self, b: crate::service::robot::BatchEmit) {
+        let Some(p) = &self.batches else { return };
+        self.put(&p.contact, b.contact, None);
+        self.put(&p.pose, b.pose, None);
+        self.put(&p.torque, b.torque, None);
+    }
+
+    /// Publish the partial batches when no sample came since the last look (see
+    /// [`BATCH_FLUSH_AFTER`]), or at once with `force` (at the end).
+    fn flush_batches(&self, force: bool) {
+        if self.batches.is_none() {
+            return;
+        }
+        let (taken, _turn) = {
+            let mut st = lock(&self.state);
+            let samples = st.stats().samples;
+            let before = self.batch_mark.swap(samples, Ordering::Relaxed);
+            if samples != before && !force {
+                return;
+            }
+            let turn = self
+                .publish_turn
+                .lock()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            (st.take_batches(), turn)
+        };
+        if let Some(b) = taken {
+            self.put_batches(b);
         }
     }
 
@@ -354,6 +430,12 @@ pub async fn run(
         cache_samples: 0,
         heartbeat: HEARTBEAT,
     };
+    // The batches keep as many samples as the per-sample caches, in fewer messages.
+    let kept_batches = Recovery {
+        cache_samples: opts.batch_cache_samples.div_ceil(opts.batch_samples.max(1)),
+        heartbeat: HEARTBEAT,
+    };
+    let encoding = || zenoh::bytes::Encoding::from(opts.encoding.mime());
 
     let mut ios = Vec::with_capacity(robots.len());
     let mut subscribers = Vec::with_capacity(robots.len());
@@ -363,14 +445,30 @@ pub async fn run(
     for cfg in &robots {
         let id = &cfg.robot.id;
         let pipeline = cfg.pipeline(opts.pipeline_override);
+        let publisher = |topic: Topic, recovery: Recovery| {
+            advanced_publisher(&session, topic.key(id), encoding(), congestion, recovery)
+        };
+        let batches = if opts.batch_samples > 0 {
+            Some(BatchPublishers {
+                torque: publisher(Topic::TorqueBatch, counted).await?,
+                pose: publisher(Topic::PoseBatch, kept_batches).await?,
+                contact: publisher(Topic::ContactBatch, kept_batches).await?,
+            })
+        } else {
+            None
+        };
         let io = Arc::new(RobotIo {
-            state: Mutex::new(RobotState::new(cfg, pipeline, opts.decimation)),
+            state: Mutex::new(
+                RobotState::new(cfg, pipeline, opts.decimation)
+                    .with_output(opts.encoding, opts.batch_samples),
+            ),
             publish_turn: Mutex::new(()),
             puts: Puts::default(),
-            torque: advanced_json_publisher(&session, keys::torque(id), congestion, counted)
-                .await?,
-            pose: advanced_json_publisher(&session, keys::pose(id), congestion, kept).await?,
-            contact: advanced_json_publisher(&session, keys::contact(id), congestion, kept).await?,
+            torque: publisher(Topic::Torque, counted).await?,
+            pose: publisher(Topic::Pose, kept).await?,
+            contact: publisher(Topic::Contact, kept).await?,
+            batches,
+            batch_mark: AtomicU64::new(0),
         });
         status_pubs
             .push(json_publisher(&session, keys::status(id), CongestionControl::Block).await?);
@@ -435,9 +533,16 @@ pub async fn run(
     let mut said = vec![Said::default(); ios.len()];
     let mut watch = tokio::time::interval(Duration::from_millis(500));
     watch.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut flush = tokio::time::interval(BATCH_FLUSH_AFTER);
+    flush.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tokio::select! {
             _ = cancel.cancelled() => break,
+            _ = flush.tick(), if opts.batch_samples > 0 => {
+                for io in &ios {
+                    io.flush_batches(false);
+                }
+            }
             _ = interval.tick() => {
                 publish_all(publish_status(&mut prev, &mut last_tick), &status_pubs).await;
             }
@@ -456,6 +561,9 @@ pub async fn run(
         if let Err(e) = sub.undeclare().await {
             debug!(cause = %e, "undeclare subscriber");
         }
+    }
+    for io in &ios {
+        io.flush_batches(true);
     }
     publish_all(publish_status(&mut prev, &mut last_tick), &status_pubs).await;
     for q in queryables {
@@ -573,6 +681,18 @@ pub struct RunArgs {
     /// Congestion control of the outputs.
     #[arg(long, value_enum, default_value_t = OutputCongestion::Block)]
     pub output_congestion: OutputCongestion,
+    /// Encoding of torque, pose, contact and their batches: json or cbor (latest and status
+    /// are always JSON). Subscribers read it from each sample's encoding.
+    #[arg(long, value_name = "NAME", default_value_t = Codec::Json)]
+    pub encoding: Codec,
+    /// Samples per cpe/<robot>/batch/{torque,pose,contact} message, every sample whatever the
+    /// --decimate-* flags (0: no batches). A lab logger with --lean records from these.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_BATCH_SAMPLES)]
+    pub batch_samples: usize,
+    /// Samples of batch/contact and of batch/pose each kept for subscribers that missed them or
+    /// join late, in whole batches (30000: 30 s at 1 kHz); 0 keeps none.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_CACHE_SAMPLES)]
+    pub batch_cache_samples: usize,
     /// Samples of contact and of pose each kept for subscribers that missed them or join late
     /// (30000: 30 s at 1 kHz, about 32 MB per robot); 0 keeps none.
     #[arg(long, value_name = "N", default_value_t = DEFAULT_CACHE_SAMPLES)]
@@ -596,6 +716,9 @@ impl RunArgs {
                 contact: self.decimate_contact,
             },
             output_congestion: self.output_congestion,
+            encoding: self.encoding,
+            batch_samples: self.batch_samples,
+            batch_cache_samples: self.batch_cache_samples,
             status_interval: self.status.status_interval,
             cache_samples: self.cache_samples,
             warn_lost: true,

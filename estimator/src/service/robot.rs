@@ -6,6 +6,8 @@
 //!
 //! No Zenoh in here, so the per-sample logic is unit-tested without a session.
 
+use cpe_protocol::batch::{ContactBatch, PoseBatch, TorqueBatch};
+use cpe_protocol::codec::Codec;
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::decode::DecodeError;
 use cpe_protocol::msg::LatestMsg;
@@ -53,6 +55,49 @@ pub struct Emit {
     pub pose: Option<Vec<u8>>,
     /// The `contact` payload.
     pub contact: Option<Vec<u8>>,
+    /// The three batches, when this sample filled them.
+    pub batches: Option<BatchEmit>,
+}
+
+/// Encoded `batch/torque`, `batch/pose` and `batch/contact` payloads: the same samples.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BatchEmit {
+    /// `batch/torque`.
+    pub torque: Vec<u8>,
+    /// `batch/pose`.
+    pub pose: Vec<u8>,
+    /// `batch/contact`.
+    pub contact: Vec<u8>,
+    /// Samples in each.
+    pub rows: usize,
+}
+
+/// The batches being filled: every sample goes in, whatever the decimation.
+#[derive(Debug, Default)]
+struct Batches {
+    /// Samples per batch.
+    rows: usize,
+    torque: TorqueBatch,
+    pose: PoseBatch,
+    contact: ContactBatch,
+}
+
+impl Batches {
+    fn take(&mut self, codec: Codec) -> Option<BatchEmit> {
+        if self.contact.is_empty() {
+            return None;
+        }
+        let out = BatchEmit {
+            torque: encode(codec, &self.torque),
+            pose: encode(codec, &self.pose),
+            contact: encode(codec, &self.contact),
+            rows: self.contact.len(),
+        };
+        self.torque.clear();
+        self.pose.clear();
+        self.contact.clear();
+        Some(out)
+    }
 }
 
 /// Per-robot state, behind one mutex in the service.
@@ -72,6 +117,10 @@ pub struct RobotState {
     pub latest: Option<LatestMsg>,
     last_in_contact: bool,
     contacts: ContactLog,
+    /// Encoding of the outputs (not of `latest`, which is JSON).
+    codec: Codec,
+    /// `None`: no batches.
+    batches: Option<Batches>,
 }
 
 impl RobotState {
@@ -87,7 +136,26 @@ impl RobotState {
             latest: None,
             last_in_contact: false,
             contacts: ContactLog::new(cfg.robot.id.clone()),
+            codec: Codec::Json,
+            batches: None,
         }
+    }
+
+    /// Encode the outputs in `codec`, and fill batches of `batch_rows` samples (0: none).
+    pub fn with_output(mut self, codec: Codec, batch_rows: usize) -> Self {
+        self.codec = codec;
+        self.batches = (batch_rows > 0).then(|| Batches {
+            rows: batch_rows,
+            ..Batches::default()
+        });
+        self
+    }
+
+    /// The batches filled so far, encoded, and emptied (`None` when empty or off): for a
+    /// flush when samples stop coming, and at the end.
+    pub fn take_batches(&mut self) -> Option<BatchEmit> {
+        let codec = self.codec;
+        self.batches.as_mut()?.take(codec)
     }
 
     /// The estimator's counters (samples, lost, resets, contacts).
@@ -122,10 +190,26 @@ impl RobotState {
             contact: out.contact,
         });
         let every = |n: u32| phase.is_multiple_of(u64::from(n.max(1)));
+        let codec = self.codec;
+        let batches = match self.batches.as_mut() {
+            Some(b) => {
+                b.torque.push(&out.torque);
+                b.pose.push(&out.pose);
+                b.contact.push(&out.contact);
+                if b.contact.len() >= b.rows {
+                    b.take(codec)
+                } else {
+                    None
+                }
+            }
+            None => None,
+        };
         Ok(Emit {
-            torque: every(self.decimation.torque).then(|| encode(&out.torque)),
-            pose: every(self.decimation.pose).then(|| encode(&out.pose)),
-            contact: (changed || every(self.decimation.contact)).then(|| encode(&out.contact)),
+            torque: every(self.decimation.torque).then(|| encode(codec, &out.torque)),
+            pose: every(self.decimation.pose).then(|| encode(codec, &out.pose)),
+            contact: (changed || every(self.decimation.contact))
+                .then(|| encode(codec, &out.contact)),
+            batches,
         })
     }
 
@@ -134,15 +218,16 @@ impl RobotState {
     pub fn latest_json(&self) -> Option<Vec<u8>> {
         let mut latest = self.latest.clone()?;
         latest.robot = Some(self.id.clone());
-        Some(encode(&latest))
+        Some(encode(Codec::Json, &latest))
     }
 }
 
-/// Serialize `msg` as JSON. The payload structs are plain numbers, options, bools and ids, so
-/// serialization cannot fail; a failure would give an empty payload, which every reader rejects.
-fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
+/// Serialize `msg` in `codec`. The payload structs are plain numbers, options, bools and ids,
+/// so serialization cannot fail; a failure would give an empty payload, which every reader
+/// rejects.
+fn encode<T: Serialize>(codec: Codec, msg: &T) -> Vec<u8> {
     let mut buf = Vec::with_capacity(256);
-    if serde_json::to_writer(&mut buf, msg).is_err() {
+    if codec.encode_into(msg, &mut buf).is_err() {
         buf.clear();
     }
     buf
@@ -217,5 +302,66 @@ mod tests {
         for part in ["torque", "pose", "contact"] {
             assert!(latest[part].is_object(), "latest lacks {part}: {latest}");
         }
+    }
+
+    #[test]
+    fn batches_carry_every_sample_in_order_whatever_the_decimation() {
+        use cpe_protocol::decode::{all, Payload};
+        use cpe_protocol::keys::Topic;
+        let mut st = state(Decimation {
+            torque: 7,
+            pose: 3,
+            contact: 5,
+        })
+        .with_output(Codec::Cbor, 4);
+        let mut per_sample = Vec::new();
+        let mut batched = Vec::new();
+        for seq in 0..10 {
+            let emit = st.on_raw(&raw(seq)).expect("valid raw");
+            per_sample.push(st.latest.clone().expect("latest").contact);
+            if let Some(pose) = &emit.pose {
+                // The per-sample outputs are in the codec too.
+                let p: cpe_protocol::msg::PoseMsg = Codec::Cbor.decode(pose).expect("cbor pose");
+                assert_eq!(p.seq, u64::from(seq));
+            }
+            if let Some(b) = emit.batches {
+                assert_eq!(b.rows, 4);
+                batched.push(b);
+            }
+        }
+        assert_eq!(batched.len(), 2, "two full batches of 4 in 10 samples");
+        // The last two samples wait for a flush.
+        batched.push(st.take_batches().expect("a partial batch"));
+        assert!(st.take_batches().is_none(), "taken once");
+        let mut seqs = Vec::new();
+        for b in &batched {
+            for (topic, bytes) in [
+                (Topic::ContactBatch, &b.contact),
+                (Topic::PoseBatch, &b.pose),
+                (Topic::TorqueBatch, &b.torque),
+            ] {
+                let rows = all(Codec::Cbor, topic, bytes).expect("a batch");
+                assert_eq!(rows.len(), b.rows, "{topic:?}");
+            }
+            for row in all(Codec::Cbor, Topic::ContactBatch, &b.contact).expect("contact") {
+                let Payload::Contact(c) = row else {
+                    panic!("not a contact")
+                };
+                seqs.push(c.seq);
+                let want = per_sample[c.seq as usize];
+                assert_eq!((c.t_s, c.in_contact), (want.t_s, want.in_contact));
+                assert!((c.force_n - want.force_n).abs() <= want.force_n.abs() * 1e-6 + 1e-30);
+            }
+        }
+        assert_eq!(seqs, (0..10).collect::<Vec<u64>>());
+    }
+
+    #[test]
+    fn without_batches_nothing_is_batched() {
+        let mut st = state(Decimation::default());
+        for seq in 0..100 {
+            assert!(st.on_raw(&raw(seq)).expect("raw").batches.is_none());
+        }
+        assert!(st.take_batches().is_none());
     }
 }
