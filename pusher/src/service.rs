@@ -23,6 +23,7 @@
 //! * **State** on `cpe/<robot>/push` each tick ([`cpe_protocol::push::PushMsg`]) and a status
 //!   on `cpe/<robot>/status` (`"service": "pusher"`).
 
+use cpe_protocol::codec::Codec;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -314,16 +315,18 @@ async fn subscribe(
                 .declare_subscriber(key.clone())
                 .callback(move |sample| {
                     let bytes = sample.payload().to_bytes();
+                    // The estimates in whichever encoding the estimator was told (`--encoding`).
+                    let codec = Codec::from_mime(&sample.encoding().to_string());
                     let Ok(mut inbox) = inbox.lock() else { return };
                     match kind {
                         0 => {
-                            if let Ok(p) = serde_json::from_slice::<PoseMsg>(&bytes) {
+                            if let Ok(p) = codec.decode::<PoseMsg>(&bytes) {
                                 inbox.pose = Some(p);
                                 inbox.estimates += 1;
                             }
                         }
                         1 => {
-                            if let Ok(c) = serde_json::from_slice::<ContactMsg>(&bytes) {
+                            if let Ok(c) = codec.decode::<ContactMsg>(&bytes) {
                                 inbox.contact = Some(c);
                             }
                         }

@@ -123,6 +123,11 @@ pub struct LogArgs {
     /// Keep 1 in N per-sample messages (torque, pose, contact, truth).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub decimate: u32,
+    /// Record torque, pose and contact from the estimator's batches (cpe/<robot>/batch/…:
+    /// every sample, a fraction of the bytes on the link), and leave raw out. Needs an
+    /// estimator with batches (its default); see docs/interface.md, "Batches".
+    #[arg(long)]
+    pub lean: bool,
     /// Start a new numbered .rrd file (name-0001.rrd, …) every N minutes.
     #[arg(long, value_name = "N")]
     pub rotate_minutes: Option<f64>,
@@ -270,6 +275,7 @@ impl LogArgs {
             },
             status_interval: Some(self.status.status_interval),
             history: (!self.history.is_zero()).then_some(self.history),
+            lean: self.lean,
         })
     }
 }

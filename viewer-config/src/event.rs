@@ -8,6 +8,7 @@
 
 use std::sync::Arc;
 
+use cpe_protocol::codec::Codec;
 pub use cpe_protocol::decode::{DecodeError, Payload};
 use cpe_protocol::keys::Topic;
 
@@ -23,7 +24,7 @@ pub struct Event {
 }
 
 impl Event {
-    /// Decode a sample from its key and payload bytes.
+    /// Decode a JSON sample from its key and payload bytes.
     pub fn decode(key: &str, bytes: &[u8], rx_unix_ns: u64) -> Result<Option<Event>, DecodeError> {
         let Some((robot, topic)) = cpe_protocol::decode::split_key(key)? else {
             return Ok(None);
@@ -37,6 +38,31 @@ impl Event {
             rx_unix_ns,
             payload,
         }))
+    }
+
+    /// Decode a sample in `codec` (its Zenoh encoding) into its events: none for keys the
+    /// logger does not use, one per sample, a batch's rows for `batch/…`.
+    pub fn decode_all(
+        key: &str,
+        codec: Codec,
+        bytes: &[u8],
+        rx_unix_ns: u64,
+    ) -> Result<Vec<Event>, DecodeError> {
+        let Some((robot, topic)) = cpe_protocol::decode::split_key(key)? else {
+            return Ok(Vec::new());
+        };
+        if matches!(topic, Topic::Latest) {
+            return Ok(Vec::new());
+        }
+        let robot: Arc<str> = Arc::from(robot.as_str());
+        Ok(cpe_protocol::decode::all(codec, topic, bytes)?
+            .into_iter()
+            .map(|payload| Event {
+                robot: Arc::clone(&robot),
+                rx_unix_ns,
+                payload,
+            })
+            .collect())
     }
 }
 

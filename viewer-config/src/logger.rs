@@ -23,6 +23,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use cpe_protocol::codec::Codec;
 use cpe_protocol::decode::Payload;
 use cpe_protocol::keys::{self, Topic};
 use cpe_protocol::msg::{LatestMsg, ENCODING_JSON};
@@ -60,6 +61,9 @@ pub struct LogOptions {
     /// At start, fetch this much `contact` and `pose` history from the estimator's cache
     /// (`None`: none).
     pub history: Option<Duration>,
+    /// `--lean`: record the estimates from `batch/…` (every sample, fewer and smaller messages
+    /// on the link) and leave `raw` out.
+    pub lean: bool,
 }
 
 impl Default for LogOptions {
@@ -75,6 +79,7 @@ impl Default for LogOptions {
             writer: WriterOptions::default(),
             status_interval: Some(Duration::from_secs(1)),
             history: Some(DEFAULT_HISTORY),
+            lean: false,
         }
     }
 }
@@ -94,6 +99,34 @@ const ADVANCED: [(Topic, bool); 3] = [
     (Topic::Contact, true),
     (Topic::Pose, true),
     (Topic::Torque, false),
+];
+
+/// [`ADVANCED`] with `--lean`: the same streams, as batches.
+const ADVANCED_LEAN: [(Topic, bool); 3] = [
+    (Topic::ContactBatch, true),
+    (Topic::PoseBatch, true),
+    (Topic::TorqueBatch, false),
+];
+
+/// The topics that come through plain subscribers, best effort (one subscriber each: a
+/// subscription to `cpe/<robot>/**` would also pull the streams this logger does not record,
+/// the per-sample ones with `--lean`, the batches without, across the link).
+const PLAIN: [Topic; 6] = [
+    Topic::Raw,
+    Topic::Truth,
+    Topic::Status,
+    Topic::Log,
+    Topic::Push,
+    Topic::Cmd,
+];
+
+/// [`PLAIN`] with `--lean`: without `raw`.
+const PLAIN_LEAN: [Topic; 5] = [
+    Topic::Truth,
+    Topic::Status,
+    Topic::Log,
+    Topic::Push,
+    Topic::Cmd,
 ];
 
 /// What the logger did.
@@ -234,20 +267,30 @@ async fn cutoffs(
 }
 
 impl Intake {
-    fn on_sample(&self, sample: &zenoh::sample::Sample) {
+    /// Take one Zenoh sample; returns the samples it held (a batch's rows; 0 if undecodable).
+    fn on_sample(&self, sample: &zenoh::sample::Sample) -> u64 {
         let counters = &self.counters;
         counters.received.fetch_add(1, Ordering::Relaxed);
         let key = sample.key_expr().as_str();
         let bytes = sample.payload().to_bytes();
-        let ev = match Event::decode(key, &bytes, unix_ns_now()) {
-            Ok(Some(ev)) => ev,
-            Ok(None) => return,
+        let codec = Codec::from_mime(&sample.encoding().to_string());
+        let events = match Event::decode_all(key, codec, &bytes, unix_ns_now()) {
+            Ok(events) => events,
             Err(err) => {
                 counters.decode_errors.fetch_add(1, Ordering::Relaxed);
                 tracing::debug!(key, cause = %err, "undecodable sample skipped");
-                return;
+                return 0;
             }
         };
+        let n = events.len() as u64;
+        for ev in events {
+            self.on_event(key, ev);
+        }
+        n
+    }
+
+    fn on_event(&self, key: &str, ev: Event) {
+        let counters = &self.counters;
         // The estimate streams, numbered as `last_seq` and `Cutoff::open` number them.
         let estimate = match &ev.payload {
             Payload::Contact(m) => Some((0, m.seq, m.t_s)),
@@ -305,17 +348,6 @@ impl Intake {
     }
 }
 
-/// Whether `key` is one of the [`ADVANCED`] streams (which the plain subscriber skips).
-fn is_advanced(key: &str) -> bool {
-    let mut parts = key.split('/');
-    match (parts.next(), parts.next(), parts.next(), parts.next()) {
-        (Some(keys::PREFIX), Some(_), Some(topic), None) => {
-            ADVANCED.iter().any(|(t, _)| t.name() == topic)
-        }
-        _ => false,
-    }
-}
-
 /// The advanced subscribers and their miss listeners (kept alive together).
 type Advanced = Vec<(
     zenoh_ext::AdvancedSubscriber<()>,
@@ -327,15 +359,25 @@ async fn subscribe_advanced(
     session: &zenoh::Session,
     robots: &RobotPattern,
     history: Option<Duration>,
+    lean: bool,
     intake: &Arc<Intake>,
 ) -> anyhow::Result<Advanced> {
     use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
     let mut subs = Vec::new();
-    for (topic, recovered) in ADVANCED {
+    let streams = if lean { ADVANCED_LEAN } else { ADVANCED };
+    for (topic, recovered) in streams {
         let key = topic.pattern(robots);
+        // Samples per message on this key: 1, or the most rows a batch brought (a missed batch
+        // counts as that many missed samples; only a partial batch, flushed when samples
+        // stopped, holds fewer).
+        let rows_per_message = Arc::new(AtomicU64::new(1));
         let on_sample = {
             let intake = Arc::clone(intake);
-            move |sample: zenoh::sample::Sample| intake.on_sample(&sample)
+            let rows = Arc::clone(&rows_per_message);
+            move |sample: zenoh::sample::Sample| {
+                let n = intake.on_sample(&sample);
+                rows.fetch_max(n, Ordering::Relaxed);
+            }
         };
         let builder = session.declare_subscriber(key.clone()).callback(on_sample);
         let subscriber = match (recovered, history) {
@@ -362,10 +404,9 @@ async fn subscribe_advanced(
         let listener = subscriber
             .sample_miss_listener()
             .callback(move |miss| {
-                let total =
-                    counters.missed.fetch_add(u64::from(miss.nb()), Ordering::Relaxed)
-                        + u64::from(miss.nb());
-                tracing::warn!(key = %missed_key, missed = miss.nb(), total, "samples missed (not recovered)");
+                let n = u64::from(miss.nb()) * rows_per_message.load(Ordering::Relaxed);
+                let total = counters.missed.fetch_add(n, Ordering::Relaxed) + n;
+                tracing::warn!(key = %missed_key, missed = n, messages = miss.nb(), total, "samples missed (not recovered)");
             })
             .await
             .zenoh_context(|| format!("cannot listen for missed samples on {key}"))?;
@@ -447,19 +488,23 @@ pub async fn run(
         last_seq: Mutex::new(HashMap::new()),
         before_start: cutoffs(&session, &opts.robot, opts.history.unwrap_or_default()).await,
     });
-    let advanced = subscribe_advanced(&session, &opts.robot, opts.history, &intake).await?;
-    let subscriber = {
+    let advanced =
+        subscribe_advanced(&session, &opts.robot, opts.history, opts.lean, &intake).await?;
+    let plain: &[Topic] = if opts.lean { &PLAIN_LEAN } else { &PLAIN };
+    let mut subscribers = Vec::with_capacity(plain.len());
+    for topic in plain {
         let intake = Arc::clone(&intake);
-        session
-            .declare_subscriber(key.clone())
-            .callback(move |sample| {
-                if !is_advanced(sample.key_expr().as_str()) {
+        let key = topic.pattern(&opts.robot);
+        subscribers.push(
+            session
+                .declare_subscriber(key.clone())
+                .callback(move |sample| {
                     intake.on_sample(&sample);
-                }
-            })
-            .await
-            .zenoh_context(|| format!("cannot subscribe to {key}"))?
-    };
+                })
+                .await
+                .zenoh_context(|| format!("cannot subscribe to {key}"))?,
+        );
+    }
     // Declared once the subscriber is: whoever sees it knows the logger is listening. (With
     // `--robot '*'` there is no single robot to name.)
     let token = match opts.robot.one() {
@@ -551,8 +596,10 @@ pub async fn run(
             tracing::debug!(cause = %e, "cannot undeclare the liveliness token");
         }
     }
-    if let Err(e) = subscriber.undeclare().await {
-        tracing::warn!(cause = %e, "cannot undeclare the subscriber");
+    for subscriber in subscribers {
+        if let Err(e) = subscriber.undeclare().await {
+            tracing::warn!(cause = %e, "cannot undeclare a subscriber");
+        }
     }
     for (subscriber, listener) in advanced {
         if let Err(e) = listener.undeclare().await {
@@ -577,21 +624,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn only_the_estimates_come_through_the_advanced_subscribers() {
-        for key in ["cpe/r1/contact", "cpe/r1/pose", "cpe/r7/torque"] {
-            assert!(is_advanced(key), "{key}");
-        }
-        for key in [
-            "cpe/r1/raw",
-            "cpe/r1/status",
-            "cpe/r1/truth",
-            "cpe/r1/push",
-            "cpe/r1/cmd",
-            "cpe/r1/contact/extra",
-            "other/r1/contact",
-            "cpe/contact",
+    fn each_stream_comes_through_one_subscriber_and_lean_leaves_out_raw_and_per_sample() {
+        for (advanced, plain, lean) in [
+            (&ADVANCED, &PLAIN[..], false),
+            (&ADVANCED_LEAN, &PLAIN_LEAN[..], true),
         ] {
-            assert!(!is_advanced(key), "{key}");
+            let mut all: Vec<Topic> = advanced.iter().map(|(t, _)| *t).collect();
+            all.extend_from_slice(plain);
+            let mut names: Vec<&str> = all.iter().map(|t| t.name()).collect();
+            names.sort_unstable();
+            names.dedup();
+            assert_eq!(
+                names.len(),
+                all.len(),
+                "a topic subscribed twice: {names:?}"
+            );
+            for t in [
+                Topic::Truth,
+                Topic::Status,
+                Topic::Log,
+                Topic::Push,
+                Topic::Cmd,
+            ] {
+                assert!(all.contains(&t), "{t:?} missing (lean {lean})");
+            }
+            let per_sample = [Topic::Raw, Topic::Torque, Topic::Pose, Topic::Contact];
+            let batches = [Topic::TorqueBatch, Topic::PoseBatch, Topic::ContactBatch];
+            let (absent, present): (&[Topic], &[Topic]) = if lean {
+                (&per_sample, &batches)
+            } else {
+                (&batches, &per_sample)
+            };
+            for t in absent {
+                assert!(!all.contains(t), "{t:?} subscribed (lean {lean})");
+            }
+            for t in present {
+                assert!(all.contains(t), "{t:?} missing (lean {lean})");
+            }
+            // Contact and pose are recovered; torque only counted.
+            for (t, recovered) in advanced {
+                let counted_only = matches!(t, Topic::Torque | Topic::TorqueBatch);
+                assert_eq!(*recovered, !counted_only, "{t:?}");
+            }
         }
     }
 
