@@ -30,6 +30,8 @@ use crate::core::{Estimator, Output, PipelineKind, Stats};
 pub(crate) const PROGRESS_MIN_BYTES: u64 = 8 << 20;
 /// Read chunk size.
 const CHUNK_BYTES: usize = 64 << 10;
+/// The JSON lines are handed to the output in batches of about this many bytes.
+const OUT_BATCH_BYTES: usize = 1 << 20;
 
 /// What every offline command reads: a robot config and a raw capture, estimated with one
 /// pipeline (`cpe-estimator offline`, `cpe-viewer offline`).
@@ -308,6 +310,9 @@ pub fn process_with(
     output: &mut dyn Write,
     on_progress: impl FnMut(u64),
 ) -> anyhow::Result<Summary> {
+    // The lines are encoded into one reused buffer (serde_json on a `Vec`: no per-token call
+    // through `dyn Write`) and handed to `output` a mebibyte at a time.
+    let mut buf: Vec<u8> = Vec::with_capacity(OUT_BATCH_BYTES + (4 << 10));
     let summary = estimate_with(
         cfg,
         pipeline,
@@ -321,13 +326,18 @@ pub fn process_with(
                     pose: o.pose,
                     contact: o.contact,
                 };
-                serde_json::to_writer(&mut *output, &line).context("writing the output")?;
-                output.write_all(b"\n").context("writing the output")?;
+                serde_json::to_writer(&mut buf, &line).context("encoding the output")?;
+                buf.push(b'\n');
+                if buf.len() >= OUT_BATCH_BYTES {
+                    output.write_all(&buf).context("writing the output")?;
+                    buf.clear();
+                }
             }
             Ok(())
         },
         on_progress,
     )?;
+    output.write_all(&buf).context("writing the output")?;
     output.flush().context("writing the output")?;
     Ok(summary)
 }
