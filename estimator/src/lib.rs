@@ -10,7 +10,8 @@
 //!
 //! With the `app` feature (on by default), the adapters around that one `step()` (`offline`
 //! and `contact_log` alone with the lighter `offline` feature, which has no network):
-//! * `offline`: over a recorded capture, one JSON line per sample (`cpe-estimator offline`).
+//! * `offline`: over a recorded capture, one JSON line per sample (`cpe-estimator offline`),
+//!   encoded by `json_line` (the bytes serde_json would write, faster).
 //! * `service`: as a Zenoh service for many robots (`cpe-estimator run`).
 //! * `query`: ask a running service for `cpe/<robot>/latest` (`cpe-estimator query`).
 //! * `calibrate`: read a free-motion capture, identify the robot's drive parameters with
@@ -28,6 +29,8 @@ pub mod core;
 pub mod calibrate;
 #[cfg(feature = "offline")]
 pub mod contact_log;
+#[cfg(feature = "offline")]
+pub mod json_line;
 #[cfg(feature = "offline")]
 pub mod offline;
 #[cfg(feature = "offline")]

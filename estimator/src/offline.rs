@@ -20,10 +20,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use cpe_protocol::config::RobotConfig;
-use cpe_protocol::msg::LatestMsg;
 use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample, FRAME_BATCH};
 
 use crate::contact_log::ContactLog;
+use crate::json_line::LineEncoder;
 use crate::core::{Estimator, Output, PipelineKind, Stats};
 
 /// Inputs larger than this get a progress bar (when stderr is a terminal).
@@ -310,8 +310,10 @@ pub fn process_with(
     output: &mut dyn Write,
     on_progress: impl FnMut(u64),
 ) -> anyhow::Result<Summary> {
-    // The lines are encoded into one reused buffer (serde_json on a `Vec`: no per-token call
-    // through `dyn Write`) and handed to `output` a mebibyte at a time.
+    // The lines are encoded into one reused buffer (the bytes serde_json writes for a
+    // `LatestMsg` without `robot`, by `LineEncoder`) and handed to `output` a mebibyte at a
+    // time.
+    let mut enc = LineEncoder::new();
     let mut buf: Vec<u8> = Vec::with_capacity(OUT_BATCH_BYTES + (4 << 10));
     let summary = estimate_with(
         cfg,
@@ -320,14 +322,7 @@ pub fn process_with(
         input,
         |step| {
             if let Step::Output(o) = step {
-                let line = LatestMsg {
-                    robot: None,
-                    torque: o.torque,
-                    pose: o.pose,
-                    contact: o.contact,
-                };
-                serde_json::to_writer(&mut buf, &line).context("encoding the output")?;
-                buf.push(b'\n');
+                enc.push_line(&mut buf, &o.torque, &o.pose, &o.contact);
                 if buf.len() >= OUT_BATCH_BYTES {
                     output.write_all(&buf).context("writing the output")?;
                     buf.clear();
