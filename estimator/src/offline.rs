@@ -15,7 +15,7 @@
 //! [`PipelineKind::DEFAULT`]. The output depends only on the input bytes and the config.
 
 use std::fs::File;
-use std::io::{self, BufWriter, IsTerminal, Read, Write};
+use std::io::{self, IsTerminal, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
@@ -23,8 +23,8 @@ use cpe_protocol::config::RobotConfig;
 use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample, FRAME_BATCH};
 
 use crate::contact_log::ContactLog;
-use crate::json_line::LineEncoder;
 use crate::core::{Estimator, Output, PipelineKind, Stats};
+use crate::json_line::LineEncoder;
 
 /// Inputs larger than this get a progress bar (when stderr is a terminal).
 pub(crate) const PROGRESS_MIN_BYTES: u64 = 8 << 20;
@@ -289,8 +289,10 @@ pub fn estimate_with(
     })
 }
 
-/// Estimate over `input`, writing one JSON line per sample to `output`. `on_progress` gets the
-/// bytes read so far after each chunk.
+/// Estimate over `input`, writing one JSON line per sample to `output` (in batches of about
+/// 1 MiB: `output` needs no buffering of its own). `on_progress` gets the bytes read so far
+/// after each chunk. When the estimation fails (a read error, a contradicting boot banner), the
+/// lines before the fault are still written, then its error is returned.
 pub fn process(
     cfg: &RobotConfig,
     pipeline: PipelineKind,
@@ -315,7 +317,7 @@ pub fn process_with(
     // time.
     let mut enc = LineEncoder::new();
     let mut buf: Vec<u8> = Vec::with_capacity(OUT_BATCH_BYTES + (4 << 10));
-    let summary = estimate_with(
+    let estimated = estimate_with(
         cfg,
         pipeline,
         ignore_banner,
@@ -331,9 +333,12 @@ pub fn process_with(
             Ok(())
         },
         on_progress,
-    )?;
-    output.write_all(&buf).context("writing the output")?;
-    output.flush().context("writing the output")?;
+    );
+    // The lines encoded before the end are written, and so are those before a fault (a read
+    // error, a contradicting boot banner): on stdout the reader gets every line up to it.
+    let written = output.write_all(&buf).and_then(|()| output.flush());
+    let summary = estimated?;
+    written.context("writing the output")?;
     Ok(summary)
 }
 
@@ -412,15 +417,13 @@ pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
         ignore_banner,
     } = args.capture.open()?;
     // Written beside the destination and renamed at the end: a failed run leaves nothing.
+    // `process` writes in 1 MiB batches: no buffering on top.
     let (file_out, mut output): (_, Box<dyn Write>) = match &args.output {
         Some(p) => {
             let (out, f) = crate::output::AtomicOutput::create(p, "--output", args.force)?;
-            (Some(out), Box::new(BufWriter::with_capacity(1 << 16, f)))
+            (Some(out), Box::new(f))
         }
-        None => (
-            None,
-            Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
-        ),
+        None => (None, Box::new(io::stdout().lock())),
     };
     let summary = with_progress(size, PROGRESS_MIN_BYTES, |progress| {
         process_with(
@@ -490,5 +493,38 @@ mod tests {
         assert_eq!(v["contact"]["in_contact"], false);
         assert!(v["contact"]["from_left_m"].is_null() && v["contact"]["from_right_m"].is_null());
         assert!((v["pose"]["t_s"].as_f64().expect("t_s") - 0.049).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_lines_before_a_fault_are_written_then_the_error_returned() {
+        // 3 000 samples (about 2 MiB of output: one full batch and a partial one), then a boot
+        // banner no config has, then samples that must not be estimated.
+        let mut input = Vec::new();
+        for k in 0..3_000u32 {
+            input.extend_from_slice(
+                encode(&Sample {
+                    seq: k,
+                    t_us: k * 1000,
+                    ..Sample::default()
+                })
+                .as_bytes(),
+            );
+        }
+        input.extend_from_slice(b"boot: wire v1, 1000 Hz, cpr 3/3\r\n");
+        input.extend_from_slice(encode(&Sample::default()).as_bytes());
+        let mut out = Vec::new();
+        let err = process(
+            &RobotConfig::reference(),
+            PipelineKind::DEFAULT,
+            &mut input.as_slice(),
+            &mut out,
+            |_| {},
+        )
+        .expect_err("a contradicting banner");
+        assert!(format!("{err:#}").contains("cpr 3/3"), "{err:#}");
+        assert!(out.len() > OUT_BATCH_BYTES, "{} bytes", out.len());
+        let text = String::from_utf8(out).expect("utf8");
+        assert!(text.ends_with('\n'));
+        assert_eq!(text.lines().count(), 3_000);
     }
 }

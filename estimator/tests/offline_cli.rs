@@ -85,6 +85,89 @@ fn identical_input_gives_identical_output() {
     assert_ne!(o.stdout, text.as_bytes());
 }
 
+/// A JSON line's numbers, and the line with each of them replaced by `#`.
+fn split_numbers(line: &str) -> (String, Vec<&str>) {
+    let (mut skeleton, mut numbers) = (String::new(), Vec::new());
+    let (mut in_string, mut start) = (false, None);
+    for (i, c) in line.char_indices() {
+        if let Some(s) = start {
+            if matches!(c, ',' | '}' | ']') {
+                numbers.push(&line[s..i]);
+                start = None;
+            } else {
+                continue;
+            }
+        }
+        if c == '"' {
+            in_string = !in_string;
+        } else if !in_string && (c == '-' || c.is_ascii_digit()) {
+            start = Some(i);
+            skeleton.push('#');
+            continue;
+        }
+        skeleton.push(c);
+    }
+    (skeleton, numbers)
+}
+
+/// docs/interface.md §4: one JSON object `{"torque", "pose", "contact"}` per line (the fields
+/// of §2, in that order), exactly as serde_json writes a `LatestMsg` without `robot`: each line
+/// parses as one, serde_json encodes it back with the same keys, order, nulls and booleans, and
+/// every number is serde_json's own encoding of its exact value (checked number by number:
+/// serde_json's default parser may land one ulp off, Rust's does not).
+#[test]
+fn every_line_is_serde_jsons_latest_msg_with_the_documented_fields() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let (wire, config) = capture(dir);
+    for pipeline in ["paper", "coupled", "kalman"] {
+        let o = offline(&[
+            "--config",
+            config.to_str().expect("utf8"),
+            "--input",
+            wire.to_str().expect("utf8"),
+            "--pipeline",
+            pipeline,
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = String::from_utf8(o.stdout).expect("utf8");
+        assert!(text.ends_with('\n'));
+        let mut in_contact = 0;
+        for (k, line) in text.lines().enumerate() {
+            let msg: cpe_protocol::msg::LatestMsg =
+                serde_json::from_str(line).unwrap_or_else(|e| panic!("line {k}: {e}: {line}"));
+            assert!(msg.robot.is_none());
+            let again = serde_json::to_string(&msg).expect("json");
+            let (skeleton, numbers) = split_numbers(line);
+            assert_eq!(skeleton, split_numbers(&again).0, "{pipeline}, line {k}");
+            // 18 always (8 torque, 7 pose, 3 contact), and up to 6 in contact.
+            assert!((18..=24).contains(&numbers.len()), "{pipeline}, line {k}");
+            for n in numbers {
+                let canonical = match n.parse::<u64>() {
+                    Ok(u) => serde_json::to_string(&u),
+                    Err(_) => serde_json::to_string(&n.parse::<f64>().expect("a number")),
+                };
+                assert_eq!(canonical.expect("json"), n, "{pipeline}, line {k}");
+            }
+            in_contact += usize::from(msg.contact.in_contact);
+        }
+        assert!(
+            in_contact > 1000,
+            "{pipeline}: {in_contact} lines in contact"
+        );
+        let first: serde_json::Value =
+            serde_json::from_str(text.lines().next().expect("a line")).expect("json");
+        // The field names (their order is checked by the byte comparison above).
+        let keys = |v: &serde_json::Value| -> Vec<String> {
+            let mut k: Vec<String> = v.as_object().expect("object").keys().cloned().collect();
+            k.sort();
+            k
+        };
+        assert_eq!(keys(&first), ["contact", "pose", "torque"]);
+        assert_eq!(keys(&first["torque"]), ["left", "right", "seq", "t_s"]);
+    }
+}
+
 #[test]
 fn bad_config_or_missing_input_fail_clearly() {
     let tmp = tempfile::tempdir().expect("temp dir");
