@@ -18,7 +18,7 @@
 //! published/received, rows dropped by the queues, and whether the publisher kept pace.
 //!
 //! Then a capture to a recording (`cpe-viewer offline`) against the same capture to JSON lines
-//! (`cpe-estimator offline --output`), both in-process on one simulated capture, each run
+//! (`cpe-estimator offline --output`: its `run`), both in-process on one simulated capture, each run
 //! `CPE_BENCH_OFFLINE_REPS` times (default 3, interleaved; the best run counts), beside the
 //! bare core (decode + `Estimator::step`, no output) that bounds them both. Capture rows
 //! (samples) per second, and the ratio to the JSON path.
@@ -185,15 +185,24 @@ fn offline_cases(dir: &std::path::Path, reps: usize) -> (String, Vec<OfflineCase
             writer_rows: 0,
             bytes: 0,
         });
-        // `cpe-estimator offline --output FILE`.
+        // `cpe-estimator offline --output FILE`: the command's own `run` (the config loaded,
+        // the capture read, the lines written to a temporary file and renamed), only the
+        // process start and the argument parsing left out. A fresh file each time, as a user's
+        // run: truncating the previous one would be timed too.
         let json = dir.join("offline.jsonl");
+        let _ = std::fs::remove_file(&json);
         let t0 = Instant::now();
-        let mut out = std::io::BufWriter::with_capacity(
-            1 << 16,
-            std::fs::File::create(&json).expect("json out"),
-        );
-        let s = est::process(&cfg, pipeline, &mut open(), &mut out, |_| {}).expect("json");
-        drop(out);
+        est::run(est::OfflineArgs {
+            capture: est::CaptureArgs {
+                config: files.config.clone(),
+                input: files.wire.clone(),
+                pipeline: None,
+                ignore_banner: false,
+            },
+            output: Some(json.clone()),
+            force: false,
+        })
+        .expect("json");
         keep(OfflineCase {
             name: "capture → JSON (estimator)",
             samples: s.estimator.samples,
