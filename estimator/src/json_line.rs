@@ -202,7 +202,7 @@ mod tests {
             }
         }
         fn opt(&mut self) -> Option<f64> {
-            (self.u64() % 3 != 0).then(|| self.f64())
+            (!self.u64().is_multiple_of(3)).then(|| self.f64())
         }
         fn wheel(&mut self) -> WheelTorque {
             WheelTorque {
@@ -242,7 +242,7 @@ mod tests {
             let c = ContactMsg {
                 t_s: g.f64(),
                 seq: g.u64(),
-                in_contact: g.u64() % 2 == 0,
+                in_contact: g.u64().is_multiple_of(2),
                 force_n: g.f64(),
                 force_magnitude_n: g.opt(),
                 from_left_m: g.opt(),
