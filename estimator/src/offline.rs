@@ -15,21 +15,23 @@
 //! [`PipelineKind::DEFAULT`]. The output depends only on the input bytes and the config.
 
 use std::fs::File;
-use std::io::{self, BufWriter, IsTerminal, Read, Write};
+use std::io::{self, IsTerminal, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use cpe_protocol::config::RobotConfig;
-use cpe_protocol::msg::LatestMsg;
 use cpe_protocol::wire::{DecodeStats, Frame, LineDecoder, Sample, FRAME_BATCH};
 
 use crate::contact_log::ContactLog;
 use crate::core::{Estimator, Output, PipelineKind, Stats};
+use crate::json_line::LineEncoder;
 
 /// Inputs larger than this get a progress bar (when stderr is a terminal).
 pub(crate) const PROGRESS_MIN_BYTES: u64 = 8 << 20;
 /// Read chunk size.
 const CHUNK_BYTES: usize = 64 << 10;
+/// The JSON lines are handed to the output in batches of about this many bytes.
+const OUT_BATCH_BYTES: usize = 1 << 20;
 
 /// What every offline command reads: a robot config and a raw capture, estimated with one
 /// pipeline (`cpe-estimator offline`, `cpe-viewer offline`).
@@ -287,8 +289,10 @@ pub fn estimate_with(
     })
 }
 
-/// Estimate over `input`, writing one JSON line per sample to `output`. `on_progress` gets the
-/// bytes read so far after each chunk.
+/// Estimate over `input`, writing one JSON line per sample to `output` (in batches of about
+/// 1 MiB: `output` needs no buffering of its own). `on_progress` gets the bytes read so far
+/// after each chunk. When the estimation fails (a read error, a contradicting boot banner), the
+/// lines before the fault are still written, then its error is returned.
 pub fn process(
     cfg: &RobotConfig,
     pipeline: PipelineKind,
@@ -308,27 +312,33 @@ pub fn process_with(
     output: &mut dyn Write,
     on_progress: impl FnMut(u64),
 ) -> anyhow::Result<Summary> {
-    let summary = estimate_with(
+    // The lines are encoded into one reused buffer (the bytes serde_json writes for a
+    // `LatestMsg` without `robot`, by `LineEncoder`) and handed to `output` a mebibyte at a
+    // time.
+    let mut enc = LineEncoder::new();
+    let mut buf: Vec<u8> = Vec::with_capacity(OUT_BATCH_BYTES + (4 << 10));
+    let estimated = estimate_with(
         cfg,
         pipeline,
         ignore_banner,
         input,
         |step| {
             if let Step::Output(o) = step {
-                let line = LatestMsg {
-                    robot: None,
-                    torque: o.torque,
-                    pose: o.pose,
-                    contact: o.contact,
-                };
-                serde_json::to_writer(&mut *output, &line).context("writing the output")?;
-                output.write_all(b"\n").context("writing the output")?;
+                enc.push_line(&mut buf, &o.torque, &o.pose, &o.contact);
+                if buf.len() >= OUT_BATCH_BYTES {
+                    output.write_all(&buf).context("writing the output")?;
+                    buf.clear();
+                }
             }
             Ok(())
         },
         on_progress,
-    )?;
-    output.flush().context("writing the output")?;
+    );
+    // The lines encoded before the end are written, and so are those before a fault (a read
+    // error, a contradicting boot banner): on stdout the reader gets every line up to it.
+    let written = output.write_all(&buf).and_then(|()| output.flush());
+    let summary = estimated?;
+    written.context("writing the output")?;
     Ok(summary)
 }
 
@@ -407,15 +417,13 @@ pub fn run(args: OfflineArgs) -> anyhow::Result<()> {
         ignore_banner,
     } = args.capture.open()?;
     // Written beside the destination and renamed at the end: a failed run leaves nothing.
+    // `process` writes in 1 MiB batches: no buffering on top.
     let (file_out, mut output): (_, Box<dyn Write>) = match &args.output {
         Some(p) => {
             let (out, f) = crate::output::AtomicOutput::create(p, "--output", args.force)?;
-            (Some(out), Box::new(BufWriter::with_capacity(1 << 16, f)))
+            (Some(out), Box::new(f))
         }
-        None => (
-            None,
-            Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
-        ),
+        None => (None, Box::new(io::stdout().lock())),
     };
     let summary = with_progress(size, PROGRESS_MIN_BYTES, |progress| {
         process_with(
@@ -485,5 +493,38 @@ mod tests {
         assert_eq!(v["contact"]["in_contact"], false);
         assert!(v["contact"]["from_left_m"].is_null() && v["contact"]["from_right_m"].is_null());
         assert!((v["pose"]["t_s"].as_f64().expect("t_s") - 0.049).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_lines_before_a_fault_are_written_then_the_error_returned() {
+        // 3 000 samples (about 2 MiB of output: one full batch and a partial one), then a boot
+        // banner no config has, then samples that must not be estimated.
+        let mut input = Vec::new();
+        for k in 0..3_000u32 {
+            input.extend_from_slice(
+                encode(&Sample {
+                    seq: k,
+                    t_us: k * 1000,
+                    ..Sample::default()
+                })
+                .as_bytes(),
+            );
+        }
+        input.extend_from_slice(b"boot: wire v1, 1000 Hz, cpr 3/3\r\n");
+        input.extend_from_slice(encode(&Sample::default()).as_bytes());
+        let mut out = Vec::new();
+        let err = process(
+            &RobotConfig::reference(),
+            PipelineKind::DEFAULT,
+            &mut input.as_slice(),
+            &mut out,
+            |_| {},
+        )
+        .expect_err("a contradicting banner");
+        assert!(format!("{err:#}").contains("cpr 3/3"), "{err:#}");
+        assert!(out.len() > OUT_BATCH_BYTES, "{} bytes", out.len());
+        let text = String::from_utf8(out).expect("utf8");
+        assert!(text.ends_with('\n'));
+        assert_eq!(text.lines().count(), 3_000);
     }
 }
