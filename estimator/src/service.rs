@@ -83,9 +83,10 @@ pub struct ServiceOptions {
     pub pipeline_override: Option<PipelineKind>,
     /// Publish every n-th output per key.
     pub decimation: Decimation,
-    /// Encoding of `torque`, `pose`, `contact` and their batches (`latest` and `status` stay
-    /// JSON).
+    /// Encoding of `torque`, `pose` and `contact` (`latest` and `status` stay JSON).
     pub encoding: Codec,
+    /// Encoding of the `batch/…` messages.
+    pub batch_encoding: Codec,
     /// Samples per `batch/…` message (0: no batches). A partial batch goes out when no sample
     /// came for [`BATCH_FLUSH_AFTER`], and at the end.
     pub batch_samples: usize,
@@ -114,6 +115,7 @@ impl Default for ServiceOptions {
             pipeline_override: None,
             decimation: Decimation::default(),
             encoding: Codec::Json,
+            batch_encoding: Codec::Cbor,
             batch_samples: DEFAULT_BATCH_SAMPLES,
             batch_cache_samples: DEFAULT_CACHE_SAMPLES,
             output_congestion: OutputCongestion::default(),
@@ -435,7 +437,8 @@ pub async fn run(
         cache_samples: opts.batch_cache_samples.div_ceil(opts.batch_samples.max(1)),
         heartbeat: HEARTBEAT,
     };
-    let encoding = || zenoh::bytes::Encoding::from(opts.encoding.mime());
+    let per_sample = zenoh::bytes::Encoding::from(opts.encoding.mime());
+    let batched = zenoh::bytes::Encoding::from(opts.batch_encoding.mime());
 
     let mut ios = Vec::with_capacity(robots.len());
     let mut subscribers = Vec::with_capacity(robots.len());
@@ -446,7 +449,15 @@ pub async fn run(
         let id = &cfg.robot.id;
         let pipeline = cfg.pipeline(opts.pipeline_override);
         let publisher = |topic: Topic, recovery: Recovery| {
-            advanced_publisher(&session, topic.key(id), encoding(), congestion, recovery)
+            let encoding = if matches!(
+                topic,
+                Topic::TorqueBatch | Topic::PoseBatch | Topic::ContactBatch
+            ) {
+                batched.clone()
+            } else {
+                per_sample.clone()
+            };
+            advanced_publisher(&session, topic.key(id), encoding, congestion, recovery)
         };
         let batches = if opts.batch_samples > 0 {
             Some(BatchPublishers {
@@ -458,10 +469,11 @@ pub async fn run(
             None
         };
         let io = Arc::new(RobotIo {
-            state: Mutex::new(
-                RobotState::new(cfg, pipeline, opts.decimation)
-                    .with_output(opts.encoding, opts.batch_samples),
-            ),
+            state: Mutex::new(RobotState::new(cfg, pipeline, opts.decimation).with_output(
+                opts.encoding,
+                opts.batch_samples,
+                opts.batch_encoding,
+            )),
             publish_turn: Mutex::new(()),
             puts: Puts::default(),
             torque: publisher(Topic::Torque, counted).await?,
@@ -681,10 +693,13 @@ pub struct RunArgs {
     /// Congestion control of the outputs.
     #[arg(long, value_enum, default_value_t = OutputCongestion::Block)]
     pub output_congestion: OutputCongestion,
-    /// Encoding of torque, pose, contact and their batches: json or cbor (latest and status
-    /// are always JSON). Subscribers read it from each sample's encoding.
+    /// Encoding of torque, pose and contact: json or cbor (latest and status are always JSON).
+    /// Subscribers read it from each sample's encoding.
     #[arg(long, value_name = "NAME", default_value_t = Codec::Json)]
     pub encoding: Codec,
+    /// Encoding of the batch/… messages: cbor or json.
+    #[arg(long, value_name = "NAME", default_value_t = Codec::Cbor)]
+    pub batch_encoding: Codec,
     /// Samples per cpe/<robot>/batch/{torque,pose,contact} message, every sample whatever the
     /// --decimate-* flags (0: no batches). A lab logger with --lean records from these.
     #[arg(long, value_name = "N", default_value_t = DEFAULT_BATCH_SAMPLES)]
@@ -717,6 +732,7 @@ impl RunArgs {
             },
             output_congestion: self.output_congestion,
             encoding: self.encoding,
+            batch_encoding: self.batch_encoding,
             batch_samples: self.batch_samples,
             batch_cache_samples: self.batch_cache_samples,
             status_interval: self.status.status_interval,

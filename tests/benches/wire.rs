@@ -70,19 +70,25 @@ const SETTINGS: &[Setting] = &[
     },
     Setting {
         name: "lean",
-        estimator: &["--encoding", "cbor", "--cache-samples", "1000"],
+        estimator: &["--cache-samples", "1000"],
         zenoh: &[],
         logger: &["--lean"],
     },
     Setting {
         name: "lean+lz4",
-        estimator: &["--encoding", "cbor", "--cache-samples", "1000"],
+        estimator: &["--cache-samples", "1000"],
         zenoh: &["--compress"],
         logger: &["--lean"],
     },
     Setting {
+        name: "lean-nocache",
+        estimator: &["--cache-samples", "0", "--batch-cache-samples", "0"],
+        zenoh: &[],
+        logger: &["--lean"],
+    },
+    Setting {
         name: "json-batch",
-        estimator: &["--cache-samples", "1000"],
+        estimator: &["--cache-samples", "1000", "--batch-encoding", "json"],
         zenoh: &[],
         logger: &["--lean"],
     },

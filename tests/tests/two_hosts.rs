@@ -19,6 +19,9 @@
 //! * `query` answers within its timeout while the link is congested, and fails clearly within
 //!   it during the cut.
 //!
+//! The second test runs the same with the lean lab recording (`cpe-viewer log --lean`: the
+//! estimates from the estimator's batches, no `raw`).
+//!
 //! It also prints the cache's memory (the estimator's resident memory once the cache is full,
 //! against the same process just after start).
 //!
@@ -188,6 +191,19 @@ fn series_of(rrd: &Path) -> std::collections::HashMap<String, Series> {
 
 #[test]
 fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_recording() {
+    congested_then_cut(false);
+}
+
+/// The same link, the same checks, with the lean lab recording (docs/interface.md, "Batches"):
+/// the loggers take `--lean` (the estimates from `batch/…`, no `raw`), and the estimator keeps
+/// only 1 s of per-sample estimates (`--cache-samples 1000`), the batches' 30 s carrying the
+/// recovery.
+#[test]
+fn a_lean_lab_recording_over_the_same_link_loses_nothing_either() {
+    congested_then_cut(true);
+}
+
+fn congested_then_cut(lean: bool) {
     if !cpe_tests::env::require(&["socat"], "socat") {
         return;
     }
@@ -270,6 +286,8 @@ fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_record
                 "client",
                 "--connect",
                 &local,
+                "--cache-samples",
+                if lean { "1000" } else { "30000" },
             ],
         ),
         dir.join("estimator.stderr"),
@@ -298,6 +316,9 @@ fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_record
             "--connect".to_owned(),
             remote.clone(),
         ]
+        .into_iter()
+        .chain(lean.then(|| "--lean".to_owned()))
+        .collect::<Vec<_>>()
     };
     let spawn_logger = |file: &Path, history_s: f64, name: &str| {
         let args = logger_args(file, history_s);
@@ -607,7 +628,12 @@ fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_record
     );
     if let (Some(a), Some(b)) = (rss_start_kb, rss_full_kb) {
         eprintln!(
-            "estimator memory: {a} kB at 2 s, {b} kB with the cache full (30 000 contact + 30 000 pose): +{} kB",
+            "estimator memory: {a} kB at 2 s, {b} kB with the caches full ({}): +{} kB",
+            if lean {
+                "1 000 contact + 1 000 pose, 30 s of their batches"
+            } else {
+                "30 000 contact + 30 000 pose, 30 s of their batches"
+            },
             b.saturating_sub(a)
         );
     }

@@ -77,16 +77,19 @@ pub struct BatchEmit {
 struct Batches {
     /// Samples per batch.
     rows: usize,
+    /// Their encoding.
+    codec: Codec,
     torque: TorqueBatch,
     pose: PoseBatch,
     contact: ContactBatch,
 }
 
 impl Batches {
-    fn take(&mut self, codec: Codec) -> Option<BatchEmit> {
+    fn take(&mut self) -> Option<BatchEmit> {
         if self.contact.is_empty() {
             return None;
         }
+        let codec = self.codec;
         let out = BatchEmit {
             torque: encode(codec, &self.torque),
             pose: encode(codec, &self.pose),
@@ -141,11 +144,13 @@ impl RobotState {
         }
     }
 
-    /// Encode the outputs in `codec`, and fill batches of `batch_rows` samples (0: none).
-    pub fn with_output(mut self, codec: Codec, batch_rows: usize) -> Self {
+    /// Encode the per-sample outputs in `codec`, and fill batches of `batch_rows` samples
+    /// (0: none) encoded in `batch_codec`.
+    pub fn with_output(mut self, codec: Codec, batch_rows: usize, batch_codec: Codec) -> Self {
         self.codec = codec;
         self.batches = (batch_rows > 0).then(|| Batches {
             rows: batch_rows,
+            codec: batch_codec,
             ..Batches::default()
         });
         self
@@ -154,8 +159,7 @@ impl RobotState {
     /// The batches filled so far, encoded, and emptied (`None` when empty or off): for a
     /// flush when samples stop coming, and at the end.
     pub fn take_batches(&mut self) -> Option<BatchEmit> {
-        let codec = self.codec;
-        self.batches.as_mut()?.take(codec)
+        self.batches.as_mut()?.take()
     }
 
     /// The estimator's counters (samples, lost, resets, contacts).
@@ -197,7 +201,7 @@ impl RobotState {
                 b.pose.push(&out.pose);
                 b.contact.push(&out.contact);
                 if b.contact.len() >= b.rows {
-                    b.take(codec)
+                    b.take()
                 } else {
                     None
                 }
@@ -313,7 +317,7 @@ mod tests {
             pose: 3,
             contact: 5,
         })
-        .with_output(Codec::Cbor, 4);
+        .with_output(Codec::Cbor, 4, Codec::Cbor);
         let mut per_sample = Vec::new();
         let mut batched = Vec::new();
         for seq in 0..10 {
