@@ -8,6 +8,11 @@ payload is checked against interface section 2: field names, JSON types, and
 from_left_m/from_right_m/std_m being null exactly when in_contact is false. Exits non-zero on
 the first failure, with the reason on stderr; prints one JSON summary line on success.
 
+With --encoding cbor it expects the estimator's `--encoding cbor` (application/cbor, decoded
+with cbor2). With --batches it also subscribes to cpe/<robot>/batch/contact (CBOR by default),
+checks every row of every batch the same way, and that the rows carry the samples seen on
+cpe/<robot>/contact: same seq, t_s and in_contact, positions within float32 precision.
+
     python3 tests/python/client_check.py --connect tcp/127.0.0.1:7447 --robot r1
 """
 
@@ -17,6 +22,7 @@ import sys
 import threading
 import time
 
+import cbor2
 import zenoh
 
 NUMBER = (int, float)
@@ -59,6 +65,25 @@ def check_contact(c, where):
         need(c["from_left_m"] + c["from_right_m"] > 0.0, f"{where}: from_left_m + from_right_m <= 0: {c!r}")
 
 
+def decode(sample):
+    """A payload by its Zenoh encoding (docs/interface.md, "Encodings")."""
+    enc = str(sample.encoding)
+    data = sample.payload.to_bytes()
+    if enc.startswith("application/cbor"):
+        return cbor2.loads(data)
+    need(enc.startswith("application/json"), f"{sample.key_expr}: unexpected encoding {enc}")
+    return json.loads(data)
+
+
+def rows_of(batch, where):
+    """A batch's columns as one dict per sample."""
+    need(isinstance(batch, dict), f"{where}: not an object: {batch!r}")
+    n = len(batch.get("t_s", []))
+    for k, col in batch.items():
+        need(isinstance(col, list) and len(col) == n, f"{where}.{k}: not a column of {n}: {col!r}")
+    return [{k: col[i] for k, col in batch.items()} for i in range(n)]
+
+
 def check_wheel(w, where):
     need(isinstance(w, dict), f"{where}: not an object: {w!r}")
     for f in ("command_nm", "disturbance_nm", "reaction_nm"):
@@ -89,7 +114,10 @@ def main():
     ap.add_argument("--mode", choices=("client", "peer"), default="client")
     ap.add_argument("--min-messages", type=int, default=200)
     ap.add_argument("--timeout-s", type=float, default=30.0)
+    ap.add_argument("--encoding", choices=("json", "cbor"), default="json")
+    ap.add_argument("--batches", action="store_true")
     args = ap.parse_args()
+    want_encoding = "application/" + args.encoding
 
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(args.mode))
@@ -108,20 +136,36 @@ def main():
 
         lock = threading.Lock()
         messages = []
+        batch_rows = {}
         bad = []
 
         def on_contact(sample):
             try:
-                need(str(sample.encoding) == "application/json", f"contact encoding is {sample.encoding}")
-                c = json.loads(sample.payload.to_bytes())
+                need(str(sample.encoding) == want_encoding, f"contact encoding is {sample.encoding}")
+                c = decode(sample)
                 check_contact(c, f"cpe/{args.robot}/contact")
                 with lock:
                     messages.append(c)
-            except (CheckFailed, ValueError) as e:
+            except (CheckFailed, ValueError, cbor2.CBORDecodeError) as e:
+                with lock:
+                    bad.append(str(e))
+
+        def on_batch(sample):
+            try:
+                where = f"cpe/{args.robot}/batch/contact"
+                need(str(sample.encoding) == "application/cbor", f"batch encoding is {sample.encoding}")
+                for row in rows_of(decode(sample), where):
+                    check_contact(row, where)
+                    with lock:
+                        batch_rows[row["seq"]] = row
+            except (CheckFailed, ValueError, cbor2.CBORDecodeError) as e:
                 with lock:
                     bad.append(str(e))
 
         sub = session.declare_subscriber(f"cpe/{args.robot}/contact", on_contact)
+        batch_sub = (
+            session.declare_subscriber(f"cpe/{args.robot}/batch/contact", on_batch) if args.batches else None
+        )
         time.sleep(0.3)  # let the subscription reach the estimator
         print("READY", flush=True)
 
@@ -138,6 +182,24 @@ def main():
             )
             time.sleep(0.05)
         sub.undeclare()
+        common = 0
+        if batch_sub is not None:
+            time.sleep(0.3)  # the batch holding the last samples seen
+            batch_sub.undeclare()
+            with lock:
+                for m in messages:
+                    r = batch_rows.get(m["seq"])
+                    if r is None:
+                        continue
+                    common += 1
+                    need(r["t_s"] == m["t_s"] and r["in_contact"] == m["in_contact"],
+                         f"batch row {r!r} is not sample {m!r}")
+                    for f in ("from_left_m", "std_m", "force_n"):
+                        a, b = r[f], m[f]
+                        need((a is None) == (b is None), f"batch {f} {a!r} vs sample {b!r}")
+                        if a is not None:
+                            need(abs(a - b) <= 1e-6 * max(1.0, abs(b)), f"batch {f} {a!r} vs sample {b!r}")
+            need(common >= args.min_messages // 2, f"only {common} samples both in batches and per sample")
 
         replies = list(session.get(f"cpe/{args.robot}/latest", timeout=5.0))
         oks = [r.ok for r in replies if r.ok is not None]
@@ -150,7 +212,7 @@ def main():
             in_contact = sum(1 for m in messages if m["in_contact"])
             total = len(messages)
         print(json.dumps({"ok": True, "mode": args.mode, "contact_messages": total, "in_contact": in_contact,
-                          "latest_seq": latest["contact"]["seq"]}), flush=True)
+                          "latest_seq": latest["contact"]["seq"], "in_batches": common}), flush=True)
     except CheckFailed as e:
         print(f"client_check FAILED: {e}", file=sys.stderr, flush=True)
         return 1

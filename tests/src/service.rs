@@ -288,17 +288,25 @@ pub async fn start_service(connect: &[u16], robots: Vec<RobotConfig>) -> Service
 /// Start the estimator for `robots`, with default options, on `session` (any mode, any
 /// transport: the secure deployment's tests give it a TLS client session).
 pub fn start_service_on(session: zenoh::Session, robots: Vec<RobotConfig>) -> Service {
-    let cancel = CancellationToken::new();
-    let task = tokio::spawn(service::run(
-        session.clone(),
+    start_service_with(
+        session,
         robots,
         ServiceOptions {
             // Observers wait for a first status before they trust their subscriptions.
             status_interval: Duration::from_millis(200),
             ..ServiceOptions::default()
         },
-        cancel.clone(),
-    ));
+    )
+}
+
+/// Start the estimator for `robots` with `opts` on `session`.
+pub fn start_service_with(
+    session: zenoh::Session,
+    robots: Vec<RobotConfig>,
+    opts: ServiceOptions,
+) -> Service {
+    let cancel = CancellationToken::new();
+    let task = tokio::spawn(service::run(session.clone(), robots, opts, cancel.clone()));
     Service {
         cancel,
         task,

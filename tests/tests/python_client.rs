@@ -4,14 +4,18 @@
 //! publisher feeds it the simulator's `straight_paper`. `tests/python/client_check.py`, in client
 //! mode and then in peer mode (multicast scouting off), subscribes to `cpe/r1/contact`, queries
 //! `cpe/r1/latest` and checks the docs/interface.md §2 fields and types; it exits non-zero on failure.
-//! Without the package, this test fails and says how to install it.
+//! A second test runs the estimator with `--encoding cbor`: the client (with `cbor2`) decodes
+//! the CBOR contacts and the `batch/contact` batches, and checks that the batches carry the
+//! samples it saw one by one. Without the packages, these tests fail and say how to install them.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use cpe_estimator::service::ServiceOptions;
+use cpe_protocol::codec::Codec;
 use cpe_tests::net::{endpoint, open_peer, python, workspace_root};
-use cpe_tests::service::{config, simulate, start_service, Feeder, Run};
+use cpe_tests::service::{config, simulate, start_service, start_service_with, Feeder, Run};
 
 const SEED: u64 = 7;
 
@@ -39,6 +43,18 @@ fn require_python_zenoh(py: &str) {
 
 /// Run client_check.py in `mode` while the feeder publishes the whole scenario once.
 async fn run_client(py: &str, mode: &str, port: u16, feeder: &Feeder, run: &Run) {
+    run_client_with(py, mode, &[], port, feeder, run).await;
+}
+
+/// [`run_client`] with more flags of client_check.py.
+async fn run_client_with(
+    py: &str,
+    mode: &str,
+    flags: &[&str],
+    port: u16,
+    feeder: &Feeder,
+    run: &Run,
+) {
     let script = workspace_root().join("tests/python/client_check.py");
     let mut child = Command::new(py)
         .arg(&script)
@@ -52,6 +68,7 @@ async fn run_client(py: &str, mode: &str, port: u16, feeder: &Feeder, run: &Run)
             "--timeout-s",
             "40",
         ])
+        .args(flags)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -134,6 +151,40 @@ async fn python_client_subscribes_and_queries_in_client_and_peer_mode() {
         run_client(&py, mode, port, &feeder, &run).await;
     }
 
+    svc.stop().await;
+    publisher.close().await.expect("close");
+}
+
+/// The estimator with `--encoding cbor`: a stock Python client (cbor2) reads the per-sample
+/// contacts and the batches (CBOR by default), and the batches carry the same samples.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn python_client_reads_cbor_samples_and_batches() {
+    let py = python();
+    require_python_zenoh(&py);
+    let session = open_peer(&[]).await;
+    let svc = start_service_with(
+        session,
+        vec![config("straight_paper", "r1", SEED)],
+        ServiceOptions {
+            status_interval: Duration::from_millis(200),
+            encoding: Codec::Cbor,
+            ..ServiceOptions::default()
+        },
+    );
+    let port = svc.port().await;
+    let publisher = open_peer(&[port]).await;
+    let feeder = Feeder::new(&publisher, "r1").await;
+    feeder.wait_matched().await;
+    let run = simulate("straight_paper", SEED);
+    run_client_with(
+        &py,
+        "client",
+        &["--encoding", "cbor", "--batches"],
+        port,
+        &feeder,
+        &run,
+    )
+    .await;
     svc.stop().await;
     publisher.close().await.expect("close");
 }
