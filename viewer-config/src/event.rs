@@ -72,6 +72,41 @@ mod tests {
     use cpe_protocol::msg::ContactMsg;
 
     #[test]
+    fn decode_all_reads_either_codec_and_a_batch_as_its_rows() {
+        let c = ContactMsg {
+            t_s: 2.5,
+            seq: 2500,
+            in_contact: true,
+            from_left_m: Some(0.2),
+            ..ContactMsg::default()
+        };
+        for codec in Codec::ALL {
+            let bytes = codec.encode(&c).expect("encode");
+            let evs = Event::decode_all("cpe/r9/contact", codec, &bytes, 5).expect("decode");
+            assert_eq!(evs.len(), 1, "{codec}");
+            assert!(matches!(&evs[0].payload, Payload::Contact(m) if m.seq == 2500));
+            let mut batch = cpe_protocol::batch::ContactBatch::default();
+            batch.push(&c);
+            batch.push(&ContactMsg { seq: 2501, ..c });
+            let bytes = codec.encode(&batch).expect("batch");
+            let evs = Event::decode_all("cpe/r9/batch/contact", codec, &bytes, 5).expect("batch");
+            let seqs: Vec<u64> = evs
+                .iter()
+                .map(|e| match &e.payload {
+                    Payload::Contact(m) => m.seq,
+                    other => panic!("{other:?}"),
+                })
+                .collect();
+            assert_eq!(seqs, [2500, 2501], "{codec}");
+            assert!(evs.iter().all(|e| &*e.robot == "r9" && e.rx_unix_ns == 5));
+        }
+        assert!(Event::decode_all("cpe/r9/latest", Codec::Json, b"{}", 0)
+            .expect("latest")
+            .is_empty());
+        assert!(Event::decode_all("cpe/r9/contact", Codec::Cbor, b"{}", 0).is_err());
+    }
+
+    #[test]
     fn decodes_contact_with_nulls_and_raw_and_ignores_latest() {
         let c = ContactMsg {
             t_s: 1.5,
