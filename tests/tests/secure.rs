@@ -321,6 +321,25 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
         observer,
     } = deploy(&d, true).await;
     let r1 = robot(ROBOT);
+    // The lean lab recording's stream goes through the ACL too: every sample, in batches.
+    let batch_rows = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let rows = std::sync::Arc::clone(&batch_rows);
+    let batches = lab
+        .declare_subscriber(cpe_protocol::keys::Topic::ContactBatch.key(&r1))
+        .callback(move |sample| {
+            let codec = cpe_protocol::codec::Codec::from_mime(&sample.encoding().to_string());
+            let bytes = sample.payload().to_bytes();
+            if let Ok(r) = cpe_protocol::decode::all(
+                codec,
+                cpe_protocol::keys::Topic::ContactBatch,
+                &bytes,
+            ) {
+                rows.fetch_add(r.len() as u64, std::sync::atomic::Ordering::Relaxed);
+            }
+        })
+        .await
+        .expect("subscribe to batch/contact");
+    // Declared before the feeder starts, as the observer's subscription is.
     let publisher = d.open_client(Role::RobotService, port).await;
     let feeder = Feeder::new(&publisher, ROBOT).await;
     feeder.wait_matched().await;
@@ -328,6 +347,19 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
     let run = simulate("straight_paper", SEED);
     feeder.publish(&run.delivered, 20.0).await;
     let status = observer.wait_samples(run.delivered.len() as u64).await;
+    // The last, partial batch goes out once the samples stop (100 ms).
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    while batch_rows.load(std::sync::atomic::Ordering::Relaxed) < run.delivered.len() as u64
+        && std::time::Instant::now() < deadline
+    {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(
+        batch_rows.load(std::sync::atomic::Ordering::Relaxed),
+        run.delivered.len() as u64,
+        "the lab receives every sample in batch/contact through the ACL"
+    );
+    batches.undeclare().await.expect("undeclare");
     assert_eq!(status.samples, run.delivered.len() as u64);
     assert_eq!(status.lost, run.gaps);
     assert_eq!(status.dropped.bad_payload + status.dropped.publish_error, 0);
