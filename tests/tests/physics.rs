@@ -591,18 +591,30 @@ fn on_a_fast_arc_std_m_carries_the_unmodelled_centripetal_lever() {
     // centripetal force m·v·ω, which the default config does not model and which lengthens
     // the lever by v²/(μ·g) ≈ 23 mm. With std_m carrying the depth's σ alone, 64 % of the
     // errors were within ±2σ (seed 1); with the centripetal lever in it, 95 %.
+    //
+    // What makes the case is the truth, checked on the scenario itself (not on the estimate's
+    // error, which may shrink as the estimator gets better): a box far from the depth prior that
+    // the config is not told about, and no `object_floor_mu`, so the lever is unmodelled.
     let cfg = cpe_tests::offline::calibrated_config("arc_2m5_box30", 1)
         .expect("calibrate")
         .expect("a calibration run");
+    let plan = cpe_sim::scenario::Scenario::by_name("arc_2m5_box30").expect("registered");
+    let prior = cpe_protocol::config::EstimatorConfig::default();
+    let depth_z = (plan.objects[0].depth_m - prior.object_depth_m) / prior.object_depth_std_m;
+    assert!(
+        depth_z >= 1.5 - 1e-9,
+        "the box is within the prior ({depth_z:.2}σ)"
+    );
+    assert_eq!(cfg.estimator.object_floor_mu, None, "the lever is modelled");
+    assert_eq!(
+        cfg.estimator.object_depth_m, prior.object_depth_m,
+        "told the depth"
+    );
     let run = default_with("arc_2m5_box30", |c| *c = cfg.clone());
     let s = score(&run);
     eprintln!(
         "arc_2m5_box30, calibrated: median {:?} mm, ±1σ {:?}, ±2σ {:?}",
         s.median_mm, s.within_1std, s.within_2std
-    );
-    assert!(
-        s.median_mm.expect("scored") > 10.0,
-        "the scenario no longer shows an unobservable depth: {s:?}"
     );
     assert!(s.within_2std.expect("scored") >= 0.9, "{s:?}");
 }
