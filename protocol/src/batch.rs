@@ -186,12 +186,12 @@ mod tests {
         ContactMsg {
             t_s: 1000.0 + i as f64 * 1e-3,
             seq: 5_000_000 + i,
-            in_contact: i % 3 != 0,
+            in_contact: !i.is_multiple_of(3),
             force_n: 12.5 + i as f64 * 0.01,
-            force_magnitude_n: (i % 3 != 0).then_some(12.6),
-            from_left_m: (i % 3 != 0).then_some(0.187_654_321),
-            from_right_m: (i % 3 != 0).then_some(0.187_345_679),
-            std_m: (i % 3 != 0).then_some(0.004),
+            force_magnitude_n: (!i.is_multiple_of(3)).then_some(12.6),
+            from_left_m: (!i.is_multiple_of(3)).then_some(0.187_654_321),
+            from_right_m: (!i.is_multiple_of(3)).then_some(0.187_345_679),
+            std_m: (!i.is_multiple_of(3)).then_some(0.004),
             object_depth_m: None,
             object_depth_std_m: None,
         }
