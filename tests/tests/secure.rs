@@ -329,11 +329,9 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
         .callback(move |sample| {
             let codec = cpe_protocol::codec::Codec::from_mime(&sample.encoding().to_string());
             let bytes = sample.payload().to_bytes();
-            if let Ok(r) = cpe_protocol::decode::all(
-                codec,
-                cpe_protocol::keys::Topic::ContactBatch,
-                &bytes,
-            ) {
+            if let Ok(r) =
+                cpe_protocol::decode::all(codec, cpe_protocol::keys::Topic::ContactBatch, &bytes)
+            {
                 rows.fetch_add(r.len() as u64, std::sync::atomic::Ordering::Relaxed);
             }
         })
