@@ -1,20 +1,22 @@
-//! `cpe-viewer log`: Zenoh `cpe/<robot>/**` → Rerun sinks.
+//! `cpe-viewer log`: Zenoh `cpe/<robot>/…` → Rerun sinks.
 //!
 //! [`run`] opens the sink workers ([`crate::sinks`]), subscribes with callbacks that decode
-//! each sample ([`Event::decode`]), apply `--decimate`, and push the event into every worker's
-//! drop-oldest queue, so the Zenoh receive path never waits on Rerun.
+//! each sample by its encoding, JSON or CBOR ([`Event::decode_all`]: a batch gives its rows),
+//! apply `--decimate`, and push the events into every worker's drop-oldest queue, so the Zenoh
+//! receive path never waits on Rerun.
 //!
 //! The estimator's outputs come through `zenoh-ext` `AdvancedSubscriber`s (docs/interface.md,
 //! "Lossy links"): `contact` and `pose` are recovered from the estimator's cache after a link
 //! outage and delivered in order, and a logger that starts late first gets the cache's history
 //! (`--history-s`); of `torque`, which is not cached, every sample missed is counted
-//! (`status.missed`). Everything else under `cpe/<robot>/**` comes through one plain
-//! subscriber, best effort: `raw`, `truth`, `status`, `log`, and the pushing loop's `push` (the
-//! pusher's state) and `cmd` (every commander's twist), which `--decimate` never thins. About
-//! once a
-//! second it publishes its own counters on `cpe/<robot>/status` (`"service": "viewer"`, with
-//! `dropped` = events the sinks lost) and warns when drops grow. On cancel it drains and closes
-//! the sinks (the `.rrd` gets its footer) and returns a [`LogReport`].
+//! (`status.missed`). With `--lean` ([`LogOptions::lean`]) the same three come from their
+//! batches (`batch/…`), and `raw` is not subscribed. The other topics come through one plain
+//! subscriber per key, best effort: `raw`, `truth`, `status`, `log`, and the pushing loop's
+//! `push` (the pusher's state) and `cmd` (every commander's twist), which `--decimate` never
+//! thins. About once a second it publishes its own counters on `cpe/<robot>/status`
+//! (`"service": "viewer"`, with `dropped` = events the sinks lost) and warns when drops grow.
+//! On cancel it drains and closes the sinks (the `.rrd` gets its footer) and returns a
+//! [`LogReport`].
 
 use std::collections::HashMap;
 use std::path::PathBuf;
