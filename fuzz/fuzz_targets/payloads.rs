@@ -1,5 +1,6 @@
 //! Every decoder of what arrives from Zenoh, on arbitrary bytes: the key splitter, each topic's
-//! JSON payload (`decode::Payload::decode`, `decode::raw`), the typed status. Never a panic; a
+//! JSON payload (`decode::Payload::decode`, `decode::raw`), the typed status, and the same bytes
+//! as CBOR and as batches (`decode::all`). Never a panic; a
 //! payload that decodes encodes and decodes again (raw and log: to the same value). And a bad
 //! publisher on `raw` cannot crash the estimator: whatever `decode::raw` accepts is stepped
 //! through an `Estimator`, whose outputs must be finite.
@@ -9,6 +10,7 @@
 #![no_main]
 
 use cpe_estimator::core::{Estimator, PipelineKind};
+use cpe_protocol::codec::Codec;
 use cpe_protocol::config::RobotConfig;
 use cpe_protocol::decode::{self, Payload};
 use cpe_protocol::keys::{self, Topic};
@@ -73,6 +75,21 @@ fuzz_target!(|data: &[u8]| {
         }
     }
     let _ = serde_json::from_slice::<StatusMsg>(bytes);
+
+    // The same bytes as CBOR, and as the batches in either codec (docs/interface.md, "Encodings
+    // and batches"): a decoded batch's rows are its columns' length.
+    for codec in Codec::ALL {
+        if let Ok(rows) = decode::all(codec, topic, bytes) {
+            assert_eq!(rows.len(), 1, "a per-sample topic holds one sample");
+        }
+        for batch in [Topic::TorqueBatch, Topic::PoseBatch, Topic::ContactBatch] {
+            if let Ok(rows) = decode::all(codec, batch, bytes) {
+                for row in &rows {
+                    assert!(row.is_per_sample(), "a batch holds samples");
+                }
+            }
+        }
+    }
 
     // What the estimator service does with every `raw` sample.
     if let Ok(raw) = decode::raw(bytes) {
