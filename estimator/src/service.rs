@@ -709,8 +709,8 @@ pub struct RunArgs {
     #[arg(long, value_name = "N", default_value_t = DEFAULT_CACHE_SAMPLES)]
     pub batch_cache_samples: usize,
     /// Samples of contact and of pose each kept for subscribers that missed them or join late
-    /// (30000: 30 s at 1 kHz, about 32 MB per robot; 1000 when every lab logger records the
-    /// batches, `--lean`); 0 keeps none.
+    /// (30000: 30 s at 1 kHz, about 32 MB per robot; 0 when every lab logger records the
+    /// batches, `--lean`, whose own cache is --batch-cache-samples); 0 keeps none.
     #[arg(long, value_name = "N", default_value_t = DEFAULT_CACHE_SAMPLES)]
     pub cache_samples: usize,
     /// How often `status` is published.

@@ -81,6 +81,12 @@ const SETTINGS: &[Setting] = &[
         logger: &["--lean"],
     },
     Setting {
+        name: "lean-batchcache",
+        estimator: &["--cache-samples", "0"],
+        zenoh: &[],
+        logger: &["--lean"],
+    },
+    Setting {
         name: "lean-nocache",
         estimator: &["--cache-samples", "0", "--batch-cache-samples", "0"],
         zenoh: &[],

@@ -196,8 +196,8 @@ fn a_congested_then_cut_lab_link_loses_nothing_on_the_robot_or_in_the_lab_record
 
 /// The same link, the same checks, with the lean lab recording (docs/interface.md, "Batches"):
 /// the loggers take `--lean` (the estimates from `batch/…`, no `raw`), and the estimator keeps
-/// only 1 s of per-sample estimates (`--cache-samples 1000`), the batches' 30 s carrying the
-/// recovery.
+/// no per-sample estimates (`--cache-samples 0`, the setting docs/interface.md gives for a lean
+/// lab), the batches' 30 s carrying the recovery.
 #[test]
 fn a_lean_lab_recording_over_the_same_link_loses_nothing_either() {
     congested_then_cut(true);
@@ -287,7 +287,7 @@ fn congested_then_cut(lean: bool) {
                 "--connect",
                 &local,
                 "--cache-samples",
-                if lean { "1000" } else { "30000" },
+                if lean { "0" } else { "30000" },
             ],
         ),
         dir.join("estimator.stderr"),
@@ -630,7 +630,7 @@ fn congested_then_cut(lean: bool) {
         eprintln!(
             "estimator memory: {a} kB at 2 s, {b} kB with the caches full ({}): +{} kB",
             if lean {
-                "1 000 contact + 1 000 pose, 30 s of their batches"
+                "30 s of the contact and pose batches only"
             } else {
                 "30 000 contact + 30 000 pose, 30 s of their batches"
             },
