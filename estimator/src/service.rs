@@ -87,8 +87,8 @@ pub struct ServiceOptions {
     pub encoding: Codec,
     /// Encoding of the `batch/…` messages.
     pub batch_encoding: Codec,
-    /// Samples per `batch/…` message (0: no batches). A partial batch goes out when no sample
-    /// came for [`BATCH_FLUSH_AFTER`], and at the end.
+    /// Samples per `batch/…` message (0: no batches). A partial batch goes out within two
+    /// [`BATCH_FLUSH_AFTER`] of its last sample, and at the end.
     pub batch_samples: usize,
     /// Samples of `batch/contact` and of `batch/pose` each kept, in whole batches (0: none).
     pub batch_cache_samples: usize,
@@ -141,8 +141,9 @@ pub const DEFAULT_CACHE_SAMPLES: usize = 30_000;
 /// Default of `--batch-samples`: 50 ms of samples at 1 kHz per `batch/…` message.
 pub const DEFAULT_BATCH_SAMPLES: usize = 50;
 
-/// A partial batch is published once no sample has filled it for this long (a robot that
-/// stopped sending still has its last samples in the lab's recording).
+/// How often the partial batches are looked at: one that no sample has filled since the last look
+/// is published, 100–200 ms after its last sample (a robot that stopped sending still has its
+/// last samples in the lab's recording).
 pub const BATCH_FLUSH_AFTER: Duration = Duration::from_millis(100);
 
 /// Period of the outputs' heartbeat (their last sequence number): a subscriber learns within

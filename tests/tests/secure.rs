@@ -345,7 +345,7 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
     let run = simulate("straight_paper", SEED);
     feeder.publish(&run.delivered, 20.0).await;
     let status = observer.wait_samples(run.delivered.len() as u64).await;
-    // The last, partial batch goes out once the samples stop (100 ms).
+    // The last, partial batch goes out 100–200 ms after the samples stop.
     let deadline = std::time::Instant::now() + Duration::from_secs(5);
     while batch_rows.load(std::sync::atomic::Ordering::Relaxed) < run.delivered.len() as u64
         && std::time::Instant::now() < deadline
