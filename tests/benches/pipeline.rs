@@ -33,7 +33,9 @@
 //!   publishing and drain) and VmRSS/VmHWM, the router's CPU and RSS, the bench process's own
 //!   CPU (publishers and monitor) and the whole machine's busy cores (`/proc/stat`, every
 //!   process): whether the 2 cores were saturated. The one-process estimator's VmRSS is also
-//!   reported at 100 robots. `CPE_BENCH_ONLY=capacity` runs (c) alone, skipping (a), (b), (d).
+//!   reported at 100 robots. `CPE_BENCH_ONLY=capacity` runs (c) alone, skipping (a), (b), (d);
+//!   `CPE_BENCH_CACHE_SAMPLES=N` gives the estimators `--cache-samples N` (0: the lean lab's
+//!   setting; by default their 30 000 per-sample caches grow by about 1 MB per robot-second).
 //!
 //! * **(d) TLS vs TCP**: the deployment of `deploy/` (a router; the estimator and the bridge as
 //!   its clients; a lab client receiving contact), raw → contact as in (b), once over plain TCP
@@ -738,6 +740,11 @@ async fn capacity_run(
             None => cmd.args(["--listen", "tcp/127.0.0.1:0"]),
             Some((endpoint, _)) => cmd.args(["--mode", "client", "--connect", endpoint]),
         };
+        // `CPE_BENCH_CACHE_SAMPLES=N`: the children's `--cache-samples` (default: theirs, 30 000;
+        // 0 is the lean lab's setting, whose memory does not grow with the per-sample caches).
+        if let Ok(n) = std::env::var("CPE_BENCH_CACHE_SAMPLES") {
+            cmd.args(["--cache-samples", n.as_str()]);
+        }
         let child = cmd
             .args(["--status-interval-s", "0.25"])
             .env("RUST_LOG", "warn,cpe_runtime=info")
