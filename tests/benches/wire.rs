@@ -25,7 +25,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use cpe_tests::netns::TwoHosts;
-use cpe_tests::process::{bin, Child};
+use cpe_tests::process::{bin, rss_kb, Child};
 
 /// The router's port, on both of the robot's addresses.
 const PORT: u16 = 7447;
@@ -114,30 +114,6 @@ const PHASES: &[(&str, &str)] = &[
     ("heartbeats", "cpe/r1/*/@adv/**"),
 ];
 
-fn in_ns(ns: &str, program: &Path, args: &[&str]) -> Command {
-    let mut cmd = TwoHosts::command(ns, program);
-    cmd.args(args);
-    cmd
-}
-
-/// Wait until `child`'s stderr contains `text`.
-fn wait_stderr(child: &mut Child, text: &str, timeout: Duration, what: &str) {
-    let deadline = Instant::now() + timeout;
-    while !child.stderr().contains(text) {
-        assert!(
-            child.is_running(),
-            "{what} exited before saying {text:?}: {}",
-            child.stderr()
-        );
-        assert!(
-            Instant::now() < deadline,
-            "{what} did not say {text:?} within {timeout:?}: {}",
-            child.stderr()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
 /// What one phase measured.
 #[derive(Debug, serde::Serialize)]
 struct Phase {
@@ -159,19 +135,6 @@ struct Robot {
     started: Instant,
 }
 
-/// Resident memory of process `pid`, kB (0 if unreadable).
-fn rss_kb(pid: u32) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|v| v.parse().ok())
-        })
-        .unwrap_or(0)
-}
-
 fn start_robot(hosts: &TwoHosts, dir: &Path, capture: &Path, cfg: &Path, s: &Setting) -> Robot {
     let local = format!("tcp/127.0.0.1:{PORT}");
     let remote = format!("tcp/{}:{PORT}", hosts.robot_ip);
@@ -182,7 +145,7 @@ fn start_robot(hosts: &TwoHosts, dir: &Path, capture: &Path, cfg: &Path, s: &Set
     ];
     args.extend_from_slice(s.zenoh);
     let replay = Child::start(
-        in_ns(&hosts.robot, &bin("cpe-bridge"), &args),
+        TwoHosts::command_with(&hosts.robot, &bin("cpe-bridge"), &args),
         dir.join(format!("{}-replay.stderr", s.name)),
         None,
     );
@@ -198,18 +161,17 @@ fn start_robot(hosts: &TwoHosts, dir: &Path, capture: &Path, cfg: &Path, s: &Set
     ];
     args.extend_from_slice(s.estimator);
     let mut estimator = Child::start(
-        in_ns(&hosts.robot, &bin("cpe-estimator"), &args),
+        TwoHosts::command_with(&hosts.robot, &bin("cpe-estimator"), &args),
         dir.join(format!("{}-estimator.stderr", s.name)),
         None,
     );
-    wait_stderr(
-        &mut estimator,
+    estimator.wait_stderr(
         "estimator service running",
         Duration::from_secs(30),
         "the estimator",
     );
     // `ip netns exec` execs the program: the child's pid is the estimator's.
-    let rss_start_kb = rss_kb(estimator.id());
+    let rss_start_kb = rss_kb(estimator.id()).unwrap_or(0);
     Robot {
         _replay: replay,
         estimator,
@@ -292,12 +254,11 @@ fn logger_phase(hosts: &TwoHosts, dir: &Path, s: &Setting, window: Duration) -> 
     args.extend_from_slice(s.zenoh);
     args.extend_from_slice(s.logger);
     let mut logger = Child::start(
-        in_ns(&hosts.lab, &bin("cpe-viewer"), &args),
+        TwoHosts::command_with(&hosts.lab, &bin("cpe-viewer"), &args),
         dir.join(format!("{}-logger.stderr", s.name)),
         None,
     );
-    wait_stderr(
-        &mut logger,
+    logger.wait_stderr(
         "logging to rerun",
         Duration::from_secs(30),
         "the lab logger",
@@ -411,7 +372,9 @@ fn main() {
             s.name,
             robot.estimator.stderr()
         );
-        let growth_kb = rss_kb(robot.estimator.id()).saturating_sub(robot.rss_start_kb);
+        let growth_kb = rss_kb(robot.estimator.id())
+            .unwrap_or(0)
+            .saturating_sub(robot.rss_start_kb);
         let after_s = robot.started.elapsed().as_secs_f64();
         eprintln!("  estimator memory +{growth_kb} kB after {after_s:.0} s");
         results.push((s.name, phases, growth_kb));

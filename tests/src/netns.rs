@@ -287,6 +287,13 @@ impl TwoHosts {
         command
     }
 
+    /// [`TwoHosts::command`] with its arguments.
+    pub fn command_with(ns: &str, program: impl AsRef<OsStr>, args: &[&str]) -> Command {
+        let mut command = Self::command(ns, program);
+        command.args(args);
+        command
+    }
+
     /// Run `args` (program first) in namespace `ns` to completion, with stdin closed, and return
     /// its stdout. The error names the command line, its exit status and its stderr.
     pub fn run(ns: &str, args: &[&str]) -> Result<String> {

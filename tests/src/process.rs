@@ -142,6 +142,25 @@ impl Child {
         }
     }
 
+    /// Wait until its stderr contains `text`; panics, naming `what`, if it exits first or says
+    /// nothing of the kind within `timeout`.
+    pub fn wait_stderr(&mut self, text: &str, timeout: Duration, what: &str) {
+        let deadline = Instant::now() + timeout;
+        while !self.stderr().contains(text) {
+            assert!(
+                self.is_running(),
+                "{what} exited before saying {text:?}: {}",
+                self.stderr()
+            );
+            assert!(
+                Instant::now() < deadline,
+                "{what} did not say {text:?} within {timeout:?}: {}",
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// What it wrote to stderr so far.
     pub fn stderr(&self) -> String {
         std::fs::read_to_string(&self.stderr).unwrap_or_default()
@@ -157,4 +176,11 @@ impl Drop for Child {
     fn drop(&mut self) {
         self.kill();
     }
+}
+
+/// Resident memory (`VmRSS`) of process `pid`, kB; `None` if it cannot be read.
+pub fn rss_kb(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }

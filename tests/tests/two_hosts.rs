@@ -30,11 +30,10 @@
 
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use cpe_tests::netns::TwoHosts;
-use cpe_tests::process::{bin, Child};
+use cpe_tests::process::{bin, rss_kb, Child};
 
 /// 50 s of free motion of the worn robot: speeds both ways, turns, arcs. Its firmware drops
 /// samples on purpose, so "no gap caused by the link" is checked against gaps it made itself.
@@ -50,30 +49,6 @@ const QUERY_TIMEOUT_MS: u64 = 3000;
 const CONTACT: &str = "/r1/contact/force_n";
 const POSE: &str = "/r1/pose/speed";
 const TORQUE: &str = "/r1/torque/left";
-
-fn in_ns(ns: &str, program: &Path, args: &[&str]) -> Command {
-    let mut cmd = TwoHosts::command(ns, program);
-    cmd.args(args);
-    cmd
-}
-
-/// Wait until `child`'s stderr contains `text`.
-fn wait_stderr(child: &mut Child, text: &str, timeout: Duration, what: &str) {
-    let deadline = Instant::now() + timeout;
-    while !child.stderr().contains(text) {
-        assert!(
-            child.is_running(),
-            "{what} exited before saying {text:?}: {}",
-            child.stderr()
-        );
-        assert!(
-            Instant::now() < deadline,
-            "{what} did not say {text:?} within {timeout:?}: {}",
-            child.stderr()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
 
 /// Sleep until `at` after `start`.
 fn sleep_until(start: Instant, at: Duration) {
@@ -96,17 +71,10 @@ fn field(log: &str, marker: &str, key: &str) -> Option<u64> {
         .ok()
 }
 
-/// Resident memory of process `pid`, kB.
-fn rss_kb(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    line.split_whitespace().nth(1)?.parse().ok()
-}
-
 /// One `cpe-estimator query` from namespace `ns`: (exit ok, stdout, stderr, how long it took).
 fn query(ns: &str, endpoint: &str) -> (bool, String, String, Duration) {
     let started = Instant::now();
-    let out = in_ns(
+    let out = TwoHosts::command_with(
         ns,
         &bin("cpe-estimator"),
         &[
@@ -227,7 +195,7 @@ fn congested_then_cut(lean: bool) {
 
     // ---- The robot.
     let mut socat = Child::start(
-        in_ns(
+        TwoHosts::command_with(
             &hosts.robot,
             Path::new("socat"),
             &[
@@ -250,7 +218,7 @@ fn congested_then_cut(lean: bool) {
         std::thread::sleep(Duration::from_millis(20));
     }
     let mut bridge = Child::start(
-        in_ns(
+        TwoHosts::command_with(
             &hosts.robot,
             &bin("cpe-bridge"),
             &[
@@ -275,7 +243,7 @@ fn congested_then_cut(lean: bool) {
         Some(dir.join("bridge.stdout")),
     );
     let mut estimator = Child::start(
-        in_ns(
+        TwoHosts::command_with(
             &hosts.robot,
             &bin("cpe-estimator"),
             &[
@@ -293,8 +261,7 @@ fn congested_then_cut(lean: bool) {
         dir.join("estimator.stderr"),
         None,
     );
-    wait_stderr(
-        &mut estimator,
+    estimator.wait_stderr(
         "estimator service running",
         Duration::from_secs(30),
         "the estimator",
@@ -324,14 +291,13 @@ fn congested_then_cut(lean: bool) {
         let args = logger_args(file, history_s);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         Child::start(
-            in_ns(&hosts.lab, &bin("cpe-viewer"), &args),
+            TwoHosts::command_with(&hosts.lab, &bin("cpe-viewer"), &args),
             dir.join(format!("{name}.stderr")),
             None,
         )
     };
     let mut logger = spawn_logger(&rrd, 30.0, "logger");
-    wait_stderr(
-        &mut logger,
+    logger.wait_stderr(
         "logging to rerun",
         Duration::from_secs(30),
         "the lab logger",
@@ -355,7 +321,7 @@ fn congested_then_cut(lean: bool) {
 
     // ---- The run: the simulated robot, in real time.
     let mut sim = Child::start(
-        in_ns(
+        TwoHosts::command_with(
             &hosts.robot,
             &bin("cpe-bridge"),
             &[
