@@ -145,7 +145,7 @@ fn start_robot(hosts: &TwoHosts, dir: &Path, capture: &Path, cfg: &Path, s: &Set
     ];
     args.extend_from_slice(s.zenoh);
     let replay = Child::start(
-        TwoHosts::command_with(&hosts.robot, &bin("cpe-bridge"), &args),
+        TwoHosts::command_with(&hosts.robot, bin("cpe-bridge"), &args),
         dir.join(format!("{}-replay.stderr", s.name)),
         None,
     );
@@ -161,7 +161,7 @@ fn start_robot(hosts: &TwoHosts, dir: &Path, capture: &Path, cfg: &Path, s: &Set
     ];
     args.extend_from_slice(s.estimator);
     let mut estimator = Child::start(
-        TwoHosts::command_with(&hosts.robot, &bin("cpe-estimator"), &args),
+        TwoHosts::command_with(&hosts.robot, bin("cpe-estimator"), &args),
         dir.join(format!("{}-estimator.stderr", s.name)),
         None,
     );
@@ -254,7 +254,7 @@ fn logger_phase(hosts: &TwoHosts, dir: &Path, s: &Setting, window: Duration) -> 
     args.extend_from_slice(s.zenoh);
     args.extend_from_slice(s.logger);
     let mut logger = Child::start(
-        TwoHosts::command_with(&hosts.lab, &bin("cpe-viewer"), &args),
+        TwoHosts::command_with(&hosts.lab, bin("cpe-viewer"), &args),
         dir.join(format!("{}-logger.stderr", s.name)),
         None,
     );

@@ -76,7 +76,7 @@ fn query(ns: &str, endpoint: &str) -> (bool, String, String, Duration) {
     let started = Instant::now();
     let out = TwoHosts::command_with(
         ns,
-        &bin("cpe-estimator"),
+        bin("cpe-estimator"),
         &[
             "query",
             "r1",
@@ -220,7 +220,7 @@ fn congested_then_cut(lean: bool) {
     let mut bridge = Child::start(
         TwoHosts::command_with(
             &hosts.robot,
-            &bin("cpe-bridge"),
+            bin("cpe-bridge"),
             &[
                 "serial",
                 "--port",
@@ -245,7 +245,7 @@ fn congested_then_cut(lean: bool) {
     let mut estimator = Child::start(
         TwoHosts::command_with(
             &hosts.robot,
-            &bin("cpe-estimator"),
+            bin("cpe-estimator"),
             &[
                 "run",
                 "--config",
@@ -291,7 +291,7 @@ fn congested_then_cut(lean: bool) {
         let args = logger_args(file, history_s);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         Child::start(
-            TwoHosts::command_with(&hosts.lab, &bin("cpe-viewer"), &args),
+            TwoHosts::command_with(&hosts.lab, bin("cpe-viewer"), &args),
             dir.join(format!("{name}.stderr")),
             None,
         )
@@ -323,7 +323,7 @@ fn congested_then_cut(lean: bool) {
     let mut sim = Child::start(
         TwoHosts::command_with(
             &hosts.robot,
-            &bin("cpe-bridge"),
+            bin("cpe-bridge"),
             &[
                 "sim",
                 "--scenario",
