@@ -23,7 +23,6 @@
 //! * **State** on `cpe/<robot>/push` each tick ([`cpe_protocol::push::PushMsg`]) and a status
 //!   on `cpe/<robot>/status` (`"service": "pusher"`).
 
-use cpe_protocol::codec::Codec;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -316,7 +315,7 @@ async fn subscribe(
                 .callback(move |sample| {
                     let bytes = sample.payload().to_bytes();
                     // The estimates in whichever encoding the estimator was told (`--encoding`).
-                    let codec = Codec::from_mime(&sample.encoding().to_string());
+                    let codec = cpe_runtime::publish::codec_of(sample.encoding());
                     let Ok(mut inbox) = inbox.lock() else { return };
                     match kind {
                         0 => {

@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use cpe_protocol::codec::Codec;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
@@ -79,6 +80,19 @@ pub async fn advanced_publisher(
         .zenoh_context(|| format!("cannot declare the advanced publisher on {key}"))
 }
 
+/// The codec of a received sample's payload, from its Zenoh encoding: the two encodings cpe
+/// publishes are compared as they are, without formatting them (this runs on every sample);
+/// anything else is read as [`Codec::from_mime`] reads its text.
+pub fn codec_of(encoding: &Encoding) -> Codec {
+    if *encoding == Encoding::APPLICATION_JSON {
+        Codec::Json
+    } else if *encoding == Encoding::APPLICATION_CBOR {
+        Codec::Cbor
+    } else {
+        Codec::from_mime(&encoding.to_string())
+    }
+}
+
 /// Declare the liveliness token `key` (`cpe/<robot>/alive/<service>`).
 pub async fn liveliness_token(
     session: &zenoh::Session,
@@ -147,4 +161,20 @@ pub async fn wait_declarations_reach(
         .undeclare()
         .await
         .zenoh_context(|| format!("cannot undeclare {key}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_samples_encoding_gives_its_codec() {
+        assert_eq!(codec_of(&Encoding::APPLICATION_JSON), Codec::Json);
+        assert_eq!(codec_of(&Encoding::APPLICATION_CBOR), Codec::Cbor);
+        assert_eq!(
+            codec_of(&Encoding::APPLICATION_CBOR.with_schema("contact")),
+            Codec::Cbor
+        );
+        assert_eq!(codec_of(&Encoding::ZENOH_BYTES), Codec::Json);
+    }
 }

@@ -327,7 +327,7 @@ async fn the_robot_pipeline_works_end_to_end_over_tls() {
     let batches = lab
         .declare_subscriber(cpe_protocol::keys::Topic::ContactBatch.key(&r1))
         .callback(move |sample| {
-            let codec = cpe_protocol::codec::Codec::from_mime(&sample.encoding().to_string());
+            let codec = cpe_runtime::publish::codec_of(sample.encoding());
             let bytes = sample.payload().to_bytes();
             if let Ok(r) =
                 cpe_protocol::decode::all(codec, cpe_protocol::keys::Topic::ContactBatch, &bytes)

@@ -25,7 +25,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use cpe_protocol::codec::Codec;
 use cpe_protocol::decode::Payload;
 use cpe_protocol::keys::{self, Topic};
 use cpe_protocol::msg::{LatestMsg, ENCODING_JSON};
@@ -275,7 +274,7 @@ impl Intake {
         counters.received.fetch_add(1, Ordering::Relaxed);
         let key = sample.key_expr().as_str();
         let bytes = sample.payload().to_bytes();
-        let codec = Codec::from_mime(&sample.encoding().to_string());
+        let codec = cpe_runtime::publish::codec_of(sample.encoding());
         let events = match Event::decode_all(key, codec, &bytes, unix_ns_now()) {
             Ok(events) => events,
             Err(err) => {
